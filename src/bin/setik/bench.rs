@@ -1,0 +1,244 @@
+//! `setik bench`: the solver step timed over a fixed pseudo-random set of configurations and
+//! targets, in two scenarios — no set-based task in its activation band, and three in their band
+//! (the mode search then composes up to 2³ candidate hierarchies).
+
+use std::time::Instant;
+
+use anyhow::{bail, Result};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use setik::config::{Config, SplitMix64};
+use setik::{Desired, Role, Solver, Task};
+
+/// Timings of one scenario.
+pub(crate) struct Scenario {
+    name: &'static str,
+    ns: Vec<u64>,
+    allocations: u64,
+    modes_tried: usize,
+    in_band: usize,
+}
+
+pub(crate) struct Report {
+    all: Scenario,
+    scenarios: Vec<Scenario>,
+}
+
+fn percentile(sorted: &[u64], p: f64) -> u64 {
+    if sorted.is_empty() {
+        return 0;
+    }
+    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+impl Scenario {
+    fn sorted(&self) -> Vec<u64> {
+        let mut v = self.ns.clone();
+        v.sort_unstable();
+        v
+    }
+    fn json(&self) -> serde_json::Value {
+        let s = self.sorted();
+        let steps = self.ns.len().max(1) as f64;
+        serde_json::json!({
+            "median_ns": percentile(&s, 0.5),
+            "p99_ns": percentile(&s, 0.99),
+            "steps": self.ns.len(),
+            "allocations_per_step": self.allocations as f64 / steps,
+            "mean_modes_tried": self.modes_tried as f64 / steps,
+            "mean_in_band": self.in_band as f64 / steps,
+        })
+    }
+    fn line(&self) -> String {
+        let s = self.sorted();
+        let steps = self.ns.len().max(1) as f64;
+        format!(
+            "{:<24} median {:>6} ns   p99 {:>6} ns   steps {:>7}   allocations/step {}   modes tried/step {:.2}   in band/step {:.2}\n",
+            self.name,
+            percentile(&s, 0.5),
+            percentile(&s, 0.99),
+            self.ns.len(),
+            self.allocations as f64 / steps,
+            self.modes_tried as f64 / steps,
+            self.in_band as f64 / steps
+        )
+    }
+}
+
+impl Report {
+    pub(crate) fn to_json(&self) -> serde_json::Value {
+        let mut top = self.all.json();
+        let mut sc = serde_json::Map::new();
+        for s in &self.scenarios {
+            sc.insert(s.name.to_string(), s.json());
+        }
+        top["scenarios"] = serde_json::Value::Object(sc);
+        top
+    }
+    pub(crate) fn to_text(&self) -> String {
+        let mut out = String::from("setik bench: Solver::step (FK, every task value and Jacobian incl. manipulability gradient, mode search, composition, saturation)\n");
+        out += &self.all.line();
+        for s in &self.scenarios {
+            out += &s.line();
+        }
+        out
+    }
+}
+
+/// A sample: configuration and desired tip pose.
+struct Sample {
+    q: Vec<f64>,
+    target: Isometry3<f64>,
+}
+
+fn random_q(cfg: &Config, rng: &mut SplitMix64, in_band: &[usize]) -> Vec<f64> {
+    let h = &cfg.hierarchy;
+    let mut q: Vec<f64> = cfg
+        .model
+        .joints
+        .iter()
+        .map(|j| {
+            let (lo, hi) = if j.lower.is_finite() && j.upper.is_finite() {
+                (j.lower, j.upper)
+            } else {
+                (-std::f64::consts::PI, std::f64::consts::PI)
+            };
+            lo + (hi - lo) * rng.next_f64()
+        })
+        .collect();
+    // Keep every joint-limit task inside its free band, except those asked to be in band.
+    for (k, l) in h.levels.iter().enumerate() {
+        if let (Role::SetBased(t), Task::JointPosition { joint }) = (&l.role, &l.task) {
+            let (lo, hi) = (t.lower().unwrap().activation, t.upper().unwrap().activation);
+            if in_band.contains(&k) {
+                // Between the safety and the activation threshold, on a random side.
+                let u = rng.next_f64();
+                q[*joint] = if rng.next_f64() < 0.5 {
+                    let s = t.lower().unwrap();
+                    s.safety + u * (s.activation - s.safety)
+                } else {
+                    let s = t.upper().unwrap();
+                    s.activation + u * (s.safety - s.activation)
+                };
+            } else {
+                let margin = 0.05 * (hi - lo);
+                q[*joint] = lo + margin + (hi - lo - 2.0 * margin) * rng.next_f64();
+            }
+        }
+    }
+    q
+}
+
+fn samples(cfg: &Config, solver: &mut Solver, count: usize, in_band_wanted: usize, seed: u64) -> Result<Vec<Sample>> {
+    let joint_limit_levels: Vec<usize> = cfg
+        .hierarchy
+        .levels
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| matches!((&l.role, &l.task), (Role::SetBased(t), Task::JointPosition { .. }) if t.lower().is_some() && t.upper().is_some()))
+        .map(|(k, _)| k)
+        .collect();
+    if in_band_wanted > joint_limit_levels.len() {
+        return Ok(Vec::new());
+    }
+    let mut rng = SplitMix64(seed);
+    let mut out = solver.output();
+    let mut result = Vec::with_capacity(count);
+    let mut attempts = 0;
+    while result.len() < count {
+        attempts += 1;
+        if attempts > 200 * count + 10_000 {
+            bail!("could not sample configurations with {in_band_wanted} set-based tasks in band");
+        }
+        // Choose which joint-limit levels go in band.
+        let mut chosen = joint_limit_levels.clone();
+        while chosen.len() > in_band_wanted {
+            let i = (rng.next_u64() % chosen.len() as u64) as usize;
+            chosen.remove(i);
+        }
+        let q = random_q(cfg, &mut rng, &chosen);
+        solver.hold_current();
+        solver.reset();
+        if solver.step(&q, &mut out).is_err() || out.in_band_count != in_band_wanted {
+            continue;
+        }
+        let tip = out.tip;
+        let dp = Vector3::new(rng.next_f64() - 0.5, rng.next_f64() - 0.5, rng.next_f64() - 0.5) * 0.1;
+        let dr = Vector3::new(rng.next_f64() - 0.5, rng.next_f64() - 0.5, rng.next_f64() - 0.5) * 0.4;
+        let target = Isometry3::from_parts(
+            Translation3::from(tip.translation.vector + dp),
+            UnitQuaternion::from_scaled_axis(dr) * tip.rotation,
+        );
+        result.push(Sample { q, target });
+    }
+    Ok(result)
+}
+
+fn time(name: &'static str, solver: &mut Solver, set: &[Sample], steps: usize) -> Scenario {
+    let frame_levels: Vec<usize> = solver
+        .hierarchy()
+        .levels
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| matches!(l.role, Role::Equality) && !l.task.is_scalar())
+        .map(|(k, _)| k)
+        .collect();
+    let mut out = solver.output();
+    let mut ns = Vec::with_capacity(steps);
+    let mut modes_tried = 0;
+    let mut in_band = 0;
+    let zero = [0.0; 6];
+    let before = crate::allocations();
+    for i in 0..steps {
+        let s = &set[i % set.len()];
+        for &k in &frame_levels {
+            let dim = solver.hierarchy().levels[k].task.dim();
+            // Cannot fail: a pose always fits a frame task, and the values are finite.
+            let _ = solver.set_desired(k, Desired::Pose(s.target), &zero[..dim]);
+        }
+        let t0 = Instant::now();
+        let r = solver.step(&s.q, &mut out);
+        let dt = t0.elapsed();
+        std::hint::black_box(&out.qdot);
+        if r.is_ok() {
+            modes_tried += out.modes_tried;
+            in_band += out.in_band_count;
+        }
+        ns.push(dt.as_nanos() as u64);
+    }
+    // `ns` was allocated before the loop; nothing inside it allocates unless the solver does.
+    let allocations = crate::allocations() - before;
+    Scenario {
+        name,
+        ns,
+        allocations,
+        modes_tried,
+        in_band,
+    }
+}
+
+pub(crate) fn run(cfg: &Config, steps: usize) -> Result<Report> {
+    let mut solver = cfg.solver()?;
+    let free = samples(cfg, &mut solver, 256, 0, 0x00c0_ffee)?;
+    let three = samples(cfg, &mut solver, 256, 3, 0x0bad_cafe)?;
+    // Warm up caches and branch predictors.
+    let _ = time("warmup", &mut solver, &free, 2_000.min(steps));
+    let mut scenarios = vec![time("no_set_based_in_band", &mut solver, &free, steps)];
+    if !three.is_empty() {
+        scenarios.push(time("three_in_band", &mut solver, &three, steps));
+    }
+    let mut all = Scenario {
+        name: "all",
+        ns: Vec::new(),
+        allocations: 0,
+        modes_tried: 0,
+        in_band: 0,
+    };
+    for s in &scenarios {
+        all.ns.extend_from_slice(&s.ns);
+        all.allocations += s.allocations;
+        all.modes_tried += s.modes_tried;
+        all.in_band += s.in_band;
+    }
+    Ok(Report { all, scenarios })
+}

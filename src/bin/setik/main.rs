@@ -1,0 +1,203 @@
+//! `setik`: the command-line front of the set-based multi-task priority IK library.
+//!
+//! Subcommands: `check` (validate and print a hierarchy), `fk` (pose and Jacobian of a chain),
+//! `bench` (time the allocation-free solver step).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use anyhow::{bail, Context};
+use clap::{Parser, Subcommand};
+
+mod bench;
+
+/// A counting global allocator: `setik bench` reports heap allocations per solver step with it.
+struct CountingAllocator;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+// SAFETY: forwards every call unchanged to the system allocator; only counts.
+#[allow(unsafe_code)]
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
+
+/// Heap allocations made by this process so far.
+pub(crate) fn allocations() -> u64 {
+    ALLOCATIONS.load(Ordering::Relaxed)
+}
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "setik",
+    version,
+    about = "Set-based multi-task priority inverse kinematics (Di Lillo, Chiaverini, Antonelli 2019)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Validate a configuration and print the resolved hierarchy (the embedded Jaco² default if
+    /// CONFIG is omitted).
+    Check {
+        /// Configuration YAML.
+        config: Option<PathBuf>,
+    },
+    /// Forward kinematics: the tip pose and the 6×n geometric Jacobian (rows [linear; angular],
+    /// base frame).
+    Fk {
+        /// URDF file.
+        #[arg(long)]
+        urdf: PathBuf,
+        /// Base link.
+        #[arg(long)]
+        base: String,
+        /// Tip link.
+        #[arg(long)]
+        tip: String,
+        /// Joint positions, comma separated, chain order [rad or m].
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        q: Vec<String>,
+        /// Print exactly one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Time the solver step over a fixed pseudo-random set of configurations and targets.
+    Bench {
+        /// Configuration YAML (default: the embedded Jaco² hierarchy).
+        config: Option<PathBuf>,
+        /// Steps per scenario.
+        #[arg(long, default_value_t = 20_000)]
+        steps: usize,
+        /// Print exactly one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn load(config: Option<&PathBuf>) -> anyhow::Result<setik::config::Config> {
+    Ok(match config {
+        Some(p) => setik::config::load_path(p)?,
+        None => setik::config::load_default()?,
+    })
+}
+
+fn run() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Check { config } => {
+            let cfg = load(config.as_ref())?;
+            // Building the solver checks what validation cannot (e.g. target types).
+            cfg.solver()?;
+            print!("{}", cfg.describe());
+        }
+        Command::Fk {
+            urdf,
+            base,
+            tip,
+            q,
+            json,
+        } => fk(&urdf, &base, &tip, &q, json)?,
+        Command::Bench {
+            config,
+            steps,
+            json,
+        } => {
+            if steps == 0 {
+                bail!("--steps 0: give at least one step");
+            }
+            let cfg = load(config.as_ref())?;
+            let report = bench::run(&cfg, steps)?;
+            if json {
+                println!("{}", serde_json::to_string(&report.to_json())?);
+            } else {
+                print!("{}", report.to_text());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn fk(urdf: &PathBuf, base: &str, tip: &str, q: &[String], json: bool) -> anyhow::Result<()> {
+    let model = setik::Model::from_urdf_file(urdf, base, tip)?;
+    let n = model.dof();
+    let mut values = Vec::with_capacity(q.len());
+    for (i, s) in q.iter().enumerate() {
+        let v: f64 = s
+            .trim()
+            .parse()
+            .with_context(|| format!("--q entry {i} ({s:?}) is not a number"))?;
+        if !v.is_finite() {
+            bail!("--q entry {i} is {v}: joint positions must be finite");
+        }
+        values.push(v);
+    }
+    if values.len() != n {
+        bail!(
+            "--q has {} values; the chain {base} -> {tip} has {n} joints: {}",
+            values.len(),
+            model.joint_names().join(", ")
+        );
+    }
+    let mut data = model.data();
+    setik::model::forward_kinematics(&model, &mut data, &values);
+    let p = data.tip.translation.vector;
+    let r = data.tip.rotation;
+    let jac: Vec<Vec<f64>> = (0..6)
+        .map(|i| (0..n).map(|j| data.jacobian[(i, j)]).collect())
+        .collect();
+    if json {
+        let obj = serde_json::json!({
+            "position": [p.x, p.y, p.z],
+            "quaternion_xyzw": [r.i, r.j, r.k, r.w],
+            "jacobian": jac,
+        });
+        println!("{}", serde_json::to_string(&obj)?);
+    } else {
+        let (roll, pitch, yaw) = r.euler_angles();
+        println!("chain: {base} -> {tip} ({n} joints: {})", model.joint_names().join(", "));
+        println!("position [m]:          {:.6} {:.6} {:.6}", p.x, p.y, p.z);
+        println!(
+            "quaternion xyzw:       {:.6} {:.6} {:.6} {:.6}",
+            r.i, r.j, r.k, r.w
+        );
+        println!("rpy [rad]:             {roll:.6} {pitch:.6} {yaw:.6}");
+        println!("jacobian (6x{n}, rows vx vy vz wx wy wz, base frame):");
+        for (row, name) in jac.iter().zip(["vx", "vy", "vz", "wx", "wy", "wz"]) {
+            let cells: Vec<String> = row.iter().map(|v| format!("{v:>10.6}")).collect();
+            println!("  {name} {}", cells.join(" "));
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("setik: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,223 @@
+//! YAML configuration: robot, solver parameters and the task hierarchy (order = priority).
+//!
+//! Two layers, as ripgrep's low-level and high-level arguments: [`schema`] mirrors the YAML with
+//! serde (`deny_unknown_fields`), [`validate`] resolves names against the [`Model`] and builds the
+//! domain types. This module is the only one that names the YAML crate (serde-saphyr: maintained,
+//! pure Rust, panic-free on malformed input, with line/column in its errors; serde_yaml is archived
+//! and serde_yml deprecated, RUSTSEC-2025-0068).
+//!
+//! The reference of every key is `config/README.md`.
+
+mod schema;
+pub mod validate;
+
+use std::path::{Path, PathBuf};
+
+pub use validate::{sampled_max_manipulability, SplitMix64, Timing};
+
+use crate::hierarchy::Hierarchy;
+use crate::model::Model;
+use crate::solver::{Solver, SolverParams};
+use crate::{ConfigError, Error};
+
+/// The embedded Jaco² default hierarchy (`config/jaco2_default.yaml`).
+pub const DEFAULT_CONFIG_YAML: &str = include_str!("../../config/jaco2_default.yaml");
+/// The embedded Jaco² URDF (`urdf/j2s7s300.urdf`).
+pub const JACO2_URDF: &str = include_str!("../../urdf/j2s7s300.urdf");
+
+/// A validated configuration.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Where it came from (a path, or `<embedded jaco2_default.yaml>`).
+    pub source: String,
+    /// The resolved URDF path (`None` for the embedded URDF).
+    pub urdf_path: Option<PathBuf>,
+    /// The chain, with the configuration's limit overrides applied.
+    pub model: Model,
+    /// The expanded hierarchy (joint limits per joint, twins at the end).
+    pub hierarchy: Hierarchy,
+    /// Solver parameters.
+    pub params: SolverParams,
+    /// Rate and watchdog.
+    pub timing: Timing,
+}
+
+impl Config {
+    /// Build the solver for this configuration.
+    ///
+    /// # Errors
+    /// As [`Solver::new`] (cannot fail for a validated configuration in practice).
+    pub fn solver(&self) -> Result<Solver, Error> {
+        Solver::new(self.model.clone(), self.hierarchy.clone(), self.params.clone())
+    }
+}
+
+/// Where the URDF of a configuration comes from.
+enum UrdfSource<'a> {
+    /// A path relative to this directory.
+    RelativeTo(&'a Path),
+    /// Given text (the embedded default).
+    Text(&'a str),
+}
+
+/// Load and validate a configuration file.
+///
+/// # Errors
+/// [`Error::Io`] for an unreadable file; [`Error::Config`] with the file, the YAML path or
+/// line/column, the value and what is allowed.
+pub fn load_path(path: &Path) -> Result<Config, Error> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    load(&text, &path.display().to_string(), UrdfSource::RelativeTo(dir))
+}
+
+/// Load a configuration from YAML text; the URDF path is relative to `dir`.
+///
+/// # Errors
+/// As [`load_path`].
+pub fn load_str(text: &str, source: &str, dir: &Path) -> Result<Config, Error> {
+    load(text, source, UrdfSource::RelativeTo(dir))
+}
+
+/// The embedded Jaco² default: needs no file.
+///
+/// # Errors
+/// Only if the embedded files are broken (a test guards against it).
+pub fn load_default() -> Result<Config, Error> {
+    load(
+        DEFAULT_CONFIG_YAML,
+        "<embedded jaco2_default.yaml>",
+        UrdfSource::Text(JACO2_URDF),
+    )
+}
+
+/// Parse YAML text with a configuration schema, line/column in the error.
+fn parse<T: for<'de> serde::Deserialize<'de>>(text: &str, source: &str) -> Result<T, ConfigError> {
+    serde_saphyr::from_str(text).map_err(|e| {
+        let path = match e.location() {
+            Some(l) => format!("line {} column {}", l.line(), l.column()),
+            None => "YAML".to_string(),
+        };
+        ConfigError::at(path, e.to_string()).in_file(source)
+    })
+}
+
+fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error> {
+    let raw: schema::RawConfig = parse(text, source)?;
+    let in_file = |e: ConfigError| Error::Config(e.in_file(source));
+    let r = &raw.robot;
+    let (mut model, urdf_path) = match urdf {
+        UrdfSource::RelativeTo(dir) => {
+            let p = dir.join(&r.urdf);
+            let m = Model::from_urdf_file(&p, &r.base, &r.tip)
+                .map_err(|e| in_file(model_error_path(e)))?;
+            (m, Some(p))
+        }
+        UrdfSource::Text(t) => (
+            Model::from_urdf_str(t, &r.urdf, &r.base, &r.tip)
+                .map_err(|e| in_file(model_error_path(e)))?,
+            None,
+        ),
+    };
+    validate::apply_robot_overrides(&mut model, &r.velocity_limits, &r.position_limits)
+        .map_err(in_file)?;
+    let (params, timing) = validate::solver_params(&model, &raw.solver).map_err(in_file)?;
+    let hierarchy = validate::hierarchy(&raw, &model, timing.rate_hz).map_err(in_file)?;
+    Ok(Config {
+        source: source.to_string(),
+        urdf_path,
+        model,
+        hierarchy,
+        params,
+        timing,
+    })
+}
+
+/// A model error, placed at the YAML key that caused it.
+fn model_error_path(e: crate::ModelError) -> ConfigError {
+    use crate::ModelError as M;
+    let path = match &e {
+        M::UnknownLink { role, .. } => format!("robot.{role}"),
+        M::NoChain { .. } => "robot.tip".to_string(),
+        _ => "robot.urdf".to_string(),
+    };
+    ConfigError::at(path, e.to_string())
+}
+
+impl Config {
+    /// The resolved configuration as text: robot, joints, solver, and every level with its role,
+    /// rows, gains, thresholds, desired values and twins (what `setik check` prints).
+    pub fn describe(&self) -> String {
+        use crate::hierarchy::{Desired, Role};
+        use std::fmt::Write;
+        let m = &self.model;
+        let mut s = String::new();
+        let _ = writeln!(s, "config: {}", self.source);
+        let urdf = self
+            .urdf_path
+            .as_ref()
+            .map_or("<embedded j2s7s300.urdf>".to_string(), |p| p.display().to_string());
+        let _ = writeln!(s, "robot: {urdf}, chain {} -> {}, {} joints", m.base, m.tip, m.dof());
+        for (j, joint) in m.joints.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "  joint {j} {:<28} {:<10} position [{:.4}, {:.4}]  velocity limit {:.4}",
+                joint.name,
+                format!("{:?}", joint.kind).to_lowercase(),
+                joint.lower,
+                joint.upper,
+                self.params.velocity_limits[j]
+            );
+        }
+        let p = &self.params;
+        let _ = writeln!(
+            s,
+            "solver: rate {} Hz, composition {}, damping λ_max {} below σ_min {}, max_in_band {} (≤ {} modes), state timeout {} ms",
+            self.timing.rate_hz,
+            p.composition.name(),
+            p.damping.max,
+            p.damping.threshold,
+            p.max_in_band,
+            1u32 << p.max_in_band,
+            self.timing.state_timeout_ms
+        );
+        let _ = writeln!(s, "hierarchy ({} levels, highest priority first):", self.hierarchy.levels.len());
+        for (k, l) in self.hierarchy.levels.iter().enumerate() {
+            let dim = l.task.dim();
+            let gains: Vec<String> = l.gain[..dim].iter().map(|g| format!("{g}")).collect();
+            let _ = write!(
+                s,
+                "  [{k}] {:<36} {:<12} {:<40} rows {dim}  gain [{}]",
+                l.name,
+                l.role.name(),
+                l.task.describe(m),
+                gains.join(", ")
+            );
+            match &l.role {
+                Role::SetBased(t) => {
+                    let _ = write!(s, "  {t}");
+                }
+                Role::Optimization { twin_of } => {
+                    if let Some(src) = twin_of {
+                        let _ = write!(s, "  twin of [{src}] {}", self.hierarchy.levels[*src].name);
+                    }
+                }
+                Role::Equality => {}
+            }
+            match l.desired {
+                Desired::Scalar(v) => {
+                    let _ = write!(s, "  desired {v:.6}");
+                }
+                Desired::HoldCurrent if !matches!(l.role, Role::SetBased(_)) => {
+                    let _ = write!(s, "  desired: current value at start");
+                }
+                _ => {}
+            }
+            s.push('\n');
+        }
+        s
+    }
+}

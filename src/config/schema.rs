@@ -1,0 +1,140 @@
+//! Raw configuration structs, 1:1 with the YAML. `deny_unknown_fields` everywhere: a typo is an
+//! error, never a silently ignored key. Units are SI; `_rad`, `_hz`, `_ms` suffixes where a number
+//! would be ambiguous. See `config/README.md` for the reference.
+
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+use serde_saphyr::Spanned;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawConfig {
+    pub(crate) robot: RawRobot,
+    #[serde(default)]
+    pub(crate) solver: RawSolver,
+    pub(crate) hierarchy: Vec<Spanned<RawLevel>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawRobot {
+    /// URDF path, relative to the configuration file.
+    pub(crate) urdf: String,
+    pub(crate) base: String,
+    pub(crate) tip: String,
+    /// Per-joint velocity limit overrides [rad/s or m/s].
+    #[serde(default)]
+    pub(crate) velocity_limits: BTreeMap<String, f64>,
+    /// Per-joint physical position limit overrides [lower, upper].
+    #[serde(default)]
+    pub(crate) position_limits: BTreeMap<String, [f64; 2]>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawSolver {
+    #[serde(default = "default_rate_hz")]
+    pub(crate) rate_hz: f64,
+    #[serde(default = "default_composition")]
+    pub(crate) composition: String,
+    /// λ_max of the damped inverse.
+    #[serde(default = "default_damping")]
+    pub(crate) damping: f64,
+    /// ε: damping starts when the smallest singular value falls below it.
+    #[serde(default = "default_sv_threshold")]
+    pub(crate) singular_value_threshold: f64,
+    #[serde(default = "default_max_in_band")]
+    pub(crate) max_in_band: usize,
+    /// Joint-state watchdog of the node [ms].
+    #[serde(default = "default_state_timeout_ms")]
+    pub(crate) state_timeout_ms: f64,
+}
+
+impl Default for RawSolver {
+    fn default() -> Self {
+        Self {
+            rate_hz: default_rate_hz(),
+            composition: default_composition(),
+            damping: default_damping(),
+            singular_value_threshold: default_sv_threshold(),
+            max_in_band: default_max_in_band(),
+            state_timeout_ms: default_state_timeout_ms(),
+        }
+    }
+}
+
+pub(crate) fn default_rate_hz() -> f64 {
+    100.0
+}
+fn default_composition() -> String {
+    "nsb".into()
+}
+fn default_damping() -> f64 {
+    0.05
+}
+fn default_sv_threshold() -> f64 {
+    0.05
+}
+fn default_max_in_band() -> usize {
+    3
+}
+fn default_state_timeout_ms() -> f64 {
+    200.0
+}
+
+/// Per-row gains: one number for every row, or one per row.
+#[derive(Debug, Deserialize, Clone)]
+#[serde(untagged)]
+pub(crate) enum RawGain {
+    Uniform(f64),
+    Rows(Vec<f64>),
+}
+
+/// One joint of a `joint_limits` entry.
+#[derive(Debug, Deserialize, Default, Clone)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawJointLimit {
+    /// Explicit safety thresholds [σ_s,l, σ_s,u] [rad]; default: physical limits ∓ safety margin.
+    pub(crate) safety: Option<[f64; 2]>,
+    /// ε for this joint [rad].
+    pub(crate) activation_margin_rad: Option<f64>,
+}
+
+#[derive(Debug, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawLevel {
+    pub(crate) name: String,
+    pub(crate) task: String,
+    pub(crate) role: String,
+    pub(crate) gain: Option<RawGain>,
+
+    // joint_position
+    pub(crate) joint: Option<String>,
+    // joint_position / manipulability (equality, optimization)
+    pub(crate) desired: Option<f64>,
+
+    // joint_limits
+    pub(crate) joints: Option<BTreeMap<String, RawJointLimit>>,
+    pub(crate) safety_margin_rad: Option<f64>,
+    pub(crate) activation_margin_rad: Option<f64>,
+
+    // set-based scalar tasks (manipulability, joint_position)
+    pub(crate) physical_min: Option<f64>,
+    pub(crate) physical_max: Option<f64>,
+    pub(crate) safety_min: Option<f64>,
+    pub(crate) safety_max: Option<f64>,
+    pub(crate) activation_min: Option<f64>,
+    pub(crate) activation_max: Option<f64>,
+
+    // manipulability
+    pub(crate) jacobian: Option<String>,
+    pub(crate) gradient: Option<String>,
+    pub(crate) finite_difference_step: Option<f64>,
+
+    // optimization twin of a set-based entry
+    #[serde(default)]
+    pub(crate) twin: bool,
+    pub(crate) twin_gain: Option<f64>,
+    pub(crate) twin_desired: Option<f64>,
+}

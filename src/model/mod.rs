@@ -1,0 +1,162 @@
+//! The robot model: an immutable serial chain ([`Model`]) and its per-configuration scratch
+//! ([`Data`]), split as in Pinocchio so that one `Model` serves any number of `Data`.
+//!
+//! Frames: every quantity is expressed in the chain's **base link** frame. Twists and Jacobian rows
+//! are `[linear; angular]`.
+
+mod kinematics;
+mod urdf;
+
+pub use kinematics::{forward_kinematics, jacobian_derivative_column};
+
+use nalgebra::{Isometry3, Matrix6xX, Unit, Vector3};
+
+/// How a joint moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// Rotation about the axis, within position limits.
+    Revolute,
+    /// Rotation about the axis without position limits.
+    Continuous,
+    /// Translation along the axis.
+    Prismatic,
+}
+
+impl JointKind {
+    /// True for revolute and continuous joints.
+    pub fn is_rotational(self) -> bool {
+        !matches!(self, JointKind::Prismatic)
+    }
+}
+
+/// One moving joint of the chain.
+#[derive(Debug, Clone)]
+pub struct Joint {
+    /// URDF joint name.
+    pub name: String,
+    /// Motion type.
+    pub kind: JointKind,
+    /// Placement of the joint frame in the previous moving joint's frame (or in the base frame for
+    /// the first joint), with every fixed joint in between folded in.
+    pub parent_from_joint: Isometry3<f64>,
+    /// Unit axis in the joint frame.
+    pub axis: Unit<Vector3<f64>>,
+    /// Lower position limit [rad or m]; `-inf` when unlimited.
+    pub lower: f64,
+    /// Upper position limit [rad or m]; `+inf` when unlimited.
+    pub upper: f64,
+    /// Velocity limit [rad/s or m/s]; `+inf` when the URDF gives none.
+    pub velocity_limit: f64,
+}
+
+/// A serial chain between a base link and a tip link, built once from a URDF.
+#[derive(Debug, Clone)]
+pub struct Model {
+    /// Base link name (the frame of every output).
+    pub base: String,
+    /// Tip link name (the end-effector frame).
+    pub tip: String,
+    /// Moving joints from base to tip.
+    pub joints: Vec<Joint>,
+    /// Placement of the tip in the last moving joint's frame (after its motion).
+    pub last_from_tip: Isometry3<f64>,
+    /// Every link name of the URDF (for error messages and validation).
+    pub links: Vec<String>,
+}
+
+impl Model {
+    /// Number of moving joints (= nq = nv).
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Index of the joint named `name`, or an error message listing the chain's joints.
+    pub fn joint_index(&self, name: &str) -> Result<usize, String> {
+        self.joints.iter().position(|j| j.name == name).ok_or_else(|| {
+            format!(
+                "no joint {name:?} on the chain {} -> {}; its joints are: {}",
+                self.base,
+                self.tip,
+                self.joint_names().join(", ")
+            )
+        })
+    }
+
+    /// Joint names in chain order.
+    pub fn joint_names(&self) -> Vec<String> {
+        self.joints.iter().map(|j| j.name.clone()).collect()
+    }
+
+    /// Allocate the scratch data for this model.
+    pub fn data(&self) -> Data {
+        let n = self.dof();
+        Data {
+            joint_origin: vec![Vector3::zeros(); n],
+            joint_axis: vec![Vector3::z(); n],
+            tip: Isometry3::identity(),
+            jacobian: Matrix6xX::zeros(n),
+        }
+    }
+
+    /// Build the chain `base -> tip` from URDF text. `source_name` names the text in errors.
+    ///
+    /// # Errors
+    /// [`crate::ModelError`] for unparsable URDF, unknown links (listing the links), a tip not
+    /// below the base, floating/planar/spherical joints on the chain, bad axes or limits.
+    pub fn from_urdf_str(
+        urdf: &str,
+        source_name: &str,
+        base: &str,
+        tip: &str,
+    ) -> Result<Model, crate::ModelError> {
+        urdf::chain_from_str(urdf, source_name, base, tip)
+    }
+
+    /// [`Model::from_urdf_str`] on the contents of a file.
+    ///
+    /// # Errors
+    /// As [`Model::from_urdf_str`], plus an unreadable file.
+    pub fn from_urdf_file(
+        path: &std::path::Path,
+        base: &str,
+        tip: &str,
+    ) -> Result<Model, crate::ModelError> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::ModelError::Parse {
+            source_name: path.display().to_string(),
+            message: format!("cannot read the file: {e}"),
+        })?;
+        Self::from_urdf_str(&text, &path.display().to_string(), base, tip)
+    }
+
+    /// Check a configuration: right length, finite. Allocation-free.
+    ///
+    /// # Errors
+    /// [`crate::StepError::InputLen`] or [`crate::StepError::NonFinite`].
+    pub fn check_q(&self, q: &[f64]) -> Result<(), crate::StepError> {
+        if q.len() != self.dof() {
+            return Err(crate::StepError::InputLen {
+                expected: self.dof(),
+                got: q.len(),
+            });
+        }
+        match q.iter().position(|v| !v.is_finite()) {
+            Some(joint) => Err(crate::StepError::NonFinite { joint }),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Per-configuration kinematic quantities, filled by [`forward_kinematics`].
+#[derive(Debug, Clone)]
+pub struct Data {
+    /// Origin of each joint frame in the base frame [m].
+    pub joint_origin: Vec<Vector3<f64>>,
+    /// Unit axis of each joint in the base frame.
+    pub joint_axis: Vec<Vector3<f64>>,
+    /// Tip pose in the base frame (`base_from_tip`).
+    pub tip: Isometry3<f64>,
+    /// Geometric Jacobian of the tip, 6×n, rows `[linear; angular]`, in the base frame
+    /// (Pinocchio's LOCAL_WORLD_ALIGNED with the base as world): `[v; ω] = J q̇`, where `v` is the
+    /// velocity of the tip origin.
+    pub jacobian: Matrix6xX<f64>,
+}

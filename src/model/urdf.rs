@@ -1,0 +1,175 @@
+//! urdf-rs → [`Model`]. The only file that names `urdf_rs`.
+
+use std::collections::HashMap;
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+
+use super::{Joint, JointKind, Model};
+use crate::ModelError;
+
+/// URDF `origin` (xyz + fixed-axis roll-pitch-yaw, R = Rz(y)·Ry(p)·Rx(r)) as an isometry.
+fn origin(pose: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [x, y, z] = pose.xyz.0;
+    let [r, p, yaw] = pose.rpy.0;
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        // nalgebra's from_euler_angles applies roll, then pitch, then yaw about fixed axes:
+        // exactly URDF's convention.
+        UnitQuaternion::from_euler_angles(r, p, yaw),
+    )
+}
+
+fn kind_name(t: &urdf_rs::JointType) -> &'static str {
+    match t {
+        urdf_rs::JointType::Revolute => "revolute",
+        urdf_rs::JointType::Continuous => "continuous",
+        urdf_rs::JointType::Prismatic => "prismatic",
+        urdf_rs::JointType::Fixed => "fixed",
+        urdf_rs::JointType::Floating => "floating",
+        urdf_rs::JointType::Planar => "planar",
+        urdf_rs::JointType::Spherical => "spherical",
+    }
+}
+
+pub(super) fn chain_from_str(
+    text: &str,
+    source_name: &str,
+    base: &str,
+    tip: &str,
+) -> Result<Model, ModelError> {
+    let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Parse {
+        source_name: source_name.to_string(),
+        message: e.to_string(),
+    })?;
+    let links: Vec<String> = robot.links.iter().map(|l| l.name.clone()).collect();
+    for (name, role) in [(base, "base"), (tip, "tip")] {
+        if !links.iter().any(|l| l == name) {
+            return Err(ModelError::UnknownLink {
+                name: name.to_string(),
+                role,
+                available: links.clone(),
+            });
+        }
+    }
+    // child link -> the joint that has it as child. Branches off the chain are simply never
+    // visited by the walk below, so they are ignored.
+    let mut parent_joint: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
+    for j in &robot.joints {
+        if let Some(other) = parent_joint.insert(j.child.link.as_str(), j) {
+            return Err(ModelError::Tree(format!(
+                "link {:?} is the child of two joints, {:?} and {:?}",
+                j.child.link, other.name, j.name
+            )));
+        }
+    }
+
+    // Walk from the tip up to the base.
+    let mut chain: Vec<&urdf_rs::Joint> = Vec::new();
+    let mut ancestors = vec![tip.to_string()];
+    let mut link = tip;
+    while link != base {
+        let Some(j) = parent_joint.get(link) else {
+            return Err(ModelError::NoChain {
+                base: base.to_string(),
+                tip: tip.to_string(),
+                tip_ancestors: ancestors,
+            });
+        };
+        if chain.len() > robot.joints.len() {
+            return Err(ModelError::Tree(format!(
+                "cycle through link {link:?}"
+            )));
+        }
+        chain.push(j);
+        link = j.parent.link.as_str();
+        ancestors.push(link.to_string());
+    }
+    chain.reverse();
+
+    let mut joints = Vec::new();
+    // Fixed transforms accumulated since the last moving joint (or the base).
+    let mut pending = Isometry3::identity();
+    for j in chain {
+        let placement = pending * origin(&j.origin);
+        for v in j.origin.xyz.0.iter().chain(j.origin.rpy.0.iter()) {
+            if !v.is_finite() {
+                return Err(ModelError::InvalidJoint {
+                    joint: j.name.clone(),
+                    message: format!("origin has a non-finite value {v}"),
+                });
+            }
+        }
+        let kind = match j.joint_type {
+            urdf_rs::JointType::Fixed => {
+                pending = placement;
+                continue;
+            }
+            urdf_rs::JointType::Revolute => JointKind::Revolute,
+            urdf_rs::JointType::Continuous => JointKind::Continuous,
+            urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+            ref other => {
+                return Err(ModelError::UnsupportedJoint {
+                    joint: j.name.clone(),
+                    kind: kind_name(other),
+                })
+            }
+        };
+        let axis = Vector3::from(j.axis.xyz.0);
+        let Some(axis) = Unit::try_new(axis, 1e-9).filter(|a| a.iter().all(|v| v.is_finite()))
+        else {
+            return Err(ModelError::InvalidJoint {
+                joint: j.name.clone(),
+                message: format!(
+                    "axis {:?} has zero length or is not finite; a unit (or non-zero) vector is required",
+                    j.axis.xyz.0
+                ),
+            });
+        };
+        let (lower, upper) = match kind {
+            JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
+            _ => {
+                let (lo, hi) = (j.limit.lower, j.limit.upper);
+                if lo.is_nan() || hi.is_nan() || lo >= hi {
+                    return Err(ModelError::InvalidJoint {
+                        joint: j.name.clone(),
+                        message: format!(
+                            "position limits lower={lo} upper={hi}: lower must be below upper \
+                             (a {} joint needs <limit lower=.. upper=..>)",
+                            kind_name(&j.joint_type)
+                        ),
+                    });
+                }
+                (lo, hi)
+            }
+        };
+        let v = j.limit.velocity;
+        let velocity_limit = if v.is_finite() && v > 0.0 {
+            v
+        } else {
+            f64::INFINITY
+        };
+        joints.push(Joint {
+            name: j.name.clone(),
+            kind,
+            parent_from_joint: placement,
+            axis,
+            lower,
+            upper,
+            velocity_limit,
+        });
+        pending = Isometry3::identity();
+    }
+    if joints.is_empty() {
+        return Err(ModelError::NoJoints {
+            base: base.to_string(),
+            tip: tip.to_string(),
+        });
+    }
+    Ok(Model {
+        base: base.to_string(),
+        tip: tip.to_string(),
+        joints,
+        last_from_tip: pending,
+        links,
+    })
+}

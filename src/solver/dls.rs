@@ -1,0 +1,155 @@
+//! The singularity-robust (damped) inverse of one level, on the stack.
+//!
+//! For an m×n block J̃ (m ∈ {1, 3, 6}) the damped least-squares inverse is
+//! J̃# = J̃ᵀ (J̃ J̃ᵀ + λ² I)⁻¹ (Nakamura & Hanafusa 1986; Wampler 1986). The damping follows the
+//! smallest singular value σ_min of J̃ (Chiaverini 1997, "Singularity-robust task-priority
+//! redundancy resolution", and Maciejewski & Klein 1988):
+//!
+//! ```text
+//!   λ² = 0                              if σ_min ≥ ε
+//!   λ² = (1 − (σ_min / ε)²) · λ_max²    otherwise
+//! ```
+//!
+//! so away from singularities the inverse is the exact Moore–Penrose one (paper eq. 5) and near
+//! them λ rises smoothly to λ_max as σ_min falls to 0. σ_min² is the smallest eigenvalue of the
+//! m×m matrix J̃J̃ᵀ, computed on the stack. A floor of [`LAMBDA2_FLOOR`] keeps the Cholesky
+//! factorisation defined when λ_max = 0 and J̃ loses rank.
+
+use nalgebra::{Const, Dim, Matrix1, Matrix3, Matrix6, SMatrix};
+
+/// The small symmetric matrices the solver meets (m ∈ {1, 3, 6}): concrete impls, because
+/// nalgebra's eigen-decomposition and determinant need dimension bounds a bare const generic
+/// cannot name.
+pub trait SmallSymmetric {
+    /// Smallest eigenvalue.
+    fn min_eigenvalue(&self) -> f64;
+    /// Determinant.
+    fn det(&self) -> f64;
+}
+
+impl SmallSymmetric for Matrix1<f64> {
+    fn min_eigenvalue(&self) -> f64 {
+        self[(0, 0)]
+    }
+    fn det(&self) -> f64 {
+        self[(0, 0)]
+    }
+}
+
+impl SmallSymmetric for Matrix3<f64> {
+    fn min_eigenvalue(&self) -> f64 {
+        self.symmetric_eigenvalues().min()
+    }
+    fn det(&self) -> f64 {
+        self.determinant()
+    }
+}
+
+impl SmallSymmetric for Matrix6<f64> {
+    fn min_eigenvalue(&self) -> f64 {
+        self.symmetric_eigenvalues().min()
+    }
+    fn det(&self) -> f64 {
+        self.determinant()
+    }
+}
+
+/// Smallest λ² ever used, so that J̃J̃ᵀ + λ²I stays positive definite even with λ_max = 0.
+pub const LAMBDA2_FLOOR: f64 = 1e-12;
+
+/// Damping parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Damping {
+    /// λ_max, the damping reached at an exact singularity.
+    pub max: f64,
+    /// ε, the singular value below which damping starts.
+    pub threshold: f64,
+}
+
+/// λ² for a Gram matrix A = J̃J̃ᵀ, and σ_min of J̃ — exact when it is below ε; reported as ε when
+/// it is at or above ε (the value then does not matter and its eigen-decomposition is skipped).
+#[inline]
+pub fn damping_for<const M: usize>(a: &SMatrix<f64, M, M>, d: Damping) -> (f64, f64)
+where
+    SMatrix<f64, M, M>: SmallSymmetric,
+{
+    // Cheap test first: if A − ε²I is positive definite, σ_min > ε and no damping is needed,
+    // so the eigenvalues are only computed near a singularity.
+    if M > 1 && d.threshold > 0.0 {
+        let mut shifted = *a;
+        for i in 0..M {
+            shifted[(i, i)] -= d.threshold * d.threshold;
+        }
+        if shifted.cholesky().is_some() {
+            return (LAMBDA2_FLOOR, d.threshold);
+        }
+    }
+    let eig_min = a.min_eigenvalue();
+    let sigma_min = eig_min.max(0.0).sqrt();
+    let lambda2 = if sigma_min >= d.threshold || d.threshold <= 0.0 {
+        0.0
+    } else {
+        let r = sigma_min / d.threshold;
+        (1.0 - r * r) * d.max * d.max
+    };
+    (lambda2.max(LAMBDA2_FLOOR), sigma_min)
+}
+
+/// Factor A + λ²I. Returns `None` only if the matrix is not finite.
+#[inline]
+pub fn factor<const M: usize>(
+    mut a: SMatrix<f64, M, M>,
+    lambda2: f64,
+) -> Option<nalgebra::Cholesky<f64, Const<M>>>
+where
+    Const<M>: Dim,
+{
+    for i in 0..M {
+        a[(i, i)] += lambda2;
+    }
+    a.cholesky().or_else(|| {
+        // Rounding can leave a rank-deficient A with a tiny negative eigenvalue: damp it harder.
+        let bump = 1e-9 * (1.0 + a.trace().abs());
+        for i in 0..M {
+            a[(i, i)] += bump;
+        }
+        a.cholesky()
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Matrix3;
+
+    const D: Damping = Damping {
+        max: 0.1,
+        threshold: 0.05,
+    };
+
+    #[test]
+    fn no_damping_away_from_singularity() {
+        let a = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 0.25, 2.0)); // σ_min = 0.5
+        let (l2, s) = damping_for(&a, D);
+        assert_eq!(l2, LAMBDA2_FLOOR);
+        assert!(s >= D.threshold);
+    }
+
+    #[test]
+    fn damping_rises_as_sigma_min_falls() {
+        let mut last = 0.0;
+        for s in [0.049, 0.03, 0.01, 0.001, 0.0] {
+            let a = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, s * s, 4.0));
+            let (l2, _) = damping_for(&a, D);
+            assert!(l2 > last, "λ² must grow as σ_min falls: {l2} after {last}");
+            last = l2;
+        }
+        assert!((last - 0.01).abs() < 1e-12, "λ reaches λ_max at σ_min = 0");
+    }
+
+    #[test]
+    fn factor_survives_rank_loss() {
+        let a = Matrix3::from_element(1.0);
+        assert!(factor(a, 0.0).is_some());
+    }
+}

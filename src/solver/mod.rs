@@ -1,0 +1,812 @@
+//! The set-based multi-task priority solver: [`Solver::new`] allocates everything,
+//! [`Solver::step`] allocates nothing.
+//!
+//! # One step
+//! 1. Forward kinematics and the geometric Jacobian, once.
+//! 2. Every level's task value σ_k, Jacobian J_k and error σ̃_k (manipulability and its gradient
+//!    once per distinct manipulability task).
+//! 3. The set-based levels in their activation band are collected in priority order; the mode
+//!    search ([`modes`]) composes the hierarchy for each candidate mode and accepts the first
+//!    whose q̇ pushes no left-out in-band task outward (eqs. 10–12).
+//! 4. q̇ is scaled by one factor so that every |q̇_i| ≤ q̇_max,i: the direction, hence the
+//!    priorities, are kept.
+//!
+//! # Composition
+//! Both forms walk the levels from the top and keep a projector P (n×n, initially I), the
+//! null-space projector of the augmented Jacobian of the levels above (paper eq. 9), updated by
+//! the recursion P_k = P_{k−1} − J̃_k# J̃_k with J̃_k = J_k P_{k−1}. With exact pseudo-inverses this
+//! equals I − (J_k^A)† J_k^A (Baerlocher & Boulic 2004; Siciliano & Slotine 1991), and it needs
+//! only an m_k×m_k inverse per level instead of the inverse of the growing augmented Jacobian.
+//! - [`Composition::Nsb`] (the paper's eq. 8, NSB of Antonelli et al.):
+//!   q̇ = Σ_k P_{k−1} J_k# ẋ_k, with each level's own velocity q̇_k = J_k# ẋ_k (eq. 4) computed
+//!   alone and projected.
+//! - [`Composition::Recursive`] (Siciliano–Slotine): q̇ ← q̇ + J̃_k# (ẋ_k − J_k q̇), which also
+//!   compensates what the upper levels already do along the lower task.
+//!
+//! ẋ_k = σ̇_d,k + K_k σ̃_k (eq. 4); a set-based level, while active, has σ_d = its safety
+//! threshold and σ̇_d = 0 (eq. 10).
+//!
+//! # Inverses
+//! Every inverse — J_k# for q̇ (NSB), J̃_k# for q̇ (recursive) and J̃_k# in the projector update —
+//! is the damped one of [`dls`], with damping driven by that block's smallest singular value.
+//! Using the damped inverse in the projector too keeps P continuous when a lower task becomes
+//! dependent on the upper ones (J̃_k → 0), where a thresholded inverse would jump. With
+//! `damping.max = 0` every inverse is exact (up to [`dls::LAMBDA2_FLOOR`]) and P is an exact
+//! projector; the tests check idempotence and annihilation on that path.
+
+pub mod dls;
+pub mod modes;
+
+use nalgebra::{Const, DMatrix, DVector, Dim, Isometry3, SMatrix, SVector};
+
+use crate::error::StepError;
+use crate::hierarchy::{Desired, Hierarchy, Role};
+use crate::model::{forward_kinematics, Data, Model};
+use crate::set_based::Band;
+use crate::spatial::{orientation_error, position_error};
+use crate::task::{manipulability, Task};
+use crate::Error;
+
+pub use dls::Damping;
+
+/// How the levels are combined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Composition {
+    /// The paper's NSB form, eq. (8).
+    #[default]
+    Nsb,
+    /// The recursive Siciliano–Slotine form.
+    Recursive,
+}
+
+impl Composition {
+    /// YAML name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Composition::Nsb => "nsb",
+            Composition::Recursive => "recursive",
+        }
+    }
+}
+
+/// Solver parameters (everything but the hierarchy).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverParams {
+    /// Composition form.
+    pub composition: Composition,
+    /// Damped inverse parameters.
+    pub damping: Damping,
+    /// At most this many in-band set-based tasks take part in the mode search (≤ 2^this modes).
+    pub max_in_band: usize,
+    /// Per-joint velocity limit [rad/s or m/s]; `inf` for none.
+    pub velocity_limits: Vec<f64>,
+}
+
+impl SolverParams {
+    /// Defaults for `model`: NSB, λ_max = 0.05, ε = 0.05, 3 tasks in the mode search, URDF
+    /// velocity limits.
+    pub fn defaults_for(model: &Model) -> Self {
+        Self {
+            composition: Composition::Nsb,
+            damping: Damping {
+                max: 0.05,
+                threshold: 0.05,
+            },
+            max_in_band: 3,
+            velocity_limits: model.joints.iter().map(|j| j.velocity_limit).collect(),
+        }
+    }
+}
+
+/// What one step produced. Allocate with [`Solver::output`]; [`Solver::step`] overwrites it.
+#[derive(Debug, Clone)]
+pub struct StepOutput {
+    /// Joint velocities [rad/s or m/s], after saturation.
+    pub qdot: Vec<f64>,
+    /// Per level: σ for scalar tasks; ‖σ̃‖ for frame tasks.
+    pub value: Vec<f64>,
+    /// Per level: ‖σ̃‖ of the level as it was used (0 for an inactive set-based level).
+    pub error: Vec<f64>,
+    /// Per level: in the hierarchy this step (always true for equality and optimization levels).
+    pub active: Vec<bool>,
+    /// Per level: a set-based level in its activation band.
+    pub in_band: Vec<bool>,
+    /// The accepted mode: bit b set = the b-th in-band level (priority order) was inserted.
+    pub mode: u16,
+    /// Number of in-band set-based levels.
+    pub in_band_count: usize,
+    /// How many modes were composed before one was accepted.
+    pub modes_tried: usize,
+    /// The uniform velocity scale applied (1 = no saturation).
+    pub scale: f64,
+    /// Smallest singular value of any level's projected Jacobian J̃_k in the accepted mode; exact
+    /// below the damping threshold ε, reported as ε when every level is above it.
+    pub min_singular_value: f64,
+    /// Manipulability of the first manipulability level, NaN if the hierarchy has none.
+    pub manipulability: f64,
+    /// Tip pose in the base frame.
+    pub tip: Isometry3<f64>,
+}
+
+/// Per-level workspace, sized m×n at setup.
+#[derive(Debug, Clone)]
+struct LevelWs {
+    m: usize,
+    /// J_k (m×n).
+    jac: DMatrix<f64>,
+    /// J̃_k = J_k P_{k−1} (m×n).
+    jt: DMatrix<f64>,
+    /// (J̃J̃ᵀ + λ²I)⁻¹ J̃ (m×n).
+    x: DMatrix<f64>,
+    /// σ̃ (first m entries).
+    err: [f64; 6],
+    /// ẋ = σ̇_d + K σ̃ (eq. 4; first m entries).
+    xdot: [f64; 6],
+    /// NSB: this level's own velocity q̇_k = J_k# ẋ_k (n).
+    own: DVector<f64>,
+    /// σ (scalar tasks).
+    value: f64,
+    band: Band,
+    /// The level that evaluates the same manipulability task (itself if first).
+    manip_source: Option<usize>,
+}
+
+/// The solver: a model, a hierarchy, parameters and all the workspace a step needs.
+#[derive(Debug, Clone)]
+pub struct Solver {
+    model: Model,
+    hierarchy: Hierarchy,
+    params: SolverParams,
+    data: Data,
+    manip_scratch: manipulability::Scratch,
+    levels: Vec<LevelWs>,
+    /// P (n×n).
+    p: DMatrix<f64>,
+    /// Candidate q̇.
+    qdot: DVector<f64>,
+    /// Levels in band, priority order (capacity = number of set-based levels).
+    band_list: Vec<usize>,
+    /// Level is inserted in the candidate being composed.
+    inserted: Vec<bool>,
+    /// Level was active at the previous step (for the strictness of eqs. 11–12).
+    was_active: Vec<bool>,
+    /// ordered_modes(k) for k = 0..=max_in_band.
+    mode_lists: Vec<Vec<u16>>,
+    /// Smallest σ_min seen while composing the current candidate.
+    sigma_min: f64,
+}
+
+impl Solver {
+    /// Build a solver. This is the only place that allocates.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] if the hierarchy is empty, a level's joint index or gains are invalid,
+    /// a velocity limit is not positive, or `max_in_band` exceeds [`modes::MAX_IN_BAND_LIMIT`].
+    pub fn new(model: Model, hierarchy: Hierarchy, params: SolverParams) -> Result<Self, Error> {
+        let n = model.dof();
+        if hierarchy.levels.is_empty() {
+            return Err(Error::Invalid("the hierarchy has no level".into()));
+        }
+        if params.velocity_limits.len() != n {
+            return Err(Error::Invalid(format!(
+                "{} velocity limits given for {n} joints",
+                params.velocity_limits.len()
+            )));
+        }
+        for (j, v) in params.velocity_limits.iter().enumerate() {
+            if v.is_nan() || *v <= 0.0 {
+                return Err(Error::Invalid(format!(
+                    "velocity limit of joint {} is {v}; it must be > 0 (or inf for none)",
+                    model.joints[j].name
+                )));
+            }
+        }
+        if params.max_in_band > modes::MAX_IN_BAND_LIMIT {
+            return Err(Error::Invalid(format!(
+                "max_in_band = {}; at most {} (2^{} modes per step)",
+                params.max_in_band,
+                modes::MAX_IN_BAND_LIMIT,
+                modes::MAX_IN_BAND_LIMIT
+            )));
+        }
+        let d = params.damping;
+        if !(d.max >= 0.0 && d.max.is_finite() && d.threshold >= 0.0 && d.threshold.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "damping max = {}, threshold = {}: both must be finite and ≥ 0",
+                d.max, d.threshold
+            )));
+        }
+        let mut levels = Vec::with_capacity(hierarchy.levels.len());
+        for (k, level) in hierarchy.levels.iter().enumerate() {
+            if let Task::JointPosition { joint } = level.task {
+                if joint >= n {
+                    return Err(Error::Invalid(format!(
+                        "level {:?}: joint index {joint} out of range (n = {n})",
+                        level.name
+                    )));
+                }
+            }
+            if matches!(level.role, Role::SetBased(_)) && !level.task.is_scalar() {
+                return Err(Error::Invalid(format!(
+                    "level {:?}: a {} task ({} rows) cannot be set-based; only 1-row tasks can",
+                    level.name,
+                    level.task.type_name(),
+                    level.task.dim()
+                )));
+            }
+            let m = level.task.dim();
+            for g in &level.gain[..m] {
+                if !(g.is_finite() && *g >= 0.0) {
+                    return Err(Error::Invalid(format!(
+                        "level {:?}: gain {g} must be finite and ≥ 0",
+                        level.name
+                    )));
+                }
+            }
+            let manip_source = match level.task {
+                Task::Manipulability { .. } => Some(
+                    hierarchy.levels[..=k]
+                        .iter()
+                        .position(|l| l.task == level.task)
+                        .unwrap_or(k),
+                ),
+                _ => None,
+            };
+            levels.push(LevelWs {
+                m,
+                jac: DMatrix::zeros(m, n),
+                jt: DMatrix::zeros(m, n),
+                x: DMatrix::zeros(m, n),
+                err: [0.0; 6],
+                xdot: [0.0; 6],
+                own: DVector::zeros(n),
+                value: 0.0,
+                band: Band::Free,
+                manip_source,
+            });
+        }
+        let nsb = hierarchy.set_based_count();
+        let nl = hierarchy.levels.len();
+        let mode_lists = (0..=params.max_in_band).map(modes::ordered_modes).collect();
+        let mut solver = Self {
+            data: model.data(),
+            manip_scratch: manipulability::Scratch::new(&model),
+            levels,
+            p: DMatrix::identity(n, n),
+            qdot: DVector::zeros(n),
+            band_list: Vec::with_capacity(nsb),
+            inserted: vec![false; nl],
+            was_active: vec![false; nl],
+            mode_lists,
+            sigma_min: f64::INFINITY,
+            model,
+            hierarchy,
+            params,
+        };
+        solver.validate_desired()?;
+        Ok(solver)
+    }
+
+    fn validate_desired(&mut self) -> Result<(), Error> {
+        for k in 0..self.hierarchy.levels.len() {
+            let l = &self.hierarchy.levels[k];
+            let (d, ff) = (l.desired, l.feedforward);
+            self.set_desired(k, d, &ff[..l.task.dim()])?;
+        }
+        Ok(())
+    }
+
+    /// A [`StepOutput`] sized for this solver.
+    pub fn output(&self) -> StepOutput {
+        let nl = self.hierarchy.levels.len();
+        StepOutput {
+            qdot: vec![0.0; self.model.dof()],
+            value: vec![0.0; nl],
+            error: vec![0.0; nl],
+            active: vec![false; nl],
+            in_band: vec![false; nl],
+            mode: 0,
+            in_band_count: 0,
+            modes_tried: 0,
+            scale: 1.0,
+            min_singular_value: f64::INFINITY,
+            manipulability: f64::NAN,
+            tip: Isometry3::identity(),
+        }
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The hierarchy (levels with their current desired values).
+    pub fn hierarchy(&self) -> &Hierarchy {
+        &self.hierarchy
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &SolverParams {
+        &self.params
+    }
+
+    /// Kinematic data of the last step (tip pose, Jacobian).
+    pub fn data(&self) -> &Data {
+        &self.data
+    }
+
+    /// Index of the level named `name`.
+    pub fn level_index(&self, name: &str) -> Option<usize> {
+        self.hierarchy.index_of(name)
+    }
+
+    /// Set the desired value σ_d and feed-forward σ̇_d of an equality or optimization level.
+    /// Allocation-free on success.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] (allocates) if the level does not exist, is set-based, the value does not
+    /// fit the task type, or any number is not finite.
+    pub fn set_desired(
+        &mut self,
+        level: usize,
+        desired: Desired,
+        feedforward: &[f64],
+    ) -> Result<(), Error> {
+        let Some(l) = self.hierarchy.levels.get_mut(level) else {
+            return Err(Error::Invalid(format!("no level {level}")));
+        };
+        let m = l.task.dim();
+        if feedforward.len() != m {
+            return Err(Error::Invalid(format!(
+                "level {:?}: feed-forward has {} entries; the task has {m} rows",
+                l.name,
+                feedforward.len()
+            )));
+        }
+        if let Some(v) = feedforward.iter().find(|v| !v.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "level {:?}: feed-forward entry {v} is not finite",
+                l.name
+            )));
+        }
+        let fits = match (&l.task, &desired) {
+            (_, Desired::HoldCurrent) => true,
+            (Task::Position, Desired::Position(p)) => p.iter().all(|v| v.is_finite()),
+            (Task::Position | Task::Orientation | Task::Pose, Desired::Pose(t)) => {
+                t.translation.vector.iter().all(|v| v.is_finite())
+                    && t.rotation.coords.iter().all(|v| v.is_finite())
+            }
+            (Task::Orientation, Desired::Orientation(r)) => r.coords.iter().all(|v| v.is_finite()),
+            (Task::JointPosition { .. } | Task::Manipulability { .. }, Desired::Scalar(s)) => {
+                s.is_finite()
+            }
+            _ => false,
+        };
+        if !fits {
+            return Err(Error::Invalid(format!(
+                "level {:?} ({} task): desired value {desired:?} does not fit the task or is not finite",
+                l.name,
+                l.task.type_name()
+            )));
+        }
+        if matches!(l.role, Role::SetBased(_)) && desired != Desired::HoldCurrent {
+            return Err(Error::Invalid(format!(
+                "level {:?} is set-based: its desired value is its safety threshold (eq. 10)",
+                l.name
+            )));
+        }
+        l.desired = desired;
+        l.feedforward[..m].copy_from_slice(feedforward);
+        l.feedforward[m..].fill(0.0);
+        Ok(())
+    }
+
+    /// Let every equality level take its current value as desired at the next step.
+    pub fn hold_current(&mut self) {
+        for l in &mut self.hierarchy.levels {
+            if matches!(l.role, Role::Equality) {
+                l.desired = Desired::HoldCurrent;
+                l.feedforward = [0.0; 6];
+            }
+        }
+    }
+
+    /// Forget which set-based levels were active (for a restart from a new state).
+    pub fn reset(&mut self) {
+        self.was_active.fill(false);
+    }
+
+    /// One control step at configuration `q`: writes q̇ and diagnostics into `out`.
+    /// Allocation-free (`tests/no_alloc.rs`).
+    ///
+    /// # Errors
+    /// [`StepError`] for a q of the wrong length or with NaN/inf (nothing is computed; `out.qdot`
+    /// is zeroed so a caller that publishes it anyway sends a safe command), or a non-finite result.
+    pub fn step(&mut self, q: &[f64], out: &mut StepOutput) -> Result<(), StepError> {
+        if let Err(e) = self.model.check_q(q) {
+            out.qdot.fill(0.0);
+            return Err(e);
+        }
+        forward_kinematics(&self.model, &mut self.data, q);
+        self.evaluate_levels(q);
+
+        // Set-based levels in their band, priority order.
+        self.band_list.clear();
+        for (k, ws) in self.levels.iter().enumerate() {
+            if ws.band != Band::Free {
+                self.band_list.push(k);
+            }
+        }
+        let k_search = self.band_list.len().min(self.params.max_in_band);
+
+        let mut tried = 0;
+        let mut accepted = 0u16;
+        // Disjoint field borrows: the mode list is read while the workspace is written.
+        let modes = &self.mode_lists[k_search];
+        for &mode in modes {
+            tried += 1;
+            // Which levels are in the hierarchy for this mode.
+            for (k, ws) in self.levels.iter().enumerate() {
+                self.inserted[k] = match self.hierarchy.levels[k].role {
+                    Role::SetBased(_) => ws.band != Band::Free,
+                    _ => true,
+                };
+            }
+            for (b, &k) in self.band_list.iter().enumerate().take(k_search) {
+                self.inserted[k] = mode & (1 << b) != 0;
+            }
+            compose(
+                &mut self.levels,
+                &self.inserted,
+                self.params.composition,
+                self.params.damping,
+                &mut self.p,
+                &mut self.qdot,
+                &mut self.sigma_min,
+            );
+            accepted = mode;
+            if acceptable(
+                &self.levels,
+                &self.hierarchy,
+                &self.band_list[..k_search],
+                &self.inserted,
+                &self.was_active,
+                &self.qdot,
+            ) {
+                break;
+            }
+        }
+
+        // Uniform saturation: one scale keeps the direction of q̇.
+        let mut scale: f64 = 1.0;
+        for (v, lim) in self.qdot.iter().zip(&self.params.velocity_limits) {
+            let a = v.abs();
+            if a > *lim {
+                scale = scale.min(lim / a);
+            }
+        }
+        let mut finite = true;
+        for (o, v) in out.qdot.iter_mut().zip(self.qdot.iter()) {
+            *o = v * scale;
+            finite &= o.is_finite();
+        }
+        if !finite {
+            out.qdot.fill(0.0);
+            return Err(StepError::NonFiniteOutput);
+        }
+
+        out.mode = accepted;
+        out.modes_tried = tried;
+        out.in_band_count = self.band_list.len();
+        out.scale = scale;
+        out.min_singular_value = self.sigma_min;
+        out.tip = self.data.tip;
+        out.manipulability = f64::NAN;
+        for (k, ws) in self.levels.iter().enumerate() {
+            let l = &self.hierarchy.levels[k];
+            let active = self.inserted[k];
+            out.active[k] = active;
+            out.in_band[k] = ws.band != Band::Free;
+            out.value[k] = if ws.m == 1 {
+                ws.value
+            } else {
+                norm(&ws.err[..ws.m])
+            };
+            out.error[k] = if active { norm(&ws.err[..ws.m]) } else { 0.0 };
+            if out.manipulability.is_nan() && matches!(l.task, Task::Manipulability { .. }) {
+                out.manipulability = ws.value;
+            }
+            self.was_active[k] = active && matches!(l.role, Role::SetBased(_));
+        }
+        Ok(())
+    }
+
+    /// Step 2: values, Jacobians and errors of every level.
+    fn evaluate_levels(&mut self, q: &[f64]) {
+        let tip = self.data.tip;
+        for k in 0..self.levels.len() {
+            let level = &mut self.hierarchy.levels[k];
+            // Copy the manipulability of an identical, earlier level instead of recomputing it.
+            let (before, rest) = self.levels.split_at_mut(k);
+            let ws = &mut rest[0];
+            match level.task {
+                Task::Manipulability { rows, gradient } => match ws.manip_source {
+                    Some(src) if src < k => {
+                        ws.value = before[src].value;
+                        ws.jac.copy_from(&before[src].jac);
+                    }
+                    _ => {
+                        ws.value = manipulability::value_and_gradient(
+                            &self.model,
+                            &self.data,
+                            q,
+                            rows,
+                            gradient,
+                            &mut self.manip_scratch,
+                            ws.jac.as_mut_slice(),
+                        );
+                    }
+                },
+                Task::JointPosition { joint } => {
+                    ws.value = q[joint];
+                    level.task.frame_jacobian_into(&self.data, &mut ws.jac);
+                }
+                _ => level.task.frame_jacobian_into(&self.data, &mut ws.jac),
+            }
+
+            if let Desired::HoldCurrent = level.desired {
+                if !matches!(level.role, Role::SetBased(_)) {
+                    level.desired = match level.task {
+                        Task::Position | Task::Orientation | Task::Pose => Desired::Pose(tip),
+                        _ => Desired::Scalar(ws.value),
+                    };
+                }
+            }
+
+            ws.err = [0.0; 6];
+            ws.band = Band::Free;
+            match &level.role {
+                Role::SetBased(t) => {
+                    ws.band = t.band(ws.value);
+                    if let Some(sd) = t.desired(ws.band) {
+                        // Eq. (10): σ_d = the safety threshold of the band reached.
+                        ws.err[0] = sd - ws.value;
+                    }
+                }
+                Role::Equality | Role::Optimization { .. } => {
+                    frame_error(&level.task, &level.desired, &tip, ws.value, &mut ws.err);
+                }
+            }
+            // ẋ = σ̇_d + K σ̃ (eq. 4). Set-based levels: σ̇_d = 0 (eq. 10).
+            let set_based = matches!(level.role, Role::SetBased(_));
+            for i in 0..6 {
+                let ff = if set_based { 0.0 } else { level.feedforward[i] };
+                ws.xdot[i] = if i < ws.m { ff + level.gain[i] * ws.err[i] } else { 0.0 };
+            }
+            let needed = !set_based || ws.band != Band::Free;
+            if self.params.composition == Composition::Nsb && needed {
+                match ws.m {
+                    1 => own_velocity::<1>(ws, self.params.damping),
+                    3 => own_velocity::<3>(ws, self.params.damping),
+                    _ => own_velocity::<6>(ws, self.params.damping),
+                }
+            }
+        }
+    }
+}
+
+/// σ̃ = σ_d − σ for an equality/optimization level.
+fn frame_error(task: &Task, desired: &Desired, tip: &Isometry3<f64>, value: f64, err: &mut [f64; 6]) {
+    let pose_d = match desired {
+        Desired::Pose(t) => Some(*t),
+        Desired::Position(p) => Some(Isometry3::from_parts((*p).into(), tip.rotation)),
+        Desired::Orientation(r) => Some(Isometry3::from_parts(tip.translation, *r)),
+        _ => None,
+    };
+    match (task, pose_d, desired) {
+        (Task::Position, Some(d), _) => err[..3].copy_from_slice(position_error(&d, tip).as_slice()),
+        (Task::Orientation, Some(d), _) => err[..3]
+            .copy_from_slice(orientation_error(&d.rotation, &tip.rotation).as_slice()),
+        (Task::Pose, Some(d), _) => {
+            err[..3].copy_from_slice(position_error(&d, tip).as_slice());
+            err[3..].copy_from_slice(orientation_error(&d.rotation, &tip.rotation).as_slice());
+        }
+        (_, _, Desired::Scalar(s)) => err[0] = s - value,
+        // HoldCurrent was resolved just before; any other pairing was refused by set_desired.
+        _ => {}
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Rule 3 of [`modes`]: no left-out in-band level is pushed outward by `qdot`.
+fn acceptable(
+    levels: &[LevelWs],
+    hierarchy: &Hierarchy,
+    searched: &[usize],
+    inserted: &[bool],
+    was_active: &[bool],
+    qdot: &DVector<f64>,
+) -> bool {
+    for &k in searched {
+        if inserted[k] {
+            continue;
+        }
+        let Role::SetBased(t) = &hierarchy.levels[k].role else {
+            continue;
+        };
+        // σ̇ = J_k q̇ (1 row).
+        let jac = &levels[k].jac;
+        let sigma_dot: f64 = (0..qdot.len()).map(|j| jac[(0, j)] * qdot[j]).sum();
+        if t.pushes_outward(levels[k].band, sigma_dot, was_active[k]) {
+            return false;
+        }
+    }
+    true
+}
+
+/// Compose the levels marked `inserted` into `qdot` (see the module docs).
+#[allow(clippy::too_many_arguments)]
+fn compose(
+    levels: &mut [LevelWs],
+    inserted: &[bool],
+    composition: Composition,
+    damping: Damping,
+    p: &mut DMatrix<f64>,
+    qdot: &mut DVector<f64>,
+    sigma_min: &mut f64,
+) {
+    p.fill_with_identity();
+    qdot.fill(0.0);
+    *sigma_min = f64::INFINITY;
+    // The projector after the last inserted level is never used: skip computing it.
+    let last = inserted.iter().rposition(|&b| b);
+    for (k, ws) in levels.iter_mut().enumerate() {
+        if !inserted[k] {
+            continue;
+        }
+        let update_p = Some(k) != last;
+        let s = match ws.m {
+            1 => level_update::<1>(ws, composition, damping, p, qdot, update_p),
+            3 => level_update::<3>(ws, composition, damping, p, qdot, update_p),
+            _ => level_update::<6>(ws, composition, damping, p, qdot, update_p),
+        };
+        *sigma_min = sigma_min.min(s);
+    }
+}
+
+/// A = B Bᵀ for an M×n column-major block.
+#[inline]
+fn gram<const M: usize>(b: &[f64]) -> SMatrix<f64, M, M>
+where
+    Const<M>: Dim,
+{
+    let mut a = SMatrix::<f64, M, M>::zeros();
+    for col in b.chunks_exact(M) {
+        for r in 0..M {
+            for c in r..M {
+                a[(r, c)] += col[r] * col[c];
+            }
+        }
+    }
+    for r in 0..M {
+        for c in 0..r {
+            a[(r, c)] = a[(c, r)];
+        }
+    }
+    a
+}
+
+/// NSB, per step: each level's own velocity q̇_k = J_k# ẋ_k (eq. 4), which does not depend on
+/// the mode, so the mode search reuses it.
+fn own_velocity<const M: usize>(ws: &mut LevelWs, damping: Damping)
+where
+    Const<M>: Dim,
+    SMatrix<f64, M, M>: dls::SmallSymmetric,
+{
+    let jac = ws.jac.as_slice();
+    let a = gram::<M>(jac);
+    let (l2, _) = dls::damping_for(&a, damping);
+    let own = ws.own.as_mut_slice();
+    own.fill(0.0);
+    if let Some(ch) = dls::factor(a, l2) {
+        let mut y = SVector::<f64, M>::from_column_slice(&ws.xdot[..M]);
+        ch.solve_mut(&mut y);
+        for (o, col) in own.iter_mut().zip(jac.chunks_exact(M)) {
+            *o = (0..M).map(|i| col[i] * y[i]).sum();
+        }
+    }
+}
+
+/// One level of the composition; returns σ_min of J̃_k.
+///
+/// Matrices are column-major slices: column c of J (M×n) is `jac[c*M..(c+1)*M]`, column c of P
+/// is `p[c*n..(c+1)*n]`. Written out rather than through nalgebra's dynamic `gemm`, which
+/// allocates packing buffers (matrixmultiply) and costs more than it saves at these sizes.
+#[inline]
+fn level_update<const M: usize>(
+    ws: &mut LevelWs,
+    composition: Composition,
+    damping: Damping,
+    p: &mut DMatrix<f64>,
+    qdot: &mut DVector<f64>,
+    update_p: bool,
+) -> f64
+where
+    Const<M>: Dim,
+    SMatrix<f64, M, M>: dls::SmallSymmetric,
+{
+    let n = p.ncols();
+    let pm = p.as_mut_slice();
+    let jac = ws.jac.as_slice();
+    let jt = ws.jt.as_mut_slice();
+    // J̃ = J P; P is symmetric, so column c of J̃ is J · P[:, c].
+    for (c, jt_col) in jt.chunks_exact_mut(M).enumerate() {
+        let p_col = &pm[c * n..(c + 1) * n];
+        let mut acc = [0.0; M];
+        for (r, j_col) in jac.chunks_exact(M).enumerate() {
+            let prc = p_col[r];
+            for i in 0..M {
+                acc[i] += j_col[i] * prc;
+            }
+        }
+        jt_col.copy_from_slice(&acc);
+    }
+    let a = gram::<M>(jt);
+    let (lambda2, sigma_min) = dls::damping_for(&a, damping);
+    let Some(chol) = dls::factor(a, lambda2) else {
+        // Non-finite Jacobian: contribute nothing (the output check reports it).
+        return 0.0;
+    };
+    let qd = qdot.as_mut_slice();
+
+    match composition {
+        Composition::Recursive => {
+            // q̇ += J̃ᵀ (J̃J̃ᵀ + λ²I)⁻¹ (ẋ − J q̇).
+            let mut y = SVector::<f64, M>::from_column_slice(&ws.xdot[..M]);
+            for (j_col, q) in jac.chunks_exact(M).zip(qd.iter()) {
+                for i in 0..M {
+                    y[i] -= j_col[i] * q;
+                }
+            }
+            chol.solve_mut(&mut y);
+            for (q, jt_col) in qd.iter_mut().zip(jt.chunks_exact(M)) {
+                *q += (0..M).map(|i| jt_col[i] * y[i]).sum::<f64>();
+            }
+        }
+        Composition::Nsb => {
+            // q̇ += P q̇_k (eq. 8), with q̇_k from `own_velocity`.
+            for (c, &v) in ws.own.iter().enumerate() {
+                if v != 0.0 {
+                    for (q, pv) in qd.iter_mut().zip(&pm[c * n..(c + 1) * n]) {
+                        *q += pv * v;
+                    }
+                }
+            }
+        }
+    }
+
+    if update_p {
+        // X = (J̃J̃ᵀ + λ²I)⁻¹ J̃, column by column; then P ← P − J̃ᵀ X (symmetric).
+        let x = ws.x.as_mut_slice();
+        for (x_col, jt_col) in x.chunks_exact_mut(M).zip(jt.chunks_exact(M)) {
+            let mut col = SVector::<f64, M>::from_column_slice(jt_col);
+            chol.solve_mut(&mut col);
+            x_col.copy_from_slice(col.as_slice());
+        }
+        for c in 0..n {
+            let x_col = &x[c * M..(c + 1) * M];
+            for r in 0..=c {
+                let jt_col = &jt[r * M..(r + 1) * M];
+                let d: f64 = (0..M).map(|i| jt_col[i] * x_col[i]).sum();
+                pm[c * n + r] -= d;
+                if r != c {
+                    pm[r * n + c] -= d;
+                }
+            }
+        }
+    }
+    sigma_min
+}

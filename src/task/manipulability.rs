@@ -1,0 +1,193 @@
+//! Yoshikawa's manipulability measure w(q) = sqrt(det(J Jᵀ)) (Yoshikawa 1985; the paper §III)
+//! and its gradient ∂w/∂q, two ways:
+//!
+//! - **Analytic** (as pink's `ManipulabilityTask`, after Haviland & Corke 2021): with A = J Jᵀ,
+//!   d det A = det A · tr(A⁻¹ dA) and dA = H_i Jᵀ + J H_iᵀ, so
+//!   ∂w/∂q_i = w · tr(A⁻¹ H_i Jᵀ) = w · Σ_j (A⁻¹ J)_{:,j} · (H_i)_{:,j},
+//!   where H_i = ∂J/∂q_i is the kinematic Hessian ([`crate::model::jacobian_derivative_column`]).
+//! - **Finite differences**, the paper's Algorithm 1: J(1,i) = (w(q + Δq e_i) − w(q)) / Δq.
+//!
+//! `tests/jacobians.rs` shows the two agree. At an exact singularity (A not positive definite)
+//! the analytic form divides by zero, so the finite-difference form is used there: the output is
+//! always finite.
+
+use nalgebra::{Const, DVector, Dim, SMatrix, SVector};
+
+use crate::solver::dls::SmallSymmetric;
+use crate::model::{forward_kinematics, jacobian_derivative_column, Data, Model};
+
+/// Which Jacobian the measure is of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ManipulabilityRows {
+    /// The 6×n geometric Jacobian.
+    Pose,
+    /// Its 3×n linear (position) rows.
+    Position,
+}
+
+impl ManipulabilityRows {
+    /// YAML name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ManipulabilityRows::Pose => "pose",
+            ManipulabilityRows::Position => "position",
+        }
+    }
+}
+
+/// How ∂w/∂q is computed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Gradient {
+    /// Closed form through the kinematic Hessian (default: exact and cheaper).
+    Analytic,
+    /// The paper's Algorithm 1: forward differences with step `step` [rad].
+    FiniteDifference {
+        /// Δq.
+        step: f64,
+    },
+}
+
+impl Gradient {
+    /// YAML name.
+    pub fn name(self) -> String {
+        match self {
+            Gradient::Analytic => "analytic".into(),
+            Gradient::FiniteDifference { step } => format!("finite_difference(Δq = {step})"),
+        }
+    }
+}
+
+/// Scratch for evaluating manipulability without allocating: a second [`Data`] and q buffer for
+/// the finite-difference form.
+#[derive(Debug, Clone)]
+pub struct Scratch {
+    data: Data,
+    q: DVector<f64>,
+}
+
+impl Scratch {
+    /// Allocate for `model`.
+    pub fn new(model: &Model) -> Self {
+        Self {
+            data: model.data(),
+            q: DVector::zeros(model.dof()),
+        }
+    }
+}
+
+/// w(q) from a filled [`Data`].
+pub fn value(data: &Data, rows: ManipulabilityRows) -> f64 {
+    fn w<const M: usize>(a: SMatrix<f64, M, M>) -> f64
+    where
+        SMatrix<f64, M, M>: SmallSymmetric,
+    {
+        // det(J Jᵀ) ≥ 0 in exact arithmetic; clamp the rounding.
+        a.det().max(0.0).sqrt()
+    }
+    match rows {
+        ManipulabilityRows::Pose => w::<6>(gram::<6>(data)),
+        ManipulabilityRows::Position => w::<3>(gram::<3>(data)),
+    }
+}
+
+/// A = J Jᵀ for the top M rows of the geometric Jacobian (written out: a transposed dynamic view
+/// would allocate).
+fn gram<const M: usize>(data: &Data) -> SMatrix<f64, M, M> {
+    let j = &data.jacobian;
+    let mut a = SMatrix::<f64, M, M>::zeros();
+    for r in 0..M {
+        for c in r..M {
+            let s = j.row(r).dot(&j.row(c));
+            a[(r, c)] = s;
+            a[(c, r)] = s;
+        }
+    }
+    a
+}
+
+/// Evaluate w(q) and write ∂w/∂q into `grad` (length n). Requires [`forward_kinematics`] for `q`
+/// in `data`. Allocation-free.
+pub fn value_and_gradient(
+    model: &Model,
+    data: &Data,
+    q: &[f64],
+    rows: ManipulabilityRows,
+    gradient: Gradient,
+    scratch: &mut Scratch,
+    grad: &mut [f64],
+) -> f64 {
+    if let Gradient::Analytic = gradient {
+        let analytic = match rows {
+            ManipulabilityRows::Pose => analytic::<6>(model, data, gram::<6>(data), grad),
+            ManipulabilityRows::Position => analytic::<3>(model, data, gram::<3>(data), grad),
+        };
+        if let Some(w) = analytic {
+            return w;
+        }
+    }
+    let step = match gradient {
+        Gradient::FiniteDifference { step } => step,
+        // Analytic failed (A singular): Algorithm 1 with a small step keeps the output finite.
+        Gradient::Analytic => 1e-6,
+    };
+    finite_difference(model, data, q, rows, step, scratch, grad)
+}
+
+/// The analytic gradient, or `None` if A = J Jᵀ is not positive definite.
+fn analytic<const M: usize>(
+    model: &Model,
+    data: &Data,
+    a: SMatrix<f64, M, M>,
+    grad: &mut [f64],
+) -> Option<f64>
+where
+    Const<M>: Dim,
+{
+    let chol = a.cholesky()?;
+    // w = sqrt(det A) = Π L_ii.
+    let w: f64 = (0..M).map(|i| chol.l_dirty()[(i, i)]).product();
+    if !(w > 0.0 && w.is_finite()) {
+        return None;
+    }
+    let n = model.dof();
+    for g in grad.iter_mut() {
+        *g = 0.0;
+    }
+    for j in 0..n {
+        // b_j = A⁻¹ J_j (column j of A⁻¹ J).
+        let mut b: SVector<f64, M> = data.jacobian.fixed_view::<M, 1>(0, j).into_owned();
+        chol.solve_mut(&mut b);
+        for (i, g) in grad.iter_mut().enumerate().take(n) {
+            let h = jacobian_derivative_column(model, data, i, j);
+            *g += b.dot(&h.fixed_rows::<M>(0));
+        }
+    }
+    for g in grad.iter_mut() {
+        *g *= w;
+    }
+    Some(w)
+}
+
+/// The paper's Algorithm 1 (forward differences).
+fn finite_difference(
+    model: &Model,
+    data: &Data,
+    q: &[f64],
+    rows: ManipulabilityRows,
+    step: f64,
+    scratch: &mut Scratch,
+    grad: &mut [f64],
+) -> f64 {
+    let w = value(data, rows);
+    let n = model.dof();
+    scratch.q.as_mut_slice().copy_from_slice(&q[..n]);
+    for (i, g) in grad.iter_mut().enumerate().take(n) {
+        scratch.q[i] = q[i] + step;
+        forward_kinematics(model, &mut scratch.data, scratch.q.as_slice());
+        let w_inc = value(&scratch.data, rows);
+        *g = (w_inc - w) / step;
+        scratch.q[i] = q[i];
+    }
+    w
+}
+
