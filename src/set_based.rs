@@ -257,9 +257,20 @@ mod tests {
             None,
         )
         .unwrap_err();
-        assert!(e.contains("σ_s,l = -1.5 must be below lower activation threshold σ_a,l = -1.6"), "{e}");
-        let e = Thresholds::new(-2.0, 2.0, None, Some(Side { safety: 2.5, activation: 1.0 }))
-            .unwrap_err();
+        assert!(
+            e.contains("σ_s,l = -1.5 must be below lower activation threshold σ_a,l = -1.6"),
+            "{e}"
+        );
+        let e = Thresholds::new(
+            -2.0,
+            2.0,
+            None,
+            Some(Side {
+                safety: 2.5,
+                activation: 1.0,
+            }),
+        )
+        .unwrap_err();
         assert!(e.contains("σ_M"), "{e}");
         assert!(Thresholds::new(0.0, 1.0, None, None).is_err());
     }

@@ -9,7 +9,10 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 /// error is the shortest rotation (angle in [0, π]); at exactly π either axis sign is a valid
 /// minimiser and the result stays finite. Near zero the map is the identity to first order, so
 /// CLIK with ω = ω_d + K e_o converges exponentially (Siciliano et al., *Robotics*, §3.7.3).
-pub fn orientation_error(desired: &UnitQuaternion<f64>, current: &UnitQuaternion<f64>) -> Vector3<f64> {
+pub fn orientation_error(
+    desired: &UnitQuaternion<f64>,
+    current: &UnitQuaternion<f64>,
+) -> Vector3<f64> {
     let mut rel = desired * current.inverse();
     if rel.w < 0.0 {
         rel = UnitQuaternion::new_unchecked(-rel.into_inner());

@@ -48,7 +48,11 @@ impl Config {
     /// # Errors
     /// As [`Solver::new`] (cannot fail for a validated configuration in practice).
     pub fn solver(&self) -> Result<Solver, Error> {
-        Solver::new(self.model.clone(), self.hierarchy.clone(), self.params.clone())
+        Solver::new(
+            self.model.clone(),
+            self.hierarchy.clone(),
+            self.params.clone(),
+        )
     }
 }
 
@@ -71,7 +75,11 @@ pub fn load_path(path: &Path) -> Result<Config, Error> {
         message: e.to_string(),
     })?;
     let dir = path.parent().unwrap_or(Path::new("."));
-    load(&text, &path.display().to_string(), UrdfSource::RelativeTo(dir))
+    load(
+        &text,
+        &path.display().to_string(),
+        UrdfSource::RelativeTo(dir),
+    )
 }
 
 /// Load a configuration from YAML text; the URDF path is relative to `dir`.
@@ -159,8 +167,16 @@ impl Config {
         let urdf = self
             .urdf_path
             .as_ref()
-            .map_or("<embedded j2s7s300.urdf>".to_string(), |p| p.display().to_string());
-        let _ = writeln!(s, "robot: {urdf}, chain {} -> {}, {} joints", m.base, m.tip, m.dof());
+            .map_or("<embedded j2s7s300.urdf>".to_string(), |p| {
+                p.display().to_string()
+            });
+        let _ = writeln!(
+            s,
+            "robot: {urdf}, chain {} -> {}, {} joints",
+            m.base,
+            m.tip,
+            m.dof()
+        );
         for (j, joint) in m.joints.iter().enumerate() {
             let _ = writeln!(
                 s,
@@ -184,7 +200,11 @@ impl Config {
             1u32 << p.max_in_band,
             self.timing.state_timeout_ms
         );
-        let _ = writeln!(s, "hierarchy ({} levels, highest priority first):", self.hierarchy.levels.len());
+        let _ = writeln!(
+            s,
+            "hierarchy ({} levels, highest priority first):",
+            self.hierarchy.levels.len()
+        );
         for (k, l) in self.hierarchy.levels.iter().enumerate() {
             let dim = l.task.dim();
             let gains: Vec<String> = l.gain[..dim].iter().map(|g| format!("{g}")).collect();

@@ -73,13 +73,18 @@ pub(crate) fn solver_params(model: &Model, s: &RawSolver) -> R<(SolverParams, Ti
         other => {
             return Err(err(
                 "solver.composition",
-                format!("{other:?}: allowed values are \"nsb\" (the paper's eq. 8) and \"recursive\""),
+                format!(
+                    "{other:?}: allowed values are \"nsb\" (the paper's eq. 8) and \"recursive\""
+                ),
             ))
         }
     };
     for (key, v) in [
         ("solver.damping", s.damping),
-        ("solver.singular_value_threshold", s.singular_value_threshold),
+        (
+            "solver.singular_value_threshold",
+            s.singular_value_threshold,
+        ),
     ] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(err(key, format!("{v}: must be a finite number ≥ 0")));
@@ -167,7 +172,10 @@ fn gains(g: &Option<RawGain>, m: usize, default: f64, path: &str, rate_hz: f64) 
             if v.len() != m {
                 return Err(err(
                     format!("{path}.gain"),
-                    format!("has {} entries; this task has {m} rows (give {m} numbers or one)", v.len()),
+                    format!(
+                        "has {} entries; this task has {m} rows (give {m} numbers or one)",
+                        v.len()
+                    ),
                 ));
             }
             out[..m].copy_from_slice(v);
@@ -196,7 +204,10 @@ fn check_gain(v: f64, path: &str, rate_hz: f64) -> R<()> {
 fn forbid(path: &str, what: &str, keys: &[(&str, bool)]) -> R<()> {
     for (k, present) in keys {
         if *present {
-            return Err(err(format!("{path}.{k}"), format!("does not apply to {what}")));
+            return Err(err(
+                format!("{path}.{k}"),
+                format!("does not apply to {what}"),
+            ));
         }
     }
     Ok(())
@@ -229,8 +240,7 @@ fn level(
     levels: &mut Vec<Level>,
     twins: &mut Vec<(usize, f64, f64)>,
 ) -> R<()> {
-    const TASKS: &str =
-        "position, orientation, pose, joint_position, joint_limits, manipulability";
+    const TASKS: &str = "position, orientation, pose, joint_position, joint_limits, manipulability";
     let role = l.role.as_str();
     if !matches!(role, "equality" | "set_based" | "optimization") {
         return Err(err(
@@ -302,15 +312,26 @@ fn level(
                 ],
             )?;
             let gain = gains(&l.gain, 1, 1.0, path, rate_hz)?[0];
-            let safety_margin = nonneg(l.safety_margin_rad, 0.05, &format!("{path}.safety_margin_rad"))?;
-            let eps = positive(l.activation_margin_rad, 0.1, &format!("{path}.activation_margin_rad"))?;
+            let safety_margin = nonneg(
+                l.safety_margin_rad,
+                0.05,
+                &format!("{path}.safety_margin_rad"),
+            )?;
+            let eps = positive(
+                l.activation_margin_rad,
+                0.1,
+                &format!("{path}.activation_margin_rad"),
+            )?;
             let twin_gain = twin_gain(l, path, rate_hz)?;
             // Which joints: the listed ones, else every joint with finite limits; chain order.
             let mut chosen: Vec<(usize, RawJointLimit)> = Vec::new();
             match &l.joints {
                 Some(map) => {
                     if map.is_empty() {
-                        return Err(err(format!("{path}.joints"), "is empty: list at least one joint"));
+                        return Err(err(
+                            format!("{path}.joints"),
+                            "is empty: list at least one joint",
+                        ));
                     }
                     for (name, spec) in map {
                         let j = model
@@ -362,8 +383,14 @@ fn level(
                 let t = Thresholds::new(
                     plo,
                     phi,
-                    Some(Side { safety: slo, activation: slo + e }),
-                    Some(Side { safety: shi, activation: shi - e }),
+                    Some(Side {
+                        safety: slo,
+                        activation: slo + e,
+                    }),
+                    Some(Side {
+                        safety: shi,
+                        activation: shi - e,
+                    }),
                 )
                 .map_err(|m| err(&jpath, format!("joint {} [rad]: {m}", joint.name)))?;
                 let k = levels.len();
@@ -382,9 +409,14 @@ fn level(
             let task = if l.task == "joint_position" {
                 forbid(path, &what, &manip_keys)?;
                 let Some(name) = &l.joint else {
-                    return Err(err(format!("{path}.joint"), "is required: the joint's name"));
+                    return Err(err(
+                        format!("{path}.joint"),
+                        "is required: the joint's name",
+                    ));
                 };
-                let j = model.joint_index(name).map_err(|m| err(format!("{path}.joint"), m))?;
+                let j = model
+                    .joint_index(name)
+                    .map_err(|m| err(format!("{path}.joint"), m))?;
                 Task::JointPosition { joint: j }
             } else {
                 forbid(path, &what, &[("joint", l.joint.is_some())])?;
@@ -394,7 +426,9 @@ fn level(
                     other => {
                         return Err(err(
                             format!("{path}.jacobian"),
-                            format!("{other:?}: allowed values are \"pose\" (6×n) and \"position\" (3×n)"),
+                            format!(
+                            "{other:?}: allowed values are \"pose\" (6×n) and \"position\" (3×n)"
+                        ),
                         ))
                     }
                 };
@@ -420,15 +454,25 @@ fn level(
             let (tmin, tmax) = task_range(&task, model);
             match role {
                 "set_based" => {
-                    forbid(path, "a set-based task (its desired value is its safety threshold, eq. 10)", &[("desired", l.desired.is_some())])?;
+                    forbid(
+                        path,
+                        "a set-based task (its desired value is its safety threshold, eq. 10)",
+                        &[("desired", l.desired.is_some())],
+                    )?;
                     let (pmin_default, pmax_default) = match task {
-                        Task::JointPosition { joint } => (model.joints[joint].lower, model.joints[joint].upper),
+                        Task::JointPosition { joint } => {
+                            (model.joints[joint].lower, model.joints[joint].upper)
+                        }
                         _ => (0.0, f64::INFINITY),
                     };
                     let pmin = l.physical_min.unwrap_or(pmin_default);
                     let pmax = l.physical_max.unwrap_or(pmax_default);
                     let eps = l.activation_margin_rad;
-                    let side = |s: Option<f64>, a: Option<f64>, sign: f64, key: &str| -> R<Option<Side>> {
+                    let side = |s: Option<f64>,
+                                a: Option<f64>,
+                                sign: f64,
+                                key: &str|
+                     -> R<Option<Side>> {
                         match (s, a) {
                             (None, None) => Ok(None),
                             (Some(s), Some(a)) => Ok(Some(Side { safety: s, activation: a })),
@@ -457,16 +501,26 @@ fn level(
                 _ => {
                     forbid(path, &format!("an {role} task"), &set_based_keys(l))?;
                     forbid(path, &format!("an {role} task"), &twin_keys(l))?;
-                    forbid(path, &format!("an {role} task"), &[("activation_margin_rad", l.activation_margin_rad.is_some())])?;
+                    forbid(
+                        path,
+                        &format!("an {role} task"),
+                        &[("activation_margin_rad", l.activation_margin_rad.is_some())],
+                    )?;
                     let desired = match l.desired {
                         Some(d) => Desired::Scalar(finite(d, &format!("{path}.desired"))?),
-                        None if role == "optimization" && matches!(task, Task::Manipulability { .. }) => {
+                        None if role == "optimization"
+                            && matches!(task, Task::Manipulability { .. }) =>
+                        {
                             // "Greater than the maximum value the arm can exhibit" (§III).
                             Desired::Scalar(tmax)
                         }
                         None => Desired::HoldCurrent,
                     };
-                    let r = if role == "equality" { Role::Equality } else { Role::Optimization { twin_of: None } };
+                    let r = if role == "equality" {
+                        Role::Equality
+                    } else {
+                        Role::Optimization { twin_of: None }
+                    };
                     levels.push(Level::new(&l.name, task, r, gain).with_desired(desired));
                 }
             }
@@ -568,4 +622,3 @@ impl SplitMix64 {
         (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
     }
 }
-

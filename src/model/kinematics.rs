@@ -58,8 +58,23 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) {
 pub fn jacobian_derivative_column(model: &Model, data: &Data, i: usize, j: usize) -> Vector6<f64> {
     let zi = data.joint_axis[i];
     let zj = data.joint_axis[j];
-    let pe = data.tip.translation.vector;
     let rot_i = model.joints[i].kind.is_rotational();
+    let rot_j = model.joints[j].kind.is_rotational();
+    let mut out = Vector6::zeros();
+    if rot_i && rot_j {
+        // Both rotational: by the Jacobi identity the two terms collapse to
+        // ∂J_j/∂q_i = [z_i × J_v,j; z_i × z_j] for i < j and [z_j × J_v,i; 0] for i ≥ j,
+        // with J_v the linear rows (Haviland & Corke 2021, eq. 12).
+        let jv = |k: usize| -> Vector3<f64> { data.jacobian.fixed_view::<3, 1>(0, k).into_owned() };
+        if i < j {
+            out.fixed_rows_mut::<3>(0).copy_from(&zi.cross(&jv(j)));
+            out.fixed_rows_mut::<3>(3).copy_from(&zi.cross(&zj));
+        } else {
+            out.fixed_rows_mut::<3>(0).copy_from(&zj.cross(&jv(i)));
+        }
+        return out;
+    }
+    let pe = data.tip.translation.vector;
     let (dz, dr) = if rot_i {
         if i < j {
             (zi.cross(&zj), zi.cross(&(pe - data.joint_origin[j])))
@@ -71,8 +86,7 @@ pub fn jacobian_derivative_column(model: &Model, data: &Data, i: usize, j: usize
     } else {
         (Vector3::zeros(), Vector3::zeros())
     };
-    let mut out = Vector6::zeros();
-    if model.joints[j].kind.is_rotational() {
+    if rot_j {
         // J_j = [z_j × r_j; z_j], r_j = p_e − p_j.
         let r = pe - data.joint_origin[j];
         let lin = dz.cross(&r) + zj.cross(&dr);

@@ -72,14 +72,17 @@ impl Model {
 
     /// Index of the joint named `name`, or an error message listing the chain's joints.
     pub fn joint_index(&self, name: &str) -> Result<usize, String> {
-        self.joints.iter().position(|j| j.name == name).ok_or_else(|| {
-            format!(
-                "no joint {name:?} on the chain {} -> {}; its joints are: {}",
-                self.base,
-                self.tip,
-                self.joint_names().join(", ")
-            )
-        })
+        self.joints
+            .iter()
+            .position(|j| j.name == name)
+            .ok_or_else(|| {
+                format!(
+                    "no joint {name:?} on the chain {} -> {}; its joints are: {}",
+                    self.base,
+                    self.tip,
+                    self.joint_names().join(", ")
+                )
+            })
     }
 
     /// Joint names in chain order.

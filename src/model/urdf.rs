@@ -76,9 +76,7 @@ pub(super) fn chain_from_str(
             });
         };
         if chain.len() > robot.joints.len() {
-            return Err(ModelError::Tree(format!(
-                "cycle through link {link:?}"
-            )));
+            return Err(ModelError::Tree(format!("cycle through link {link:?}")));
         }
         chain.push(j);
         link = j.parent.link.as_str();

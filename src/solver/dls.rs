@@ -84,7 +84,7 @@ where
             return (LAMBDA2_FLOOR, d.threshold);
         }
     }
-    let eig_min = a.min_eigenvalue();
+    let eig_min = smallest_eigenvalue(a);
     let sigma_min = eig_min.max(0.0).sqrt();
     let lambda2 = if sigma_min >= d.threshold || d.threshold <= 0.0 {
         0.0
@@ -94,6 +94,47 @@ where
     };
     (lambda2.max(LAMBDA2_FLOOR), sigma_min)
 }
+
+/// The smallest eigenvalue of a symmetric positive semi-definite A, known to be below ε² here.
+///
+/// Inverse iteration on the Cholesky factor of A: near a singularity λ_min ≪ λ_2, so it converges
+/// in a few iterations (error ∝ (λ_min/λ_2)^2k) for ~M² flops each, against ~M³·10 for a full
+/// eigen-decomposition. If A is singular to working precision the answer is 0; if the iteration
+/// has not settled after [`INVERSE_ITERATIONS`] the full symmetric eigen-decomposition decides.
+fn smallest_eigenvalue<const M: usize>(a: &SMatrix<f64, M, M>) -> f64
+where
+    SMatrix<f64, M, M>: SmallSymmetric,
+{
+    if M == 1 {
+        return a[(0, 0)];
+    }
+    let Some(chol) = a.cholesky() else {
+        return 0.0;
+    };
+    // A fixed start with distinct entries; exact orthogonality to the wanted eigenvector is
+    // broken by rounding, and the fallback covers slow convergence.
+    let mut v = SMatrix::<f64, M, 1>::from_fn(|i, _| 1.0 + 0.37 * i as f64);
+    v /= v.norm();
+    let mut mu = f64::INFINITY;
+    for _ in 0..INVERSE_ITERATIONS {
+        chol.solve_mut(&mut v);
+        let norm = v.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return 0.0;
+        }
+        v /= norm;
+        // Rayleigh quotient vᵀAv (an upper bound of λ_min that converges to it).
+        let next = (a * v).dot(&v);
+        if (mu - next).abs() <= 1e-10 * next.abs() {
+            return next;
+        }
+        mu = next;
+    }
+    a.min_eigenvalue()
+}
+
+/// Iterations of inverse iteration before falling back to the eigen-decomposition.
+pub const INVERSE_ITERATIONS: usize = 24;
 
 /// Factor A + λ²I. Returns `None` only if the matrix is not finite.
 #[inline]
@@ -145,6 +186,32 @@ mod tests {
             last = l2;
         }
         assert!((last - 0.01).abs() < 1e-12, "λ reaches λ_max at σ_min = 0");
+    }
+
+    #[test]
+    fn inverse_iteration_matches_eigen_decomposition() {
+        // Near-singular Gram matrices J Jᵀ of random 6×7 blocks with one row nearly dependent.
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for trial in 0..200 {
+            let mut j = nalgebra::SMatrix::<f64, 6, 7>::from_fn(|_, _| rnd());
+            let eps = 10f64.powi(-(trial % 8));
+            for c in 0..7 {
+                j[(5, c)] = j[(4, c)] + eps * j[(5, c)];
+            }
+            let a = j * j.transpose();
+            let exact = a.symmetric_eigenvalues().min().max(0.0);
+            let fast = smallest_eigenvalue(&a).max(0.0);
+            assert!(
+                (fast - exact).abs() <= 1e-8 * a.trace() + 1e-6 * exact,
+                "trial {trial}: inverse iteration {fast} vs eigen {exact}"
+            );
+        }
     }
 
     #[test]

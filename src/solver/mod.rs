@@ -144,6 +144,8 @@ struct LevelWs {
     xdot: [f64; 6],
     /// NSB: this level's own velocity q̇_k = J_k# ẋ_k (n).
     own: DVector<f64>,
+    /// NSB: (λ², σ_min) of J_k itself, reused when J̃_k = J_k (P = I above it).
+    own_damping: (f64, f64),
     /// σ (scalar tasks).
     value: f64,
     band: Band,
@@ -260,6 +262,7 @@ impl Solver {
                 err: [0.0; 6],
                 xdot: [0.0; 6],
                 own: DVector::zeros(n),
+                own_damping: (dls::LAMBDA2_FLOOR, f64::INFINITY),
                 value: 0.0,
                 band: Band::Free,
                 manip_source,
@@ -581,7 +584,11 @@ impl Solver {
             let set_based = matches!(level.role, Role::SetBased(_));
             for i in 0..6 {
                 let ff = if set_based { 0.0 } else { level.feedforward[i] };
-                ws.xdot[i] = if i < ws.m { ff + level.gain[i] * ws.err[i] } else { 0.0 };
+                ws.xdot[i] = if i < ws.m {
+                    ff + level.gain[i] * ws.err[i]
+                } else {
+                    0.0
+                };
             }
             let needed = !set_based || ws.band != Band::Free;
             if self.params.composition == Composition::Nsb && needed {
@@ -596,7 +603,13 @@ impl Solver {
 }
 
 /// σ̃ = σ_d − σ for an equality/optimization level.
-fn frame_error(task: &Task, desired: &Desired, tip: &Isometry3<f64>, value: f64, err: &mut [f64; 6]) {
+fn frame_error(
+    task: &Task,
+    desired: &Desired,
+    tip: &Isometry3<f64>,
+    value: f64,
+    err: &mut [f64; 6],
+) {
     let pose_d = match desired {
         Desired::Pose(t) => Some(*t),
         Desired::Position(p) => Some(Isometry3::from_parts((*p).into(), tip.rotation)),
@@ -604,9 +617,12 @@ fn frame_error(task: &Task, desired: &Desired, tip: &Isometry3<f64>, value: f64,
         _ => None,
     };
     match (task, pose_d, desired) {
-        (Task::Position, Some(d), _) => err[..3].copy_from_slice(position_error(&d, tip).as_slice()),
-        (Task::Orientation, Some(d), _) => err[..3]
-            .copy_from_slice(orientation_error(&d.rotation, &tip.rotation).as_slice()),
+        (Task::Position, Some(d), _) => {
+            err[..3].copy_from_slice(position_error(&d, tip).as_slice())
+        }
+        (Task::Orientation, Some(d), _) => {
+            err[..3].copy_from_slice(orientation_error(&d.rotation, &tip.rotation).as_slice())
+        }
         (Task::Pose, Some(d), _) => {
             err[..3].copy_from_slice(position_error(&d, tip).as_slice());
             err[3..].copy_from_slice(orientation_error(&d.rotation, &tip.rotation).as_slice());
@@ -663,16 +679,25 @@ fn compose(
     *sigma_min = f64::INFINITY;
     // The projector after the last inserted level is never used: skip computing it.
     let last = inserted.iter().rposition(|&b| b);
+    // Until the first projector update P = I, so J̃_k = J_k.
+    let mut p_is_identity = true;
     for (k, ws) in levels.iter_mut().enumerate() {
         if !inserted[k] {
             continue;
         }
         let update_p = Some(k) != last;
-        let s = match ws.m {
-            1 => level_update::<1>(ws, composition, damping, p, qdot, update_p),
-            3 => level_update::<3>(ws, composition, damping, p, qdot, update_p),
-            _ => level_update::<6>(ws, composition, damping, p, qdot, update_p),
+        let f = Fresh {
+            composition,
+            damping,
+            update_p,
+            p_is_identity,
         };
+        let s = match ws.m {
+            1 => level_update::<1>(ws, f, p, qdot),
+            3 => level_update::<3>(ws, f, p, qdot),
+            _ => level_update::<6>(ws, f, p, qdot),
+        };
+        p_is_identity &= !update_p;
         *sigma_min = sigma_min.min(s);
     }
 }
@@ -708,7 +733,8 @@ where
 {
     let jac = ws.jac.as_slice();
     let a = gram::<M>(jac);
-    let (l2, _) = dls::damping_for(&a, damping);
+    let (l2, sv) = dls::damping_for(&a, damping);
+    ws.own_damping = (l2, sv);
     let own = ws.own.as_mut_slice();
     own.fill(0.0);
     if let Some(ch) = dls::factor(a, l2) {
@@ -720,6 +746,17 @@ where
     }
 }
 
+/// Per-level settings of one composition pass.
+#[derive(Debug, Clone, Copy)]
+struct Fresh {
+    composition: Composition,
+    damping: Damping,
+    /// Compute P_k (false for the last inserted level).
+    update_p: bool,
+    /// P_{k−1} = I (no level above was inserted).
+    p_is_identity: bool,
+}
+
 /// One level of the composition; returns σ_min of J̃_k.
 ///
 /// Matrices are column-major slices: column c of J (M×n) is `jac[c*M..(c+1)*M]`, column c of P
@@ -728,11 +765,9 @@ where
 #[inline]
 fn level_update<const M: usize>(
     ws: &mut LevelWs,
-    composition: Composition,
-    damping: Damping,
+    f: Fresh,
     p: &mut DMatrix<f64>,
     qdot: &mut DVector<f64>,
-    update_p: bool,
 ) -> f64
 where
     Const<M>: Dim,
@@ -755,14 +790,19 @@ where
         jt_col.copy_from_slice(&acc);
     }
     let a = gram::<M>(jt);
-    let (lambda2, sigma_min) = dls::damping_for(&a, damping);
+    let (lambda2, sigma_min) = if f.p_is_identity && f.composition == Composition::Nsb {
+        // J̃ = J: its damping was computed with q̇_k this step.
+        ws.own_damping
+    } else {
+        dls::damping_for(&a, f.damping)
+    };
     let Some(chol) = dls::factor(a, lambda2) else {
         // Non-finite Jacobian: contribute nothing (the output check reports it).
         return 0.0;
     };
     let qd = qdot.as_mut_slice();
 
-    match composition {
+    match f.composition {
         Composition::Recursive => {
             // q̇ += J̃ᵀ (J̃J̃ᵀ + λ²I)⁻¹ (ẋ − J q̇).
             let mut y = SVector::<f64, M>::from_column_slice(&ws.xdot[..M]);
@@ -788,7 +828,7 @@ where
         }
     }
 
-    if update_p {
+    if f.update_p {
         // X = (J̃J̃ᵀ + λ²I)⁻¹ J̃, column by column; then P ← P − J̃ᵀ X (symmetric).
         let x = ws.x.as_mut_slice();
         for (x_col, jt_col) in x.chunks_exact_mut(M).zip(jt.chunks_exact(M)) {

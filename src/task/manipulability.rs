@@ -13,8 +13,8 @@
 
 use nalgebra::{Const, DVector, Dim, SMatrix, SVector};
 
-use crate::solver::dls::SmallSymmetric;
 use crate::model::{forward_kinematics, jacobian_derivative_column, Data, Model};
+use crate::solver::dls::SmallSymmetric;
 
 /// Which Jacobian the measure is of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -190,4 +190,3 @@ fn finite_difference(
     }
     w
 }
-

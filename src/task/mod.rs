@@ -92,9 +92,15 @@ impl Task {
     /// A human-readable description for `setik check`.
     pub fn describe(&self, model: &Model) -> String {
         match self {
-            Task::JointPosition { joint } => format!("joint_position({})", model.joints[*joint].name),
+            Task::JointPosition { joint } => {
+                format!("joint_position({})", model.joints[*joint].name)
+            }
             Task::Manipulability { rows, gradient } => {
-                format!("manipulability({}, gradient {})", rows.name(), gradient.name())
+                format!(
+                    "manipulability({}, gradient {})",
+                    rows.name(),
+                    gradient.name()
+                )
             }
             other => format!("{}({})", other.type_name(), model.tip),
         }

@@ -129,7 +129,13 @@ fn random_q(cfg: &Config, rng: &mut SplitMix64, in_band: &[usize]) -> Vec<f64> {
     q
 }
 
-fn samples(cfg: &Config, solver: &mut Solver, count: usize, in_band_wanted: usize, seed: u64) -> Result<Vec<Sample>> {
+fn samples(
+    cfg: &Config,
+    solver: &mut Solver,
+    count: usize,
+    in_band_wanted: usize,
+    seed: u64,
+) -> Result<Vec<Sample>> {
     let joint_limit_levels: Vec<usize> = cfg
         .hierarchy
         .levels
@@ -163,8 +169,16 @@ fn samples(cfg: &Config, solver: &mut Solver, count: usize, in_band_wanted: usiz
             continue;
         }
         let tip = out.tip;
-        let dp = Vector3::new(rng.next_f64() - 0.5, rng.next_f64() - 0.5, rng.next_f64() - 0.5) * 0.1;
-        let dr = Vector3::new(rng.next_f64() - 0.5, rng.next_f64() - 0.5, rng.next_f64() - 0.5) * 0.4;
+        let dp = Vector3::new(
+            rng.next_f64() - 0.5,
+            rng.next_f64() - 0.5,
+            rng.next_f64() - 0.5,
+        ) * 0.1;
+        let dr = Vector3::new(
+            rng.next_f64() - 0.5,
+            rng.next_f64() - 0.5,
+            rng.next_f64() - 0.5,
+        ) * 0.4;
         let target = Isometry3::from_parts(
             Translation3::from(tip.translation.vector + dp),
             UnitQuaternion::from_scaled_axis(dr) * tip.rotation,

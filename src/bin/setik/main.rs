@@ -139,7 +139,13 @@ fn run() -> anyhow::Result<()> {
     Ok(())
 }
 
-fn fk(urdf: &PathBuf, base: &str, tip: &str, q: &[String], json: bool) -> anyhow::Result<()> {
+fn fk(
+    urdf: &std::path::Path,
+    base: &str,
+    tip: &str,
+    q: &[String],
+    json: bool,
+) -> anyhow::Result<()> {
     let model = setik::Model::from_urdf_file(urdf, base, tip)?;
     let n = model.dof();
     let mut values = Vec::with_capacity(q.len());
@@ -176,7 +182,10 @@ fn fk(urdf: &PathBuf, base: &str, tip: &str, q: &[String], json: bool) -> anyhow
         println!("{}", serde_json::to_string(&obj)?);
     } else {
         let (roll, pitch, yaw) = r.euler_angles();
-        println!("chain: {base} -> {tip} ({n} joints: {})", model.joint_names().join(", "));
+        println!(
+            "chain: {base} -> {tip} ({n} joints: {})",
+            model.joint_names().join(", ")
+        );
         println!("position [m]:          {:.6} {:.6} {:.6}", p.x, p.y, p.z);
         println!(
             "quaternion xyzw:       {:.6} {:.6} {:.6} {:.6}",
