@@ -18,27 +18,33 @@ solver:
 
 hierarchy:                           # order = priority, first is highest
   # Joints 2, 4 and 6 are the Jaco²'s only joints with mechanical limits (JACO2.md);
-  # σ_s = limit ∓ 0.05 rad, σ_a = σ_s ∓ 0.1 rad. Twins push each joint towards the mid-point.
+  # σ_s = limit ∓ 0.05 rad, σ_a = σ_s ∓ 0.03 rad. Once active, a task is driven to σ_s (eq. 10),
+  # i.e. up to ε further out, so ε is kept small: a large ε drags an active joint towards its
+  # limit and against the tasks below it. ε = 0.03 rad still exceeds one step at full speed
+  # (0.63 rad/s · 10 ms), so no step jumps the band. release_rate: hysteresis against chattering.
+  # The twin is one level ("joint optimization") pulling the three joints to their mid-points.
   - name: joint_limits
     task: joint_limits
     role: set_based
     gain: 2.0
     safety_margin_rad: 0.05
-    activation_margin_rad: 0.1
+    activation_margin_rad: 0.03
+    release_rate: 0.01
     twin: true
     twin_gain: 0.5
 
-  # Keep away from singularities: w = sqrt(det(J Jᵀ)) of the 6×7 Jacobian never below 0.01.
-  # (The arm's largest w is about 0.13; around Home it is about 0.05-0.08.)
+  # Keep away from singularities: w = sqrt(det(J Jᵀ)) of the 6×7 Jacobian never below 0.005.
+  # (The arm's largest w is about 0.1; at Home it is 0.023.)
   - name: manipulability
     task: manipulability
     role: set_based
     jacobian: pose
     gain: 2.0
-    safety_min: 0.01
-    activation_min: 0.015
+    safety_min: 0.005
+    activation_min: 0.006
+    release_rate: 0.0005
     twin: true
-    twin_gain: 0.5
+    twin_gain: 0.2
     twin_desired: 1.2                # beyond the arm's maximum, as in the paper
 
   # The operational task: end-effector position and orientation.

@@ -69,13 +69,18 @@ pub enum ModelError {
     },
 }
 
-/// A configuration error: where it is (file and YAML path or line/column), and what is wrong.
+/// A configuration error: where it is (file, line and column of the entry, YAML path), and
+/// what is wrong. Displayed as `file:line:column: path: message`, the shape editors link.
 #[derive(Debug, thiserror::Error)]
-#[error("{}{path}: {message}", .file.as_deref().map(|f| format!("{f}: ")).unwrap_or_default())]
+#[error("{}{}{path}: {message}",
+    .file.as_deref().map(|f| format!("{f}:")).unwrap_or_default(),
+    .line.map(|(l, c)| format!("{l}:{c}: ")).unwrap_or_else(|| if .file.is_some() { " ".into() } else { String::new() }))]
 pub struct ConfigError {
     /// The configuration file, when the text came from one.
     pub file: Option<String>,
-    /// YAML path (`hierarchy[2].frame`) or `line L column C`.
+    /// Line and column (1-based) of the YAML entry the error is in, when known.
+    pub line: Option<(u64, u64)>,
+    /// YAML path (`hierarchy[2].joints.j2s7s300_joint_9`), or `YAML` for a syntax error.
     pub path: String,
     /// What is wrong: the value and what is allowed.
     pub message: String,
@@ -86,6 +91,7 @@ impl ConfigError {
     pub fn at(path: impl Into<String>, message: impl Into<String>) -> Self {
         Self {
             file: None,
+            line: None,
             path: path.into(),
             message: message.into(),
         }
@@ -94,6 +100,12 @@ impl ConfigError {
     /// Attach the file name.
     pub fn in_file(mut self, file: impl Into<String>) -> Self {
         self.file = Some(file.into());
+        self
+    }
+
+    /// Attach a line and column, unless a more precise one is already there.
+    pub fn at_line(mut self, line: u64, column: u64) -> Self {
+        self.line.get_or_insert((line, column));
         self
     }
 }

@@ -7,6 +7,9 @@
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 use crate::set_based::Thresholds;
+
+/// Most rows a level may have (the 6-D pose, or a group of up to 8 joints).
+pub const MAX_ROWS: usize = 8;
 use crate::task::Task;
 
 /// The desired value of an equality or optimization level.
@@ -22,6 +25,8 @@ pub enum Desired {
     Pose(Isometry3<f64>),
     /// Desired scalar (joint position [rad or m], manipulability).
     Scalar(f64),
+    /// Desired positions of a group of joints (the first `task.dim()` entries) [rad or m].
+    Joints([f64; MAX_ROWS]),
 }
 
 /// How the hierarchy uses a level's task.
@@ -61,11 +66,11 @@ pub struct Level {
     /// How it is used.
     pub role: Role,
     /// Diagonal gain K per row [1/s]; only the first `task.dim()` entries are used.
-    pub gain: [f64; 6],
+    pub gain: [f64; MAX_ROWS],
     /// Desired value σ_d (equality and optimization levels; ignored by set-based ones).
     pub desired: Desired,
     /// Feed-forward σ̇_d per row ([m/s; rad/s] for frame tasks), first `task.dim()` entries used.
-    pub feedforward: [f64; 6],
+    pub feedforward: [f64; MAX_ROWS],
 }
 
 impl Level {
@@ -75,9 +80,9 @@ impl Level {
             name: name.into(),
             task,
             role,
-            gain: [gain; 6],
+            gain: [gain; MAX_ROWS],
             desired: Desired::HoldCurrent,
-            feedforward: [0.0; 6],
+            feedforward: [0.0; MAX_ROWS],
         }
     }
 

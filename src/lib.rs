@@ -40,9 +40,13 @@ pub mod error;
 pub mod hierarchy;
 pub mod model;
 pub mod set_based;
+pub mod sim;
+pub mod simulation;
 pub mod solver;
 pub mod spatial;
 pub mod task;
+pub mod trajectory;
+pub mod waypoints;
 
 pub use error::{ConfigError, Error, ModelError, Result, StepError};
 pub use hierarchy::{Desired, Hierarchy, Level, Role};

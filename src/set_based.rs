@@ -33,6 +33,9 @@ pub struct Thresholds {
     physical_max: f64,
     lower: Option<Side>,
     upper: Option<Side>,
+    /// δ ≥ 0: an active task leaves the hierarchy only when the rest moves σ inward faster than
+    /// this [σ units/s]. 0 is the paper's eqs. (11)–(12) literally.
+    release_rate: f64,
 }
 
 /// Where a set-based task value lies.
@@ -54,6 +57,9 @@ impl fmt::Display for Thresholds {
         }
         if let Some(u) = self.upper {
             write!(f, ", upper activation {} safety {}", u.activation, u.safety)?;
+        }
+        if self.release_rate > 0.0 {
+            write!(f, ", release rate {}", self.release_rate)?;
         }
         Ok(())
     }
@@ -108,7 +114,31 @@ impl Thresholds {
             physical_max,
             lower,
             upper,
+            release_rate: 0.0,
         })
+    }
+
+    /// Hysteresis on deactivation: with δ > 0 an active task is released only when the rest of
+    /// the hierarchy moves σ inward faster than δ (σ̇ < −δ in the upper band, σ̇ > δ in the lower),
+    /// instead of at any inward rate. Why: when the rest of the hierarchy barely moves σ (σ̇ ≈ 0
+    /// in the band, e.g. an optimization twin balancing the operational task), eqs. (11)–(12)
+    /// release the task, the rest nudges σ outward, it re-activates and is driven to σ_s, and so
+    /// on every other step: a chattering command. Holding the task until the release is clear
+    /// is always safe (it only keeps σ at its safety threshold). δ = 0 is the paper's rule.
+    ///
+    /// # Errors
+    /// A message if δ is negative or not finite.
+    pub fn with_release_rate(mut self, delta: f64) -> Result<Self, String> {
+        if !(delta.is_finite() && delta >= 0.0) {
+            return Err(format!("release rate {delta}: must be a finite number ≥ 0"));
+        }
+        self.release_rate = delta;
+        Ok(self)
+    }
+
+    /// δ of [`Thresholds::with_release_rate`].
+    pub fn release_rate(&self) -> f64 {
+        self.release_rate
     }
 
     /// σ_m.
@@ -158,16 +188,17 @@ impl Thresholds {
     /// Does the task rate σ̇ = J q̇ push σ out of the valid set from `band`?
     /// (The negation of the deactivation conditions (11) and (12), up to the strictness below.)
     ///
-    /// - `was_active = true`: the paper's eqs. (11)/(12) literally: the task may leave the
-    ///   hierarchy only if σ̇ points strictly inward (σ̇ < 0 in the upper band, σ̇ > 0 in the lower).
+    /// - `was_active = true`: the paper's eqs. (11)/(12): the task may leave the hierarchy only if
+    ///   σ̇ points strictly inward (σ̇ < 0 in the upper band, σ̇ > 0 in the lower), by more than
+    ///   the release rate δ when one is set ([`Thresholds::with_release_rate`]).
     /// - `was_active = false`: a task that has just reached its band stays out if σ̇ does not point
     ///   outward (σ̇ ≤ 0 upper, σ̇ ≥ 0 lower); a tangent motion does not "reach" the threshold.
     #[inline]
     pub fn pushes_outward(&self, band: Band, sigma_dot: f64, was_active: bool) -> bool {
         match (band, was_active) {
-            (Band::Upper, true) => sigma_dot >= 0.0,
+            (Band::Upper, true) => sigma_dot >= -self.release_rate,
             (Band::Upper, false) => sigma_dot > 0.0,
-            (Band::Lower, true) => sigma_dot <= 0.0,
+            (Band::Lower, true) => sigma_dot <= self.release_rate,
             (Band::Lower, false) => sigma_dot < 0.0,
             (Band::Free, _) => false,
         }
@@ -243,6 +274,19 @@ mod tests {
         // Not yet active: tangent motion does not activate.
         assert!(!t.pushes_outward(Band::Upper, 0.0, false));
         assert!(t.pushes_outward(Band::Upper, 1e-9, false));
+    }
+
+    #[test]
+    fn release_rate_holds_marginal_releases() {
+        let t = both().with_release_rate(0.01).unwrap();
+        // Active in the upper band: a slow inward rate does not release it, a clear one does.
+        assert!(t.pushes_outward(Band::Upper, -0.005, true));
+        assert!(!t.pushes_outward(Band::Upper, -0.02, true));
+        assert!(t.pushes_outward(Band::Lower, 0.005, true));
+        assert!(!t.pushes_outward(Band::Lower, 0.02, true));
+        // Activation itself is unchanged.
+        assert!(!t.pushes_outward(Band::Upper, 0.0, false));
+        assert!(both().with_release_rate(-1.0).is_err());
     }
 
     #[test]

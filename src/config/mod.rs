@@ -103,18 +103,31 @@ pub fn load_default() -> Result<Config, Error> {
 }
 
 /// Parse YAML text with a configuration schema, line/column in the error.
-fn parse<T: for<'de> serde::Deserialize<'de>>(text: &str, source: &str) -> Result<T, ConfigError> {
+pub(crate) fn parse_yaml<T: for<'de> serde::Deserialize<'de>>(
+    text: &str,
+    source: &str,
+) -> Result<T, ConfigError> {
     serde_saphyr::from_str(text).map_err(|e| {
-        let path = match e.location() {
-            Some(l) => format!("line {} column {}", l.line(), l.column()),
-            None => "YAML".to_string(),
-        };
-        ConfigError::at(path, e.to_string()).in_file(source)
+        // serde-saphyr renders "error: line L column C: <message>" and a source snippet; keep the
+        // message and carry the location in our own fields.
+        let rendered = e.to_string();
+        let first = rendered.lines().next().unwrap_or_default();
+        let mut message = first.strip_prefix("error: ").unwrap_or(first);
+        if let Some(rest) = message.strip_prefix("line ") {
+            if let Some((_, m)) = rest.split_once(": ") {
+                message = m;
+            }
+        }
+        let mut err = ConfigError::at("YAML", message).in_file(source);
+        if let Some(l) = e.location() {
+            err = err.at_line(l.line(), l.column());
+        }
+        err
     })
 }
 
 fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error> {
-    let raw: schema::RawConfig = parse(text, source)?;
+    let raw: schema::RawConfig = parse_yaml(text, source)?;
     let in_file = |e: ConfigError| Error::Config(e.in_file(source));
     let r = &raw.robot;
     let (mut model, urdf_path) = match urdf {
@@ -230,6 +243,10 @@ impl Config {
             match l.desired {
                 Desired::Scalar(v) => {
                     let _ = write!(s, "  desired {v:.6}");
+                }
+                Desired::Joints(v) => {
+                    let d: Vec<String> = v[..dim].iter().map(|x| format!("{x:.4}")).collect();
+                    let _ = write!(s, "  desired [{}]", d.join(", "));
                 }
                 Desired::HoldCurrent if !matches!(l.role, Role::SetBased(_)) => {
                     let _ = write!(s, "  desired: current value at start");

@@ -118,6 +118,8 @@ pub(crate) struct RawLevel {
     pub(crate) joints: Option<BTreeMap<String, RawJointLimit>>,
     pub(crate) safety_margin_rad: Option<f64>,
     pub(crate) activation_margin_rad: Option<f64>,
+    /// Hysteresis on deactivation [σ units/s]; see `Thresholds::with_release_rate`.
+    pub(crate) release_rate: Option<f64>,
 
     // set-based scalar tasks (manipulability, joint_position)
     pub(crate) physical_min: Option<f64>,

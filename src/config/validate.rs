@@ -6,7 +6,7 @@
 use std::collections::{BTreeMap, HashSet};
 
 use super::schema::{RawConfig, RawGain, RawJointLimit, RawLevel, RawSolver};
-use crate::hierarchy::{Desired, Hierarchy, Level, Role};
+use crate::hierarchy::{Desired, Hierarchy, Level, Role, MAX_ROWS};
 use crate::model::{forward_kinematics, JointKind, Model};
 use crate::set_based::{Side, Thresholds};
 use crate::solver::{modes::MAX_IN_BAND_LIMIT, Composition, Damping, SolverParams};
@@ -125,49 +125,65 @@ pub(crate) fn solver_params(model: &Model, s: &RawSolver) -> R<(SolverParams, Ti
 /// The YAML hierarchy → levels, with joint limits expanded and twins appended.
 pub(crate) fn hierarchy(raw: &RawConfig, model: &Model, rate_hz: f64) -> R<Hierarchy> {
     let mut levels: Vec<Level> = Vec::new();
-    // (set-based level index, twin gain, twin desired, path)
-    let mut twins: Vec<(usize, f64, f64)> = Vec::new();
+    let mut twins: Vec<Twin> = Vec::new();
     let mut names = HashSet::new();
     if raw.hierarchy.is_empty() {
         return Err(err("hierarchy", "is empty: at least one level is required"));
     }
     for (i, spanned) in raw.hierarchy.iter().enumerate() {
-        let path = format!(
-            "hierarchy[{i}] (line {}, column {})",
-            spanned.referenced.line(),
-            spanned.referenced.column()
-        );
+        let path = format!("hierarchy[{i}]");
+        let (line, column) = (spanned.referenced.line(), spanned.referenced.column());
         let l = &spanned.value;
         if !names.insert(l.name.clone()) {
             return Err(err(
                 format!("{path}.name"),
                 format!("{:?} is used twice: level names must be unique", l.name),
-            ));
+            )
+            .at_line(line, column));
         }
         let before = levels.len();
-        level(l, &path, model, rate_hz, &mut levels, &mut twins)?;
+        level(l, &path, model, rate_hz, &mut levels, &mut twins)
+            .map_err(|e| e.at_line(line, column))?;
         debug_assert!(levels.len() > before);
     }
     // §III / Fig. 2: the twins go to the low-priority end, in the order of their safety tasks.
-    for (k, gain, desired) in twins {
-        let src = &levels[k];
-        let mut twin = Level::new(
-            format!("{}/twin", src.name),
-            src.task.clone(),
-            Role::Optimization { twin_of: Some(k) },
-            gain,
+    for t in twins {
+        levels.push(
+            Level::new(
+                t.name,
+                t.task,
+                Role::Optimization {
+                    twin_of: Some(t.twin_of),
+                },
+                t.gain,
+            )
+            .with_desired(t.desired),
         );
-        twin.desired = Desired::Scalar(desired);
-        levels.push(twin);
     }
     Ok(Hierarchy { levels })
 }
 
-fn gains(g: &Option<RawGain>, m: usize, default: f64, path: &str, rate_hz: f64) -> R<[f64; 6]> {
-    let mut out = [default; 6];
+/// An optimization twin, appended after every YAML level.
+struct Twin {
+    name: String,
+    task: Task,
+    desired: Desired,
+    gain: f64,
+    /// The (first) set-based level it serves.
+    twin_of: usize,
+}
+
+fn gains(
+    g: &Option<RawGain>,
+    m: usize,
+    default: f64,
+    path: &str,
+    rate_hz: f64,
+) -> R<[f64; MAX_ROWS]> {
+    let mut out = [default; MAX_ROWS];
     match g {
         None => {}
-        Some(RawGain::Uniform(v)) => out = [*v; 6],
+        Some(RawGain::Uniform(v)) => out = [*v; MAX_ROWS],
         Some(RawGain::Rows(v)) => {
             if v.len() != m {
                 return Err(err(
@@ -238,7 +254,7 @@ fn level(
     model: &Model,
     rate_hz: f64,
     levels: &mut Vec<Level>,
-    twins: &mut Vec<(usize, f64, f64)>,
+    twins: &mut Vec<Twin>,
 ) -> R<()> {
     const TASKS: &str = "position, orientation, pose, joint_position, joint_limits, manipulability";
     let role = l.role.as_str();
@@ -284,6 +300,7 @@ fn level(
                 path,
                 &what,
                 &[
+                    ("release_rate", l.release_rate.is_some()),
                     ("joint", l.joint.is_some()),
                     ("desired", l.desired.is_some()),
                     ("activation_margin_rad", l.activation_margin_rad.is_some()),
@@ -355,6 +372,11 @@ fn level(
                     }
                 }
             }
+            // The twin of a joint_limits entry is one level, the paper's "joint optimization"
+            // (§IV-A: hierarchy item 3): one row per joint, each driven to the mid-point of its
+            // safety thresholds, sharing the null space in the least-squares sense instead of
+            // ranking the joints against each other. More than MAX_ROWS joints: several levels.
+            let mut group: Vec<(usize, f64, usize)> = Vec::new();
             for (j, spec) in chosen {
                 let joint = &model.joints[j];
                 let jpath = format!("{path}.joints.{}", joint.name);
@@ -392,6 +414,7 @@ fn level(
                         activation: shi - e,
                     }),
                 )
+                .and_then(|t| t.with_release_rate(l.release_rate.unwrap_or(0.0)))
                 .map_err(|m| err(&jpath, format!("joint {} [rad]: {m}", joint.name)))?;
                 let k = levels.len();
                 levels.push(Level::new(
@@ -400,8 +423,28 @@ fn level(
                     Role::SetBased(t),
                     gain,
                 ));
-                if l.twin {
-                    twins.push((k, twin_gain, t.twin_desired(plo, phi)));
+                group.push((j, t.twin_desired(plo, phi), k));
+            }
+            if l.twin {
+                let chunks: Vec<&[(usize, f64, usize)]> = group.chunks(MAX_ROWS).collect();
+                for (c, chunk) in chunks.iter().enumerate() {
+                    let mut desired = [0.0; MAX_ROWS];
+                    for (d, (_, v, _)) in desired.iter_mut().zip(chunk.iter()) {
+                        *d = *v;
+                    }
+                    twins.push(Twin {
+                        name: if chunks.len() == 1 {
+                            format!("{}/twin", l.name)
+                        } else {
+                            format!("{}/twin{}", l.name, c + 1)
+                        },
+                        task: Task::JointPositions {
+                            joints: chunk.iter().map(|(j, _, _)| *j).collect(),
+                        },
+                        desired: Desired::Joints(desired),
+                        gain: twin_gain,
+                        twin_of: chunk[0].2,
+                    });
                 }
             }
         }
@@ -485,7 +528,9 @@ fn level(
                     };
                     let lower = side(l.safety_min, l.activation_min, 1.0, "min")?;
                     let upper = side(l.safety_max, l.activation_max, -1.0, "max")?;
-                    let t = Thresholds::new(pmin, pmax, lower, upper).map_err(|m| err(path, m))?;
+                    let t = Thresholds::new(pmin, pmax, lower, upper)
+                        .and_then(|t| t.with_release_rate(l.release_rate.unwrap_or(0.0)))
+                        .map_err(|m| err(path, m))?;
                     let k = levels.len();
                     levels.push(Level::new(&l.name, task, Role::SetBased(t), gain));
                     if l.twin {
@@ -493,7 +538,13 @@ fn level(
                             Some(d) => finite(d, &format!("{path}.twin_desired"))?,
                             None => t.twin_desired(tmin, tmax),
                         };
-                        twins.push((k, twin_gain(l, path, rate_hz)?, desired));
+                        twins.push(Twin {
+                            name: format!("{}/twin", l.name),
+                            task: levels[k].task.clone(),
+                            desired: Desired::Scalar(desired),
+                            gain: twin_gain(l, path, rate_hz)?,
+                            twin_of: k,
+                        });
                     } else {
                         forbid(path, "an entry without `twin: true`", &twin_keys(l))?;
                     }
@@ -501,6 +552,11 @@ fn level(
                 _ => {
                     forbid(path, &format!("an {role} task"), &set_based_keys(l))?;
                     forbid(path, &format!("an {role} task"), &twin_keys(l))?;
+                    forbid(
+                        path,
+                        &format!("an {role} task"),
+                        &[("release_rate", l.release_rate.is_some())],
+                    )?;
                     forbid(
                         path,
                         &format!("an {role} task"),

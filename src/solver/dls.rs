@@ -15,9 +15,9 @@
 //! m×m matrix J̃J̃ᵀ, computed on the stack. A floor of [`LAMBDA2_FLOOR`] keeps the Cholesky
 //! factorisation defined when λ_max = 0 and J̃ loses rank.
 
-use nalgebra::{Const, Dim, Matrix1, Matrix3, Matrix6, SMatrix};
+use nalgebra::{Const, Dim, Matrix1, SMatrix};
 
-/// The small symmetric matrices the solver meets (m ∈ {1, 3, 6}): concrete impls, because
+/// The small symmetric matrices the solver meets (m ≤ 8): concrete impls, because
 /// nalgebra's eigen-decomposition and determinant need dimension bounds a bare const generic
 /// cannot name.
 pub trait SmallSymmetric {
@@ -36,23 +36,19 @@ impl SmallSymmetric for Matrix1<f64> {
     }
 }
 
-impl SmallSymmetric for Matrix3<f64> {
-    fn min_eigenvalue(&self) -> f64 {
-        self.symmetric_eigenvalues().min()
-    }
-    fn det(&self) -> f64 {
-        self.determinant()
-    }
+macro_rules! small_symmetric {
+    ($($m:literal),*) => {$(
+        impl SmallSymmetric for SMatrix<f64, $m, $m> {
+            fn min_eigenvalue(&self) -> f64 {
+                self.symmetric_eigenvalues().min()
+            }
+            fn det(&self) -> f64 {
+                self.determinant()
+            }
+        }
+    )*};
 }
-
-impl SmallSymmetric for Matrix6<f64> {
-    fn min_eigenvalue(&self) -> f64 {
-        self.symmetric_eigenvalues().min()
-    }
-    fn det(&self) -> f64 {
-        self.determinant()
-    }
-}
+small_symmetric!(2, 3, 4, 5, 6, 7, 8);
 
 /// Smallest λ² ever used, so that J̃J̃ᵀ + λ²I stays positive definite even with λ_max = 0.
 pub const LAMBDA2_FLOOR: f64 = 1e-12;

@@ -40,12 +40,29 @@ pub mod modes;
 use nalgebra::{Const, DMatrix, DVector, Dim, Isometry3, SMatrix, SVector};
 
 use crate::error::StepError;
-use crate::hierarchy::{Desired, Hierarchy, Role};
+use crate::hierarchy::{Desired, Hierarchy, Role, MAX_ROWS};
 use crate::model::{forward_kinematics, Data, Model};
 use crate::set_based::Band;
 use crate::spatial::{orientation_error, position_error};
 use crate::task::{manipulability, Task};
 use crate::Error;
+
+/// Call `f::<M>(args)` for the level's row count m ∈ 1..=8 (the m×m inverse lives on the stack).
+macro_rules! dispatch_rows {
+    ($m:expr, $f:ident($($arg:expr),*)) => {
+        match $m {
+            1 => $f::<1>($($arg),*),
+            2 => $f::<2>($($arg),*),
+            3 => $f::<3>($($arg),*),
+            4 => $f::<4>($($arg),*),
+            5 => $f::<5>($($arg),*),
+            6 => $f::<6>($($arg),*),
+            7 => $f::<7>($($arg),*),
+            // Solver::new refuses more than MAX_ROWS rows.
+            _ => $f::<8>($($arg),*),
+        }
+    };
+}
 
 pub use dls::Damping;
 
@@ -139,9 +156,9 @@ struct LevelWs {
     /// (J̃J̃ᵀ + λ²I)⁻¹ J̃ (m×n).
     x: DMatrix<f64>,
     /// σ̃ (first m entries).
-    err: [f64; 6],
+    err: [f64; MAX_ROWS],
     /// ẋ = σ̇_d + K σ̃ (eq. 4; first m entries).
-    xdot: [f64; 6],
+    xdot: [f64; MAX_ROWS],
     /// NSB: this level's own velocity q̇_k = J_k# ẋ_k (n).
     own: DVector<f64>,
     /// NSB: (λ², σ_min) of J_k itself, reused when J̃_k = J_k (P = I above it).
@@ -237,6 +254,20 @@ impl Solver {
                 )));
             }
             let m = level.task.dim();
+            if m == 0 || m > MAX_ROWS {
+                return Err(Error::Invalid(format!(
+                    "level {:?} has {m} rows; a level has 1 to {MAX_ROWS}",
+                    level.name
+                )));
+            }
+            if let Task::JointPositions { joints } = &level.task {
+                if let Some(j) = joints.iter().find(|&&j| j >= n) {
+                    return Err(Error::Invalid(format!(
+                        "level {:?}: joint index {j} out of range (n = {n})",
+                        level.name
+                    )));
+                }
+            }
             for g in &level.gain[..m] {
                 if !(g.is_finite() && *g >= 0.0) {
                     return Err(Error::Invalid(format!(
@@ -259,8 +290,8 @@ impl Solver {
                 jac: DMatrix::zeros(m, n),
                 jt: DMatrix::zeros(m, n),
                 x: DMatrix::zeros(m, n),
-                err: [0.0; 6],
-                xdot: [0.0; 6],
+                err: [0.0; MAX_ROWS],
+                xdot: [0.0; MAX_ROWS],
                 own: DVector::zeros(n),
                 own_damping: (dls::LAMBDA2_FLOOR, f64::INFINITY),
                 value: 0.0,
@@ -383,6 +414,9 @@ impl Solver {
             (Task::JointPosition { .. } | Task::Manipulability { .. }, Desired::Scalar(s)) => {
                 s.is_finite()
             }
+            (Task::JointPositions { joints }, Desired::Joints(v)) => {
+                v[..joints.len()].iter().all(|x| x.is_finite())
+            }
             _ => false,
         };
         if !fits {
@@ -409,7 +443,7 @@ impl Solver {
         for l in &mut self.hierarchy.levels {
             if matches!(l.role, Role::Equality) {
                 l.desired = Desired::HoldCurrent;
-                l.feedforward = [0.0; 6];
+                l.feedforward = [0.0; MAX_ROWS];
             }
         }
     }
@@ -554,19 +588,30 @@ impl Solver {
                     ws.value = q[joint];
                     level.task.frame_jacobian_into(&self.data, &mut ws.jac);
                 }
+                Task::JointPositions { .. } => {
+                    ws.value = 0.0;
+                    level.task.frame_jacobian_into(&self.data, &mut ws.jac);
+                }
                 _ => level.task.frame_jacobian_into(&self.data, &mut ws.jac),
             }
 
             if let Desired::HoldCurrent = level.desired {
                 if !matches!(level.role, Role::SetBased(_)) {
-                    level.desired = match level.task {
+                    level.desired = match &level.task {
                         Task::Position | Task::Orientation | Task::Pose => Desired::Pose(tip),
+                        Task::JointPositions { joints } => {
+                            let mut d = [0.0; MAX_ROWS];
+                            for (di, &j) in d.iter_mut().zip(joints) {
+                                *di = q[j];
+                            }
+                            Desired::Joints(d)
+                        }
                         _ => Desired::Scalar(ws.value),
                     };
                 }
             }
 
-            ws.err = [0.0; 6];
+            ws.err = [0.0; MAX_ROWS];
             ws.band = Band::Free;
             match &level.role {
                 Role::SetBased(t) => {
@@ -577,12 +622,12 @@ impl Solver {
                     }
                 }
                 Role::Equality | Role::Optimization { .. } => {
-                    frame_error(&level.task, &level.desired, &tip, ws.value, &mut ws.err);
+                    frame_error(&level.task, &level.desired, &tip, ws.value, q, &mut ws.err);
                 }
             }
             // ẋ = σ̇_d + K σ̃ (eq. 4). Set-based levels: σ̇_d = 0 (eq. 10).
             let set_based = matches!(level.role, Role::SetBased(_));
-            for i in 0..6 {
+            for i in 0..MAX_ROWS {
                 let ff = if set_based { 0.0 } else { level.feedforward[i] };
                 ws.xdot[i] = if i < ws.m {
                     ff + level.gain[i] * ws.err[i]
@@ -592,11 +637,7 @@ impl Solver {
             }
             let needed = !set_based || ws.band != Band::Free;
             if self.params.composition == Composition::Nsb && needed {
-                match ws.m {
-                    1 => own_velocity::<1>(ws, self.params.damping),
-                    3 => own_velocity::<3>(ws, self.params.damping),
-                    _ => own_velocity::<6>(ws, self.params.damping),
-                }
+                dispatch_rows!(ws.m, own_velocity(ws, self.params.damping));
             }
         }
     }
@@ -608,7 +649,8 @@ fn frame_error(
     desired: &Desired,
     tip: &Isometry3<f64>,
     value: f64,
-    err: &mut [f64; 6],
+    q: &[f64],
+    err: &mut [f64; MAX_ROWS],
 ) {
     let pose_d = match desired {
         Desired::Pose(t) => Some(*t),
@@ -625,9 +667,14 @@ fn frame_error(
         }
         (Task::Pose, Some(d), _) => {
             err[..3].copy_from_slice(position_error(&d, tip).as_slice());
-            err[3..].copy_from_slice(orientation_error(&d.rotation, &tip.rotation).as_slice());
+            err[3..6].copy_from_slice(orientation_error(&d.rotation, &tip.rotation).as_slice());
         }
         (_, _, Desired::Scalar(s)) => err[0] = s - value,
+        (Task::JointPositions { joints }, _, Desired::Joints(d)) => {
+            for (row, &j) in joints.iter().enumerate() {
+                err[row] = d[row] - q[j];
+            }
+        }
         // HoldCurrent was resolved just before; any other pairing was refused by set_desired.
         _ => {}
     }
@@ -692,11 +739,7 @@ fn compose(
             update_p,
             p_is_identity,
         };
-        let s = match ws.m {
-            1 => level_update::<1>(ws, f, p, qdot),
-            3 => level_update::<3>(ws, f, p, qdot),
-            _ => level_update::<6>(ws, f, p, qdot),
-        };
+        let s = dispatch_rows!(ws.m, level_update(ws, f, p, qdot));
         p_is_identity &= !update_p;
         *sigma_min = sigma_min.min(s);
     }

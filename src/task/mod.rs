@@ -7,6 +7,7 @@
 //! | `Orientation` | tip orientation R | 3 | angular rows (ω = J q̇) |
 //! | `Pose` | (p, R) | 6 | the geometric Jacobian |
 //! | `JointPosition` | q_i (also the joint-limit task) | 1 | unit row e_iᵀ |
+//! | `JointPositions` | (q_i, q_j, …), a joint-limit entry's twin | ≤ 8 | unit rows |
 //! | `Manipulability` | w = sqrt(det(J Jᵀ)) of the pose or position Jacobian | 1 | ∂w/∂q |
 //!
 //! Frame tasks use the **plain geometric Jacobian** (as KDL, k and rapier), with the error
@@ -38,6 +39,12 @@ pub enum Task {
         /// Joint index.
         joint: usize,
     },
+    /// Positions of a group of joints, one row each (at most [`crate::hierarchy::MAX_ROWS`]):
+    /// the paper's single "joint optimization" level, the twin of a whole joint-limits entry.
+    JointPositions {
+        /// Joint indices, chain order.
+        joints: Vec<usize>,
+    },
     /// Yoshikawa's manipulability measure, 1 row.
     Manipulability {
         /// Which Jacobian the measure is taken of.
@@ -54,6 +61,7 @@ impl Task {
             Task::Position | Task::Orientation => 3,
             Task::Pose => 6,
             Task::JointPosition { .. } | Task::Manipulability { .. } => 1,
+            Task::JointPositions { joints } => joints.len(),
         }
     }
 
@@ -69,6 +77,7 @@ impl Task {
             Task::Orientation => "orientation",
             Task::Pose => "pose",
             Task::JointPosition { .. } => "joint_position",
+            Task::JointPositions { .. } => "joint_positions",
             Task::Manipulability { .. } => "manipulability",
         }
     }
@@ -85,6 +94,12 @@ impl Task {
                 out.fill(0.0);
                 out[(0, *joint)] = 1.0;
             }
+            Task::JointPositions { joints } => {
+                out.fill(0.0);
+                for (row, &j) in joints.iter().enumerate() {
+                    out[(row, j)] = 1.0;
+                }
+            }
             Task::Manipulability { .. } => {}
         }
     }
@@ -95,6 +110,14 @@ impl Task {
             Task::JointPosition { joint } => {
                 format!("joint_position({})", model.joints[*joint].name)
             }
+            Task::JointPositions { joints } => format!(
+                "joint_positions({})",
+                joints
+                    .iter()
+                    .map(|&j| model.joints[j].name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
             Task::Manipulability { rows, gradient } => {
                 format!(
                     "manipulability({}, gradient {})",

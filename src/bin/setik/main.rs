@@ -12,6 +12,8 @@ use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod plots;
+mod simulate;
 
 /// A counting global allocator: `setik bench` reports heap allocations per solver step with it.
 struct CountingAllocator;
@@ -83,6 +85,40 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Closed-loop kinematic simulation of a hierarchy following a waypoint file; writes
+    /// timeseries.csv, summary.json and plots to --out.
+    Simulate {
+        /// Configuration YAML.
+        config: PathBuf,
+        /// Waypoint YAML.
+        #[arg(long)]
+        waypoints: PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = "out/simulate")]
+        out: PathBuf,
+        /// Simulated time [s] (default: until the path ends, plus 1 s).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// First-order actuator lag time constant [s].
+        #[arg(long, default_value_t = 0.0)]
+        actuator_lag: f64,
+        /// Feedback delay [control steps].
+        #[arg(long, default_value_t = 0)]
+        feedback_delay: usize,
+        /// Skip the PNG plots.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Run the paper's four experiments (case studies 1 and 2, with and without optimization
+    /// tasks) and print the comparison table.
+    Reproduce {
+        /// Output directory (one sub-directory per experiment).
+        #[arg(long, default_value = "out/reproduce")]
+        out: PathBuf,
+        /// Skip the PNG plots.
+        #[arg(long)]
+        no_plots: bool,
+    },
     /// Time the solver step over a fixed pseudo-random set of configurations and targets.
     Bench {
         /// Configuration YAML (default: the embedded Jaco² hierarchy).
@@ -119,6 +155,26 @@ fn run() -> anyhow::Result<()> {
             q,
             json,
         } => fk(&urdf, &base, &tip, &q, json)?,
+        Command::Simulate {
+            config,
+            waypoints,
+            out,
+            duration,
+            actuator_lag,
+            feedback_delay,
+            no_plots,
+        } => {
+            let options = setik::simulation::SimOptions {
+                duration_s: duration,
+                integrator: setik::sim::IntegratorOptions {
+                    actuator_lag_s: actuator_lag,
+                    feedback_delay_steps: feedback_delay,
+                },
+                ..Default::default()
+            };
+            simulate::run_one(&config, &waypoints, &out, options, !no_plots)?;
+        }
+        Command::Reproduce { out, no_plots } => simulate::reproduce(&out, !no_plots)?,
         Command::Bench {
             config,
             steps,

@@ -1,0 +1,167 @@
+//! `setik simulate` and `setik reproduce`: run, write timeseries.csv, summary.json and plots.
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use setik::simulation::{simulate, SimOptions, SimRecord};
+use setik::waypoints::WaypointFile;
+
+/// A progress bar on stderr when it is a terminal.
+fn progress_bar(label: &str) -> impl FnMut(f64) + '_ {
+    let tty = std::io::stderr().is_terminal();
+    move |f: f64| {
+        if tty {
+            let width = 30;
+            let filled = (f * width as f64).round() as usize;
+            eprint!(
+                "\r{label} [{}{}] {:>3.0}%",
+                "#".repeat(filled),
+                " ".repeat(width - filled.min(width)),
+                f * 100.0
+            );
+            if f >= 1.0 {
+                eprintln!();
+            }
+            let _ = std::io::stderr().flush();
+        }
+    }
+}
+
+/// Write one run's files; returns the plot paths.
+fn write(record: &SimRecord, out: &Path, title: &str, plots: bool) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    std::fs::write(out.join("timeseries.csv"), record.to_csv())?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&record.summary)? + "\n",
+    )?;
+    if plots {
+        crate::plots::all(record, out, title)
+    } else {
+        Ok(Vec::new())
+    }
+}
+
+pub(crate) fn run_one(
+    config: &Path,
+    waypoints: &Path,
+    out: &Path,
+    options: SimOptions,
+    plots: bool,
+) -> Result<()> {
+    let cfg = setik::config::load_path(config)?;
+    let wp = WaypointFile::load(waypoints)?;
+    let t0 = Instant::now();
+    let record = simulate(&cfg, &wp, options, progress_bar("simulate"))?;
+    let elapsed = t0.elapsed().as_secs_f64();
+    let title = format!(
+        "{} + {}",
+        config.file_stem().unwrap_or_default().to_string_lossy(),
+        waypoints.file_stem().unwrap_or_default().to_string_lossy()
+    );
+    let paths = write(&record, out, &title, plots)?;
+    let s = &record.summary;
+    println!(
+        "simulated {:.1} s ({} steps) in {:.3} s ({:.0}x real time)",
+        s.duration_s,
+        s.steps,
+        elapsed,
+        s.duration_s / elapsed.max(1e-9)
+    );
+    println!("{}", serde_json::to_string_pretty(s)?);
+    println!("wrote {}/timeseries.csv, summary.json", out.display());
+    for p in paths {
+        println!("plot: {}", p.display());
+    }
+    Ok(())
+}
+
+/// The paper's four experiments: (name, config, waypoints).
+pub(crate) const EXPERIMENTS: [(&str, &str, &str); 4] = [
+    (
+        "case1_joint_limits",
+        "case1_joint_limits.yaml",
+        "case1_square.yaml",
+    ),
+    (
+        "case1_joint_limits_opt",
+        "case1_joint_limits_opt.yaml",
+        "case1_square.yaml",
+    ),
+    (
+        "case2_manipulability",
+        "case2_manipulability.yaml",
+        "case2_line.yaml",
+    ),
+    (
+        "case2_manipulability_opt",
+        "case2_manipulability_opt.yaml",
+        "case2_line.yaml",
+    ),
+];
+
+/// The `config/` directory: next to the executable's source tree when run from the repository.
+fn config_dir() -> PathBuf {
+    let here = PathBuf::from("config");
+    if here.join(EXPERIMENTS[0].1).exists() {
+        return here;
+    }
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config")
+}
+
+pub(crate) fn reproduce(out: &Path, plots: bool) -> Result<()> {
+    let dir = config_dir();
+    let t0 = Instant::now();
+    let mut rows = Vec::new();
+    let mut all_plots = Vec::new();
+    for (name, config, waypoints) in EXPERIMENTS {
+        let cfg = setik::config::load_path(&dir.join(config))?;
+        let wp = WaypointFile::load(&dir.join(waypoints))?;
+        let record = simulate(&cfg, &wp, SimOptions::default(), progress_bar(name))?;
+        all_plots.extend(write(&record, &out.join(name), name, plots)?);
+        rows.push((name, record.summary));
+    }
+    println!(
+        "{:<26} {:>11} {:>22} {:>12} {:>12} {:>10} {:>10}",
+        "experiment",
+        "activations",
+        "joints reaching limits",
+        "rms err [mm]",
+        "max err [mm]",
+        "min w",
+        "violations"
+    );
+    for (name, s) in &rows {
+        let act: usize = s.activations.values().sum();
+        println!(
+            "{:<26} {:>11} {:>22} {:>12.2} {:>12.2} {:>10} {:>10}",
+            name,
+            act,
+            s.joints_reaching_limits.len(),
+            s.rms_tracking_error_m * 1e3,
+            s.max_tracking_error_m * 1e3,
+            s.min_manipulability
+                .map_or("-".to_string(), |w| format!("{w:.4}")),
+            s.safety_violations
+        );
+    }
+    for (name, s) in &rows {
+        if !s.joints_reaching_limits.is_empty() {
+            println!(
+                "{name}: joints reaching limits: {}",
+                s.joints_reaching_limits.join(", ")
+            );
+        }
+    }
+    for p in all_plots {
+        println!("plot: {}", p.display());
+    }
+    println!(
+        "4 experiments in {:.2} s; outputs in {}",
+        t0.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(())
+}
