@@ -1,8 +1,10 @@
 # Paper case study 2 (Di Lillo et al. 2019, §IV-B), without the optimization task:
 #   (1) manipulability (set-based, minimum threshold), (2) end-effector position and orientation.
-# w = sqrt(det(J Jᵀ)) of the 6×7 Jacobian; the Jaco²'s largest w is about 0.13. The line of
-# config/case2_line.yaml (issue 3) passes a configuration where w falls to ~1e-5 without the
-# set-based task; with it, w never goes below the safety threshold 0.01.
+# Path: config/case2_line.yaml. w = sqrt(det(J Jᵀ)) of the 6×7 Jacobian (about 0.023 at Home,
+# 0.1 at most). With the pose task alone w falls to ~4e-4 on the line; here it is kept at or
+# above the safety threshold 0.004 (activation 0.005): the task activates on the way up and
+# again on the way back, and the tip leaves the line meanwhile (the paper: twice).
+# release_rate: hysteresis against chattering at the threshold (config/README.md).
 robot:
   urdf: ../urdf/j2s7s300.urdf
   base: j2s7s300_link_base
@@ -20,9 +22,10 @@ hierarchy:
     task: manipulability
     role: set_based
     jacobian: pose
-    gain: 5.0
-    safety_min: 0.01
-    activation_min: 0.015
+    gain: 2.0
+    safety_min: 0.004
+    activation_min: 0.005
+    release_rate: 0.0005
 
   - name: ee_pose
     task: pose
