@@ -34,7 +34,9 @@ hierarchy:                           # order = priority, first is highest
     twin_gain: 0.5
 
   # Keep away from singularities: w = sqrt(det(J Jᵀ)) of the 6×7 Jacobian never below 0.005.
-  # (The arm's largest w is about 0.1; at Home it is 0.023.)
+  # (The arm's largest w is about 0.1; at Home it is 0.023.) Its gradient is only a few 1e-2
+  # long, below the solver's ε = 0.05, so this level has its own ε: otherwise it would be damped
+  # all the time and, active, let the pose task push w through its threshold.
   - name: manipulability
     task: manipulability
     role: set_based
@@ -43,6 +45,7 @@ hierarchy:                           # order = priority, first is highest
     safety_min: 0.005
     activation_min: 0.006
     release_rate: 0.0005
+    singular_value_threshold: 0.005
     twin: true
     twin_gain: 0.2
     twin_desired: 1.2                # beyond the arm's maximum, as in the paper

@@ -71,6 +71,10 @@ pub struct Level {
     pub desired: Desired,
     /// Feed-forward σ̇_d per row ([m/s; rad/s] for frame tasks), first `task.dim()` entries used.
     pub feedforward: [f64; MAX_ROWS],
+    /// This level's own damping (λ_max, ε), overriding the solver's: a task whose Jacobian is
+    /// small by nature (a manipulability gradient of a few 1e-2) needs a smaller ε, or it is
+    /// damped, and leaks, all the time.
+    pub damping: Option<crate::solver::Damping>,
 }
 
 impl Level {
@@ -83,6 +87,7 @@ impl Level {
             gain: [gain; MAX_ROWS],
             desired: Desired::HoldCurrent,
             feedforward: [0.0; MAX_ROWS],
+            damping: None,
         }
     }
 

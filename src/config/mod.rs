@@ -102,6 +102,15 @@ pub fn load_default() -> Result<Config, Error> {
     )
 }
 
+/// A configuration from YAML text whose URDF is given as text too (the `robot.urdf` path is then
+/// only a name): how the binary loads the files it embeds.
+///
+/// # Errors
+/// As [`load_path`].
+pub fn load_with_urdf_text(text: &str, source: &str, urdf: &str) -> Result<Config, Error> {
+    load(text, source, UrdfSource::Text(urdf))
+}
+
 /// Parse YAML text with a configuration schema, line/column in the error.
 pub(crate) fn parse_yaml<T: for<'de> serde::Deserialize<'de>>(
     text: &str,

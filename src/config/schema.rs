@@ -84,11 +84,44 @@ fn default_state_timeout_ms() -> f64 {
 }
 
 /// Per-row gains: one number for every row, or one per row.
-#[derive(Debug, Deserialize, Clone)]
-#[serde(untagged)]
+#[derive(Debug, Clone)]
 pub(crate) enum RawGain {
     Uniform(f64),
     Rows(Vec<f64>),
+}
+
+// Hand-written rather than `#[serde(untagged)]`, whose error ("data did not match any variant")
+// names neither the value nor what is allowed.
+impl<'de> Deserialize<'de> for RawGain {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = RawGain;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a gain: a number [1/s], or a list of one number per task row")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<RawGain, E> {
+                Ok(RawGain::Uniform(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<RawGain, E> {
+                Ok(RawGain::Uniform(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<RawGain, E> {
+                Ok(RawGain::Uniform(v as f64))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<RawGain, A::Error> {
+                let mut rows = Vec::new();
+                while let Some(v) = seq.next_element::<f64>()? {
+                    rows.push(v);
+                }
+                Ok(RawGain::Rows(rows))
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 /// One joint of a `joint_limits` entry.
@@ -120,6 +153,9 @@ pub(crate) struct RawLevel {
     pub(crate) activation_margin_rad: Option<f64>,
     /// Hysteresis on deactivation [σ units/s]; see `Thresholds::with_release_rate`.
     pub(crate) release_rate: Option<f64>,
+    /// This entry's own λ_max and ε (its levels, not its twins).
+    pub(crate) damping: Option<f64>,
+    pub(crate) singular_value_threshold: Option<f64>,
 
     // set-based scalar tasks (manipulability, joint_position)
     pub(crate) physical_min: Option<f64>,

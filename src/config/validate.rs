@@ -145,6 +145,11 @@ pub(crate) fn hierarchy(raw: &RawConfig, model: &Model, rate_hz: f64) -> R<Hiera
         level(l, &path, model, rate_hz, &mut levels, &mut twins)
             .map_err(|e| e.at_line(line, column))?;
         debug_assert!(levels.len() > before);
+        if let Some(d) = level_damping(l, &path, raw).map_err(|e| e.at_line(line, column))? {
+            for lv in &mut levels[before..] {
+                lv.damping = Some(d);
+            }
+        }
     }
     // §III / Fig. 2: the twins go to the low-priority end, in the order of their safety tasks.
     for t in twins {
@@ -161,6 +166,21 @@ pub(crate) fn hierarchy(raw: &RawConfig, model: &Model, rate_hz: f64) -> R<Hiera
         );
     }
     Ok(Hierarchy { levels })
+}
+
+/// An entry's own damping: `damping` (λ_max) and/or `singular_value_threshold` (ε), the other
+/// taken from `solver`.
+fn level_damping(l: &RawLevel, path: &str, raw: &RawConfig) -> R<Option<Damping>> {
+    if l.damping.is_none() && l.singular_value_threshold.is_none() {
+        return Ok(None);
+    }
+    let max = nonneg(l.damping, raw.solver.damping, &format!("{path}.damping"))?;
+    let threshold = nonneg(
+        l.singular_value_threshold,
+        raw.solver.singular_value_threshold,
+        &format!("{path}.singular_value_threshold"),
+    )?;
+    Ok(Some(Damping { max, threshold }))
 }
 
 /// An optimization twin, appended after every YAML level.

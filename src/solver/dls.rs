@@ -20,11 +20,13 @@ use nalgebra::{Const, Dim, Matrix1, SMatrix};
 /// The small symmetric matrices the solver meets (m ≤ 8): concrete impls, because
 /// nalgebra's eigen-decomposition and determinant need dimension bounds a bare const generic
 /// cannot name.
-pub trait SmallSymmetric {
+pub trait SmallSymmetric: Sized {
     /// Smallest eigenvalue.
     fn min_eigenvalue(&self) -> f64;
     /// Determinant.
     fn det(&self) -> f64;
+    /// Pseudo-inverse with every eigenvalue ≤ `tol` treated as zero.
+    fn truncated_inverse(&self, tol: f64) -> Self;
 }
 
 impl SmallSymmetric for Matrix1<f64> {
@@ -33,6 +35,10 @@ impl SmallSymmetric for Matrix1<f64> {
     }
     fn det(&self) -> f64 {
         self[(0, 0)]
+    }
+    fn truncated_inverse(&self, tol: f64) -> Self {
+        let a = self[(0, 0)];
+        Matrix1::new(if a > tol { 1.0 / a } else { 0.0 })
     }
 }
 
@@ -44,6 +50,17 @@ macro_rules! small_symmetric {
             }
             fn det(&self) -> f64 {
                 self.determinant()
+            }
+            fn truncated_inverse(&self, tol: f64) -> Self {
+                let e = self.symmetric_eigen();
+                let mut out = Self::zeros();
+                for (k, &l) in e.eigenvalues.iter().enumerate() {
+                    if l > tol {
+                        let v = e.eigenvectors.column(k);
+                        out += v * v.transpose() / l;
+                    }
+                }
+                out
             }
         }
     )*};
@@ -131,6 +148,50 @@ where
 
 /// Iterations of inverse iteration before falling back to the eigen-decomposition.
 pub const INVERSE_ITERATIONS: usize = 24;
+
+/// Relative tolerance of the exact path: eigenvalues of J̃J̃ᵀ below this fraction of tr(J Jᵀ)
+/// (singular values below 1e-6 of the block's size) are treated as zero.
+pub const EXACT_PATH_TOLERANCE: f64 = 1e-12;
+
+/// (J̃J̃ᵀ + λ²I)⁻¹ of one level, applied to M-vectors on the stack.
+#[derive(Debug, Clone)]
+pub enum GramInverse<const M: usize> {
+    /// Cholesky factor of J̃J̃ᵀ + λ²I: the damped inverse.
+    Damped(nalgebra::Cholesky<f64, Const<M>>),
+    /// Truncated pseudo-inverse of J̃J̃ᵀ: the exact path (λ_max = 0). A floor λ² would turn the
+    /// round-off left in a fully dependent block (J̃ ≈ 1e-12) back into an O(1) velocity that
+    /// overrides the levels above; dropping those directions keeps them exactly annihilated.
+    Truncated(SMatrix<f64, M, M>),
+}
+
+impl<const M: usize> GramInverse<M>
+where
+    SMatrix<f64, M, M>: SmallSymmetric,
+{
+    /// The inverse of level Gram matrix `a` with damping `lambda2` from [`damping_for`]; on the
+    /// exact path (`d.max == 0`) the truncated pseudo-inverse relative to `scale` = tr(J Jᵀ).
+    /// `None` only for a non-finite `a`.
+    pub fn new(a: SMatrix<f64, M, M>, lambda2: f64, d: Damping, scale: f64) -> Option<Self> {
+        if !a.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        if d.max == 0.0 {
+            return Some(Self::Truncated(a.truncated_inverse(
+                EXACT_PATH_TOLERANCE * scale.max(f64::MIN_POSITIVE),
+            )));
+        }
+        factor(a, lambda2).map(Self::Damped)
+    }
+
+    /// v ← (J̃J̃ᵀ + λ²I)⁻¹ v.
+    #[inline]
+    pub fn solve_mut(&self, v: &mut SMatrix<f64, M, 1>) {
+        match self {
+            Self::Damped(c) => c.solve_mut(v),
+            Self::Truncated(p) => *v = *p * *v,
+        }
+    }
+}
 
 /// Factor A + λ²I. Returns `None` only if the matrix is not finite.
 #[inline]

@@ -163,6 +163,10 @@ struct LevelWs {
     own: DVector<f64>,
     /// NSB: (λ², σ_min) of J_k itself, reused when J̃_k = J_k (P = I above it).
     own_damping: (f64, f64),
+    /// tr(J_k J_kᵀ) this step: the scale of the exact path's truncation.
+    scale: f64,
+    /// This level's damping: its own, or the solver's.
+    damping: Damping,
     /// σ (scalar tasks).
     value: f64,
     band: Band,
@@ -268,6 +272,18 @@ impl Solver {
                     )));
                 }
             }
+            if let Some(d) = level.damping {
+                if !(d.max >= 0.0
+                    && d.max.is_finite()
+                    && d.threshold >= 0.0
+                    && d.threshold.is_finite())
+                {
+                    return Err(Error::Invalid(format!(
+                        "level {:?}: damping max = {}, threshold = {}: both must be finite and ≥ 0",
+                        level.name, d.max, d.threshold
+                    )));
+                }
+            }
             for g in &level.gain[..m] {
                 if !(g.is_finite() && *g >= 0.0) {
                     return Err(Error::Invalid(format!(
@@ -294,6 +310,8 @@ impl Solver {
                 xdot: [0.0; MAX_ROWS],
                 own: DVector::zeros(n),
                 own_damping: (dls::LAMBDA2_FLOOR, f64::INFINITY),
+                scale: 0.0,
+                damping: level.damping.unwrap_or(params.damping),
                 value: 0.0,
                 band: Band::Free,
                 manip_source,
@@ -496,7 +514,6 @@ impl Solver {
                 &mut self.levels,
                 &self.inserted,
                 self.params.composition,
-                self.params.damping,
                 &mut self.p,
                 &mut self.qdot,
                 &mut self.sigma_min,
@@ -637,7 +654,7 @@ impl Solver {
             }
             let needed = !set_based || ws.band != Band::Free;
             if self.params.composition == Composition::Nsb && needed {
-                dispatch_rows!(ws.m, own_velocity(ws, self.params.damping));
+                dispatch_rows!(ws.m, own_velocity(ws));
             }
         }
     }
@@ -716,7 +733,6 @@ fn compose(
     levels: &mut [LevelWs],
     inserted: &[bool],
     composition: Composition,
-    damping: Damping,
     p: &mut DMatrix<f64>,
     qdot: &mut DVector<f64>,
     sigma_min: &mut f64,
@@ -735,7 +751,6 @@ fn compose(
         let update_p = Some(k) != last;
         let f = Fresh {
             composition,
-            damping,
             update_p,
             p_is_identity,
         };
@@ -769,18 +784,20 @@ where
 
 /// NSB, per step: each level's own velocity q̇_k = J_k# ẋ_k (eq. 4), which does not depend on
 /// the mode, so the mode search reuses it.
-fn own_velocity<const M: usize>(ws: &mut LevelWs, damping: Damping)
+fn own_velocity<const M: usize>(ws: &mut LevelWs)
 where
     Const<M>: Dim,
     SMatrix<f64, M, M>: dls::SmallSymmetric,
 {
+    let damping = ws.damping;
     let jac = ws.jac.as_slice();
     let a = gram::<M>(jac);
     let (l2, sv) = dls::damping_for(&a, damping);
     ws.own_damping = (l2, sv);
+    ws.scale = a.trace();
     let own = ws.own.as_mut_slice();
     own.fill(0.0);
-    if let Some(ch) = dls::factor(a, l2) {
+    if let Some(ch) = dls::GramInverse::new(a, l2, damping, ws.scale) {
         let mut y = SVector::<f64, M>::from_column_slice(&ws.xdot[..M]);
         ch.solve_mut(&mut y);
         for (o, col) in own.iter_mut().zip(jac.chunks_exact(M)) {
@@ -793,7 +810,6 @@ where
 #[derive(Debug, Clone, Copy)]
 struct Fresh {
     composition: Composition,
-    damping: Damping,
     /// Compute P_k (false for the last inserted level).
     update_p: bool,
     /// P_{k−1} = I (no level above was inserted).
@@ -833,13 +849,18 @@ where
         jt_col.copy_from_slice(&acc);
     }
     let a = gram::<M>(jt);
+    let damping = ws.damping;
     let (lambda2, sigma_min) = if f.p_is_identity && f.composition == Composition::Nsb {
         // J̃ = J: its damping was computed with q̇_k this step.
         ws.own_damping
     } else {
-        dls::damping_for(&a, f.damping)
+        dls::damping_for(&a, damping)
     };
-    let Some(chol) = dls::factor(a, lambda2) else {
+    if f.composition == Composition::Recursive || ws.scale.is_nan() || ws.scale <= 0.0 {
+        // tr(J Jᵀ), the scale of the exact path's truncation (NSB computed it with q̇_k).
+        ws.scale = gram::<M>(jac).trace();
+    }
+    let Some(chol) = dls::GramInverse::new(a, lambda2, damping, ws.scale) else {
         // Non-finite Jacobian: contribute nothing (the output check reports it).
         return 0.0;
     };

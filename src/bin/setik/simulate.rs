@@ -2,6 +2,7 @@
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
+
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -78,47 +79,46 @@ pub(crate) fn run_one(
     Ok(())
 }
 
-/// The paper's four experiments: (name, config, waypoints).
-pub(crate) const EXPERIMENTS: [(&str, &str, &str); 4] = [
+/// The paper's four experiments: (name, config file, config YAML, waypoint YAML), embedded so that
+/// `setik reproduce` needs no file next to the binary.
+pub(crate) const EXPERIMENTS: [(&str, &str, &str, &str); 4] = [
     (
         "case1_joint_limits",
         "case1_joint_limits.yaml",
-        "case1_square.yaml",
+        include_str!("../../../config/case1_joint_limits.yaml"),
+        include_str!("../../../config/case1_square.yaml"),
     ),
     (
         "case1_joint_limits_opt",
         "case1_joint_limits_opt.yaml",
-        "case1_square.yaml",
+        include_str!("../../../config/case1_joint_limits_opt.yaml"),
+        include_str!("../../../config/case1_square.yaml"),
     ),
     (
         "case2_manipulability",
         "case2_manipulability.yaml",
-        "case2_line.yaml",
+        include_str!("../../../config/case2_manipulability.yaml"),
+        include_str!("../../../config/case2_line.yaml"),
     ),
     (
         "case2_manipulability_opt",
         "case2_manipulability_opt.yaml",
-        "case2_line.yaml",
+        include_str!("../../../config/case2_manipulability_opt.yaml"),
+        include_str!("../../../config/case2_line.yaml"),
     ),
 ];
 
-/// The `config/` directory: next to the executable's source tree when run from the repository.
-fn config_dir() -> PathBuf {
-    let here = PathBuf::from("config");
-    if here.join(EXPERIMENTS[0].1).exists() {
-        return here;
-    }
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config")
-}
-
 pub(crate) fn reproduce(out: &Path, plots: bool) -> Result<()> {
-    let dir = config_dir();
     let t0 = Instant::now();
     let mut rows = Vec::new();
     let mut all_plots = Vec::new();
-    for (name, config, waypoints) in EXPERIMENTS {
-        let cfg = setik::config::load_path(&dir.join(config))?;
-        let wp = WaypointFile::load(&dir.join(waypoints))?;
+    for (name, file, config, waypoints) in EXPERIMENTS {
+        let cfg = setik::config::load_with_urdf_text(
+            config,
+            &format!("<embedded config/{file}>"),
+            setik::config::JACO2_URDF,
+        )?;
+        let wp = WaypointFile::from_str(waypoints, "<embedded waypoints>")?;
         let record = simulate(&cfg, &wp, SimOptions::default(), progress_bar(name))?;
         all_plots.extend(write(&record, &out.join(name), name, plots)?);
         rows.push((name, record.summary));
