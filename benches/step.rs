@@ -29,6 +29,11 @@ fn bench_case(c: &mut Criterion, name: &str, q: [f64; 7]) {
         .unwrap();
     s.step(&q, &mut out).unwrap();
     let in_band = out.in_band_count;
+    assert_eq!(
+        in_band,
+        if name.ends_with("free") { 0 } else { 3 },
+        "{name}"
+    );
     c.bench_function(&format!("{name} ({in_band} in band)"), |b| {
         b.iter_batched_ref(
             || (),
@@ -43,11 +48,12 @@ fn bench_case(c: &mut Criterion, name: &str, q: [f64; 7]) {
 
 fn steps(c: &mut Criterion) {
     bench_case(c, "jaco2_default/free", HOME);
-    // Joints 2, 4, 6 between their activation and safety thresholds.
+    // Joints 2, 4, 6 between their activation and safety thresholds (config/jaco2_default.yaml:
+    // σ_s = limit ∓ 0.05, σ_a = σ_s ∓ 0.03).
     let mut q = HOME;
-    q[1] = 0.93;
-    q[3] = 5.65;
-    q[5] = 1.23;
+    q[1] = 0.885;
+    q[3] = 5.695;
+    q[5] = 1.20;
     bench_case(c, "jaco2_default/three_in_band", q);
 }
 

@@ -124,6 +124,7 @@ where
     let Some(chol) = a.cholesky() else {
         return 0.0;
     };
+    let trace = a.trace();
     // A fixed start with distinct entries; exact orthogonality to the wanted eigenvector is
     // broken by rounding, and the fallback covers slow convergence.
     let mut v = SMatrix::<f64, M, 1>::from_fn(|i, _| 1.0 + 0.37 * i as f64);
@@ -138,7 +139,9 @@ where
         v /= norm;
         // Rayleigh quotient vᵀAv (an upper bound of λ_min that converges to it).
         let next = (a * v).dot(&v);
-        if (mu - next).abs() <= 1e-10 * next.abs() {
+        // Converged, relatively, or to within round-off of the block's size (a rank-deficient
+        // block has several eigenvalues at ~0 and the quotient only wanders among them).
+        if (mu - next).abs() <= 1e-10 * next.abs() + 1e-14 * trace {
             return next;
         }
         mu = next;
