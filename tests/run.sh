@@ -15,4 +15,14 @@ cargo build --release --locked --all-targets
 NETNS=""
 if [ -x ../shared/netns-run ]; then NETNS=../shared/netns-run; fi
 echo "== cargo test --release ${NETNS:+(inside $NETNS)}"
-${NETNS} cargo test --release --frozen
+log=$(mktemp)
+set +e
+${NETNS} cargo test --release --frozen 2>&1 | tee "$log"
+status=${PIPESTATUS[0]}
+set -e
+# One closing line for the whole run, summed over every test binary.
+passed=$(grep -Eo '[0-9]+ passed' "$log" | awk '{s+=$1} END {print s+0}')
+failed=$(grep -Eo '[0-9]+ failed' "$log" | awk '{s+=$1} END {print s+0}')
+rm -f "$log"
+echo "tests: ${passed} passed, ${failed} failed"
+exit "$status"
