@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use anyhow::{anyhow, Result};
+use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use setik::simulation::SimRecord;
@@ -101,63 +102,70 @@ fn panel(
         .x_label_area_size(32)
         .y_label_area_size(64);
     if log_y {
-        let lo = y
-            .iter()
-            .cloned()
-            .filter(|v| *v > 0.0)
-            .fold(f64::INFINITY, f64::min)
-            .min(
-                safety
-                    .iter()
-                    .cloned()
-                    .filter(|v| *v > 0.0)
-                    .fold(f64::INFINITY, f64::min),
-            );
+        // A log axis needs a positive range: from half the smallest positive value shown.
+        let positive_min = |v: &[f64]| {
+            v.iter()
+                .cloned()
+                .filter(|x| *x > 0.0)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let lo = positive_min(y).min(positive_min(safety));
         let lo = if lo.is_finite() { lo * 0.5 } else { 1e-6 };
         let hi = hi.max(lo * 10.0);
-        let mut chart = builder
+        let chart = builder
             .build_cartesian_2d(0.0..t_end, (lo..hi).log_scale())
             .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc("t [s]")
-            .y_desc(y_desc)
-            .draw()
-            .map_err(e)?;
-        for &(a, b) in active {
-            chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [(a, lo), (b, hi)],
-                    ACTIVE.mix(0.25).filled(),
-                )))
-                .map_err(e)?;
-        }
-        for (v, c) in safety
+        // Only positive samples exist on a log axis.
+        let points: Vec<(f64, f64)> = t
             .iter()
-            .map(|v| (v, SAFETY))
-            .chain(activation.iter().map(|v| (v, ACTIVATION)))
-        {
-            chart
-                .draw_series(DashedLineSeries::new(
-                    [(0.0, *v), (t_end, *v)],
-                    8,
-                    6,
-                    c.stroke_width(2),
-                ))
-                .map_err(e)?;
-        }
-        chart
-            .draw_series(LineSeries::new(
-                t.iter()
-                    .zip(y)
-                    .filter(|(_, v)| **v > 0.0)
-                    .map(|(a, b)| (*a, *b)),
-                BLUE.stroke_width(2),
-            ))
-            .map_err(e)?;
-        return Ok(());
+            .zip(y)
+            .filter(|(_, v)| **v > 0.0)
+            .map(|(a, b)| (*a, *b))
+            .collect();
+        return draw_panel(
+            chart,
+            y_desc,
+            (lo, hi),
+            t_end,
+            &points,
+            safety,
+            activation,
+            active,
+        );
     }
-    let mut chart = builder.build_cartesian_2d(0.0..t_end, lo..hi).map_err(e)?;
+    let chart = builder.build_cartesian_2d(0.0..t_end, lo..hi).map_err(e)?;
+    let points: Vec<(f64, f64)> = t.iter().zip(y).map(|(a, b)| (*a, *b)).collect();
+    draw_panel(
+        chart,
+        y_desc,
+        (lo, hi),
+        t_end,
+        &points,
+        safety,
+        activation,
+        active,
+    )
+}
+
+/// The contents of a panel, for either a linear or a log value axis.
+#[allow(clippy::too_many_arguments)]
+fn draw_panel<Y>(
+    mut chart: ChartContext<
+        '_,
+        BitMapBackend<'_>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, Y>,
+    >,
+    y_desc: &str,
+    (lo, hi): (f64, f64),
+    t_end: f64,
+    points: &[(f64, f64)],
+    safety: &[f64],
+    activation: &[f64],
+    active: &[(f64, f64)],
+) -> Result<()>
+where
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
     chart
         .configure_mesh()
         .x_desc("t [s]")
@@ -188,7 +196,7 @@ fn panel(
     }
     chart
         .draw_series(LineSeries::new(
-            t.iter().zip(y).map(|(a, b)| (*a, *b)),
+            points.iter().copied(),
             BLUE.stroke_width(2),
         ))
         .map_err(e)?;
