@@ -36,9 +36,11 @@
 //! value, (11)–(12) deactivation conditions.
 
 pub mod config;
+pub mod controller;
 pub mod error;
 pub mod hierarchy;
 pub mod model;
+pub mod ros;
 pub mod set_based;
 pub mod sim;
 pub mod simulation;

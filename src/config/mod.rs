@@ -40,6 +40,61 @@ pub struct Config {
     pub params: SolverParams,
     /// Rate and watchdog.
     pub timing: Timing,
+    /// The ROS 2 node's settings.
+    pub node: NodeConfig,
+}
+
+/// How the node sends its joint velocity command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputAdapter {
+    /// std_msgs/Float64MultiArray [rad/s] for ros2_control's JointGroupVelocityController.
+    Float64MultiArray,
+    /// kinova_msgs/JointVelocity [deg/s] for the kinova driver (7 joints).
+    KinovaJointVelocity,
+    /// sensor_msgs/JointState with the velocities [rad/s].
+    JointState,
+}
+
+impl OutputAdapter {
+    /// YAML name.
+    pub fn name(self) -> &'static str {
+        match self {
+            OutputAdapter::Float64MultiArray => "float64_multi_array",
+            OutputAdapter::KinovaJointVelocity => "kinova_joint_velocity",
+            OutputAdapter::JointState => "joint_state",
+        }
+    }
+    /// The topic a driver listens on for this adapter.
+    pub fn default_topic(self) -> &'static str {
+        match self {
+            OutputAdapter::Float64MultiArray => "/forward_velocity_controller/commands",
+            OutputAdapter::KinovaJointVelocity => "/j2s7s300_driver/in/joint_velocity",
+            OutputAdapter::JointState => "/ik_controller/joint_velocity",
+        }
+    }
+}
+
+/// Validated `node:` section.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeConfig {
+    /// Joint state input topic.
+    pub joint_states_topic: String,
+    /// Output adapter.
+    pub output: OutputAdapter,
+    /// Command topic.
+    pub command_topic: String,
+    /// Model joint index for each command entry (chain order by default).
+    pub command_joints: Vec<usize>,
+    /// Zero entries appended to a Float64MultiArray command (fingers).
+    pub extra_zero_entries: usize,
+    /// Predict the state from the commands between measurements.
+    pub predict_state: bool,
+    /// Trajectory bounds of incoming waypoints.
+    pub limits: crate::waypoints::Limits,
+    /// `~/ee_pose` and `/diagnostics` rate [Hz].
+    pub status_rate_hz: f64,
+    /// The loopback's joint-state rate [Hz].
+    pub loopback_rate_hz: f64,
 }
 
 impl Config {
@@ -156,7 +211,9 @@ fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error>
         .map_err(in_file)?;
     let (params, timing) = validate::solver_params(&model, &raw.solver).map_err(in_file)?;
     let hierarchy = validate::hierarchy(&raw, &model, timing.rate_hz).map_err(in_file)?;
+    let node = validate::node(&raw.node, &model).map_err(in_file)?;
     Ok(Config {
+        node,
         source: source.to_string(),
         urdf_path,
         model,
@@ -221,6 +278,19 @@ impl Config {
             p.max_in_band,
             1u32 << p.max_in_band,
             self.timing.state_timeout_ms
+        );
+        let nd = &self.node;
+        let _ = writeln!(
+            s,
+            "node: joint states from {}, commands on {} ({}, {} joints{}), state prediction {}, waypoint speed ≤ {} m/s and {} rad/s",
+            nd.joint_states_topic,
+            nd.command_topic,
+            nd.output.name(),
+            nd.command_joints.len(),
+            if nd.extra_zero_entries > 0 { format!(" + {} zero entries", nd.extra_zero_entries) } else { String::new() },
+            if nd.predict_state { "on" } else { "off" },
+            nd.limits.linear_speed,
+            nd.limits.angular_speed
         );
         let _ = writeln!(
             s,

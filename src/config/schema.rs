@@ -14,6 +14,26 @@ pub(crate) struct RawConfig {
     #[serde(default)]
     pub(crate) solver: RawSolver,
     pub(crate) hierarchy: Vec<Spanned<RawLevel>>,
+    #[serde(default)]
+    pub(crate) node: RawNode,
+}
+
+/// The ROS 2 node's settings (`setik run` / `setik loopback`).
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawNode {
+    pub(crate) joint_states_topic: Option<String>,
+    pub(crate) output: Option<String>,
+    pub(crate) command_topic: Option<String>,
+    pub(crate) command_joints: Option<Vec<String>>,
+    pub(crate) extra_zero_entries: Option<usize>,
+    pub(crate) predict_state: Option<bool>,
+    pub(crate) max_linear_speed: Option<f64>,
+    pub(crate) max_angular_speed: Option<f64>,
+    pub(crate) max_linear_acceleration: Option<f64>,
+    pub(crate) max_angular_acceleration: Option<f64>,
+    pub(crate) status_rate_hz: Option<f64>,
+    pub(crate) loopback_rate_hz: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

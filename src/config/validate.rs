@@ -122,6 +122,87 @@ pub(crate) fn solver_params(model: &Model, s: &RawSolver) -> R<(SolverParams, Ti
     ))
 }
 
+/// The `node:` section.
+pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeConfig> {
+    use super::OutputAdapter as O;
+    let output = match n.output.as_deref().unwrap_or("float64_multi_array") {
+        "float64_multi_array" => O::Float64MultiArray,
+        "kinova_joint_velocity" => O::KinovaJointVelocity,
+        "joint_state" => O::JointState,
+        other => {
+            return Err(err(
+                "node.output",
+                format!("{other:?}: allowed values are float64_multi_array (ros2_control, rad/s), kinova_joint_velocity (kinova driver, deg/s), joint_state"),
+            ))
+        }
+    };
+    let command_joints = match &n.command_joints {
+        None => (0..model.dof()).collect(),
+        Some(names) => {
+            let mut v = Vec::new();
+            for (i, name) in names.iter().enumerate() {
+                v.push(
+                    model
+                        .joint_index(name)
+                        .map_err(|m| err(format!("node.command_joints[{i}]"), m))?,
+                );
+            }
+            v
+        }
+    };
+    if output == O::KinovaJointVelocity && command_joints.len() != 7 {
+        return Err(err(
+            "node.command_joints",
+            format!(
+                "kinova_joint_velocity carries exactly 7 joints; {} given",
+                command_joints.len()
+            ),
+        ));
+    }
+    let pos = |v: Option<f64>, d: f64, k: &str| positive(v, d, &format!("node.{k}"));
+    let linear_speed = pos(n.max_linear_speed, 0.05, "max_linear_speed")?;
+    let angular_speed = pos(n.max_angular_speed, 0.3, "max_angular_speed")?;
+    let topic = |t: &Option<String>, d: &str, k: &str| -> R<String> {
+        let t = t.clone().unwrap_or_else(|| d.to_string());
+        if t.is_empty()
+            || t.contains("//")
+            || t.ends_with('/')
+            || t.chars()
+                .any(|c| !(c.is_ascii_alphanumeric() || "_/~".contains(c)))
+        {
+            return Err(err(
+                format!("node.{k}"),
+                format!("{t:?} is not a valid ROS topic name"),
+            ));
+        }
+        Ok(t)
+    };
+    Ok(super::NodeConfig {
+        joint_states_topic: topic(&n.joint_states_topic, "joint_states", "joint_states_topic")?,
+        output,
+        command_topic: topic(&n.command_topic, output.default_topic(), "command_topic")?,
+        command_joints,
+        extra_zero_entries: n.extra_zero_entries.unwrap_or(0),
+        predict_state: n.predict_state.unwrap_or(true),
+        limits: crate::waypoints::Limits {
+            linear_speed,
+            angular_speed,
+            linear_acceleration: pos(
+                n.max_linear_acceleration,
+                2.0 * linear_speed,
+                "max_linear_acceleration",
+            )?,
+            angular_acceleration: pos(
+                n.max_angular_acceleration,
+                2.0 * angular_speed,
+                "max_angular_acceleration",
+            )?,
+        },
+        status_rate_hz: pos(n.status_rate_hz, 10.0, "status_rate_hz")?,
+        loopback_rate_hz: pos(n.loopback_rate_hz, 100.0, "loopback_rate_hz")?,
+    })
+}
+
 /// The YAML hierarchy → levels, with joint limits expanded and twins appended.
 pub(crate) fn hierarchy(raw: &RawConfig, model: &Model, rate_hz: f64) -> R<Hierarchy> {
     let mut levels: Vec<Level> = Vec::new();

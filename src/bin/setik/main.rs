@@ -12,6 +12,7 @@ use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod demo;
 mod plots;
 mod simulate;
 
@@ -119,6 +120,40 @@ enum Command {
         #[arg(long)]
         no_plots: bool,
     },
+    /// The ROS 2 controller node `ik_controller` (default: the embedded Jaco² configuration).
+    /// Domain from ROS_DOMAIN_ID; ROS_LOCALHOST_ONLY=1 keeps it on loopback.
+    Run {
+        /// Configuration YAML.
+        config: Option<PathBuf>,
+    },
+    /// The kinematic loopback node: integrates the commands, publishes joint states.
+    Loopback {
+        /// Configuration YAML (the command adapter and topic come from its `node:` section).
+        config: Option<PathBuf>,
+        /// Joint-state rate [Hz] (default: the config's node.loopback_rate_hz).
+        #[arg(long)]
+        rate_hz: Option<f64>,
+        /// Extra latency of each joint state [ms].
+        #[arg(long, default_value_t = 0.0)]
+        latency_ms: f64,
+        /// Fraction of joint states dropped (seeded), 0..1.
+        #[arg(long, default_value_t = 0.0)]
+        drop: f64,
+        /// Take each command as one 10 ms point (the kinova driver) instead of holding it
+        /// (ros2_control).
+        #[arg(long)]
+        point_per_message: bool,
+        /// Start configuration, comma separated [rad] (default: Jaco² Home or limit mid-points).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        initial_q: Option<Vec<f64>>,
+    },
+    /// The main job with no robot: node + loopback over DDS on a domain of their own, localhost
+    /// only, fed the case-study-1 square as waypoints; prints progress and the tracking figures.
+    Demo {
+        /// Give up after this long [s].
+        #[arg(long, default_value_t = 90.0)]
+        timeout: f64,
+    },
     /// Time the solver step over a fixed pseudo-random set of configurations and targets.
     Bench {
         /// Configuration YAML (default: the embedded Jaco² hierarchy).
@@ -175,6 +210,51 @@ fn run() -> anyhow::Result<()> {
             simulate::run_one(&config, &waypoints, &out, options, !no_plots)?;
         }
         Command::Reproduce { out, no_plots } => simulate::reproduce(&out, !no_plots)?,
+        Command::Run { config } => {
+            let cfg = load(config.as_ref())?;
+            let network = setik::ros::Network::from_env()?;
+            runtime()?.block_on(async move {
+                let context = setik::ros::context(network)?;
+                eprintln!(
+                    "setik: ik_controller on domain {}{}, {} Hz, commands on {} ({})",
+                    network.domain_id,
+                    if network.localhost_only {
+                        " (localhost only)"
+                    } else {
+                        ""
+                    },
+                    cfg.timing.rate_hz,
+                    cfg.node.command_topic,
+                    cfg.node.output.name()
+                );
+                setik::ros::node::run(cfg, context, setik::ros::shutdown_signal()).await
+            })?;
+        }
+        Command::Loopback {
+            config,
+            rate_hz,
+            latency_ms,
+            drop,
+            point_per_message,
+            initial_q,
+        } => {
+            let cfg = load(config.as_ref())?;
+            let network = setik::ros::Network::from_env()?;
+            let options = demo::loopback_options(
+                &cfg,
+                rate_hz,
+                latency_ms,
+                drop,
+                point_per_message,
+                initial_q,
+            )?;
+            runtime()?.block_on(async move {
+                let context = setik::ros::context(network)?;
+                setik::ros::loopback::run(cfg, options, context, setik::ros::shutdown_signal())
+                    .await
+            })?;
+        }
+        Command::Demo { timeout } => runtime()?.block_on(demo::run(timeout))?,
         Command::Bench {
             config,
             steps,
@@ -193,6 +273,13 @@ fn run() -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?)
 }
 
 fn fk(

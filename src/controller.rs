@@ -1,0 +1,329 @@
+//! The node's per-tick logic as plain data, with time as an argument: measurements and goals in,
+//! a joint velocity command out. No ROS, no clock, no allocation per tick (a goal that arrives
+//! may allocate when it is queued, never the tick).
+//!
+//! What it adds around [`Solver`]:
+//! - **Start without a jump**: until the first valid state nothing moves; then the target is the
+//!   current pose, and waypoints are queued behind it ([`Trajectory`]).
+//! - **Watchdog**: no measurement for `state_timeout` ⇒ zero command and [`Status::StaleState`];
+//!   the trajectory clock stops meanwhile, so the target does not run away while the arm waits,
+//!   and control resumes from where it was when fresh states return.
+//! - **Bad state**: NaN/inf or wrong length never reaches the solver: zero command,
+//!   [`Status::BadState`].
+//! - **Slow feedback**: between measurements the state is predicted from the node's own
+//!   commands, q̂ ← q̂ + q̇_cmd·dt within the position limits (the kinova driver reports at
+//!   10 Hz but needs 100 Hz commands); a measurement replaces the prediction.
+//! - **Goal events**: waypoint reached, path done with its tracking figures.
+
+use nalgebra::Isometry3;
+
+use crate::config::Config;
+use crate::error::StepError;
+use crate::hierarchy::{Desired, Role};
+use crate::task::Task;
+use crate::trajectory::Trajectory;
+use crate::waypoints::{Limits, Waypoint};
+use crate::{Error, Solver, StepOutput};
+
+/// Why the last command was what it was.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Status {
+    /// No valid joint state received yet: zero command.
+    WaitingForState,
+    /// Solving normally.
+    Running,
+    /// The last measurement is older than the timeout: zero command.
+    StaleState {
+        /// Age of the last measurement [s].
+        age_s: f64,
+    },
+    /// The last measurement was rejected: zero command.
+    BadState(StepError),
+    /// The solver refused the (predicted) state: zero command.
+    SolverError(StepError),
+}
+
+impl Status {
+    /// True when the command is the zero (safe) command.
+    pub fn is_safe_stop(&self) -> bool {
+        !matches!(self, Status::Running)
+    }
+}
+
+/// A goal event, for the node's event topic.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// Waypoint `index` (counted over the node's life) was reached.
+    WaypointReached {
+        /// Index.
+        index: usize,
+    },
+    /// The queue is done; tracking figures over the path.
+    PathDone {
+        /// RMS of |p_d − p| [m].
+        rms_error_m: f64,
+        /// Max of |p_d − p| [m].
+        max_error_m: f64,
+        /// Distance from the tip to the final waypoint [m].
+        final_error_m: f64,
+    },
+}
+
+/// Node timing and limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerOptions {
+    /// Watchdog [s].
+    pub state_timeout_s: f64,
+    /// Predict the state from the commands between measurements.
+    pub predict: bool,
+    /// Trajectory bounds for incoming waypoints.
+    pub limits: Limits,
+}
+
+/// The per-tick controller.
+#[derive(Debug)]
+pub struct Controller {
+    solver: Solver,
+    out: StepOutput,
+    op_level: usize,
+    op_task: Task,
+    traj: Trajectory,
+    options: ControllerOptions,
+    /// Estimated configuration (measurement or prediction).
+    q_est: Vec<f64>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    last_cmd: Vec<f64>,
+    /// Time of the last valid measurement [s].
+    last_measurement: Option<f64>,
+    /// A measurement arrived since the last tick.
+    fresh: bool,
+    bad_state: Option<StepError>,
+    status: Status,
+    /// Trajectory time: advances only while running.
+    traj_time: f64,
+    last_tick: Option<f64>,
+    started: bool,
+    /// Path statistics since the queue last became non-empty.
+    sum_sq: f64,
+    max_err: f64,
+    samples: usize,
+    last_waypoint: Option<usize>,
+    path_active: bool,
+}
+
+impl Controller {
+    /// A controller for a validated configuration.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] if the hierarchy has no equality frame task to follow goals, or the
+    /// solver cannot be built.
+    pub fn new(cfg: &Config, options: ControllerOptions) -> Result<Self, Error> {
+        let solver = cfg.solver()?;
+        let Some(op_level) = solver
+            .hierarchy()
+            .levels
+            .iter()
+            .position(|l| matches!(l.role, Role::Equality) && !l.task.is_scalar())
+        else {
+            return Err(Error::Invalid(
+                "the hierarchy has no equality position/orientation/pose level for the goals"
+                    .into(),
+            ));
+        };
+        let op_task = solver.hierarchy().levels[op_level].task.clone();
+        let n = cfg.model.dof();
+        Ok(Self {
+            out: solver.output(),
+            op_level,
+            op_task,
+            traj: Trajectory::new(Isometry3::identity(), options.limits, 1024),
+            options,
+            q_est: vec![0.0; n],
+            lower: cfg.model.joints.iter().map(|j| j.lower).collect(),
+            upper: cfg.model.joints.iter().map(|j| j.upper).collect(),
+            last_cmd: vec![0.0; n],
+            last_measurement: None,
+            fresh: false,
+            bad_state: None,
+            status: Status::WaitingForState,
+            traj_time: 0.0,
+            last_tick: None,
+            started: false,
+            sum_sq: 0.0,
+            max_err: 0.0,
+            samples: 0,
+            last_waypoint: None,
+            path_active: false,
+            solver,
+        })
+    }
+
+    /// The solver (model, hierarchy, last outputs).
+    pub fn solver(&self) -> &Solver {
+        &self.solver
+    }
+
+    /// The last step's output (valid when [`Controller::status`] is running).
+    pub fn output(&self) -> &StepOutput {
+        &self.out
+    }
+
+    /// Status of the last tick.
+    pub fn status(&self) -> Status {
+        self.status
+    }
+
+    /// The estimated configuration.
+    pub fn q_estimate(&self) -> &[f64] {
+        &self.q_est
+    }
+
+    /// The current desired pose of the operational task (after the last tick).
+    pub fn desired_pose(&mut self) -> Isometry3<f64> {
+        self.traj.sample(self.traj_time).pose
+    }
+
+    /// True once a valid state has been seen (the tip pose is then known).
+    pub fn started(&self) -> bool {
+        self.started
+    }
+
+    /// Waypoints still queued or running.
+    pub fn has_path(&self) -> bool {
+        self.path_active
+    }
+
+    /// A joint measurement at time `t` [s], in the model's joint order. Allocation-free.
+    ///
+    /// # Errors
+    /// The [`StepError`] of a wrong length or a non-finite entry; the measurement is dropped
+    /// and the next tick commands zero.
+    pub fn measurement(&mut self, q: &[f64], t: f64) -> Result<(), StepError> {
+        if let Err(e) = self.solver.model().check_q(q) {
+            self.bad_state = Some(e);
+            return Err(e);
+        }
+        self.bad_state = None;
+        self.q_est.copy_from_slice(q);
+        self.last_measurement = Some(t);
+        self.fresh = true;
+        Ok(())
+    }
+
+    /// Append waypoints to the queue (`replace = false`, the node's `~/waypoint`) or replace
+    /// the queue, starting from the current desired pose (`replace = true`, `~/path`).
+    /// Before the first state, goals are refused (there is no pose to start from).
+    ///
+    /// # Errors
+    /// A message if no state has been received yet.
+    pub fn goal(&mut self, waypoints: &[Waypoint], replace: bool) -> Result<(), String> {
+        if !self.started {
+            return Err("no joint state received yet: the start pose is unknown".into());
+        }
+        if replace {
+            let here = self.traj.sample(self.traj_time).pose;
+            self.traj.replace(here);
+            // Segments restart at the trajectory clock.
+            for w in waypoints {
+                self.traj.push(w, self.traj_time);
+            }
+        } else {
+            for w in waypoints {
+                self.traj.push(w, self.traj_time);
+            }
+        }
+        if !waypoints.is_empty() {
+            if !self.path_active {
+                self.sum_sq = 0.0;
+                self.max_err = 0.0;
+                self.samples = 0;
+            }
+            self.path_active = true;
+        }
+        Ok(())
+    }
+
+    /// One control tick at time `t` [s]: writes the joint velocity command into `cmd` (zero
+    /// whenever [`Status::is_safe_stop`]), and an event if one happened. Allocation-free.
+    pub fn tick(&mut self, t: f64, cmd: &mut [f64]) -> Option<Event> {
+        let dt = self.last_tick.map_or(0.0, |last| (t - last).max(0.0));
+        self.last_tick = Some(t);
+        cmd.fill(0.0);
+        // Predict across missing measurements from what was commanded.
+        if !self.fresh && self.options.predict && self.status == Status::Running {
+            for i in 0..self.q_est.len() {
+                self.q_est[i] =
+                    (self.q_est[i] + self.last_cmd[i] * dt).clamp(self.lower[i], self.upper[i]);
+            }
+        }
+        self.fresh = false;
+        self.status = match (self.bad_state, self.last_measurement) {
+            (Some(e), _) => Status::BadState(e),
+            (None, None) => Status::WaitingForState,
+            (None, Some(tm)) if t - tm > self.options.state_timeout_s => {
+                Status::StaleState { age_s: t - tm }
+            }
+            _ => Status::Running,
+        };
+        if self.status != Status::Running {
+            self.last_cmd.fill(0.0);
+            return None;
+        }
+        if !self.started {
+            // No jump at start: the target is where the arm is.
+            let model = self.solver.model();
+            let mut data = self.solver.data().clone();
+            crate::model::forward_kinematics(model, &mut data, &self.q_est);
+            self.traj = Trajectory::new(data.tip, self.options.limits, 1024);
+            self.started = true;
+        }
+        self.traj_time += dt;
+        let s = self.traj.sample(self.traj_time);
+        let (desired, ff): (Desired, &[f64]) = match self.op_task {
+            Task::Position => (Desired::Position(s.pose.translation.vector), &s.twist[..3]),
+            Task::Orientation => (Desired::Orientation(s.pose.rotation), &s.twist[3..]),
+            _ => (Desired::Pose(s.pose), &s.twist[..]),
+        };
+        // Cannot fail: the pose is finite and fits the frame task.
+        let _ = self.solver.set_desired(self.op_level, desired, ff);
+        match self.solver.step(&self.q_est, &mut self.out) {
+            Ok(()) => {
+                cmd.copy_from_slice(&self.out.qdot);
+                self.last_cmd.copy_from_slice(&self.out.qdot);
+            }
+            Err(e) => {
+                self.status = Status::SolverError(e);
+                self.last_cmd.fill(0.0);
+                return None;
+            }
+        }
+        // Tracking figures and events.
+        let err = (s.pose.translation.vector - self.out.tip.translation.vector).norm();
+        if self.path_active {
+            self.sum_sq += err * err;
+            self.max_err = self.max_err.max(err);
+            self.samples += 1;
+        }
+        if let Some(w) = s.waypoint {
+            if self.last_waypoint.is_some_and(|last| w > last) {
+                let reached = w - 1;
+                self.last_waypoint = Some(w);
+                return Some(Event::WaypointReached { index: reached });
+            }
+            self.last_waypoint.get_or_insert(w);
+        }
+        if self.path_active && s.done && self.traj_time >= self.traj.end_time() {
+            self.path_active = false;
+            let final_error_m = (self.traj.final_pose().translation.vector
+                - self.out.tip.translation.vector)
+                .norm();
+            return Some(Event::PathDone {
+                rms_error_m: (self.sum_sq / self.samples.max(1) as f64).sqrt(),
+                max_error_m: self.max_err,
+                final_error_m,
+            });
+        }
+        None
+    }
+}

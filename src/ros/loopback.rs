@@ -1,0 +1,266 @@
+//! `setik loopback`: a kinematic stand-in for the arm. It subscribes to the configured output
+//! adapter's command topic (converting units), integrates with the URDF's velocity and position
+//! limits ([`crate::sim::Integrator`]) and publishes `joint_states` at a fixed rate.
+//!
+//! Command semantics, as the real drivers: ros2_control's JointGroupVelocityController holds
+//! the last command ([`Hold::LastCommand`]); the kinova driver consumes one 10 ms point per
+//! message and stops when they run out ([`Hold::PointPerMessage`]).
+
+use std::collections::{HashMap, VecDeque};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use futures::StreamExt;
+use ros2_client::{Context, MessageTypeName, NodeName, NodeOptions, QosProfile};
+
+use super::msg::*;
+use super::{resolve, topic_name, RosError};
+use crate::config::{Config, OutputAdapter, SplitMix64};
+use crate::sim::{Integrator, IntegratorOptions};
+
+/// How a received command is applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Hold {
+    /// Until the next command (ros2_control).
+    LastCommand,
+    /// For 10 ms each, queued (the kinova driver).
+    PointPerMessage,
+}
+
+/// Loopback options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopbackOptions {
+    /// Start configuration.
+    pub initial_q: Vec<f64>,
+    /// Joint-state publishing (and integration) rate [Hz].
+    pub rate_hz: f64,
+    /// Extra delay of each published joint state [ms].
+    pub latency_ms: f64,
+    /// Fraction of joint states not published (seeded), 0..1.
+    pub drop_fraction: f64,
+    /// Command semantics.
+    pub hold: Hold,
+    /// Joint-state topic.
+    pub topic: String,
+}
+
+fn create<T>(r: Result<T, impl std::fmt::Debug>, what: &str) -> Result<T, RosError> {
+    r.map_err(|e| RosError::Create(format!("{what}: {e:?}")))
+}
+
+/// Run the loopback until `shutdown` resolves.
+///
+/// # Errors
+/// [`RosError`] for bad options or entities that cannot be created.
+pub async fn run(
+    cfg: Config,
+    options: LoopbackOptions,
+    context: Context,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), RosError> {
+    let model = cfg.model.clone();
+    let n = model.dof();
+    if !(options.rate_hz > 0.0 && options.rate_hz.is_finite()) {
+        return Err(RosError::Invalid(format!(
+            "loopback rate {} Hz: must be > 0",
+            options.rate_hz
+        )));
+    }
+    if !(0.0..=1.0).contains(&options.drop_fraction)
+        || options.latency_ms.is_nan()
+        || options.latency_ms < 0.0
+    {
+        return Err(RosError::Invalid(
+            "drop fraction must be in [0, 1] and latency ≥ 0 ms".into(),
+        ));
+    }
+    let mut arm = Integrator::new(
+        &model,
+        &cfg.params.velocity_limits,
+        &options.initial_q,
+        IntegratorOptions::default(),
+    )
+    .map_err(|m| RosError::Invalid(format!("initial q: {m}")))?;
+
+    let mut node = create(
+        context.new_node(
+            create(NodeName::new("/", "setik_loopback"), "name")?,
+            NodeOptions::new().enable_rosout(false),
+        ),
+        "node",
+    )?;
+    let spinner = create(node.spinner(), "spinner")?;
+    tokio::spawn(async move {
+        let _ = spinner.spin().await;
+    });
+    let reliable = QosProfile::publisher_default();
+    let js_full = resolve(&options.topic, "setik_loopback");
+    let js_topic = create(
+        node.create_topic(
+            &topic_name(&js_full)?,
+            MessageTypeName::new("sensor_msgs", "JointState"),
+            &reliable,
+        ),
+        &js_full,
+    )?;
+    let js_pub = create(
+        node.create_publisher::<JointState>(&js_topic, Some(reliable.clone())),
+        &js_full,
+    )?;
+
+    // Commands, converted to rad/s in model order.
+    let commands: Arc<Mutex<VecDeque<Vec<f64>>>> = Arc::new(Mutex::new(VecDeque::new()));
+    let cmd_full = resolve(&cfg.node.command_topic, "setik_loopback");
+    let joints = cfg.node.command_joints.clone();
+    macro_rules! subscribe {
+        ($ty:ty, $pkg:expr, $name:expr, $convert:expr) => {{
+            let topic = create(
+                node.create_topic(
+                    &topic_name(&cmd_full)?,
+                    MessageTypeName::new($pkg, $name),
+                    &reliable,
+                ),
+                &cmd_full,
+            )?;
+            let sub = create(
+                node.create_subscription::<$ty>(&topic, Some(reliable.clone())),
+                &cmd_full,
+            )?;
+            let (commands, joints) = (commands.clone(), joints.clone());
+            let convert = $convert;
+            tokio::spawn(async move {
+                let mut stream = std::pin::pin!(sub.async_stream());
+                while let Some(Ok((m, _))) = stream.next().await {
+                    if let Some(v) = convert(&m, &joints) {
+                        if let Ok(mut q) = commands.lock() {
+                            q.push_back(v);
+                            // A real buffer has bounds too (the kinova arm's: 2000 points).
+                            while q.len() > 2000 {
+                                q.pop_front();
+                            }
+                        }
+                    }
+                }
+            });
+        }};
+    }
+    let names: HashMap<String, usize> = model
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| (j.name.clone(), i))
+        .collect();
+    match cfg.node.output {
+        OutputAdapter::Float64MultiArray => subscribe!(
+            Float64MultiArray,
+            "std_msgs",
+            "Float64MultiArray",
+            move |m: &Float64MultiArray, joints: &Vec<usize>| {
+                (m.data.len() >= joints.len()).then(|| {
+                    let mut v = vec![0.0; n];
+                    for (k, &j) in joints.iter().enumerate() {
+                        v[j] = m.data[k];
+                    }
+                    v
+                })
+            }
+        ),
+        OutputAdapter::KinovaJointVelocity => subscribe!(
+            KinovaJointVelocity,
+            "kinova_msgs",
+            "JointVelocity",
+            move |m: &KinovaJointVelocity, joints: &Vec<usize>| {
+                let d = [
+                    m.joint1, m.joint2, m.joint3, m.joint4, m.joint5, m.joint6, m.joint7,
+                ];
+                let mut v = vec![0.0; n];
+                for (k, &j) in joints.iter().enumerate() {
+                    v[j] = (d[k] as f64).to_radians();
+                }
+                Some(v)
+            }
+        ),
+        OutputAdapter::JointState => subscribe!(
+            JointState,
+            "sensor_msgs",
+            "JointState",
+            move |m: &JointState, _joints: &Vec<usize>| {
+                let mut v = vec![0.0; n];
+                for (name, vel) in m.name.iter().zip(&m.velocity) {
+                    if let Some(&i) = names.get(name) {
+                        v[i] = *vel;
+                    }
+                }
+                Some(v)
+            }
+        ),
+    }
+
+    let period = Duration::from_secs_f64(1.0 / options.rate_hz);
+    let dt = period.as_secs_f64();
+    let joint_names = model.joint_names();
+    let mut current = vec![0.0; n];
+    let mut rng = SplitMix64(0x100b_bac0);
+    let mut delayed: VecDeque<(Instant, JointState)> = VecDeque::new();
+    let mut ticker = tokio::time::interval(period);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            _ = ticker.tick() => {}
+        }
+        // Apply commands.
+        let steps = match options.hold {
+            Hold::LastCommand => {
+                if let Ok(mut q) = commands.lock() {
+                    if let Some(last) = q.drain(..).next_back() {
+                        current = last;
+                    }
+                }
+                vec![(current.clone(), dt)]
+            }
+            Hold::PointPerMessage => {
+                // One 10 ms point per message; out of points, the arm stops.
+                let points = (dt / 0.01).round().max(1.0) as usize;
+                let mut v = Vec::with_capacity(points);
+                if let Ok(mut q) = commands.lock() {
+                    for _ in 0..points {
+                        v.push((q.pop_front().unwrap_or_else(|| vec![0.0; n]), 0.01));
+                    }
+                }
+                v
+            }
+        };
+        for (cmd, h) in steps {
+            arm.step(&cmd, h);
+        }
+        let msg = JointState {
+            header: Header {
+                stamp: Time::now(),
+                frame_id: String::new(),
+            },
+            name: joint_names.clone(),
+            position: arm.q().to_vec(),
+            velocity: arm.qdot().to_vec(),
+            effort: Vec::new(),
+        };
+        if options.drop_fraction > 0.0 && rng.next_f64() < options.drop_fraction {
+            continue;
+        }
+        delayed.push_back((
+            Instant::now() + Duration::from_secs_f64(options.latency_ms / 1000.0),
+            msg,
+        ));
+        while delayed
+            .front()
+            .is_some_and(|(due, _)| *due <= Instant::now())
+        {
+            if let Some((_, m)) = delayed.pop_front() {
+                let _ = js_pub.publish(m);
+            }
+        }
+    }
+    drop(node);
+    Ok(())
+}

@@ -1,0 +1,130 @@
+//! The ROS 2 shell: the only module that names ros2_client or tokio. It converts messages to and
+//! from slices around calls into the pure core ([`crate::controller::Controller`],
+//! [`crate::sim::Integrator`]).
+//!
+//! Threads of `setik run`:
+//! - tokio tasks read the subscriptions: joint states go into a latest-value slot (a mutex held
+//!   for a copy of n floats; the control thread only `try_lock`s it, so it never waits), goals
+//!   into a channel;
+//! - the **control thread** sleeps to absolute deadlines (tokio's timer works in 1 ms steps),
+//!   runs one [`Controller::tick`](crate::controller::Controller::tick) and hands the command, a
+//!   fixed-size value, to a bounded channel: nothing in it allocates per cycle;
+//! - the **publisher thread** turns that into the adapter's message and publishes it (messages
+//!   own `Vec`s, so publishing allocates: that is why it is not the control thread).
+//!
+//! ros2-client gaps worked around here: `Context::new()` always uses domain 0 and ignores
+//! `ROS_DOMAIN_ID` / `ROS_LOCALHOST_ONLY`, so [`context`] builds the RustDDS participant itself.
+
+pub mod loopback;
+pub mod msg;
+pub mod node;
+
+use std::net::{IpAddr, Ipv4Addr};
+
+use ros2_client::dds::rustdds;
+use ros2_client::Context;
+
+/// Errors of the ROS shell.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RosError {
+    /// DDS or ROS entity creation failed.
+    #[error("ROS 2: {0}")]
+    Create(String),
+    /// Bad environment or arguments.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Where a participant may talk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Network {
+    /// DDS domain id (0..=232).
+    pub domain_id: u16,
+    /// Only the loopback interface (`ROS_LOCALHOST_ONLY=1`).
+    pub localhost_only: bool,
+}
+
+impl Network {
+    /// From `ROS_DOMAIN_ID` (default 0) and `ROS_LOCALHOST_ONLY` /
+    /// `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`, which ros2-client ignores.
+    ///
+    /// # Errors
+    /// A message naming the variable and its value if it is not a valid domain id.
+    pub fn from_env() -> Result<Self, RosError> {
+        let domain_id = match std::env::var("ROS_DOMAIN_ID") {
+            Ok(v) if !v.trim().is_empty() => v
+                .trim()
+                .parse::<u16>()
+                .ok()
+                .filter(|d| *d <= 232)
+                .ok_or_else(|| {
+                    RosError::Invalid(format!("ROS_DOMAIN_ID={v:?}: must be an integer 0..=232"))
+                })?,
+            _ => 0,
+        };
+        let localhost_only = std::env::var("ROS_LOCALHOST_ONLY").is_ok_and(|v| v.trim() == "1")
+            || std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
+                .is_ok_and(|v| v.trim().eq_ignore_ascii_case("LOCALHOST"));
+        Ok(Self {
+            domain_id,
+            localhost_only,
+        })
+    }
+}
+
+/// A ROS 2 context on `network`.
+///
+/// # Errors
+/// [`RosError::Create`] if the DDS participant cannot be created (ports in use, no interface).
+pub fn context(network: Network) -> Result<Context, RosError> {
+    let mut builder = rustdds::DomainParticipantBuilder::new(network.domain_id);
+    if network.localhost_only {
+        builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+    }
+    let participant = builder.build().map_err(|e| {
+        RosError::Create(format!(
+            "DDS participant on domain {}: {e:?}",
+            network.domain_id
+        ))
+    })?;
+    Context::from_domain_participant(participant).map_err(|e| RosError::Create(format!("{e:?}")))
+}
+
+/// Resolve `~/name` against the node name, and leave absolute or relative names alone.
+pub fn resolve(topic: &str, node: &str) -> String {
+    match topic.strip_prefix("~/") {
+        Some(rest) => format!("/{node}/{rest}"),
+        None if topic.starts_with('/') => topic.to_string(),
+        None => format!("/{topic}"),
+    }
+}
+
+/// A ros2-client topic name from an absolute ROS name (`/a/b`).
+pub(crate) fn topic_name(full: &str) -> Result<ros2_client::Name, RosError> {
+    ros2_client::Name::parse(full).map_err(|e| RosError::Invalid(format!("topic {full:?}: {e:?}")))
+}
+
+/// Resolves when SIGINT or SIGTERM arrives.
+pub async fn shutdown_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(s) => s,
+                Err(_) => {
+                    let _ = ctrl_c.await;
+                    return;
+                }
+            };
+        tokio::select! {
+            _ = ctrl_c => {},
+            _ = term.recv() => {},
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = ctrl_c.await;
+    }
+}

@@ -1,0 +1,206 @@
+//! Serde mirrors of the ROS 2 messages the node uses. Field order *is* the CDR wire format, so
+//! each struct follows its `.msg` definition exactly (linked).
+
+use serde::{Deserialize, Serialize};
+
+/// builtin_interfaces/msg/Time
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Time {
+    /// Seconds.
+    pub sec: i32,
+    /// Nanoseconds within the second.
+    pub nanosec: u32,
+}
+
+impl Time {
+    /// From seconds since the epoch (wall clock).
+    pub fn from_secs_f64(s: f64) -> Self {
+        let sec = s.floor();
+        Self {
+            sec: sec as i32,
+            nanosec: ((s - sec) * 1e9) as u32,
+        }
+    }
+    /// Now, wall clock.
+    pub fn now() -> Self {
+        let d = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap_or_default();
+        Self {
+            sec: d.as_secs() as i32,
+            nanosec: d.subsec_nanos(),
+        }
+    }
+}
+
+/// [std_msgs/msg/Header](https://github.com/ros2/common_interfaces/blob/rolling/std_msgs/msg/Header.msg)
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// Stamp.
+    pub stamp: Time,
+    /// Frame.
+    pub frame_id: String,
+}
+
+/// [sensor_msgs/msg/JointState](https://github.com/ros2/common_interfaces/blob/rolling/sensor_msgs/msg/JointState.msg)
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointState {
+    /// Header.
+    pub header: Header,
+    /// Joint names.
+    pub name: Vec<String>,
+    /// Positions [rad or m].
+    pub position: Vec<f64>,
+    /// Velocities [rad/s or m/s].
+    pub velocity: Vec<f64>,
+    /// Efforts.
+    pub effort: Vec<f64>,
+}
+impl ros2_client::Message for JointState {}
+
+/// geometry_msgs/msg/Point
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// x [m]
+    pub x: f64,
+    /// y [m]
+    pub y: f64,
+    /// z [m]
+    pub z: f64,
+}
+
+/// geometry_msgs/msg/Quaternion
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    /// x
+    pub x: f64,
+    /// y
+    pub y: f64,
+    /// z
+    pub z: f64,
+    /// w
+    pub w: f64,
+}
+
+/// [geometry_msgs/msg/Pose](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/Pose.msg)
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Position.
+    pub position: Point,
+    /// Orientation.
+    pub orientation: Quaternion,
+}
+
+/// [geometry_msgs/msg/PoseStamped](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/PoseStamped.msg)
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseStamped {
+    /// Header.
+    pub header: Header,
+    /// Pose.
+    pub pose: Pose,
+}
+impl ros2_client::Message for PoseStamped {}
+
+/// [geometry_msgs/msg/PoseArray](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/PoseArray.msg)
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseArray {
+    /// Header.
+    pub header: Header,
+    /// Poses.
+    pub poses: Vec<Pose>,
+}
+impl ros2_client::Message for PoseArray {}
+
+/// std_msgs/msg/MultiArrayDimension
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MultiArrayDimension {
+    /// Label.
+    pub label: String,
+    /// Size.
+    pub size: u32,
+    /// Stride.
+    pub stride: u32,
+}
+
+/// std_msgs/msg/MultiArrayLayout
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MultiArrayLayout {
+    /// Dimensions.
+    pub dim: Vec<MultiArrayDimension>,
+    /// Offset.
+    pub data_offset: u32,
+}
+
+/// [std_msgs/msg/Float64MultiArray](https://github.com/ros2/common_interfaces/blob/rolling/std_msgs/msg/Float64MultiArray.msg):
+/// the command of ros2_control's JointGroupVelocityController.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Float64MultiArray {
+    /// Layout (empty for a flat vector, as ros2_control expects).
+    pub layout: MultiArrayLayout,
+    /// Values [rad/s].
+    pub data: Vec<f64>,
+}
+impl ros2_client::Message for Float64MultiArray {}
+
+/// [kinova_msgs/msg/JointVelocity](https://github.com/Kinovarobotics/kinova-ros/blob/master/kinova_msgs/msg/JointVelocity.msg):
+/// the kinova driver's joint velocity command, in **deg/s**.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct KinovaJointVelocity {
+    /// [deg/s]
+    pub joint1: f32,
+    /// [deg/s]
+    pub joint2: f32,
+    /// [deg/s]
+    pub joint3: f32,
+    /// [deg/s]
+    pub joint4: f32,
+    /// [deg/s]
+    pub joint5: f32,
+    /// [deg/s]
+    pub joint6: f32,
+    /// [deg/s]
+    pub joint7: f32,
+}
+impl ros2_client::Message for KinovaJointVelocity {}
+
+/// [std_msgs/msg/String](https://github.com/ros2/common_interfaces/blob/rolling/std_msgs/msg/String.msg)
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct StringMsg {
+    /// Text.
+    pub data: String,
+}
+impl ros2_client::Message for StringMsg {}
+
+/// diagnostic_msgs/msg/KeyValue
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct KeyValue {
+    /// Key.
+    pub key: String,
+    /// Value.
+    pub value: String,
+}
+
+/// [diagnostic_msgs/msg/DiagnosticStatus](https://github.com/ros2/common_interfaces/blob/rolling/diagnostic_msgs/msg/DiagnosticStatus.msg)
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticStatus {
+    /// OK = 0, WARN = 1, ERROR = 2, STALE = 3.
+    pub level: u8,
+    /// Name.
+    pub name: String,
+    /// Message.
+    pub message: String,
+    /// Hardware id.
+    pub hardware_id: String,
+    /// Values.
+    pub values: Vec<KeyValue>,
+}
+
+/// [diagnostic_msgs/msg/DiagnosticArray](https://github.com/ros2/common_interfaces/blob/rolling/diagnostic_msgs/msg/DiagnosticArray.msg)
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticArray {
+    /// Header.
+    pub header: Header,
+    /// Statuses.
+    pub status: Vec<DiagnosticStatus>,
+}
+impl ros2_client::Message for DiagnosticArray {}

@@ -1,0 +1,710 @@
+//! `setik run`: the `ik_controller` node.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use futures::StreamExt;
+use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternion};
+use ros2_client::{Context, MessageTypeName, NodeName, NodeOptions, QosProfile};
+
+use super::msg::*;
+use super::{resolve, topic_name, RosError};
+use crate::config::{Config, OutputAdapter};
+use crate::controller::{Controller, ControllerOptions, Event, Status};
+use crate::waypoints::Waypoint;
+
+/// Most joints a command carries (a 7-DOF arm plus fingers fits easily).
+pub const MAX_JOINTS: usize = 32;
+
+/// Most levels the diagnostics report (fixed-size arrays: the status report is copied out of the
+/// control thread without allocating).
+pub const MAX_LEVELS: usize = 32;
+
+/// The node's name.
+pub const NODE_NAME: &str = "ik_controller";
+
+/// The latest joint state, in model order, written by the subscription and read by the loop.
+#[derive(Debug, Clone, Copy)]
+struct Latest {
+    q: [f64; MAX_JOINTS],
+    /// Incremented by every message.
+    seq: u64,
+    /// When it arrived.
+    at: Option<Instant>,
+}
+
+/// From the control thread to the publisher thread: fixed-size values only (the command is
+/// held inline on purpose: boxing it would allocate every cycle).
+#[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
+enum Out {
+    Command([f64; MAX_JOINTS]),
+    Status(StatusReport),
+    Event(Event),
+    /// A text event from a subscription (goal rejected); allocated off the control thread.
+    Text(String),
+    Shutdown,
+}
+
+/// What the diagnostics and `~/ee_pose` report, copied out of the controller.
+#[derive(Debug, Clone, Copy)]
+struct StatusReport {
+    status: Status,
+    /// The tip pose is known (a valid state has been seen).
+    started: bool,
+    tip: Isometry3<f64>,
+    desired: Isometry3<f64>,
+    levels: usize,
+    active: [bool; MAX_LEVELS],
+    in_band: [bool; MAX_LEVELS],
+    value: [f64; MAX_LEVELS],
+    error: [f64; MAX_LEVELS],
+    manipulability: f64,
+    scale: f64,
+    step_us: f64,
+    lateness_us_max: f64,
+    overruns: u64,
+}
+
+/// A goal for the control thread.
+#[derive(Debug)]
+struct GoalMsg {
+    waypoints: Vec<Waypoint>,
+    replace: bool,
+}
+
+/// Validate a goal pose: frame, finite numbers, a non-zero quaternion (normalised).
+///
+/// # Errors
+/// The reason, naming the field and the value.
+pub fn goal_pose(frame_id: &str, pose: &Pose, base: &str) -> Result<Waypoint, String> {
+    let frame = frame_id.trim_start_matches('/');
+    if !(frame.is_empty() || frame == base) {
+        return Err(format!(
+            "frame_id {frame_id:?} is not the chain's base link {base:?} (or empty)"
+        ));
+    }
+    let p = pose.position;
+    let o = pose.orientation;
+    let position =
+        crate::waypoints::position(&[p.x, p.y, p.z]).map_err(|m| format!("position {m}"))?;
+    let q = [o.x, o.y, o.z, o.w];
+    if let Some(v) = q.iter().find(|v| !v.is_finite()) {
+        return Err(format!("orientation {q:?} has the non-finite entry {v}"));
+    }
+    let quat = NQuaternion::new(o.w, o.x, o.y, o.z);
+    if quat.norm() < 1e-6 {
+        return Err(format!("orientation {q:?} is the zero quaternion"));
+    }
+    Ok(Waypoint {
+        position,
+        orientation: Some(UnitQuaternion::from_quaternion(quat)),
+        hold_s: 0.0,
+    })
+}
+
+fn pose_msg(t: &Isometry3<f64>) -> Pose {
+    let p = t.translation.vector;
+    let r = t.rotation;
+    Pose {
+        position: Point {
+            x: p.x,
+            y: p.y,
+            z: p.z,
+        },
+        orientation: Quaternion {
+            x: r.i,
+            y: r.j,
+            z: r.k,
+            w: r.w,
+        },
+    }
+}
+
+/// The pose of a message as an isometry (for clients such as the demo).
+pub fn pose_from_msg(p: &Pose) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(p.position.x, p.position.y, p.position.z),
+        UnitQuaternion::from_quaternion(NQuaternion::new(
+            p.orientation.w,
+            p.orientation.x,
+            p.orientation.y,
+            p.orientation.z,
+        )),
+    )
+}
+
+fn create<T>(r: Result<T, impl std::fmt::Debug>, what: &str) -> Result<T, RosError> {
+    r.map_err(|e| RosError::Create(format!("{what}: {e:?}")))
+}
+
+/// The event as text for `~/events` (std_msgs/String): `kind key=value ...`.
+pub fn event_text(e: &Event) -> String {
+    match e {
+        Event::WaypointReached { index } => format!("waypoint_reached index={index}"),
+        Event::PathDone {
+            rms_error_m,
+            max_error_m,
+            final_error_m,
+        } => format!(
+            "path_done rms_error_m={rms_error_m:.6} max_error_m={max_error_m:.6} final_error_m={final_error_m:.6}"
+        ),
+    }
+}
+
+/// Run the controller node until `shutdown` resolves; then one zero command is published.
+///
+/// # Errors
+/// [`RosError`] if an entity cannot be created.
+pub async fn run(
+    cfg: Config,
+    context: Context,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), RosError> {
+    let n = cfg.model.dof();
+    if n > MAX_JOINTS || cfg.node.command_joints.len() + cfg.node.extra_zero_entries > MAX_JOINTS {
+        return Err(RosError::Invalid(format!(
+            "at most {MAX_JOINTS} joints per command"
+        )));
+    }
+    if cfg.hierarchy.levels.len() > MAX_LEVELS {
+        return Err(RosError::Invalid(format!(
+            "{} levels: the node reports at most {MAX_LEVELS}",
+            cfg.hierarchy.levels.len()
+        )));
+    }
+    let mut node = create(
+        context.new_node(
+            create(NodeName::new("/", NODE_NAME), "node name")?,
+            NodeOptions::new().enable_rosout(true),
+        ),
+        "node",
+    )?;
+    let spinner = create(node.spinner(), "spinner")?;
+    tokio::spawn(async move {
+        let _ = spinner.spin().await;
+    });
+
+    let reliable = QosProfile::publisher_default();
+    // Joint states: best effort, keep last 1 — matches both reliable and best-effort drivers,
+    // and only the latest value matters.
+    let sensor = QosProfile::subscription_default();
+    let topic =
+        |node: &mut ros2_client::Node, name: &str, pkg: &str, ty: &str, qos: &QosProfile| {
+            let full = resolve(name, NODE_NAME);
+            create(
+                node.create_topic(&topic_name(&full)?, MessageTypeName::new(pkg, ty), qos),
+                &full,
+            )
+        };
+
+    let js_topic = topic(
+        &mut node,
+        &cfg.node.joint_states_topic,
+        "sensor_msgs",
+        "JointState",
+        &sensor,
+    )?;
+    let js_sub = create(
+        node.create_subscription::<JointState>(&js_topic, Some(sensor.clone())),
+        "joint_states subscription",
+    )?;
+    let wp_topic = topic(
+        &mut node,
+        "~/waypoint",
+        "geometry_msgs",
+        "PoseStamped",
+        &reliable,
+    )?;
+    let wp_sub = create(
+        node.create_subscription::<PoseStamped>(&wp_topic, Some(reliable.clone())),
+        "waypoint subscription",
+    )?;
+    let path_topic = topic(&mut node, "~/path", "geometry_msgs", "PoseArray", &reliable)?;
+    let path_sub = create(
+        node.create_subscription::<PoseArray>(&path_topic, Some(reliable.clone())),
+        "path subscription",
+    )?;
+
+    let ee_topic = topic(
+        &mut node,
+        "~/ee_pose",
+        "geometry_msgs",
+        "PoseStamped",
+        &reliable,
+    )?;
+    let ee_pub = create(
+        node.create_publisher::<PoseStamped>(&ee_topic, Some(reliable.clone())),
+        "ee_pose",
+    )?;
+    let diag_topic = topic(
+        &mut node,
+        "/diagnostics",
+        "diagnostic_msgs",
+        "DiagnosticArray",
+        &reliable,
+    )?;
+    let diag_pub = create(
+        node.create_publisher::<DiagnosticArray>(&diag_topic, Some(reliable.clone())),
+        "diagnostics",
+    )?;
+    let ev_topic = topic(&mut node, "~/events", "std_msgs", "String", &reliable)?;
+    let ev_pub = create(
+        node.create_publisher::<StringMsg>(&ev_topic, Some(reliable.clone())),
+        "events",
+    )?;
+    let cmd = CommandPublisher::new(&mut node, &cfg)?;
+
+    // Shared state.
+    let latest = Arc::new(Mutex::new(Latest {
+        q: [f64::NAN; MAX_JOINTS],
+        seq: 0,
+        at: None,
+    }));
+    let stop = Arc::new(AtomicBool::new(false));
+    let (goal_tx, goal_rx) = mpsc::channel::<GoalMsg>();
+    let (out_tx, out_rx) = mpsc::sync_channel::<Out>(64);
+
+    // Joint states → latest slot, matched by name (extra names such as fingers ignored).
+    let index: HashMap<String, usize> = cfg
+        .model
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| (j.name.clone(), i))
+        .collect();
+    {
+        let latest = latest.clone();
+        tokio::spawn(async move {
+            let mut stream = std::pin::pin!(js_sub.async_stream());
+            while let Some(r) = stream.next().await {
+                let Ok((m, _)) = r else { continue };
+                let mut q = [f64::NAN; MAX_JOINTS];
+                for (name, pos) in m.name.iter().zip(&m.position) {
+                    if let Some(&i) = index.get(name) {
+                        q[i] = *pos;
+                    }
+                }
+                // A joint missing from the message (or a position list shorter than the names)
+                // stays NaN: the controller refuses the state and commands zero.
+                if let Ok(mut l) = latest.lock() {
+                    l.q = q;
+                    l.seq += 1;
+                    l.at = Some(Instant::now());
+                }
+            }
+        });
+    }
+    // Goals → validated waypoints; rejections reported on ~/events, the queue unchanged.
+    let base = cfg.model.base.clone();
+    {
+        let (goal_tx, out_tx, base) = (goal_tx.clone(), out_tx.clone(), base.clone());
+        tokio::spawn(async move {
+            let mut stream = std::pin::pin!(wp_sub.async_stream());
+            while let Some(r) = stream.next().await {
+                let Ok((m, _)) = r else { continue };
+                match goal_pose(&m.header.frame_id, &m.pose, &base) {
+                    Ok(w) => {
+                        let _ = goal_tx.send(GoalMsg {
+                            waypoints: vec![w],
+                            replace: false,
+                        });
+                    }
+                    Err(reason) => {
+                        let _ = out_tx.try_send(Out::Text(format!(
+                            "goal_rejected topic=~/waypoint reason={reason}"
+                        )));
+                    }
+                }
+            }
+        });
+    }
+    {
+        let (goal_tx, out_tx) = (goal_tx, out_tx.clone());
+        tokio::spawn(async move {
+            let mut stream = std::pin::pin!(path_sub.async_stream());
+            while let Some(r) = stream.next().await {
+                let Ok((m, _)) = r else { continue };
+                let parsed: Result<Vec<Waypoint>, String> = m
+                    .poses
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| {
+                        goal_pose(&m.header.frame_id, p, &base)
+                            .map_err(|e| format!("poses[{i}]: {e}"))
+                    })
+                    .collect();
+                match parsed {
+                    Ok(waypoints) => {
+                        let _ = goal_tx.send(GoalMsg {
+                            waypoints,
+                            replace: true,
+                        });
+                    }
+                    Err(reason) => {
+                        let _ = out_tx.try_send(Out::Text(format!(
+                            "goal_rejected topic=~/path reason={reason}"
+                        )));
+                    }
+                }
+            }
+        });
+    }
+
+    // The publisher thread.
+    let level_names: Vec<String> = cfg
+        .hierarchy
+        .levels
+        .iter()
+        .map(|l| l.name.clone())
+        .collect();
+    let thresholds: Vec<String> = cfg
+        .hierarchy
+        .levels
+        .iter()
+        .map(|l| l.thresholds().map(|t| t.to_string()).unwrap_or_default())
+        .collect();
+    let base_frame = cfg.model.base.clone();
+    let publisher = std::thread::Builder::new()
+        .name("setik-publish".into())
+        .spawn(move || {
+            while let Ok(out) = out_rx.recv() {
+                match out {
+                    Out::Command(v) => cmd.publish(&v),
+                    Out::Status(s) => {
+                        let stamp = Time::now();
+                        if s.started {
+                            let _ = ee_pub.publish(PoseStamped {
+                                header: Header {
+                                    stamp,
+                                    frame_id: base_frame.clone(),
+                                },
+                                pose: pose_msg(&s.tip),
+                            });
+                        }
+                        let _ = diag_pub.publish(diagnostics(&s, &level_names, &thresholds, stamp));
+                    }
+                    Out::Event(e) => {
+                        let _ = ev_pub.publish(StringMsg {
+                            data: event_text(&e),
+                        });
+                    }
+                    Out::Text(t) => {
+                        let _ = ev_pub.publish(StringMsg { data: t });
+                    }
+                    Out::Shutdown => {
+                        // The zero command went before; give DDS a moment to send it reliably.
+                        std::thread::sleep(Duration::from_millis(100));
+                        break;
+                    }
+                }
+            }
+        })
+        .map_err(|e| RosError::Create(format!("publisher thread: {e}")))?;
+
+    // The control thread.
+    let options = ControllerOptions {
+        state_timeout_s: cfg.timing.state_timeout_ms / 1000.0,
+        predict: cfg.node.predict_state,
+        limits: cfg.node.limits,
+    };
+    let controller =
+        Controller::new(&cfg, options).map_err(|e| RosError::Invalid(e.to_string()))?;
+    let rate = cfg.timing.rate_hz;
+    let status_every = (rate / cfg.node.status_rate_hz).round().max(1.0) as u64;
+    let control = {
+        let (latest, stop, out_tx) = (latest.clone(), stop.clone(), out_tx.clone());
+        std::thread::Builder::new()
+            .name("setik-control".into())
+            .spawn(move || {
+                control_loop(
+                    controller,
+                    rate,
+                    status_every,
+                    latest,
+                    goal_rx,
+                    out_tx,
+                    stop,
+                )
+            })
+            .map_err(|e| RosError::Create(format!("control thread: {e}")))?
+    };
+
+    shutdown.await;
+    stop.store(true, Ordering::SeqCst);
+    let _ = tokio::task::spawn_blocking(move || {
+        let _ = control.join();
+        let _ = publisher.join();
+    })
+    .await;
+    drop(node);
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn control_loop(
+    mut controller: Controller,
+    rate_hz: f64,
+    status_every: u64,
+    latest: Arc<Mutex<Latest>>,
+    goals: Receiver<GoalMsg>,
+    out: SyncSender<Out>,
+    stop: Arc<AtomicBool>,
+) {
+    let n = controller.solver().model().dof();
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let t0 = Instant::now();
+    let mut last_seq = 0u64;
+    let mut q = [0.0f64; MAX_JOINTS];
+    let mut cmd = [0.0f64; MAX_JOINTS];
+    let mut k: u64 = 0;
+    let mut lateness_max = 0.0f64;
+    let mut overruns = 0u64;
+    loop {
+        if stop.load(Ordering::SeqCst) {
+            break;
+        }
+        let deadline = t0 + period * (k as u32);
+        let now = Instant::now();
+        if deadline > now {
+            std::thread::sleep(deadline - now);
+        }
+        let woke = Instant::now();
+        let lateness = woke.saturating_duration_since(deadline).as_secs_f64() * 1e6;
+        lateness_max = lateness_max.max(lateness);
+        let t = woke.duration_since(t0).as_secs_f64();
+        // Latest value, never waiting: if the subscriber holds the lock, use what we have.
+        if let Ok(l) = latest.try_lock() {
+            if l.seq != last_seq {
+                last_seq = l.seq;
+                q[..n].copy_from_slice(&l.q[..n]);
+                let at =
+                    l.at.map_or(t, |a| a.duration_since(t0).as_secs_f64().max(0.0));
+                drop(l);
+                let _ = controller.measurement(&q[..n], at);
+            }
+        }
+        while let Ok(g) = goals.try_recv() {
+            if let Err(reason) = controller.goal(&g.waypoints, g.replace) {
+                let _ = out.try_send(Out::Text(format!("goal_rejected reason={reason}")));
+            }
+        }
+        let event = controller.tick(t, &mut cmd[..n]);
+        let step_done = Instant::now();
+        let _ = out.try_send(Out::Command(cmd));
+        if let Some(e) = event {
+            let _ = out.try_send(Out::Event(e));
+        }
+        if k % status_every == 0 {
+            let desired = controller.desired_pose();
+            let o = controller.output();
+            let levels = o.value.len().min(MAX_LEVELS);
+            let mut report = StatusReport {
+                status: controller.status(),
+                started: controller.started(),
+                tip: o.tip,
+                desired,
+                levels,
+                active: [false; MAX_LEVELS],
+                in_band: [false; MAX_LEVELS],
+                value: [f64::NAN; MAX_LEVELS],
+                error: [f64::NAN; MAX_LEVELS],
+                manipulability: o.manipulability,
+                scale: o.scale,
+                step_us: step_done.duration_since(woke).as_secs_f64() * 1e6,
+                lateness_us_max: lateness_max,
+                overruns,
+            };
+            report.active[..levels].copy_from_slice(&o.active[..levels]);
+            report.in_band[..levels].copy_from_slice(&o.in_band[..levels]);
+            report.value[..levels].copy_from_slice(&o.value[..levels]);
+            report.error[..levels].copy_from_slice(&o.error[..levels]);
+            let _ = out.try_send(Out::Status(report));
+            lateness_max = 0.0;
+        }
+        k += 1;
+        // An overrun: skip the deadlines already missed instead of bursting to catch up.
+        let next = t0 + period * (k as u32);
+        if Instant::now() > next + period {
+            overruns += 1;
+            k = (Instant::now().duration_since(t0).as_secs_f64() * rate_hz).ceil() as u64;
+        }
+    }
+    // Shutdown: one zero command, then let the publisher finish.
+    let _ = out.send(Out::Command([0.0; MAX_JOINTS]));
+    let _ = out.send(Out::Shutdown);
+}
+
+fn diagnostics(
+    s: &StatusReport,
+    names: &[String],
+    thresholds: &[String],
+    stamp: Time,
+) -> DiagnosticArray {
+    let kv = |k: &str, v: String| KeyValue {
+        key: k.to_string(),
+        value: v,
+    };
+    let (level, message) = match s.status {
+        Status::Running => (0u8, "running".to_string()),
+        Status::WaitingForState => (1, "waiting for joint states: zero command".to_string()),
+        Status::StaleState { age_s } => (
+            2,
+            format!(
+                "joint states stale ({:.0} ms old): zero command",
+                age_s * 1e3
+            ),
+        ),
+        Status::BadState(e) => (2, format!("joint state refused ({e}): zero command")),
+        Status::SolverError(e) => (2, format!("solver error ({e}): zero command")),
+    };
+    let p = s.tip.translation.vector;
+    let d = s.desired.translation.vector;
+    let mut status = vec![DiagnosticStatus {
+        level,
+        name: format!("{NODE_NAME}: controller"),
+        message,
+        hardware_id: String::new(),
+        values: vec![
+            kv(
+                "watchdog",
+                if s.status.is_safe_stop() {
+                    "tripped".into()
+                } else {
+                    "ok".into()
+                },
+            ),
+            kv("manipulability", format!("{:.6}", s.manipulability)),
+            kv("velocity_scale", format!("{:.4}", s.scale)),
+            kv("tracking_error_m", format!("{:.6}", (d - p).norm())),
+            kv("step_us", format!("{:.1}", s.step_us)),
+            kv("loop_lateness_max_us", format!("{:.1}", s.lateness_us_max)),
+            kv("overruns", s.overruns.to_string()),
+        ],
+    }];
+    for (k, name) in names.iter().enumerate().take(s.levels) {
+        status.push(DiagnosticStatus {
+            level: 0,
+            name: format!("{NODE_NAME}: task {name}"),
+            message: if s.active.get(k).copied().unwrap_or(false) {
+                "active".into()
+            } else {
+                "inactive".into()
+            },
+            hardware_id: String::new(),
+            values: vec![
+                kv(
+                    "value",
+                    format!("{:.6}", s.value.get(k).copied().unwrap_or(f64::NAN)),
+                ),
+                kv(
+                    "error",
+                    format!("{:.6}", s.error.get(k).copied().unwrap_or(f64::NAN)),
+                ),
+                kv(
+                    "in_band",
+                    s.in_band.get(k).copied().unwrap_or(false).to_string(),
+                ),
+                kv("thresholds", thresholds.get(k).cloned().unwrap_or_default()),
+            ],
+        });
+    }
+    DiagnosticArray {
+        header: Header {
+            stamp,
+            frame_id: String::new(),
+        },
+        status,
+    }
+}
+
+/// The output adapter's publisher.
+enum CommandPublisher {
+    Multi(ros2_client::Publisher<Float64MultiArray>, Vec<usize>, usize),
+    Kinova(ros2_client::Publisher<KinovaJointVelocity>, Vec<usize>),
+    Joint(ros2_client::Publisher<JointState>, Vec<usize>, Vec<String>),
+}
+
+impl CommandPublisher {
+    fn new(node: &mut ros2_client::Node, cfg: &Config) -> Result<Self, RosError> {
+        let qos = QosProfile::publisher_default();
+        let full = resolve(&cfg.node.command_topic, NODE_NAME);
+        let joints = cfg.node.command_joints.clone();
+        let t = |node: &mut ros2_client::Node, pkg: &str, ty: &str| {
+            create(
+                node.create_topic(&topic_name(&full)?, MessageTypeName::new(pkg, ty), &qos),
+                &full,
+            )
+        };
+        Ok(match cfg.node.output {
+            OutputAdapter::Float64MultiArray => {
+                let topic = t(node, "std_msgs", "Float64MultiArray")?;
+                Self::Multi(
+                    create(node.create_publisher(&topic, Some(qos.clone())), &full)?,
+                    joints,
+                    cfg.node.extra_zero_entries,
+                )
+            }
+            OutputAdapter::KinovaJointVelocity => {
+                let topic = t(node, "kinova_msgs", "JointVelocity")?;
+                Self::Kinova(
+                    create(node.create_publisher(&topic, Some(qos.clone())), &full)?,
+                    joints,
+                )
+            }
+            OutputAdapter::JointState => {
+                let topic = t(node, "sensor_msgs", "JointState")?;
+                let names = joints
+                    .iter()
+                    .map(|&j| cfg.model.joints[j].name.clone())
+                    .collect();
+                Self::Joint(
+                    create(node.create_publisher(&topic, Some(qos.clone())), &full)?,
+                    joints,
+                    names,
+                )
+            }
+        })
+    }
+
+    fn publish(&self, qdot: &[f64; MAX_JOINTS]) {
+        match self {
+            Self::Multi(p, joints, extra) => {
+                let mut data: Vec<f64> = joints.iter().map(|&j| qdot[j]).collect();
+                data.extend(std::iter::repeat_n(0.0, *extra));
+                let _ = p.publish(Float64MultiArray {
+                    layout: MultiArrayLayout::default(),
+                    data,
+                });
+            }
+            Self::Kinova(p, j) => {
+                // The kinova driver takes deg/s.
+                let d = |i: usize| qdot[j[i]].to_degrees() as f32;
+                let _ = p.publish(KinovaJointVelocity {
+                    joint1: d(0),
+                    joint2: d(1),
+                    joint3: d(2),
+                    joint4: d(3),
+                    joint5: d(4),
+                    joint6: d(5),
+                    joint7: d(6),
+                });
+            }
+            Self::Joint(p, joints, names) => {
+                let _ = p.publish(JointState {
+                    header: Header {
+                        stamp: Time::now(),
+                        frame_id: String::new(),
+                    },
+                    name: names.clone(),
+                    position: Vec::new(),
+                    velocity: joints.iter().map(|&j| qdot[j]).collect(),
+                    effort: Vec::new(),
+                });
+            }
+        }
+    }
+}

@@ -1,0 +1,498 @@
+//! The ROS 2 node and the kinematic loopback over real DDS (RustDDS on loopback), each test on a
+//! domain of its own. Run inside `../shared/netns-run` (tests/run.sh does): DDS discovery
+//! multicasts, and here it must stay on this machine.
+//!
+//! What a driver or an rclpy script would see: commands of the right type and units, a
+//! waypoint reached, the watchdog's zero commands, NaN states and bad goals refused, and a
+//! zero command at shutdown.
+
+use std::sync::atomic::{AtomicU16, Ordering};
+use std::time::{Duration, Instant};
+
+use futures::StreamExt;
+use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
+use setik::config::{Config, OutputAdapter};
+use setik::ros::loopback::{Hold, LoopbackOptions};
+use setik::ros::msg::*;
+use setik::ros::Network;
+
+static NEXT_DOMAIN: AtomicU16 = AtomicU16::new(0);
+
+/// A fresh domain per test (tests run in parallel threads of one process).
+fn network() -> Network {
+    let base = 150 + (std::process::id() % 40) as u16;
+    Network {
+        domain_id: base + NEXT_DOMAIN.fetch_add(1, Ordering::SeqCst),
+        localhost_only: true,
+    }
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+const HOME: [f64; 7] = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88];
+
+fn loopback_options(cfg: &Config, hold: Hold, rate_hz: f64) -> LoopbackOptions {
+    LoopbackOptions {
+        initial_q: HOME.to_vec(),
+        rate_hz,
+        latency_ms: 0.0,
+        drop_fraction: 0.0,
+        hold,
+        topic: cfg.node.joint_states_topic.clone(),
+    }
+}
+
+/// A test peer: what an rclpy script or a driver would be.
+struct Peer {
+    node: Node,
+    _ctx: ros2_client::Context,
+}
+
+impl Peer {
+    fn new(network: Network) -> Self {
+        let ctx = setik::ros::context(network).unwrap();
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/", "test_peer").unwrap(),
+                NodeOptions::new().enable_rosout(false),
+            )
+            .unwrap();
+        let spinner = node.spinner().unwrap();
+        tokio::spawn(async move {
+            let _ = spinner.spin().await;
+        });
+        Self { node, _ctx: ctx }
+    }
+    fn topic(&mut self, name: &str, pkg: &str, ty: &str) -> ros2_client::dds::rustdds::Topic {
+        self.node
+            .create_topic(
+                &Name::parse(name).unwrap(),
+                MessageTypeName::new(pkg, ty),
+                &QosProfile::publisher_default(),
+            )
+            .unwrap()
+    }
+    fn sub<M: ros2_client::Message + 'static>(
+        &mut self,
+        name: &str,
+        pkg: &str,
+        ty: &str,
+    ) -> ros2_client::Subscription<M> {
+        let t = self.topic(name, pkg, ty);
+        self.node
+            .create_subscription::<M>(&t, Some(QosProfile::publisher_default()))
+            .unwrap()
+    }
+    fn publisher<M: ros2_client::Message>(
+        &mut self,
+        name: &str,
+        pkg: &str,
+        ty: &str,
+    ) -> ros2_client::Publisher<M> {
+        let t = self.topic(name, pkg, ty);
+        self.node
+            .create_publisher::<M>(&t, Some(QosProfile::publisher_default()))
+            .unwrap()
+    }
+}
+
+/// Next message within `timeout`.
+async fn next<M: ros2_client::Message + 'static>(
+    s: &mut (impl futures::Stream<
+        Item = Result<(M, ros2_client::MessageInfo), ros2_client::ros2::ReadError>,
+    > + Unpin),
+    timeout: Duration,
+) -> Option<M> {
+    tokio::time::timeout(timeout, async {
+        while let Some(r) = s.next().await {
+            if let Ok((m, _)) = r {
+                return Some(m);
+            }
+        }
+        None
+    })
+    .await
+    .ok()
+    .flatten()
+}
+
+/// The last message received during `window` (older, buffered samples are skipped).
+async fn latest<M: ros2_client::Message + 'static>(
+    s: &mut (impl futures::Stream<
+        Item = Result<(M, ros2_client::MessageInfo), ros2_client::ros2::ReadError>,
+    > + Unpin),
+    window: Duration,
+) -> Option<M> {
+    let deadline = Instant::now() + window;
+    let mut last = None;
+    while Instant::now() < deadline {
+        if let Some(m) = next(s, deadline - Instant::now()).await {
+            last = Some(m);
+        }
+    }
+    last
+}
+
+/// Wait for an event whose text starts with `prefix`.
+async fn event(
+    s: &mut (impl futures::Stream<
+        Item = Result<(StringMsg, ros2_client::MessageInfo), ros2_client::ros2::ReadError>,
+    > + Unpin),
+    prefix: &str,
+    timeout: Duration,
+) -> Option<String> {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if let Some(m) = next(s, deadline - Instant::now()).await {
+            if m.data.starts_with(prefix) {
+                return Some(m.data);
+            }
+        }
+    }
+    None
+}
+
+fn field(text: &str, key: &str) -> f64 {
+    text.split_whitespace()
+        .find_map(|kv| kv.strip_prefix(key))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(f64::NAN)
+}
+
+#[test]
+fn node_and_loopback_reach_a_waypoint_and_stop_at_zero_on_shutdown() {
+    runtime().block_on(async {
+        let net = network();
+        let cfg = setik::config::load_default().unwrap();
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
+            let _ = rx.wait_for(|v| *v).await;
+        };
+        let lb = tokio::spawn(setik::ros::loopback::run(
+            cfg.clone(),
+            loopback_options(&cfg, Hold::LastCommand, 100.0),
+            setik::ros::context(net).unwrap(),
+            stopped(stop_rx.clone()),
+        ));
+        let node = tokio::spawn(setik::ros::node::run(
+            cfg.clone(),
+            setik::ros::context(net).unwrap(),
+            stopped(stop_rx.clone()),
+        ));
+
+        let mut peer = Peer::new(net);
+        let ee = peer.sub::<PoseStamped>("/ik_controller/ee_pose", "geometry_msgs", "PoseStamped");
+        let ev = peer.sub::<StringMsg>("/ik_controller/events", "std_msgs", "String");
+        let cmds = peer.sub::<Float64MultiArray>(
+            "/forward_velocity_controller/commands",
+            "std_msgs",
+            "Float64MultiArray",
+        );
+        let wp = peer.publisher::<PoseStamped>(
+            "/ik_controller/waypoint",
+            "geometry_msgs",
+            "PoseStamped",
+        );
+        let mut ee = std::pin::pin!(ee.async_stream());
+        let mut ev = std::pin::pin!(ev.async_stream());
+        let mut cmds = std::pin::pin!(cmds.async_stream());
+
+        // The node holds the start pose (no jump) and reports it.
+        let start = next(&mut ee, Duration::from_secs(20))
+            .await
+            .expect("ee_pose");
+        let p0 = start.pose.position;
+        assert!(
+            (p0.x - 0.2659).abs() < 1e-3
+                && (p0.y + 0.2121).abs() < 1e-3
+                && (p0.z - 0.5031).abs() < 1e-3,
+            "{p0:?}"
+        );
+        // Before any goal the tip holds still (the twins may move the arm in the null space).
+        let c = next(&mut cmds, Duration::from_secs(5))
+            .await
+            .expect("commands");
+        assert_eq!(c.data.len(), 7, "one entry per joint, chain order");
+        assert!(
+            c.data.iter().all(|v| v.is_finite() && v.abs() <= 0.84),
+            "{:?}",
+            c.data
+        );
+        let held = latest(&mut ee, Duration::from_millis(500))
+            .await
+            .expect("ee_pose");
+        let d = held.pose.position;
+        let drift = ((d.x - p0.x).powi(2) + (d.y - p0.y).powi(2) + (d.z - p0.z).powi(2)).sqrt();
+        assert!(
+            drift < 1e-3,
+            "the tip must hold its start pose, moved {drift} m"
+        );
+
+        // A waypoint 5 cm away, same orientation; resend until the node moves (discovery).
+        let mut goal = start.clone();
+        goal.pose.position.z += 0.05;
+        goal.header.frame_id = "j2s7s300_link_base".into();
+        let mut done = None;
+        for _ in 0..5 {
+            let _ = wp.publish(goal.clone());
+            done = event(&mut ev, "path_done", Duration::from_secs(8)).await;
+            if done.is_some() {
+                break;
+            }
+        }
+        let done = done.expect("path_done event");
+        assert!(field(&done, "final_error_m=") < 1e-3, "{done}");
+        assert!(field(&done, "max_error_m=") < 5e-3, "{done}");
+        let end = latest(&mut ee, Duration::from_millis(500)).await.unwrap();
+        assert!(
+            (end.pose.position.z - (p0.z + 0.05)).abs() < 2e-3,
+            "{:?}",
+            end.pose.position
+        );
+
+        // Shutdown: the last command is zero.
+        let _ = stop_tx.send(true);
+        let mut last = None;
+        while let Some(c) = next(&mut cmds, Duration::from_millis(800)).await {
+            last = Some(c);
+        }
+        let last = last.expect("commands until shutdown");
+        assert!(
+            last.data.iter().all(|v| *v == 0.0),
+            "last command {:?}",
+            last.data
+        );
+        node.await.unwrap().unwrap();
+        lb.await.unwrap().unwrap();
+    });
+}
+
+#[test]
+fn watchdog_nan_states_and_bad_goals_give_zero_commands_and_reasons() {
+    runtime().block_on(async {
+        let net = network();
+        let cfg = setik::config::load_default().unwrap();
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let node = tokio::spawn(setik::ros::node::run(
+            cfg.clone(),
+            setik::ros::context(net).unwrap(),
+            async move {
+                let mut rx = stop_rx;
+                let _ = rx.wait_for(|v| *v).await;
+            },
+        ));
+        let mut peer = Peer::new(net);
+        let js = peer.publisher::<JointState>("/joint_states", "sensor_msgs", "JointState");
+        let cmds = peer.sub::<Float64MultiArray>(
+            "/forward_velocity_controller/commands",
+            "std_msgs",
+            "Float64MultiArray",
+        );
+        let diag =
+            peer.sub::<DiagnosticArray>("/diagnostics", "diagnostic_msgs", "DiagnosticArray");
+        let ev = peer.sub::<StringMsg>("/ik_controller/events", "std_msgs", "String");
+        let wp = peer.publisher::<PoseStamped>(
+            "/ik_controller/waypoint",
+            "geometry_msgs",
+            "PoseStamped",
+        );
+        let mut cmds = std::pin::pin!(cmds.async_stream());
+        let mut diag = std::pin::pin!(diag.async_stream());
+        let mut ev = std::pin::pin!(ev.async_stream());
+        let names: Vec<String> = cfg.model.joint_names();
+        let state = |q: &[f64]| JointState {
+            header: Header::default(),
+            // Extra names (fingers) are ignored.
+            name: names
+                .iter()
+                .cloned()
+                .chain(["j2s7s300_joint_finger_1".to_string()])
+                .collect(),
+            position: q.iter().cloned().chain([0.3]).collect(),
+            velocity: vec![],
+            effort: vec![],
+        };
+
+        let diag_says = |d: &DiagnosticArray, word: &str| {
+            d.status.first().is_some_and(|s| s.message.contains(word))
+        };
+        async fn wait_diag(
+            s: &mut (impl futures::Stream<
+                Item = Result<
+                    (DiagnosticArray, ros2_client::MessageInfo),
+                    ros2_client::ros2::ReadError,
+                >,
+            > + Unpin),
+            pred: impl Fn(&DiagnosticArray) -> bool,
+        ) -> Option<DiagnosticArray> {
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while Instant::now() < deadline {
+                if let Some(d) = next(s, Duration::from_secs(2)).await {
+                    if pred(&d) {
+                        return Some(d);
+                    }
+                }
+            }
+            None
+        }
+
+        // No state yet: waiting, zero commands keep coming.
+        let d = wait_diag(&mut diag, |d| diag_says(d, "waiting"))
+            .await
+            .expect("waiting diagnostic");
+        assert_eq!(d.status[0].level, 1);
+        let c = next(&mut cmds, Duration::from_secs(5)).await.unwrap();
+        assert!(c.data.iter().all(|v| *v == 0.0));
+
+        // Fresh states: running. A goal in another frame and one with a zero quaternion are
+        // refused with the reason.
+        let t_end = Instant::now() + Duration::from_secs(3);
+        let mut running = false;
+        while Instant::now() < t_end && !running {
+            let _ = js.publish(state(&HOME));
+            if let Some(d) = next(&mut diag, Duration::from_millis(100)).await {
+                running = diag_says(&d, "running");
+            }
+        }
+        assert!(running, "the node runs once states arrive");
+        let mut bad = PoseStamped::default();
+        bad.header.frame_id = "world".into();
+        bad.pose.orientation.w = 1.0;
+        let mut rejected = None;
+        for _ in 0..5 {
+            let _ = js.publish(state(&HOME));
+            let _ = wp.publish(bad.clone());
+            rejected = event(&mut ev, "goal_rejected", Duration::from_secs(1)).await;
+            if rejected.is_some() {
+                break;
+            }
+        }
+        let rejected = rejected.expect("goal_rejected event");
+        assert!(
+            rejected.contains("\"world\"") && rejected.contains("j2s7s300_link_base"),
+            "{rejected}"
+        );
+        let mut zero_q = PoseStamped::default();
+        zero_q.pose.position.z = 0.5;
+        let _ = wp.publish(zero_q);
+        let r = event(&mut ev, "goal_rejected", Duration::from_secs(3))
+            .await
+            .expect("zero quaternion refused");
+        assert!(r.contains("zero quaternion"), "{r}");
+
+        // NaN in a state: refused, zero command, the node stays up.
+        let mut q = HOME;
+        q[2] = f64::NAN;
+        let t_end = Instant::now() + Duration::from_secs(3);
+        let mut refused = None;
+        while Instant::now() < t_end && refused.is_none() {
+            let _ = js.publish(state(&q));
+            if let Some(d) = next(&mut diag, Duration::from_millis(100)).await {
+                if diag_says(&d, "refused") {
+                    refused = Some(d);
+                }
+            }
+        }
+        let refused = refused.expect("NaN state refused");
+        assert!(
+            refused.status[0].message.contains("joint position 2"),
+            "{}",
+            refused.status[0].message
+        );
+        for _ in 0..5 {
+            let _ = js.publish(state(&q));
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        let c = latest(&mut cmds, Duration::from_millis(300)).await.unwrap();
+        assert!(c.data.iter().all(|v| *v == 0.0), "{:?}", c.data);
+
+        // Valid states again, then silence: the watchdog trips and zero commands keep coming.
+        for _ in 0..10 {
+            let _ = js.publish(state(&HOME));
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        let stale = wait_diag(&mut diag, |d| diag_says(d, "stale"))
+            .await
+            .expect("stale diagnostic");
+        assert_eq!(stale.status[0].level, 2);
+        let _ = latest(&mut cmds, Duration::from_millis(300)).await;
+        let mut zeros = 0;
+        for _ in 0..5 {
+            let c = next(&mut cmds, Duration::from_secs(1))
+                .await
+                .expect("commands keep coming");
+            assert!(c.data.iter().all(|v| *v == 0.0), "{:?}", c.data);
+            zeros += 1;
+        }
+        assert_eq!(zeros, 5);
+        let _ = stop_tx.send(true);
+        node.await.unwrap().unwrap();
+    });
+}
+
+#[test]
+fn kinova_adapter_sends_deg_per_s_and_tracks_with_10_hz_feedback() {
+    runtime().block_on(async {
+        let net = network();
+        let mut cfg = setik::config::load_path(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/jaco2_kinova_driver.yaml")).unwrap();
+        assert_eq!(cfg.node.output, OutputAdapter::KinovaJointVelocity);
+        // The loopback publishes where the driver does.
+        cfg.node.loopback_rate_hz = 10.0;
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
+            let _ = rx.wait_for(|v| *v).await;
+        };
+        let lb = tokio::spawn(setik::ros::loopback::run(
+            cfg.clone(),
+            loopback_options(&cfg, Hold::PointPerMessage, 10.0),
+            setik::ros::context(net).unwrap(),
+            stopped(stop_rx.clone()),
+        ));
+        let node = tokio::spawn(setik::ros::node::run(cfg.clone(), setik::ros::context(net).unwrap(), stopped(stop_rx.clone())));
+        let mut peer = Peer::new(net);
+        let ee = peer.sub::<PoseStamped>("/ik_controller/ee_pose", "geometry_msgs", "PoseStamped");
+        let ev = peer.sub::<StringMsg>("/ik_controller/events", "std_msgs", "String");
+        let cmds = peer.sub::<KinovaJointVelocity>("/j2s7s300_driver/in/joint_velocity", "kinova_msgs", "JointVelocity");
+        let wp = peer.publisher::<PoseStamped>("/ik_controller/waypoint", "geometry_msgs", "PoseStamped");
+        let mut ee = std::pin::pin!(ee.async_stream());
+        let mut ev = std::pin::pin!(ev.async_stream());
+        let mut cmds = std::pin::pin!(cmds.async_stream());
+        let start = next(&mut ee, Duration::from_secs(20)).await.expect("ee_pose");
+        let mut goal = start.clone();
+        goal.pose.position.y += 0.05;
+        let mut max_deg_s: f32 = 0.0;
+        let mut done = None;
+        for _ in 0..5 {
+            let _ = wp.publish(goal.clone());
+            let deadline = Instant::now() + Duration::from_secs(8);
+            while Instant::now() < deadline && done.is_none() {
+                tokio::select! {
+                    c = next(&mut cmds, Duration::from_millis(200)) => {
+                        if let Some(c) = c {
+                            for v in [c.joint1, c.joint2, c.joint3, c.joint4, c.joint5, c.joint6, c.joint7] {
+                                max_deg_s = max_deg_s.max(v.abs());
+                            }
+                        }
+                    }
+                    e = event(&mut ev, "path_done", Duration::from_millis(200)) => { done = e; }
+                }
+            }
+            if done.is_some() {
+                break;
+            }
+        }
+        let done = done.expect("path_done with 10 Hz feedback");
+        assert!(field(&done, "final_error_m=") < 2e-3, "{done}");
+        // Units: deg/s, within the Jaco²'s 36–48 °/s and clearly above rad/s magnitudes.
+        assert!(max_deg_s > 1.0 && max_deg_s <= 48.01, "max |command| {max_deg_s} deg/s");
+        let _ = stop_tx.send(true);
+        node.await.unwrap().unwrap();
+        lb.await.unwrap().unwrap();
+    });
+}
