@@ -5,6 +5,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+echo "== Python test dependencies (the Cyclone DDS peer, PyYAML)"
+python3 -m pip install --quiet --disable-pip-version-check cyclonedds pyyaml
+echo "== launch_scripts and peer: syntax"
+for f in launch_scripts/*.sh; do bash -n "$f"; done
+python3 - <<'PY'
+import ast, glob
+for f in glob.glob("launch_scripts/*.py") + glob.glob("tests/peer/*.py"):
+    ast.parse(open(f).read(), f)
+PY
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy (all targets, -D warnings)"
@@ -19,6 +29,10 @@ log=$(mktemp)
 set +e
 ${NETNS} cargo test --release --frozen 2>&1 | tee "$log"
 status=${PIPESTATUS[0]}
+echo "== interoperability with Cyclone DDS (tests/peer/interop.py) ${NETNS:+(inside $NETNS)}"
+${NETNS} python3 tests/peer/interop.py 2>&1 | tee -a "$log"
+peer_status=${PIPESTATUS[0]}
+[ "$status" -eq 0 ] && status=$peer_status
 set -e
 # One closing line for the whole run, summed over every test binary.
 passed=$(grep -Eo '[0-9]+ passed' "$log" | awk '{s+=$1} END {print s+0}')

@@ -1,0 +1,341 @@
+#!/usr/bin/env python3
+"""Interoperability tests of `setik run` and `setik loopback` against an independent DDS peer:
+Eclipse Cyclone DDS (the DDS under rmw_cyclonedds_cpp) through its Python binding, with ROS 2
+type names and QoS. The peer does what a driver or an rclpy script would do: it publishes
+joint states and goals, and reads the commands of each adapter with their type names, layout
+and units.
+
+Run inside ../shared/netns-run (tests/run.sh does): every participant here and the setik
+processes it starts share that network namespace. Exit status 0 when every test passes; the
+last line is "N passed, M failed".
+"""
+
+import copy
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import traceback
+
+from cyclonedds.core import Policy, Qos
+from cyclonedds.domain import DomainParticipant
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
+sys.path.insert(0, HERE)
+sys.path.insert(0, os.path.join(ROOT, "launch_scripts"))
+
+import ros2_types as M  # noqa: E402
+import setik_common  # noqa: E402
+
+BIN = os.environ.get("SETIK_BIN", os.path.join(ROOT, "target", "release", "setik"))
+HOME = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88]
+JOINTS = [f"j2s7s300_joint_{i}" for i in range(1, 8)]
+FINGERS = [f"j2s7s300_joint_finger_{i}" for i in range(1, 4)] + [
+    f"j2s7s300_joint_finger_tip_{i}" for i in range(1, 4)
+]
+# ROS 2 defaults: reliable, volatile, keep-last 10; XCDR1 as the ROS 2 RMWs use.
+RELIABLE = Qos(
+    Policy.Reliability.Reliable(duration(seconds=1)),
+    Policy.History.KeepLast(10),
+    Policy.DataRepresentation(use_cdrv0_representation=True),
+)
+SENSOR = Qos(
+    Policy.Reliability.BestEffort,
+    Policy.History.KeepLast(5),
+    Policy.DataRepresentation(use_cdrv0_representation=True),
+)
+
+_domain = [40 + os.getpid() % 20]
+
+
+class Setik:
+    """A setik process on `domain`, stopped with SIGINT."""
+
+    def __init__(self, domain, *args):
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_LOCALHOST_ONLY="1")
+        self.log = open(os.path.join("/tmp", f"setik_interop_{domain}_{args[0]}.log"), "w")
+        self.proc = subprocess.Popen([BIN, *args], env=env, stdout=self.log, stderr=subprocess.STDOUT, cwd=ROOT)
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                return self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                return self.proc.wait()
+        return self.proc.returncode
+
+
+class Peer:
+    def __init__(self, domain):
+        self.dp = DomainParticipant(domain)
+
+    def writer(self, name, ty, qos=RELIABLE):
+        return DataWriter(self.dp, Topic(self.dp, "rt" + name, ty), qos=qos)
+
+    def reader(self, name, ty, qos=RELIABLE):
+        return DataReader(self.dp, Topic(self.dp, "rt" + name, ty), qos=qos)
+
+
+def take_until(reader, pred, timeout, every=None):
+    """Take samples until pred(sample) holds; call every() meanwhile (e.g. to publish states)."""
+    end = time.time() + timeout
+    while time.time() < end:
+        if every:
+            every()
+        for s in reader.take(N=100):
+            if pred(s):
+                return s
+        time.sleep(0.01)
+    return None
+
+
+def drain(reader, seconds, every=None):
+    """Every sample received during `seconds`."""
+    out = []
+    end = time.time() + seconds
+    while time.time() < end:
+        if every:
+            every()
+        out.extend(reader.take(N=100))
+        time.sleep(0.01)
+    return out
+
+
+def joint_state(q, names=JOINTS, extra=()):
+    return M.JointState(
+        header=M.Header(frame_id=""),
+        name=list(names) + list(extra),
+        position=list(q) + [0.0] * len(extra),
+        velocity=[0.0] * (len(q) + len(extra)),
+        effort=[],
+    )
+
+
+def next_domain():
+    _domain[0] += 1
+    return _domain[0]
+
+
+# --- tests -------------------------------------------------------------------------------
+
+
+def test_float64_multi_array_commands_from_joint_states():
+    d = next_domain()
+    node = Setik(d, "run")
+    try:
+        peer = Peer(d)
+        js = peer.writer("/joint_states", M.JointState, SENSOR)
+        cmds = peer.reader("/forward_velocity_controller/commands", M.Float64MultiArray)
+        diag = peer.reader("/diagnostics", M.DiagnosticArray)
+        # Extra names (fingers) are ignored, as the kinova driver's 13 names.
+        pub = lambda: js.write(joint_state(HOME, extra=FINGERS))  # noqa: E731
+        c = take_until(cmds, lambda s: True, 20, pub)
+        assert c is not None, "no command on /forward_velocity_controller/commands"
+        assert len(c.data) == 7, f"one entry per joint, got {len(c.data)}"
+        assert all(math.isfinite(v) for v in c.data)
+        # Limits: the Jaco²'s 0.628 / 0.838 rad/s.
+        assert all(abs(v) <= 0.8378 + 1e-9 for v in c.data), c.data
+        s = take_until(diag, lambda s: s.status and s.status[0].message == "running", 10, pub)
+        assert s is not None, "diagnostics never said running"
+        names = [st.name for st in s.status]
+        assert any("task ee_pose" in n for n in names), names
+    finally:
+        assert node.stop() == 0
+
+
+def test_waypoint_reached_with_loopback():
+    d = next_domain()
+    loop = Setik(d, "loopback")
+    node = Setik(d, "run")
+    try:
+        peer = Peer(d)
+        ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)
+        events = peer.reader("/ik_controller/events", M.String)
+        states = peer.reader("/joint_states", M.JointState)
+        wp = peer.writer("/ik_controller/waypoint", M.PoseStamped)
+        start = take_until(ee, lambda s: True, 30)
+        assert start is not None, "no ~/ee_pose"
+        p = start.pose.position
+        assert abs(p.x - 0.2659) < 2e-3 and abs(p.y + 0.2121) < 2e-3 and abs(p.z - 0.5031) < 2e-3, p
+        goal = M.PoseStamped(header=M.Header(frame_id="j2s7s300_link_base"), pose=copy.deepcopy(start.pose))
+        goal.pose.position.x -= 0.04
+        done = None
+        for _ in range(5):
+            wp.write(goal)
+            done = take_until(events, lambda s: s.data.startswith("path_done"), 8)
+            if done:
+                break
+        assert done is not None, "no path_done event"
+        kind, f = setik_common.parse_event(done.data)
+        assert kind == "path_done" and float(f["final_error_m"]) < 1e-3, done.data
+        end = drain(ee, 0.5)[-1]
+        assert abs(end.pose.position.x - (p.x - 0.04)) < 2e-3, end.pose.position
+        js = drain(states, 0.3)
+        assert js and js[-1].name[:7] == JOINTS, "loopback joint_states"
+        assert any(abs(a - b) > 1e-3 for a, b in zip(js[-1].position, HOME)), "the arm moved"
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
+
+
+def test_nan_state_and_watchdog_give_zero_commands():
+    d = next_domain()
+    node = Setik(d, "run")
+    try:
+        peer = Peer(d)
+        js = peer.writer("/joint_states", M.JointState, SENSOR)
+        cmds = peer.reader("/forward_velocity_controller/commands", M.Float64MultiArray)
+        diag = peer.reader("/diagnostics", M.DiagnosticArray)
+        good = lambda: js.write(joint_state(HOME))  # noqa: E731
+        assert take_until(diag, lambda s: s.status[0].message == "running", 20, good), "not running"
+        q = list(HOME)
+        q[3] = float("nan")
+        bad = lambda: js.write(joint_state(q))  # noqa: E731
+        s = take_until(diag, lambda s: "refused" in s.status[0].message, 10, bad)
+        assert s is not None and s.status[0].level == 2, "NaN state not refused"
+        tail = drain(cmds, 0.3, bad)
+        assert tail and all(v == 0.0 for c in tail[-5:] for v in c.data), [c.data for c in tail[-3:]]
+        # Fresh states, then silence: the watchdog trips; zero commands keep coming.
+        drain(cmds, 0.3, good)
+        s = take_until(diag, lambda s: "stale" in s.status[0].message, 10)
+        assert s is not None, "watchdog did not trip"
+        drain(cmds, 0.2)
+        tail = drain(cmds, 0.5)
+        assert len(tail) >= 20, f"commands keep being published at 100 Hz, got {len(tail)} in 0.5 s"
+        assert all(v == 0.0 for c in tail for v in c.data)
+        # The node is alive and resumes on fresh states.
+        assert take_until(diag, lambda s: s.status[0].message == "running", 10, good), "did not resume"
+    finally:
+        assert node.stop() == 0
+
+
+def test_bad_goals_rejected_with_reason():
+    d = next_domain()
+    node = Setik(d, "run")
+    try:
+        peer = Peer(d)
+        js = peer.writer("/joint_states", M.JointState, SENSOR)
+        events = peer.reader("/ik_controller/events", M.String)
+        path = peer.writer("/ik_controller/path", M.PoseArray)
+        good = lambda: js.write(joint_state(HOME))  # noqa: E731
+        drain(events, 1.0, good)
+        bad = M.PoseArray(header=M.Header(frame_id="world"), poses=[M.Pose()])
+        got = None
+        for _ in range(5):
+            path.write(bad)
+            got = take_until(events, lambda s: s.data.startswith("goal_rejected"), 2, good)
+            if got:
+                break
+        assert got is not None, "no goal_rejected"
+        kind, f = setik_common.parse_event(got.data)
+        assert '"world"' in f["reason"] and "j2s7s300_link_base" in f["reason"], got.data
+        zero = M.PoseArray(header=M.Header(frame_id=""), poses=[M.Pose(orientation=M.Quaternion(0, 0, 0, 0))])
+        path.write(zero)
+        got = take_until(events, lambda s: s.data.startswith("goal_rejected"), 5, good)
+        assert got is not None and "zero quaternion" in got.data, got
+    finally:
+        assert node.stop() == 0
+
+
+def test_sigint_publishes_zero_and_exits_0():
+    d = next_domain()
+    node = Setik(d, "run")
+    peer = Peer(d)
+    js = peer.writer("/joint_states", M.JointState, SENSOR)
+    cmds = peer.reader("/forward_velocity_controller/commands", M.Float64MultiArray)
+    wp = peer.writer("/ik_controller/waypoint", M.PoseStamped)
+    ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)
+    pub = lambda: js.write(joint_state(HOME))  # noqa: E731
+    start = take_until(ee, lambda s: True, 20, pub)
+    assert start is not None
+    # Moving: a far waypoint gives non-zero commands (the arm "is" at HOME: never converges).
+    goal = M.PoseStamped(header=M.Header(frame_id=""), pose=copy.deepcopy(start.pose))
+    goal.pose.position.z += 0.1
+    moving = None
+    for _ in range(5):
+        wp.write(goal)
+        moving = take_until(cmds, lambda s: max(abs(v) for v in s.data) > 1e-3, 2, pub)
+        if moving:
+            break
+    assert moving is not None, "commands never non-zero"
+    code = node.stop()
+    tail = drain(cmds, 1.0)
+    assert code == 0, f"exit status {code}"
+    assert tail, "no command after SIGINT"
+    assert all(v == 0.0 for v in tail[-1].data), tail[-1].data
+
+
+def test_kinova_adapter_deg_per_s_with_13_name_states():
+    d = next_domain()
+    node = Setik(d, "run", "config/jaco2_kinova_driver.yaml")
+    try:
+        peer = Peer(d)
+        js = peer.writer("/j2s7s300_driver/out/joint_state", M.JointState, SENSOR)
+        cmds = peer.reader("/j2s7s300_driver/in/joint_velocity", M.KinovaJointVelocity)
+        ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)
+        wp = peer.writer("/ik_controller/waypoint", M.PoseStamped)
+        # The driver's state: 13 names, 10 Hz; this peer integrates the commands it receives.
+        q = list(HOME)
+        last = [time.time()]
+        cmd = [0.0] * 7
+
+        def driver():
+            now = time.time()
+            if now - last[0] >= 0.1:
+                for i in range(7):
+                    q[i] += math.radians(cmd[i]) * (now - last[0])
+                last[0] = now
+                js.write(joint_state(q, extra=FINGERS))
+
+        start = take_until(ee, lambda s: True, 20, driver)
+        assert start is not None
+        goal = M.PoseStamped(header=M.Header(frame_id="j2s7s300_link_base"), pose=copy.deepcopy(start.pose))
+        goal.pose.position.y += 0.03
+        wp.write(goal)
+        biggest = 0.0
+        end = time.time() + 15
+        while time.time() < end:
+            driver()
+            for c in cmds.take(N=100):
+                v = [c.joint1, c.joint2, c.joint3, c.joint4, c.joint5, c.joint6, c.joint7]
+                cmd[:] = v
+                biggest = max(biggest, max(abs(x) for x in v))
+            time.sleep(0.005)
+        assert 1.0 < biggest <= 48.01, f"kinova commands are deg/s within the Jaco² limits, max {biggest}"
+        p = drain(ee, 0.5)[-1].pose.position
+        assert abs(p.y - (start.pose.position.y + 0.03)) < 3e-3, p
+    finally:
+        assert node.stop() == 0
+
+
+def main():
+    if not os.path.exists(BIN):
+        print(f"setik binary not found at {BIN}: build with cargo build --release", file=sys.stderr)
+        return 2
+    tests = [(n, f) for n, f in sorted(globals().items()) if n.startswith("test_") and callable(f)]
+    passed = failed = 0
+    for name, f in tests:
+        t0 = time.time()
+        try:
+            f()
+            passed += 1
+            print(f"test {name} ... ok ({time.time() - t0:.1f} s)", flush=True)
+        except Exception:  # noqa: BLE001 - report every failure and continue
+            failed += 1
+            print(f"test {name} ... FAILED", flush=True)
+            traceback.print_exc()
+    print(f"{passed} passed, {failed} failed")
+    return 0 if failed == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
