@@ -18,6 +18,7 @@
 pub mod loopback;
 pub mod msg;
 pub mod node;
+pub mod stats;
 
 use std::net::{IpAddr, Ipv4Addr};
 

@@ -11,6 +11,7 @@ use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternio
 use ros2_client::{Context, MessageTypeName, NodeName, NodeOptions, QosProfile};
 
 use super::msg::*;
+use super::stats::{self, Histogram};
 use super::{resolve, topic_name, RosError};
 use crate::config::{Config, OutputAdapter};
 use crate::controller::{Controller, ControllerOptions, Event, Status};
@@ -41,7 +42,10 @@ struct Latest {
 #[derive(Debug, Clone)]
 #[allow(clippy::large_enum_variant)]
 enum Out {
-    Command([f64; MAX_JOINTS]),
+    /// The command, when it was computed, and when the state it was computed from arrived.
+    Command([f64; MAX_JOINTS], Instant, Option<Instant>),
+    /// At shutdown: the control thread's timing (boxed: sent once).
+    Final(Box<LoopStats>),
     Status(StatusReport),
     Event(Event),
     /// A text event from a subscription (goal rejected); allocated off the control thread.
@@ -67,6 +71,16 @@ struct StatusReport {
     step_us: f64,
     lateness_us_max: f64,
     overruns: u64,
+}
+
+/// The control thread's timing, handed over at shutdown.
+#[derive(Debug, Clone)]
+struct LoopStats {
+    lateness: Histogram,
+    step: Histogram,
+    overruns: u64,
+    rate_hz: f64,
+    wall_s: f64,
 }
 
 /// A goal for the control thread.
@@ -368,12 +382,25 @@ pub async fn run(
         .map(|l| l.thresholds().map(|t| t.to_string()).unwrap_or_default())
         .collect();
     let base_frame = cfg.model.base.clone();
+    let cpu0 = stats::cpu_seconds();
     let publisher = std::thread::Builder::new()
         .name("setik-publish".into())
         .spawn(move || {
+            let mut to_publish = Histogram::new();
+            let mut state_to_command = Histogram::new();
             while let Ok(out) = out_rx.recv() {
                 match out {
-                    Out::Command(v) => cmd.publish(&v),
+                    Out::Command(v, computed, state_at) => {
+                        cmd.publish(&v);
+                        let done = Instant::now();
+                        to_publish
+                            .record(done.saturating_duration_since(computed).as_secs_f64() * 1e6);
+                        if let Some(at) = state_at {
+                            state_to_command
+                                .record(done.saturating_duration_since(at).as_secs_f64() * 1e6);
+                        }
+                    }
+                    Out::Final(l) => report_stats(&l, &to_publish, &state_to_command, cpu0),
                     Out::Status(s) => {
                         let stamp = Time::now();
                         if s.started {
@@ -463,6 +490,10 @@ fn control_loop(
     let mut k: u64 = 0;
     let mut lateness_max = 0.0f64;
     let mut overruns = 0u64;
+    // Allocated here, before the loop.
+    let mut lateness_hist = Histogram::new();
+    let mut step_hist = Histogram::new();
+    let mut state_at: Option<Instant> = None;
     loop {
         if stop.load(Ordering::SeqCst) {
             break;
@@ -475,6 +506,9 @@ fn control_loop(
         let woke = Instant::now();
         let lateness = woke.saturating_duration_since(deadline).as_secs_f64() * 1e6;
         lateness_max = lateness_max.max(lateness);
+        if k > 0 {
+            lateness_hist.record(lateness);
+        }
         let t = woke.duration_since(t0).as_secs_f64();
         // Latest value, never waiting: if the subscriber holds the lock, use what we have.
         if let Ok(l) = latest.try_lock() {
@@ -483,6 +517,7 @@ fn control_loop(
                 q[..n].copy_from_slice(&l.q[..n]);
                 let at =
                     l.at.map_or(t, |a| a.duration_since(t0).as_secs_f64().max(0.0));
+                state_at = l.at;
                 drop(l);
                 let _ = controller.measurement(&q[..n], at);
             }
@@ -494,7 +529,8 @@ fn control_loop(
         }
         let event = controller.tick(t, &mut cmd[..n]);
         let step_done = Instant::now();
-        let _ = out.try_send(Out::Command(cmd));
+        step_hist.record(step_done.duration_since(woke).as_secs_f64() * 1e6);
+        let _ = out.try_send(Out::Command(cmd, step_done, state_at.take()));
         if let Some(e) = event {
             let _ = out.try_send(Out::Event(e));
         }
@@ -533,9 +569,57 @@ fn control_loop(
             k = (Instant::now().duration_since(t0).as_secs_f64() * rate_hz).ceil() as u64;
         }
     }
-    // Shutdown: one zero command, then let the publisher finish.
-    let _ = out.send(Out::Command([0.0; MAX_JOINTS]));
+    // Shutdown: one zero command, the timing, then let the publisher finish.
+    let _ = out.send(Out::Command([0.0; MAX_JOINTS], Instant::now(), None));
+    let _ = out.send(Out::Final(Box::new(LoopStats {
+        lateness: lateness_hist,
+        step: step_hist,
+        overruns,
+        rate_hz,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })));
     let _ = out.send(Out::Shutdown);
+}
+
+/// Print the timing at exit (stderr) and write it to `$SETIK_STATS_JSON` if set.
+fn report_stats(l: &LoopStats, to_publish: &Histogram, state_to_command: &Histogram, cpu0: f64) {
+    let cpu = (stats::cpu_seconds() - cpu0) / l.wall_s.max(1e-9) * 100.0;
+    let (rss, peak) = stats::rss_mb();
+    eprintln!(
+        "setik: {:.0} Hz for {:.1} s: loop lateness p50 {:.0} µs p99 {:.0} µs p99.9 {:.0} µs ({} overruns); step p50 {:.1} µs p99 {:.1} µs; \
+         compute→publish p50 {:.0} µs p99 {:.0} µs; state→command p50 {:.0} µs p99 {:.0} µs; CPU {:.1} % of a core; RSS {:.1} MB (peak {:.1} MB)",
+        l.rate_hz,
+        l.wall_s,
+        l.lateness.percentile(0.5),
+        l.lateness.percentile(0.99),
+        l.lateness.percentile(0.999),
+        l.overruns,
+        l.step.percentile(0.5),
+        l.step.percentile(0.99),
+        to_publish.percentile(0.5),
+        to_publish.percentile(0.99),
+        state_to_command.percentile(0.5),
+        state_to_command.percentile(0.99),
+        cpu,
+        rss,
+        peak
+    );
+    if let Ok(path) = std::env::var("SETIK_STATS_JSON") {
+        let json = format!(
+            "{{\"rate_hz\":{},\"wall_s\":{:.3},\"overruns\":{},\"loop_lateness\":{},\"step\":{},\"compute_to_publish\":{},\"state_to_command\":{},\"cpu_percent\":{:.2},\"rss_mb\":{:.2},\"rss_peak_mb\":{:.2}}}\n",
+            l.rate_hz,
+            l.wall_s,
+            l.overruns,
+            l.lateness.json(),
+            l.step.json(),
+            to_publish.json(),
+            state_to_command.json(),
+            cpu,
+            rss,
+            peak
+        );
+        let _ = std::fs::write(path, json);
+    }
 }
 
 fn diagnostics(

@@ -154,6 +154,19 @@ enum Command {
         #[arg(long, default_value_t = 90.0)]
         timeout: f64,
     },
+    /// A bare loop sleeping to absolute deadlines (the node's sleep method): the reference for
+    /// the node's loop lateness. Prints p50/p99/p99.9 lateness.
+    SleepBench {
+        /// Rate [Hz].
+        #[arg(long, default_value_t = 1000.0)]
+        rate_hz: f64,
+        /// Duration [s].
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Print exactly one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Time the solver step over a fixed pseudo-random set of configurations and targets.
     Bench {
         /// Configuration YAML (default: the embedded Jaco² hierarchy).
@@ -253,6 +266,26 @@ fn run() -> anyhow::Result<()> {
                 setik::ros::loopback::run(cfg, options, context, setik::ros::shutdown_signal())
                     .await
             })?;
+        }
+        Command::SleepBench {
+            rate_hz,
+            seconds,
+            json,
+        } => {
+            if !(rate_hz > 0.0 && rate_hz <= 100_000.0 && seconds > 0.0 && seconds <= 3600.0) {
+                bail!("--rate-hz must be in (0, 100000] and --seconds in (0, 3600]");
+            }
+            let h = setik::ros::stats::bare_loop(rate_hz, seconds);
+            if json {
+                println!("{{\"rate_hz\":{rate_hz},\"lateness\":{}}}", h.json());
+            } else {
+                println!(
+                    "bare loop at {rate_hz} Hz for {seconds} s: lateness p50 {:.0} µs p99 {:.0} µs p99.9 {:.0} µs",
+                    h.percentile(0.5),
+                    h.percentile(0.99),
+                    h.percentile(0.999)
+                );
+            }
         }
         Command::Demo { timeout } => runtime()?.block_on(demo::run(timeout))?,
         Command::Bench {

@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Performance of the node (issue 4): loop lateness next to a bare absolute-deadline sleep loop
+# run at the same time, compute-to-publish and state-to-command latency, CPU and resident memory,
+# at 100 Hz and 1 kHz, with the kinematic loopback closing the loop and the case-1 square sent.
+#   launch_scripts/bench_node.sh [SECONDS]        (on this project's machines: under ../shared/netns-run)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+secs="${1:-20}"
+cargo build --release --quiet
+bin=./target/release/setik
+out=$(mktemp -d)
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-77}" ROS_LOCALHOST_ONLY=1
+for rate in 100 1000; do
+  cfg="$out/node_${rate}.yaml"
+  sed -e "s#urdf: ../urdf/j2s7s300.urdf#urdf: $PWD/urdf/j2s7s300.urdf#" \
+      -e "s#rate_hz: 100 .*#rate_hz: $rate#" config/jaco2_default.yaml > "$cfg"
+  $bin loopback "$cfg" > "$out/loop_$rate.log" 2>&1 &
+  lb=$!
+  SETIK_STATS_JSON="$out/node_$rate.json" $bin run "$cfg" > "$out/node_$rate.log" 2>&1 &
+  node=$!
+  sleep 2
+  python3 - "$secs" <<'PY' &
+import sys, time, os
+sys.path.insert(0, "tests/peer")
+from interop import Peer, M, take_until, RELIABLE
+d = int(os.environ["ROS_DOMAIN_ID"])
+peer = Peer(d)
+ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)
+path = peer.writer("/ik_controller/path", M.PoseArray)
+start = take_until(ee, lambda s: True, 10)
+if start is not None:
+    p = start.pose.position
+    poses = []
+    for dy, dz in [(0.15, 0), (0.15, 0.15), (0, 0.15), (0, 0)]:
+        q = M.Pose(position=M.Point(p.x, p.y + dy, p.z + dz), orientation=start.pose.orientation)
+        poses.append(q)
+    for _ in range(3):
+        path.write(M.PoseArray(header=M.Header(frame_id="j2s7s300_link_base"), poses=poses))
+        time.sleep(0.5)
+time.sleep(float(sys.argv[1]))
+PY
+  peer=$!
+  $bin sleep-bench --rate-hz "$rate" --seconds "$secs" --json > "$out/bare_$rate.json"
+  wait $peer || true
+  kill -INT $node; wait $node || true
+  kill -INT $lb; wait $lb || true
+done
+python3 - "$out" <<'PY'
+import json, sys
+out = sys.argv[1]
+print(f"{'rate':>6} | {'loop lateness p50/p99/p99.9 [µs]':>34} | {'bare loop p50/p99/p99.9 [µs]':>30} | {'compute→publish p50/p99 [µs]':>28} | {'state→command p50/p99 [µs]':>27} | {'CPU %':>6} | {'RSS MB':>6}")
+for rate in (100, 1000):
+    n = json.load(open(f"{out}/node_{rate}.json"))
+    b = json.load(open(f"{out}/bare_{rate}.json"))["lateness"]
+    l, c, s = n["loop_lateness"], n["compute_to_publish"], n["state_to_command"]
+    print(f"{rate:>6} | {l['p50_us']:>10.0f} {l['p99_us']:>10.0f} {l['p999_us']:>10.0f}   | {b['p50_us']:>8.0f} {b['p99_us']:>9.0f} {b['p999_us']:>9.0f}   | {c['p50_us']:>12.0f} {c['p99_us']:>12.0f}   | {s['p50_us']:>11.0f} {s['p99_us']:>11.0f}   | {n['cpu_percent']:>6.1f} | {n['rss_peak_mb']:>6.1f}")
+PY
