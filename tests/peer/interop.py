@@ -187,6 +187,48 @@ def test_waypoint_reached_with_loopback():
         assert loop.stop() == 0
 
 
+def test_waypoint_file_sent_as_path_like_publish_waypoints_py():
+    """What launch_scripts/publish_waypoints.py does, with the same shared code, over Cyclone."""
+    d = next_domain()
+    loop = Setik(d, "loopback")
+    node = Setik(d, "run")
+    try:
+        peer = Peer(d)
+        ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)
+        events = peer.reader("/ik_controller/events", M.String)
+        path = peer.writer("/ik_controller/path", M.PoseArray)
+        frame, waypoints = setik_common.load_waypoints(os.path.join(ROOT, "config", "case1_square.yaml"))
+        start = take_until(ee, lambda s: True, 30)
+        assert start is not None
+        o = start.pose.orientation
+        waypoints = setik_common.fill_orientation(waypoints, [o.x, o.y, o.z, o.w])
+        msg = M.PoseArray(
+            header=M.Header(frame_id=frame),
+            poses=[M.Pose(position=M.Point(*p), orientation=M.Quaternion(*q)) for p, q, _ in waypoints],
+        )
+        reached = []
+        done = None
+        for _ in range(3):
+            path.write(msg)
+            end = time.time() + 25
+            while time.time() < end and done is None:
+                for e in events.take(N=20):
+                    kind, f = setik_common.parse_event(e.data)
+                    if kind == "waypoint_reached":
+                        reached.append(int(f["index"]))
+                    elif kind == "path_done":
+                        done = f
+                time.sleep(0.02)
+            if done is not None:
+                break
+        assert done is not None, "the square never finished"
+        assert len(reached) >= 3, f"waypoints reached: {reached}"
+        assert float(done["rms_error_m"]) < 1e-3 and float(done["final_error_m"]) < 1e-3, done
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
+
+
 def test_nan_state_and_watchdog_give_zero_commands():
     d = next_domain()
     node = Setik(d, "run")
