@@ -136,17 +136,21 @@ pub fn initial_q(cfg: &Config, wp: &WaypointFile) -> Result<Vec<f64>, Error> {
         }
         return Ok(q.clone());
     }
-    if n == 7
-        && cfg
-            .model
+    Ok(default_configuration(&cfg.model))
+}
+
+/// The Jaco² Home for a j2s7s300 chain, else the mid-point of each joint's limits (0 for
+/// continuous joints): where the simulation and the loopback start when told nothing.
+pub fn default_configuration(model: &crate::Model) -> Vec<f64> {
+    if model.dof() == 7
+        && model
             .joints
             .iter()
             .all(|j| j.name.starts_with("j2s7s300_joint_"))
     {
-        return Ok(JACO2_HOME.to_vec());
+        return JACO2_HOME.to_vec();
     }
-    Ok(cfg
-        .model
+    model
         .joints
         .iter()
         .map(|j| {
@@ -156,7 +160,7 @@ pub fn initial_q(cfg: &Config, wp: &WaypointFile) -> Result<Vec<f64>, Error> {
                 0.0
             }
         })
-        .collect())
+        .collect()
 }
 
 /// Run a closed-loop simulation. `progress` is called with the fraction done (for a terminal bar).

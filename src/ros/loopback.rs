@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use futures::StreamExt;
-use ros2_client::{Context, MessageTypeName, NodeName, NodeOptions, QosProfile};
+use ros2_client::{Context, MessageTypeName, QosProfile};
 
 use super::msg::*;
 use super::{resolve, topic_name, RosError};
@@ -82,17 +82,7 @@ pub async fn run(
     )
     .map_err(|m| RosError::Invalid(format!("initial q: {m}")))?;
 
-    let mut node = create(
-        context.new_node(
-            create(NodeName::new("/", "setik_loopback"), "name")?,
-            NodeOptions::new().enable_rosout(false),
-        ),
-        "node",
-    )?;
-    let spinner = create(node.spinner(), "spinner")?;
-    tokio::spawn(async move {
-        let _ = spinner.spin().await;
-    });
+    let mut node = super::spawn_node(&context, "setik_loopback", false)?;
     let reliable = QosProfile::publisher_default();
     let js_full = resolve(&options.topic, "setik_loopback");
     let js_topic = create(

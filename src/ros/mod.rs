@@ -92,6 +92,33 @@ pub fn context(network: Network) -> Result<Context, RosError> {
     Context::from_domain_participant(participant).map_err(|e| RosError::Create(format!("{e:?}")))
 }
 
+/// A node named `/name` on `context`, its spinner spawned on tokio (ros2-client needs it for
+/// graph events, parameters and rosout).
+///
+/// # Errors
+/// [`RosError::Create`] if the name is invalid or the node cannot be created.
+pub fn spawn_node(
+    context: &Context,
+    name: &str,
+    rosout: bool,
+) -> Result<ros2_client::Node, RosError> {
+    let node_name = ros2_client::NodeName::new("/", name)
+        .map_err(|e| RosError::Invalid(format!("node name {name:?}: {e:?}")))?;
+    let mut node = context
+        .new_node(
+            node_name,
+            ros2_client::NodeOptions::new().enable_rosout(rosout),
+        )
+        .map_err(|e| RosError::Create(format!("node {name}: {e:?}")))?;
+    let spinner = node
+        .spinner()
+        .map_err(|e| RosError::Create(format!("spinner of {name}: {e:?}")))?;
+    tokio::spawn(async move {
+        let _ = spinner.spin().await;
+    });
+    Ok(node)
+}
+
 /// Resolve `~/name` against the node name, and leave absolute or relative names alone.
 pub fn resolve(topic: &str, node: &str) -> String {
     match topic.strip_prefix("~/") {

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use futures::StreamExt;
 use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternion};
-use ros2_client::{Context, MessageTypeName, NodeName, NodeOptions, QosProfile};
+use ros2_client::{Context, MessageTypeName, QosProfile};
 
 use super::msg::*;
 use super::stats::{self, Histogram};
@@ -190,17 +190,7 @@ pub async fn run(
             cfg.hierarchy.levels.len()
         )));
     }
-    let mut node = create(
-        context.new_node(
-            create(NodeName::new("/", NODE_NAME), "node name")?,
-            NodeOptions::new().enable_rosout(true),
-        ),
-        "node",
-    )?;
-    let spinner = create(node.spinner(), "spinner")?;
-    tokio::spawn(async move {
-        let _ = spinner.spin().await;
-    });
+    let mut node = super::spawn_node(&context, NODE_NAME, true)?;
 
     let reliable = QosProfile::publisher_default();
     // Joint states: best effort, keep last 1 — matches both reliable and best-effort drivers,

@@ -29,19 +29,7 @@ pub(crate) fn loopback_options(
             q.len(),
             cfg.model.joint_names().join(", ")
         ),
-        None if n == 7 => setik::simulation::JACO2_HOME.to_vec(),
-        None => cfg
-            .model
-            .joints
-            .iter()
-            .map(|j| {
-                if j.lower.is_finite() && j.upper.is_finite() {
-                    0.5 * (j.lower + j.upper)
-                } else {
-                    0.0
-                }
-            })
-            .collect(),
+        None => setik::simulation::default_configuration(&cfg.model),
     };
     Ok(LoopbackOptions {
         initial_q,
