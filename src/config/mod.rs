@@ -44,6 +44,27 @@ pub struct Config {
     pub node: NodeConfig,
 }
 
+impl NodeConfig {
+    /// The fully-qualified name of `topic` as node `node` in this namespace sees it, after the
+    /// remaps (matched on the name as written, then on the resolved name), as rclcpp does:
+    /// `~/x` → `<ns>/<node>/x`, `x` → `<ns>/x`, `/x` stays.
+    pub fn topic_for(&self, topic: &str, node: &str) -> String {
+        let topic = self.remaps.get(topic).map(String::as_str).unwrap_or(topic);
+        let ns = self.namespace.trim_end_matches('/');
+        let full = match topic.strip_prefix("~/") {
+            Some(rest) => format!("{ns}/{node}/{rest}"),
+            None if topic.starts_with('/') => topic.to_string(),
+            None => format!("{ns}/{topic}"),
+        };
+        self.remaps.get(&full).cloned().unwrap_or(full)
+    }
+
+    /// [`NodeConfig::topic_for`] this node.
+    pub fn topic(&self, topic: &str) -> String {
+        self.topic_for(topic, &self.name)
+    }
+}
+
 /// How the node sends its joint velocity command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OutputAdapter {
@@ -77,6 +98,12 @@ impl OutputAdapter {
 /// Validated `node:` section.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NodeConfig {
+    /// Node name (`ik_controller`; `--ros-args -r __node:=…`).
+    pub name: String,
+    /// Namespace (`""` for the root; `-r __ns:=…`).
+    pub namespace: String,
+    /// Topic remaps (`-r from:=to`), as written → target.
+    pub remaps: std::collections::BTreeMap<String, String>,
     /// Joint state input topic.
     pub joint_states_topic: String,
     /// Output adapter.

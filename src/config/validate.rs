@@ -178,6 +178,9 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
         Ok(t)
     };
     Ok(super::NodeConfig {
+        name: "ik_controller".to_string(),
+        namespace: String::new(),
+        remaps: Default::default(),
         joint_states_topic: topic(&n.joint_states_topic, "joint_states", "joint_states_topic")?,
         output,
         command_topic: topic(&n.command_topic, output.default_topic(), "command_topic")?,

@@ -14,7 +14,7 @@ use futures::StreamExt;
 use ros2_client::{Context, MessageTypeName, QosProfile};
 
 use super::msg::*;
-use super::{resolve, topic_name, RosError};
+use super::{topic_name, RosError};
 use crate::config::{Config, OutputAdapter, SplitMix64};
 use crate::sim::{Integrator, IntegratorOptions};
 
@@ -82,9 +82,9 @@ pub async fn run(
     )
     .map_err(|m| RosError::Invalid(format!("initial q: {m}")))?;
 
-    let mut node = super::spawn_node(&context, "setik_loopback", false)?;
+    let mut node = super::spawn_node(&context, &cfg.node.namespace, "setik_loopback", false)?;
     let reliable = QosProfile::publisher_default();
-    let js_full = resolve(&options.topic, "setik_loopback");
+    let js_full = cfg.node.topic_for(&options.topic, "setik_loopback");
     let js_topic = create(
         node.create_topic(
             &topic_name(&js_full)?,
@@ -100,7 +100,9 @@ pub async fn run(
 
     // Commands, converted to rad/s in model order.
     let commands: Arc<Mutex<VecDeque<Vec<f64>>>> = Arc::new(Mutex::new(VecDeque::new()));
-    let cmd_full = resolve(&cfg.node.command_topic, "setik_loopback");
+    let cmd_full = cfg
+        .node
+        .topic_for(&cfg.node.command_topic, "setik_loopback");
     let joints = cfg.node.command_joints.clone();
     macro_rules! subscribe {
         ($ty:ty, $pkg:expr, $name:expr, $convert:expr) => {{

@@ -15,6 +15,7 @@
 //! ros2-client gaps worked around here: `Context::new()` always uses domain 0 and ignores
 //! `ROS_DOMAIN_ID` / `ROS_LOCALHOST_ONLY`, so [`context`] builds the RustDDS participant itself.
 
+pub mod args;
 pub mod loopback;
 pub mod msg;
 pub mod node;
@@ -92,17 +93,19 @@ pub fn context(network: Network) -> Result<Context, RosError> {
     Context::from_domain_participant(participant).map_err(|e| RosError::Create(format!("{e:?}")))
 }
 
-/// A node named `/name` on `context`, its spinner spawned on tokio (ros2-client needs it for
-/// graph events, parameters and rosout).
+/// A node `<namespace>/<name>` on `context`, its spinner spawned on tokio (ros2-client needs it
+/// for graph events, parameters and rosout).
 ///
 /// # Errors
 /// [`RosError::Create`] if the name is invalid or the node cannot be created.
 pub fn spawn_node(
     context: &Context,
+    namespace: &str,
     name: &str,
     rosout: bool,
 ) -> Result<ros2_client::Node, RosError> {
-    let node_name = ros2_client::NodeName::new("/", name)
+    let ns = if namespace.is_empty() { "/" } else { namespace };
+    let node_name = ros2_client::NodeName::new(ns, name)
         .map_err(|e| RosError::Invalid(format!("node name {name:?}: {e:?}")))?;
     let mut node = context
         .new_node(
@@ -117,15 +120,6 @@ pub fn spawn_node(
         let _ = spinner.spin().await;
     });
     Ok(node)
-}
-
-/// Resolve `~/name` against the node name, and leave absolute or relative names alone.
-pub fn resolve(topic: &str, node: &str) -> String {
-    match topic.strip_prefix("~/") {
-        Some(rest) => format!("/{node}/{rest}"),
-        None if topic.starts_with('/') => topic.to_string(),
-        None => format!("/{topic}"),
-    }
 }
 
 /// A ros2-client topic name from an absolute ROS name (`/a/b`).

@@ -12,7 +12,7 @@ use ros2_client::{Context, MessageTypeName, QosProfile};
 
 use super::msg::*;
 use super::stats::{self, Histogram};
-use super::{resolve, topic_name, RosError};
+use super::{topic_name, RosError};
 use crate::config::{Config, OutputAdapter};
 use crate::controller::{Controller, ControllerOptions, Event, Status};
 use crate::waypoints::Waypoint;
@@ -190,7 +190,8 @@ pub async fn run(
             cfg.hierarchy.levels.len()
         )));
     }
-    let mut node = super::spawn_node(&context, NODE_NAME, true)?;
+    let node_name = cfg.node.name.clone();
+    let mut node = super::spawn_node(&context, &cfg.node.namespace, &node_name, true)?;
 
     let reliable = QosProfile::publisher_default();
     // Joint states: best effort, keep last 1 — matches both reliable and best-effort drivers,
@@ -198,7 +199,7 @@ pub async fn run(
     let sensor = QosProfile::subscription_default();
     let topic =
         |node: &mut ros2_client::Node, name: &str, pkg: &str, ty: &str, qos: &QosProfile| {
-            let full = resolve(name, NODE_NAME);
+            let full = cfg.node.topic(name);
             create(
                 node.create_topic(&topic_name(&full)?, MessageTypeName::new(pkg, ty), qos),
                 &full,
@@ -372,6 +373,7 @@ pub async fn run(
         .map(|l| l.thresholds().map(|t| t.to_string()).unwrap_or_default())
         .collect();
     let base_frame = cfg.model.base.clone();
+    let diag_node = node_name.clone();
     let cpu0 = stats::cpu_seconds();
     let publisher = std::thread::Builder::new()
         .name("setik-publish".into())
@@ -402,7 +404,13 @@ pub async fn run(
                                 pose: pose_msg(&s.tip),
                             });
                         }
-                        let _ = diag_pub.publish(diagnostics(&s, &level_names, &thresholds, stamp));
+                        let _ = diag_pub.publish(diagnostics(
+                            &diag_node,
+                            &s,
+                            &level_names,
+                            &thresholds,
+                            stamp,
+                        ));
                     }
                     Out::Event(e) => {
                         let _ = ev_pub.publish(StringMsg {
@@ -613,6 +621,7 @@ fn report_stats(l: &LoopStats, to_publish: &Histogram, state_to_command: &Histog
 }
 
 fn diagnostics(
+    node: &str,
     s: &StatusReport,
     names: &[String],
     thresholds: &[String],
@@ -639,7 +648,7 @@ fn diagnostics(
     let d = s.desired.translation.vector;
     let mut status = vec![DiagnosticStatus {
         level,
-        name: format!("{NODE_NAME}: controller"),
+        name: format!("{node}: controller"),
         message,
         hardware_id: String::new(),
         values: vec![
@@ -662,7 +671,7 @@ fn diagnostics(
     for (k, name) in names.iter().enumerate().take(s.levels) {
         status.push(DiagnosticStatus {
             level: 0,
-            name: format!("{NODE_NAME}: task {name}"),
+            name: format!("{node}: task {name}"),
             message: if s.active.get(k).copied().unwrap_or(false) {
                 "active".into()
             } else {
@@ -705,7 +714,7 @@ enum CommandPublisher {
 impl CommandPublisher {
     fn new(node: &mut ros2_client::Node, cfg: &Config) -> Result<Self, RosError> {
         let qos = QosProfile::publisher_default();
-        let full = resolve(&cfg.node.command_topic, NODE_NAME);
+        let full = cfg.node.topic(&cfg.node.command_topic);
         let joints = cfg.node.command_joints.clone();
         let t = |node: &mut ros2_client::Node, pkg: &str, ty: &str| {
             create(

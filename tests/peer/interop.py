@@ -229,6 +229,35 @@ def test_waypoint_file_sent_as_path_like_publish_waypoints_py():
         assert loop.stop() == 0
 
 
+def test_ros_args_remaps_node_name_and_params_file():
+    d = next_domain()
+    params = os.path.join("/tmp", f"setik_params_{d}.yaml")
+    with open(params, "w") as f:
+        f.write("ik2:\n  ros__parameters:\n    state_timeout_ms: 150\n    tasks:\n      ee_pose:\n        gain: 3.0\n")
+    node = Setik(d, "run", "--ros-args", "-r", "joint_states:=/arm/joint_states", "-r", "__node:=ik2",
+                 "--params-file", params, "-p", "rate_hz:=50")
+    try:
+        peer = Peer(d)
+        js = peer.writer("/arm/joint_states", M.JointState, SENSOR)
+        ee = peer.reader("/ik2/ee_pose", M.PoseStamped)
+        diag = peer.reader("/diagnostics", M.DiagnosticArray)
+        pub = lambda: js.write(joint_state(HOME))  # noqa: E731
+        assert take_until(ee, lambda s: True, 20, pub) is not None, "no /ik2/ee_pose from the remapped node"
+        s = take_until(diag, lambda s: s.status[0].message == "running", 10, pub)
+        assert s is not None and s.status[0].name.startswith("ik2:"), s and s.status[0].name
+        # 50 Hz: about 50 commands a second.
+        cmds = peer.reader("/forward_velocity_controller/commands", M.Float64MultiArray)
+        got = drain(cmds, 1.0, pub)
+        assert 35 <= len(got) <= 65, f"rate_hz:=50 gave {len(got)} commands in 1 s"
+    finally:
+        assert node.stop() == 0
+    bad = Setik(d, "run", "--ros-args", "-p", "rate_hz:=fast")
+    assert bad.proc.wait(timeout=20) != 0, "a bad parameter must be refused"
+    bad.log.flush()
+    log = open(bad.log.name).read()
+    assert "rate_hz" in log and "must be a number" in log, log
+
+
 def test_nan_state_and_watchdog_give_zero_commands():
     d = next_domain()
     node = Setik(d, "run")

@@ -122,6 +122,9 @@ enum Command {
     },
     /// The ROS 2 controller node `ik_controller` (default: the embedded Jaco² configuration).
     /// Domain from ROS_DOMAIN_ID; ROS_LOCALHOST_ONLY=1 keeps it on loopback.
+    ///
+    /// ROS arguments follow, as for any ROS 2 node: `--ros-args -r from:=to -r __node:=NAME
+    /// -r __ns:=/NS -p name:=value --params-file FILE --log-level LEVEL`.
     Run {
         /// Configuration YAML.
         config: Option<PathBuf>,
@@ -188,7 +191,13 @@ fn load(config: Option<&PathBuf>) -> anyhow::Result<setik::config::Config> {
 }
 
 fn run() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+    // `--ros-args ...` belongs to ROS, not to clap: split it off first, as rclcpp strips it.
+    let mut argv: Vec<String> = std::env::args().collect();
+    let ros_args = match argv.iter().position(|a| a == "--ros-args") {
+        Some(i) => argv.split_off(i),
+        None => Vec::new(),
+    };
+    let cli = Cli::parse_from(argv);
     match cli.command {
         Command::Check { config } => {
             let cfg = load(config.as_ref())?;
@@ -224,7 +233,20 @@ fn run() -> anyhow::Result<()> {
         }
         Command::Reproduce { out, no_plots } => simulate::reproduce(&out, !no_plots)?,
         Command::Run { config } => {
-            let cfg = load(config.as_ref())?;
+            let args = setik::ros::args::RosArgs::parse(&ros_args, "ik_controller")?;
+            // `-p hierarchy:=FILE` replaces the configuration.
+            let hierarchy = args
+                .params
+                .iter()
+                .rev()
+                .find_map(|(k, v)| match (k.as_str(), v) {
+                    ("hierarchy", setik::ros::args::ParamValue::String(p)) => {
+                        Some(PathBuf::from(p))
+                    }
+                    _ => None,
+                });
+            let mut cfg = load(hierarchy.as_ref().or(config.as_ref()))?;
+            setik::ros::args::apply(&mut cfg, &args)?;
             let network = setik::ros::Network::from_env()?;
             runtime()?.block_on(async move {
                 let context = setik::ros::context(network)?;

@@ -1,0 +1,436 @@
+//! `--ros-args`, as rclcpp parses it (ros2-client does not): `-r from:=to` remaps (with
+//! `__node:=` and `__ns:=`), `-p name:=value`, `--params-file FILE` in the standard
+//! `node_name: ros__parameters: {...}` layout, and `--log-level LEVEL`. Pure: no ROS.
+
+use std::collections::BTreeMap;
+
+use super::RosError;
+
+/// A parameter value from the command line or a params file.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParamValue {
+    /// true/false
+    Bool(bool),
+    /// An integer.
+    Integer(i64),
+    /// A floating-point number.
+    Double(f64),
+    /// Anything else.
+    String(String),
+}
+
+impl std::fmt::Display for ParamValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Bool(b) => write!(f, "{b}"),
+            Self::Integer(i) => write!(f, "{i}"),
+            Self::Double(d) => write!(f, "{d}"),
+            Self::String(s) => write!(f, "{s:?}"),
+        }
+    }
+}
+
+impl ParamValue {
+    /// Parse as the ROS 2 command line does (YAML scalars).
+    pub fn parse(s: &str) -> Self {
+        let t = s.trim();
+        match t {
+            "true" | "True" => return Self::Bool(true),
+            "false" | "False" => return Self::Bool(false),
+            _ => {}
+        }
+        if let Ok(i) = t.parse::<i64>() {
+            return Self::Integer(i);
+        }
+        if let Ok(f) = t.parse::<f64>() {
+            return Self::Double(f);
+        }
+        Self::String(t.trim_matches(|c| c == '"' || c == '\'').to_string())
+    }
+
+    /// As a number, if it is one.
+    pub fn as_f64(&self) -> Option<f64> {
+        match self {
+            Self::Integer(i) => Some(*i as f64),
+            Self::Double(d) => Some(*d),
+            _ => None,
+        }
+    }
+}
+
+/// What `--ros-args` said.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RosArgs {
+    /// Topic remaps, from → to.
+    pub remaps: BTreeMap<String, String>,
+    /// `__node:=` rename.
+    pub node_name: Option<String>,
+    /// `__ns:=` namespace.
+    pub namespace: Option<String>,
+    /// Parameters in order of appearance (later ones win); params files first, then `-p`.
+    pub params: Vec<(String, ParamValue)>,
+    /// `--log-level`.
+    pub log_level: Option<String>,
+}
+
+impl RosArgs {
+    /// Parse the arguments after `--ros-args` (up to an optional `--`). `node` is the node's
+    /// default name, used to pick its section of a params file (`/**` applies to every node).
+    ///
+    /// # Errors
+    /// [`RosError::Invalid`] naming the argument and what is allowed.
+    pub fn parse(args: &[String], node: &str) -> Result<Self, RosError> {
+        let mut out = Self::default();
+        let mut files = Vec::new();
+        let mut cli_params = Vec::new();
+        let mut i = 0;
+        let bad = |m: String| RosError::Invalid(format!("--ros-args: {m}"));
+        let value = |i: usize, flag: &str| -> Result<String, RosError> {
+            args.get(i + 1)
+                .cloned()
+                .ok_or_else(|| bad(format!("{flag} needs a value")))
+        };
+        while i < args.len() {
+            let a = args[i].as_str();
+            match a {
+                "--ros-args" => {}
+                "--" => break,
+                "-r" | "--remap" => {
+                    let v = value(i, a)?;
+                    let (from, to) = v
+                        .split_once(":=")
+                        .ok_or_else(|| bad(format!("remap {v:?}: expected from:=to")))?;
+                    match from {
+                        "__node" | "__name" => out.node_name = Some(to.to_string()),
+                        "__ns" => out.namespace = Some(to.to_string()),
+                        _ => {
+                            out.remaps.insert(from.to_string(), to.to_string());
+                        }
+                    }
+                    i += 1;
+                }
+                "-p" | "--param" => {
+                    let v = value(i, a)?;
+                    let (name, val) = v
+                        .split_once(":=")
+                        .ok_or_else(|| bad(format!("parameter {v:?}: expected name:=value")))?;
+                    cli_params.push((name.to_string(), ParamValue::parse(val)));
+                    i += 1;
+                }
+                "--params-file" => {
+                    files.push(value(i, a)?);
+                    i += 1;
+                }
+                "--log-level" => {
+                    let v = value(i, a)?;
+                    let level = v.rsplit(':').next().unwrap_or(&v).to_ascii_lowercase();
+                    if !["debug", "info", "warn", "error", "fatal"].contains(&level.as_str()) {
+                        return Err(bad(format!(
+                            "--log-level {v:?}: allowed debug, info, warn, error, fatal"
+                        )));
+                    }
+                    out.log_level = Some(level);
+                    i += 1;
+                }
+                other => {
+                    return Err(bad(format!(
+                        "unknown argument {other:?}: allowed -r, -p, --params-file, --log-level"
+                    )))
+                }
+            }
+            i += 1;
+        }
+        let name = out.node_name.clone().unwrap_or_else(|| node.to_string());
+        for f in files {
+            out.params.extend(params_file(&f, &name)?);
+        }
+        out.params.extend(cli_params);
+        Ok(out)
+    }
+
+    /// The remapped name of topic `name` (as written in the node, e.g. `joint_states`).
+    pub fn remap<'a>(&'a self, name: &'a str) -> &'a str {
+        self.remaps.get(name).map(String::as_str).unwrap_or(name)
+    }
+}
+
+/// Flatten `node: ros__parameters: {a: {b: 1}}` into `a.b = 1` for `node` (or `/**`).
+fn params_file(path: &str, node: &str) -> Result<Vec<(String, ParamValue)>, RosError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| RosError::Invalid(format!("--params-file {path}: {e}")))?;
+    let doc: serde_json::Value = serde_saphyr::from_str(&text).map_err(|e| {
+        RosError::Invalid(format!(
+            "--params-file {path}: {}",
+            e.to_string().lines().next().unwrap_or("")
+        ))
+    })?;
+    let mut out = Vec::new();
+    let Some(map) = doc.as_object() else {
+        return Err(RosError::Invalid(format!(
+            "--params-file {path}: expected `node_name: ros__parameters: {{...}}`"
+        )));
+    };
+    for (key, section) in map {
+        let k = key.trim_start_matches('/');
+        if !(k == node || key == "/**" || k == "**") {
+            continue;
+        }
+        let Some(params) = section.get("ros__parameters") else {
+            return Err(RosError::Invalid(format!(
+                "--params-file {path}: {key:?} has no ros__parameters"
+            )));
+        };
+        flatten("", params, &mut out);
+    }
+    Ok(out)
+}
+
+fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, ParamValue)>) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for (k, v) in m {
+                let name = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&name, v, out);
+            }
+        }
+        serde_json::Value::Bool(b) => out.push((prefix.to_string(), ParamValue::Bool(*b))),
+        serde_json::Value::Number(n) => out.push((
+            prefix.to_string(),
+            n.as_i64().map_or_else(
+                || ParamValue::Double(n.as_f64().unwrap_or(f64::NAN)),
+                ParamValue::Integer,
+            ),
+        )),
+        serde_json::Value::String(s) => {
+            out.push((prefix.to_string(), ParamValue::String(s.clone())))
+        }
+        other => out.push((prefix.to_string(), ParamValue::String(other.to_string()))),
+    }
+}
+
+/// Apply `--ros-args` to a validated configuration: remaps, node name and namespace, and the
+/// parameters `rate_hz`, `damping`, `singular_value_threshold`, `state_timeout_ms`,
+/// `max_in_band` and `tasks.<entry>.gain` (the entry's levels; `hierarchy` is handled by the
+/// caller, which loads that file first).
+///
+/// # Errors
+/// [`RosError::Invalid`] naming the parameter, its value and what is allowed; the
+/// configuration is then unchanged only in part, so callers exit.
+pub fn apply(cfg: &mut crate::config::Config, args: &RosArgs) -> Result<(), RosError> {
+    if let Some(n) = &args.node_name {
+        if n.is_empty() || !n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+            return Err(RosError::Invalid(format!(
+                "__node:={n:?}: a node name is letters, digits and _"
+            )));
+        }
+        cfg.node.name = n.clone();
+    }
+    if let Some(ns) = &args.namespace {
+        let ns = if ns.starts_with('/') {
+            ns.clone()
+        } else {
+            format!("/{ns}")
+        };
+        cfg.node.namespace = ns.trim_end_matches('/').to_string();
+    }
+    cfg.node
+        .remaps
+        .extend(args.remaps.iter().map(|(a, b)| (a.clone(), b.clone())));
+    let number = |name: &str, v: &ParamValue| {
+        v.as_f64()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| RosError::Invalid(format!("parameter {name} = {v}: must be a number")))
+    };
+    for (name, v) in &args.params {
+        match name.as_str() {
+            "hierarchy" => {}
+            "use_sim_time" => {
+                if v != &ParamValue::Bool(false) {
+                    return Err(RosError::Invalid(format!(
+                        "parameter use_sim_time = {v:?}: only false is supported yet"
+                    )));
+                }
+            }
+            "rate_hz" => {
+                let r = number(name, v)?;
+                let max_gain = cfg
+                    .hierarchy
+                    .levels
+                    .iter()
+                    .flat_map(|l| l.gain[..l.task.dim()].iter().cloned())
+                    .fold(0.0, f64::max);
+                if !(r > 0.0 && r <= 10_000.0 && max_gain <= r) {
+                    return Err(RosError::Invalid(format!(
+                        "parameter rate_hz = {r}: must be in (0, 10000] and at least the largest gain ({max_gain})"
+                    )));
+                }
+                cfg.timing.rate_hz = r;
+            }
+            "damping" | "singular_value_threshold" => {
+                let d = number(name, v)?;
+                if d < 0.0 {
+                    return Err(RosError::Invalid(format!(
+                        "parameter {name} = {d}: must be ≥ 0"
+                    )));
+                }
+                if name == "damping" {
+                    cfg.params.damping.max = d;
+                } else {
+                    cfg.params.damping.threshold = d;
+                }
+            }
+            "state_timeout_ms" => {
+                let t = number(name, v)?;
+                if t <= 0.0 {
+                    return Err(RosError::Invalid(format!(
+                        "parameter state_timeout_ms = {t}: must be > 0"
+                    )));
+                }
+                cfg.timing.state_timeout_ms = t;
+            }
+            "max_in_band" => {
+                let k = number(name, v)?;
+                if !(0.0..=8.0).contains(&k) || k.fract() != 0.0 {
+                    return Err(RosError::Invalid(format!(
+                        "parameter max_in_band = {k}: an integer 0..=8"
+                    )));
+                }
+                cfg.params.max_in_band = k as usize;
+            }
+            other => {
+                let Some(rest) = other.strip_prefix("tasks.") else {
+                    return Err(RosError::Invalid(format!(
+                        "unknown parameter {other:?}: known are rate_hz, damping, singular_value_threshold, state_timeout_ms, max_in_band, hierarchy, use_sim_time, tasks.<entry>.gain"
+                    )));
+                };
+                let Some((entry, "gain")) = rest.rsplit_once('.') else {
+                    return Err(RosError::Invalid(format!(
+                        "parameter {other:?}: per task only tasks.<entry>.gain is supported"
+                    )));
+                };
+                let g = number(other, v)?;
+                if !(0.0..=cfg.timing.rate_hz).contains(&g) {
+                    return Err(RosError::Invalid(format!(
+                        "parameter {other} = {g}: must be in [0, rate_hz = {}]",
+                        cfg.timing.rate_hz
+                    )));
+                }
+                let prefix = format!("{entry}/");
+                let mut hit = false;
+                for l in &mut cfg.hierarchy.levels {
+                    let twin = l.name.ends_with("/twin")
+                        || matches!(l.role, crate::Role::Optimization { twin_of: Some(_) });
+                    if l.name == entry || (l.name.starts_with(&prefix) && !twin) {
+                        l.gain = [g; crate::hierarchy::MAX_ROWS];
+                        hit = true;
+                    }
+                }
+                if !hit {
+                    let names: Vec<&str> = cfg
+                        .hierarchy
+                        .levels
+                        .iter()
+                        .map(|l| l.name.as_str())
+                        .collect();
+                    return Err(RosError::Invalid(format!(
+                        "parameter {other}: no task {entry:?}; the levels are {}",
+                        names.join(", ")
+                    )));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn a(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn parses_remaps_params_and_log_level() {
+        let r = RosArgs::parse(
+            &a(&[
+                "--ros-args",
+                "-r",
+                "joint_states:=/arm/joint_states",
+                "-r",
+                "__node:=ik2",
+                "-r",
+                "__ns:=/left",
+                "-p",
+                "rate_hz:=250",
+                "-p",
+                "damping:=0.02",
+                "--log-level",
+                "WARN",
+            ]),
+            "ik_controller",
+        )
+        .unwrap();
+        assert_eq!(r.remap("joint_states"), "/arm/joint_states");
+        assert_eq!(r.remap("other"), "other");
+        assert_eq!(r.node_name.as_deref(), Some("ik2"));
+        assert_eq!(r.namespace.as_deref(), Some("/left"));
+        assert_eq!(
+            r.params[0],
+            ("rate_hz".to_string(), ParamValue::Integer(250))
+        );
+        assert_eq!(r.params[1].1, ParamValue::Double(0.02));
+        assert_eq!(r.log_level.as_deref(), Some("warn"));
+    }
+
+    #[test]
+    fn params_file_in_the_standard_layout() {
+        let dir = std::env::temp_dir().join(format!("setik_params_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("p.yaml");
+        std::fs::write(
+            &f,
+            "ik_controller:\n  ros__parameters:\n    rate_hz: 200\n    tasks:\n      ee_pose:\n        gain: 3.0\nother_node:\n  ros__parameters:\n    rate_hz: 1\n",
+        )
+        .unwrap();
+        let r = RosArgs::parse(
+            &a(&["--params-file", f.to_str().unwrap(), "-p", "rate_hz:=300"]),
+            "ik_controller",
+        )
+        .unwrap();
+        assert_eq!(r.params.len(), 3, "{:?}", r.params);
+        assert!(r
+            .params
+            .contains(&("tasks.ee_pose.gain".to_string(), ParamValue::Double(3.0))));
+        // The command line wins over the file: it comes last.
+        assert_eq!(
+            r.params.last().unwrap(),
+            &("rate_hz".to_string(), ParamValue::Integer(300))
+        );
+    }
+
+    #[test]
+    fn bad_arguments_say_what_is_allowed() {
+        let e = RosArgs::parse(&a(&["-r", "nocolon"]), "n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("from:=to"), "{e}");
+        let e = RosArgs::parse(&a(&["--log-level", "loud"]), "n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("allowed"), "{e}");
+        let e = RosArgs::parse(&a(&["--bogus"]), "n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--bogus"), "{e}");
+        let e = RosArgs::parse(&a(&["--params-file", "/nonexistent.yaml"]), "n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/nonexistent.yaml"), "{e}");
+    }
+}
