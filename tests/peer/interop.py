@@ -258,6 +258,31 @@ def test_ros_args_remaps_node_name_and_params_file():
     assert "rate_hz" in log and "must be a number" in log, log
 
 
+def test_node_is_listed_in_ros_discovery_info():
+    """What `ros2 node list` reads: rmw_dds_common ParticipantEntitiesInfo on ros_discovery_info."""
+    d = next_domain()
+    node = Setik(d, "run")
+    try:
+        peer = Peer(d)
+        qos = Qos(
+            Policy.Reliability.Reliable(duration(seconds=1)),
+            Policy.Durability.TransientLocal,
+            Policy.History.KeepLast(1),
+            Policy.DataRepresentation(use_cdrv0_representation=True),
+        )
+        reader = DataReader(peer.dp, Topic(peer.dp, "ros_discovery_info", M.ParticipantEntitiesInfo), qos=qos)
+        found = take_until(
+            reader,
+            lambda s: any(n.node_name == "ik_controller" and n.node_namespace == "/" for n in s.node_entities_info_seq),
+            20,
+        )
+        assert found is not None, "ik_controller not announced on ros_discovery_info"
+        info = next(n for n in found.node_entities_info_seq if n.node_name == "ik_controller")
+        assert info.writer_gid_seq and info.reader_gid_seq, "the node's publishers and subscriptions are listed"
+    finally:
+        assert node.stop() == 0
+
+
 def test_nan_state_and_watchdog_give_zero_commands():
     d = next_domain()
     node = Setik(d, "run")
