@@ -169,6 +169,11 @@ impl Controller {
         &self.out
     }
 
+    /// The options it was built with.
+    pub fn options(&self) -> &ControllerOptions {
+        &self.options
+    }
+
     /// Status of the last tick.
     pub fn status(&self) -> Status {
         self.status

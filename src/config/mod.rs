@@ -118,6 +118,9 @@ pub struct NodeConfig {
     pub predict_state: bool,
     /// Trajectory bounds of incoming waypoints.
     pub limits: crate::waypoints::Limits,
+    /// Follow `/clock` (rosgraph_msgs/Clock) instead of the wall clock for the controller's time
+    /// (trajectories, watchdog); the loop still ticks at `rate_hz` of wall time.
+    pub use_sim_time: bool,
     /// `~/ee_pose` and `/diagnostics` rate [Hz].
     pub status_rate_hz: f64,
     /// The loopback's joint-state rate [Hz].

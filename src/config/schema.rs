@@ -28,6 +28,7 @@ pub(crate) struct RawNode {
     pub(crate) command_joints: Option<Vec<String>>,
     pub(crate) extra_zero_entries: Option<usize>,
     pub(crate) predict_state: Option<bool>,
+    pub(crate) use_sim_time: Option<bool>,
     pub(crate) max_linear_speed: Option<f64>,
     pub(crate) max_angular_speed: Option<f64>,
     pub(crate) max_linear_acceleration: Option<f64>,

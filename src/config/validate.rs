@@ -187,6 +187,7 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
         command_joints,
         extra_zero_entries: n.extra_zero_entries.unwrap_or(0),
         predict_state: n.predict_state.unwrap_or(true),
+        use_sim_time: n.use_sim_time.unwrap_or(false),
         limits: crate::waypoints::Limits {
             linear_speed,
             angular_speed,

@@ -248,13 +248,14 @@ pub fn apply(cfg: &mut crate::config::Config, args: &RosArgs) -> Result<(), RosE
     for (name, v) in &args.params {
         match name.as_str() {
             "hierarchy" => {}
-            "use_sim_time" => {
-                if v != &ParamValue::Bool(false) {
+            "use_sim_time" => match v {
+                ParamValue::Bool(b) => cfg.node.use_sim_time = *b,
+                other => {
                     return Err(RosError::Invalid(format!(
-                        "parameter use_sim_time = {v:?}: only false is supported yet"
-                    )));
+                        "parameter use_sim_time = {other}: must be true or false"
+                    )))
                 }
-            }
+            },
             "rate_hz" => {
                 let r = number(name, v)?;
                 let max_gain = cfg

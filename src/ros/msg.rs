@@ -163,6 +163,15 @@ pub struct KinovaJointVelocity {
 }
 impl ros2_client::Message for KinovaJointVelocity {}
 
+/// [rosgraph_msgs/msg/Clock](https://github.com/ros2/rcl_interfaces/blob/rolling/rosgraph_msgs/msg/Clock.msg):
+/// what simulators and `ros2 bag play --clock` publish on `/clock`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Clock {
+    /// Simulated time.
+    pub clock: Time,
+}
+impl ros2_client::Message for Clock {}
+
 /// [std_msgs/msg/String](https://github.com/ros2/common_interfaces/blob/rolling/std_msgs/msg/String.msg)
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct StringMsg {

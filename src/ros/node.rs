@@ -1,7 +1,7 @@
 //! `setik run`: the `ik_controller` node.
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -359,6 +359,31 @@ pub async fn run(
         });
     }
 
+    // Sim time: /clock (rosgraph_msgs/Clock) → an atomic f64 of seconds; NaN until the first.
+    // ros2-client's own use_sim_time subscribes builtin_interfaces/Time, which no simulator
+    // or `ros2 bag play --clock` publishes, so it never matches: this is the working one.
+    let sim_clock = if cfg.node.use_sim_time {
+        let clock = Arc::new(AtomicU64::new(f64::NAN.to_bits()));
+        let t = topic(&mut node, "/clock", "rosgraph_msgs", "Clock", &sensor)?;
+        let sub = create(
+            node.create_subscription::<Clock>(&t, Some(sensor.clone())),
+            "/clock subscription",
+        )?;
+        let c = clock.clone();
+        tokio::spawn(async move {
+            let mut stream = std::pin::pin!(sub.async_stream());
+            while let Some(r) = stream.next().await {
+                if let Ok((m, _)) = r {
+                    let s = m.clock.sec as f64 + m.clock.nanosec as f64 * 1e-9;
+                    c.store(s.to_bits(), Ordering::Relaxed);
+                }
+            }
+        });
+        Some(clock)
+    } else {
+        None
+    };
+
     // The publisher thread.
     let level_names: Vec<String> = cfg
         .hierarchy
@@ -453,6 +478,7 @@ pub async fn run(
                     goal_rx,
                     out_tx,
                     stop,
+                    sim_clock,
                 )
             })
             .map_err(|e| RosError::Create(format!("control thread: {e}")))?
@@ -469,6 +495,10 @@ pub async fn run(
     Ok(())
 }
 
+fn controller_timeout_s(c: &Controller) -> f64 {
+    c.options().state_timeout_s
+}
+
 #[allow(clippy::too_many_arguments)]
 fn control_loop(
     mut controller: Controller,
@@ -478,6 +508,7 @@ fn control_loop(
     goals: Receiver<GoalMsg>,
     out: SyncSender<Out>,
     stop: Arc<AtomicBool>,
+    sim_clock: Option<Arc<AtomicU64>>,
 ) {
     let n = controller.solver().model().dof();
     let period = Duration::from_secs_f64(1.0 / rate_hz);
@@ -492,6 +523,10 @@ fn control_loop(
     let mut lateness_hist = Histogram::new();
     let mut step_hist = Histogram::new();
     let mut state_at: Option<Instant> = None;
+    // Wall-clock arrival of the last state: in sim time the watchdog must still trip when the
+    // states stop, even if /clock stops with them (a paused or finished bag).
+    let mut last_state_wall: Option<Instant> = None;
+    let wall_timeout = Duration::from_secs_f64(controller_timeout_s(&controller));
     loop {
         if stop.load(Ordering::SeqCst) {
             break;
@@ -507,15 +542,25 @@ fn control_loop(
         if k > 0 {
             lateness_hist.record(lateness);
         }
-        let t = woke.duration_since(t0).as_secs_f64();
+        // The controller's time: wall time since start, or the latest /clock (None until one).
+        let t = match &sim_clock {
+            None => Some(woke.duration_since(t0).as_secs_f64()),
+            Some(c) => Some(f64::from_bits(c.load(Ordering::Relaxed))).filter(|v| v.is_finite()),
+        };
         // Latest value, never waiting: if the subscriber holds the lock, use what we have.
         if let Ok(l) = latest.try_lock() {
             if l.seq != last_seq {
                 last_seq = l.seq;
                 q[..n].copy_from_slice(&l.q[..n]);
-                let at =
-                    l.at.map_or(t, |a| a.duration_since(t0).as_secs_f64().max(0.0));
+                let at = match (&sim_clock, t) {
+                    // In sim time a state is stamped with the clock when it is read.
+                    (Some(_), t) => t.unwrap_or(0.0),
+                    (None, t) => l.at.map_or(t.unwrap_or(0.0), |a| {
+                        a.duration_since(t0).as_secs_f64().max(0.0)
+                    }),
+                };
                 state_at = l.at;
+                last_state_wall = l.at;
                 drop(l);
                 let _ = controller.measurement(&q[..n], at);
             }
@@ -525,7 +570,20 @@ fn control_loop(
                 let _ = out.try_send(Out::Text(format!("goal_rejected reason={reason}")));
             }
         }
-        let event = controller.tick(t, &mut cmd[..n]);
+        let wall_fresh =
+            last_state_wall.is_some_and(|a| woke.saturating_duration_since(a) <= wall_timeout);
+        let event = match t {
+            Some(_) if sim_clock.is_some() && !wall_fresh => {
+                cmd.fill(0.0);
+                None
+            }
+            Some(t) => controller.tick(t, &mut cmd[..n]),
+            None => {
+                // No /clock yet: hold still.
+                cmd.fill(0.0);
+                None
+            }
+        };
         let step_done = Instant::now();
         step_hist.record(step_done.duration_since(woke).as_secs_f64() * 1e6);
         let _ = out.try_send(Out::Command(cmd, step_done, state_at.take()));

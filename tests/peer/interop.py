@@ -283,6 +283,51 @@ def test_node_is_listed_in_ros_discovery_info():
         assert node.stop() == 0
 
 
+def test_use_sim_time_follows_clock():
+    """use_sim_time: the controller's time is /clock (rosgraph_msgs/Clock), as from a simulator
+    or `ros2 bag play --clock`; here it runs at 4x wall speed, so the path finishes ~4x sooner."""
+    d = next_domain()
+    loop = Setik(d, "loopback")
+    node = Setik(d, "run", "--ros-args", "-p", "use_sim_time:=true")
+    try:
+        peer = Peer(d)
+        clock = peer.writer("/clock", M.Clock, SENSOR)
+        ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)
+        events = peer.reader("/ik_controller/events", M.String)
+        cmds = peer.reader("/forward_velocity_controller/commands", M.Float64MultiArray)
+        wp = peer.writer("/ik_controller/waypoint", M.PoseStamped)
+        # No clock yet: the node holds still (zero commands).
+        tail = drain(cmds, 1.0)
+        assert tail and all(v == 0.0 for c in tail for v in c.data), "zero commands before /clock"
+        sim = [100.0]
+        last = [time.time()]
+
+        def tick():
+            now = time.time()
+            sim[0] += 4.0 * (now - last[0])
+            last[0] = now
+            s = int(sim[0])
+            clock.write(M.Clock(clock=M.Time(sec=s, nanosec=int((sim[0] - s) * 1e9))))
+
+        start = take_until(ee, lambda s: True, 20, tick)
+        assert start is not None
+        goal = M.PoseStamped(header=M.Header(frame_id=""), pose=copy.deepcopy(start.pose))
+        goal.pose.position.z += 0.1  # 0.1 m at 0.05 m/s with acceleration: 3 s of sim time
+        done = None
+        t0 = time.time()
+        for _ in range(3):
+            wp.write(goal)
+            done = take_until(events, lambda s: s.data.startswith("path_done"), 6, tick)
+            if done:
+                break
+        assert done is not None, "no path_done in sim time"
+        wall = time.time() - t0
+        assert wall < 2.0, f"3 s of sim time at 4x should take < 2 s of wall time, took {wall:.2f} s"
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
+
+
 def test_nan_state_and_watchdog_give_zero_commands():
     d = next_domain()
     node = Setik(d, "run")
