@@ -495,10 +495,6 @@ pub async fn run(
     Ok(())
 }
 
-fn controller_timeout_s(c: &Controller) -> f64 {
-    c.options().state_timeout_s
-}
-
 #[allow(clippy::too_many_arguments)]
 fn control_loop(
     mut controller: Controller,
@@ -526,7 +522,7 @@ fn control_loop(
     // Wall-clock arrival of the last state: in sim time the watchdog must still trip when the
     // states stop, even if /clock stops with them (a paused or finished bag).
     let mut last_state_wall: Option<Instant> = None;
-    let wall_timeout = Duration::from_secs_f64(controller_timeout_s(&controller));
+    let wall_timeout = Duration::from_secs_f64(controller.options().state_timeout_s);
     loop {
         if stop.load(Ordering::SeqCst) {
             break;
