@@ -14,6 +14,12 @@
 //!   commands, q̂ ← q̂ + q̇_cmd·dt within the position limits (the kinova driver reports at
 //!   10 Hz but needs 100 Hz commands); a measurement replaces the prediction.
 //! - **Goal events**: waypoint reached, path done with its tracking figures.
+//! - **Live hierarchy switch**: a [`Prepared`] hierarchy (built and validated off the control
+//!   thread) is taken at a tick boundary; for `switch_blend_s` both hierarchies are solved and
+//!   the command moves from the old one's to the new one's along
+//!   q̇ = (1 − α)·q̇_old + α·q̇_new, α = t/T rising from 0 to 1, so it has no jump. The
+//!   trajectory and the goal queue carry over. Both commands are within the velocity limits
+//!   and so is any convex combination of them.
 
 use nalgebra::Isometry3;
 
@@ -58,6 +64,10 @@ pub enum Event {
         /// Index.
         index: usize,
     },
+    /// A switched-in hierarchy has fully taken over (the blend is over).
+    SwitchDone,
+    /// The incoming hierarchy could not be solved at the current state; the running one stays.
+    SwitchAborted(StepError),
     /// The queue is done; tracking figures over the path.
     PathDone {
         /// RMS of |p_d − p| [m].
@@ -80,19 +90,92 @@ pub struct ControllerOptions {
     pub limits: Limits,
 }
 
-/// The per-tick controller.
+impl ControllerOptions {
+    /// The options a configuration gives.
+    pub fn from_config(cfg: &Config) -> Self {
+        Self {
+            state_timeout_s: cfg.timing.state_timeout_ms / 1000.0,
+            predict: cfg.node.predict_state,
+            limits: cfg.node.limits,
+        }
+    }
+}
+
+/// A hierarchy and its options, built off the control thread for [`Controller::switch`] (and
+/// for the controller's start).
 #[derive(Debug)]
-pub struct Controller {
+pub struct Prepared {
     solver: Solver,
     out: StepOutput,
     op_level: usize,
     op_task: Task,
-    traj: Trajectory,
     options: ControllerOptions,
-    /// Estimated configuration (measurement or prediction).
-    q_est: Vec<f64>,
     lower: Vec<f64>,
     upper: Vec<f64>,
+    blend_s: f64,
+}
+
+impl Prepared {
+    /// Build the solver of a validated configuration.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] if the hierarchy has no equality frame task to follow goals, or the
+    /// solver cannot be built.
+    pub fn new(cfg: &Config, options: ControllerOptions) -> Result<Self, Error> {
+        let solver = cfg.solver()?;
+        let Some(op_level) = solver
+            .hierarchy()
+            .levels
+            .iter()
+            .position(|l| matches!(l.role, Role::Equality) && !l.task.is_scalar())
+        else {
+            return Err(Error::Invalid(
+                "the hierarchy has no equality position/orientation/pose level for the goals"
+                    .into(),
+            ));
+        };
+        Ok(Self {
+            out: solver.output(),
+            op_level,
+            op_task: solver.hierarchy().levels[op_level].task.clone(),
+            options,
+            lower: cfg.model.joints.iter().map(|j| j.lower).collect(),
+            upper: cfg.model.joints.iter().map(|j| j.upper).collect(),
+            blend_s: cfg.node.switch_blend_s,
+            solver,
+        })
+    }
+
+    /// Its solver.
+    pub fn solver(&self) -> &Solver {
+        &self.solver
+    }
+
+    /// Set the operational task's target and feed-forward from a trajectory sample, then step.
+    fn track(&mut self, s: &crate::trajectory::Sample, q: &[f64]) -> Result<(), StepError> {
+        let (desired, ff): (Desired, &[f64]) = match self.op_task {
+            Task::Position => (Desired::Position(s.pose.translation.vector), &s.twist[..3]),
+            Task::Orientation => (Desired::Orientation(s.pose.rotation), &s.twist[3..]),
+            _ => (Desired::Pose(s.pose), &s.twist[..]),
+        };
+        // Cannot fail: the pose is finite and fits the frame task.
+        let _ = self.solver.set_desired(self.op_level, desired, ff);
+        self.solver.step(q, &mut self.out)
+    }
+}
+
+/// The per-tick controller.
+#[derive(Debug)]
+pub struct Controller {
+    /// The running hierarchy.
+    active: Box<Prepared>,
+    /// A hierarchy being blended in, and how long it has been.
+    incoming: Option<(Box<Prepared>, f64)>,
+    /// A hierarchy no longer used, for the caller to drop off the control thread.
+    retired: Option<Box<Prepared>>,
+    traj: Trajectory,
+    /// Estimated configuration (measurement or prediction).
+    q_est: Vec<f64>,
     last_cmd: Vec<f64>,
     /// Time of the last valid measurement [s].
     last_measurement: Option<f64>,
@@ -116,32 +199,16 @@ impl Controller {
     /// A controller for a validated configuration.
     ///
     /// # Errors
-    /// [`Error::Invalid`] if the hierarchy has no equality frame task to follow goals, or the
-    /// solver cannot be built.
+    /// As [`Prepared::new`].
     pub fn new(cfg: &Config, options: ControllerOptions) -> Result<Self, Error> {
-        let solver = cfg.solver()?;
-        let Some(op_level) = solver
-            .hierarchy()
-            .levels
-            .iter()
-            .position(|l| matches!(l.role, Role::Equality) && !l.task.is_scalar())
-        else {
-            return Err(Error::Invalid(
-                "the hierarchy has no equality position/orientation/pose level for the goals"
-                    .into(),
-            ));
-        };
-        let op_task = solver.hierarchy().levels[op_level].task.clone();
+        let active = Box::new(Prepared::new(cfg, options)?);
         let n = cfg.model.dof();
         Ok(Self {
-            out: solver.output(),
-            op_level,
-            op_task,
             traj: Trajectory::new(Isometry3::identity(), options.limits, 1024),
-            options,
+            active,
+            incoming: None,
+            retired: None,
             q_est: vec![0.0; n],
-            lower: cfg.model.joints.iter().map(|j| j.lower).collect(),
-            upper: cfg.model.joints.iter().map(|j| j.upper).collect(),
             last_cmd: vec![0.0; n],
             last_measurement: None,
             fresh: false,
@@ -155,23 +222,57 @@ impl Controller {
             samples: 0,
             last_waypoint: None,
             path_active: false,
-            solver,
         })
+    }
+
+    /// Take `next` at this tick boundary: it is blended in over its `switch_blend_s` (at once
+    /// when the command is zero anyway). Allocation-free. Returns a hierarchy that was still
+    /// being blended in and is replaced, for the caller to drop off the control thread.
+    ///
+    /// # Errors
+    /// `next` back if its chain has another number of joints (it cannot be switched to).
+    pub fn switch(&mut self, next: Box<Prepared>) -> Result<Option<Box<Prepared>>, Box<Prepared>> {
+        if next.solver.model().dof() != self.q_est.len() {
+            return Err(next);
+        }
+        self.traj.set_limits(next.options.limits);
+        let replaced = self.incoming.take().map(|(p, _)| p);
+        self.incoming = Some((next, 0.0));
+        Ok(replaced)
+    }
+
+    /// A hierarchy that is no longer used, to drop off the control thread.
+    pub fn take_retired(&mut self) -> Option<Box<Prepared>> {
+        self.retired.take()
+    }
+
+    /// True while a switch is being blended in.
+    pub fn switching(&self) -> bool {
+        self.incoming.is_some()
+    }
+
+    /// The incoming hierarchy becomes the running one; the old one is retired.
+    fn promote(&mut self) {
+        if let Some((next, _)) = self.incoming.take() {
+            let old = std::mem::replace(&mut self.active, next);
+            self.retired = Some(old);
+        }
     }
 
     /// The solver (model, hierarchy, last outputs).
     pub fn solver(&self) -> &Solver {
-        &self.solver
+        &self.active.solver
     }
 
-    /// The last step's output (valid when [`Controller::status`] is running).
+    /// The last step's output of the running hierarchy (valid when [`Controller::status`] is
+    /// running).
     pub fn output(&self) -> &StepOutput {
-        &self.out
+        &self.active.out
     }
 
-    /// The options it was built with.
+    /// The running hierarchy's options.
     pub fn options(&self) -> &ControllerOptions {
-        &self.options
+        &self.active.options
     }
 
     /// Status of the last tick.
@@ -205,7 +306,7 @@ impl Controller {
     /// The [`StepError`] of a wrong length or a non-finite entry; the measurement is dropped
     /// and the next tick commands zero.
     pub fn measurement(&mut self, q: &[f64], t: f64) -> Result<(), StepError> {
-        if let Err(e) = self.solver.model().check_q(q) {
+        if let Err(e) = self.active.solver.model().check_q(q) {
             self.bad_state = Some(e);
             return Err(e);
         }
@@ -255,60 +356,83 @@ impl Controller {
         let dt = self.last_tick.map_or(0.0, |last| (t - last).max(0.0));
         self.last_tick = Some(t);
         cmd.fill(0.0);
+        let options = self.active.options;
         // Predict across missing measurements from what was commanded.
-        if !self.fresh && self.options.predict && self.status == Status::Running {
+        if !self.fresh && options.predict && self.status == Status::Running {
+            let (lower, upper) = (&self.active.lower, &self.active.upper);
             for i in 0..self.q_est.len() {
-                self.q_est[i] =
-                    (self.q_est[i] + self.last_cmd[i] * dt).clamp(self.lower[i], self.upper[i]);
+                self.q_est[i] = (self.q_est[i] + self.last_cmd[i] * dt).clamp(lower[i], upper[i]);
             }
         }
         self.fresh = false;
         self.status = match (self.bad_state, self.last_measurement) {
             (Some(e), _) => Status::BadState(e),
             (None, None) => Status::WaitingForState,
-            (None, Some(tm)) if t - tm > self.options.state_timeout_s => {
+            (None, Some(tm)) if t - tm > options.state_timeout_s => {
                 Status::StaleState { age_s: t - tm }
             }
             _ => Status::Running,
         };
         if self.status != Status::Running {
             self.last_cmd.fill(0.0);
+            // Nothing moves: there is no command to blend, the switch is immediate.
+            if self.incoming.is_some() {
+                self.promote();
+                return Some(Event::SwitchDone);
+            }
             return None;
         }
         if !self.started {
             // No jump at start: the target is where the arm is.
-            let model = self.solver.model();
-            let mut data = self.solver.data().clone();
+            let model = self.active.solver.model();
+            let mut data = self.active.solver.data().clone();
             crate::model::forward_kinematics(model, &mut data, &self.q_est);
-            self.traj = Trajectory::new(data.tip, self.options.limits, 1024);
+            self.traj = Trajectory::new(data.tip, options.limits, 1024);
             self.started = true;
         }
         self.traj_time += dt;
         let s = self.traj.sample(self.traj_time);
-        let (desired, ff): (Desired, &[f64]) = match self.op_task {
-            Task::Position => (Desired::Position(s.pose.translation.vector), &s.twist[..3]),
-            Task::Orientation => (Desired::Orientation(s.pose.rotation), &s.twist[3..]),
-            _ => (Desired::Pose(s.pose), &s.twist[..]),
-        };
-        // Cannot fail: the pose is finite and fits the frame task.
-        let _ = self.solver.set_desired(self.op_level, desired, ff);
-        match self.solver.step(&self.q_est, &mut self.out) {
-            Ok(()) => {
-                cmd.copy_from_slice(&self.out.qdot);
-                self.last_cmd.copy_from_slice(&self.out.qdot);
-            }
-            Err(e) => {
-                self.status = Status::SolverError(e);
-                self.last_cmd.fill(0.0);
-                return None;
+        if let Err(e) = self.active.track(&s, &self.q_est) {
+            self.status = Status::SolverError(e);
+            self.last_cmd.fill(0.0);
+            return None;
+        }
+        cmd.copy_from_slice(&self.active.out.qdot);
+        let mut event = None;
+        if let Some((next, elapsed)) = &mut self.incoming {
+            match next.track(&s, &self.q_est) {
+                Ok(()) => {
+                    *elapsed += dt;
+                    let alpha = if next.blend_s > 0.0 {
+                        (*elapsed / next.blend_s).min(1.0)
+                    } else {
+                        1.0
+                    };
+                    for (c, v) in cmd.iter_mut().zip(&next.out.qdot) {
+                        *c = (1.0 - alpha) * *c + alpha * v;
+                    }
+                    if alpha >= 1.0 {
+                        self.promote();
+                        event = Some(Event::SwitchDone);
+                    }
+                }
+                Err(e) => {
+                    self.retired = self.incoming.take().map(|(p, _)| p);
+                    event = Some(Event::SwitchAborted(e));
+                }
             }
         }
+        self.last_cmd.copy_from_slice(cmd);
         // Tracking figures and events.
-        let err = (s.pose.translation.vector - self.out.tip.translation.vector).norm();
+        let tip = self.active.out.tip.translation.vector;
+        let err = (s.pose.translation.vector - tip).norm();
         if self.path_active {
             self.sum_sq += err * err;
             self.max_err = self.max_err.max(err);
             self.samples += 1;
+        }
+        if event.is_some() {
+            return event;
         }
         if let Some(w) = s.waypoint {
             if self.last_waypoint.is_some_and(|last| w > last) {
@@ -320,9 +444,7 @@ impl Controller {
         }
         if self.path_active && s.done && self.traj_time >= self.traj.end_time() {
             self.path_active = false;
-            let final_error_m = (self.traj.final_pose().translation.vector
-                - self.out.tip.translation.vector)
-                .norm();
+            let final_error_m = (self.traj.final_pose().translation.vector - tip).norm();
             return Some(Event::PathDone {
                 rms_error_m: (self.sum_sq / self.samples.max(1) as f64).sqrt(),
                 max_error_m: self.max_err,

@@ -123,6 +123,11 @@ impl Trajectory {
         }
     }
 
+    /// Bounds for the segments pushed from now on (those queued keep theirs).
+    pub fn set_limits(&mut self, limits: Limits) {
+        self.limits = limits;
+    }
+
     /// A trajectory from `start` at t = 0 through `waypoints`.
     pub fn through(start: Isometry3<f64>, limits: Limits, waypoints: &[Waypoint]) -> Self {
         let mut t = Self::new(start, limits, waypoints.len().max(16));

@@ -361,3 +361,61 @@ fn failing_steps_do_not_allocate_and_zero_qdot() {
     solver.step(&HOME, &mut out).unwrap();
     assert!(out.qdot.iter().all(|v| v.is_finite()));
 }
+
+/// The node's per-tick logic: measurements, ticks along a path, and a live hierarchy switch
+/// blended in and promoted, allocate nothing (the prepared hierarchy is built before, and the
+/// retired one is taken out to be dropped elsewhere).
+#[test]
+fn controller_ticks_and_a_switch_do_not_allocate() {
+    use setik::config::params::{Phase, Value};
+    use setik::controller::{Controller, ControllerOptions, Event, Prepared};
+    let cfg = setik::config::load_default().unwrap();
+    let next = cfg
+        .with_parameters(
+            &[("tasks.ee_pose.gain".to_string(), Value::Double(4.0))],
+            Phase::Running,
+        )
+        .unwrap();
+    let mut c = Controller::new(&cfg, ControllerOptions::from_config(&cfg)).unwrap();
+    let prepared = Box::new(Prepared::new(&next, ControllerOptions::from_config(&next)).unwrap());
+    let mut q = HOME.to_vec();
+    let mut cmd = vec![0.0; 7];
+    c.measurement(&q, 0.0).unwrap();
+    c.tick(0.0, &mut cmd);
+    let goal = setik::waypoints::Waypoint {
+        position: c.output().tip.translation.vector + Vector3::new(0.0, 0.05, -0.03),
+        orientation: None,
+        hold_s: 0.0,
+    };
+    c.goal(&[goal], false).unwrap();
+    let mut retired = None;
+    let mut prepared = Some(prepared);
+    let (n, switched) = allocations_during(|| {
+        let mut switched = false;
+        for k in 1..300 {
+            let t = k as f64 * 0.01;
+            for (qi, v) in q.iter_mut().zip(&cmd) {
+                *qi += v * 0.01;
+            }
+            let _ = c.measurement(&q, t);
+            if k == 50 {
+                if let Some(p) = prepared.take() {
+                    let _ = c.switch(p);
+                }
+            }
+            if c.tick(t, &mut cmd) == Some(Event::SwitchDone) {
+                switched = true;
+            }
+            if let Some(r) = c.take_retired() {
+                retired = Some(r);
+            }
+        }
+        switched
+    });
+    assert!(switched, "the switch completed");
+    assert!(retired.is_some(), "the old hierarchy was handed back");
+    assert_eq!(
+        n, 0,
+        "{n} allocations in 300 controller ticks with a switch"
+    );
+}

@@ -8,6 +8,7 @@
 //!
 //! The reference of every key is `config/README.md`.
 
+pub mod params;
 mod schema;
 pub mod validate;
 
@@ -42,6 +43,16 @@ pub struct Config {
     pub timing: Timing,
     /// The ROS 2 node's settings.
     pub node: NodeConfig,
+    /// The YAML it was validated from and the URDF chain before the overrides: a parameter
+    /// change edits a copy of the YAML and validates it again, whole ([`params`]).
+    pub(crate) origin: std::sync::Arc<Origin>,
+}
+
+/// What a configuration was validated from.
+#[derive(Debug)]
+pub(crate) struct Origin {
+    pub(crate) raw: schema::RawConfig,
+    pub(crate) urdf_model: Model,
 }
 
 impl NodeConfig {
@@ -125,6 +136,11 @@ pub struct NodeConfig {
     pub status_rate_hz: f64,
     /// The loopback's joint-state rate [Hz].
     pub loopback_rate_hz: f64,
+    /// A live hierarchy switch blends the old and the new command over this time [s].
+    pub switch_blend_s: f64,
+    /// Least severe message logged (stderr and /rosout): debug, info, warn, error or fatal
+    /// (`--ros-args --log-level`).
+    pub log_level: String,
 }
 
 impl Config {
@@ -224,7 +240,7 @@ fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error>
     let raw: schema::RawConfig = parse_yaml(text, source)?;
     let in_file = |e: ConfigError| Error::Config(e.in_file(source));
     let r = &raw.robot;
-    let (mut model, urdf_path) = match urdf {
+    let (urdf_model, urdf_path) = match urdf {
         UrdfSource::RelativeTo(dir) => {
             let p = dir.join(&r.urdf);
             let m = Model::from_urdf_file(&p, &r.base, &r.tip)
@@ -237,11 +253,22 @@ fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error>
             None,
         ),
     };
-    validate::apply_robot_overrides(&mut model, &r.velocity_limits, &r.position_limits)
-        .map_err(in_file)?;
-    let (params, timing) = validate::solver_params(&model, &raw.solver).map_err(in_file)?;
-    let hierarchy = validate::hierarchy(&raw, &model, timing.rate_hz).map_err(in_file)?;
-    let node = validate::node(&raw.node, &model).map_err(in_file)?;
+    from_raw(raw, urdf_model, source, urdf_path).map_err(in_file)
+}
+
+/// Validate parsed YAML against its URDF chain: everything after parsing.
+pub(crate) fn from_raw(
+    raw: schema::RawConfig,
+    urdf_model: Model,
+    source: &str,
+    urdf_path: Option<PathBuf>,
+) -> Result<Config, ConfigError> {
+    let mut model = urdf_model.clone();
+    let r = &raw.robot;
+    validate::apply_robot_overrides(&mut model, &r.velocity_limits, &r.position_limits)?;
+    let (params, timing) = validate::solver_params(&model, &raw.solver)?;
+    let hierarchy = validate::hierarchy(&raw, &model, timing.rate_hz)?;
+    let node = validate::node(&raw.node, &model)?;
     Ok(Config {
         node,
         source: source.to_string(),
@@ -250,6 +277,7 @@ fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error>
         hierarchy,
         params,
         timing,
+        origin: std::sync::Arc::new(Origin { raw, urdf_model }),
     })
 }
 

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use serde::Deserialize;
 use serde_saphyr::Spanned;
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawConfig {
     pub(crate) robot: RawRobot,
@@ -19,7 +19,7 @@ pub(crate) struct RawConfig {
 }
 
 /// The ROS 2 node's settings (`setik run` / `setik loopback`).
-#[derive(Debug, Deserialize, Default)]
+#[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawNode {
     pub(crate) joint_states_topic: Option<String>,
@@ -35,9 +35,11 @@ pub(crate) struct RawNode {
     pub(crate) max_angular_acceleration: Option<f64>,
     pub(crate) status_rate_hz: Option<f64>,
     pub(crate) loopback_rate_hz: Option<f64>,
+    /// Blend time of a live hierarchy switch [s].
+    pub(crate) switch_blend_s: Option<f64>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawRobot {
     /// URDF path, relative to the configuration file.
@@ -52,7 +54,7 @@ pub(crate) struct RawRobot {
     pub(crate) position_limits: BTreeMap<String, [f64; 2]>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawSolver {
     #[serde(default = "default_rate_hz")]

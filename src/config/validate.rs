@@ -204,6 +204,8 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
         },
         status_rate_hz: pos(n.status_rate_hz, 10.0, "status_rate_hz")?,
         loopback_rate_hz: pos(n.loopback_rate_hz, 100.0, "loopback_rate_hz")?,
+        switch_blend_s: nonneg(n.switch_blend_s, 0.5, "node.switch_blend_s")?,
+        log_level: "info".to_string(),
     })
 }
 

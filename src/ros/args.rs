@@ -6,57 +6,7 @@ use std::collections::BTreeMap;
 
 use super::RosError;
 
-/// A parameter value from the command line or a params file.
-#[derive(Debug, Clone, PartialEq)]
-pub enum ParamValue {
-    /// true/false
-    Bool(bool),
-    /// An integer.
-    Integer(i64),
-    /// A floating-point number.
-    Double(f64),
-    /// Anything else.
-    String(String),
-}
-
-impl std::fmt::Display for ParamValue {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Bool(b) => write!(f, "{b}"),
-            Self::Integer(i) => write!(f, "{i}"),
-            Self::Double(d) => write!(f, "{d}"),
-            Self::String(s) => write!(f, "{s:?}"),
-        }
-    }
-}
-
-impl ParamValue {
-    /// Parse as the ROS 2 command line does (YAML scalars).
-    pub fn parse(s: &str) -> Self {
-        let t = s.trim();
-        match t {
-            "true" | "True" => return Self::Bool(true),
-            "false" | "False" => return Self::Bool(false),
-            _ => {}
-        }
-        if let Ok(i) = t.parse::<i64>() {
-            return Self::Integer(i);
-        }
-        if let Ok(f) = t.parse::<f64>() {
-            return Self::Double(f);
-        }
-        Self::String(t.trim_matches(|c| c == '"' || c == '\'').to_string())
-    }
-
-    /// As a number, if it is one.
-    pub fn as_f64(&self) -> Option<f64> {
-        match self {
-            Self::Integer(i) => Some(*i as f64),
-            Self::Double(d) => Some(*d),
-            _ => None,
-        }
-    }
-}
+pub use crate::config::params::Value as ParamValue;
 
 /// What `--ros-args` said.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -208,18 +158,20 @@ fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, ParamValu
         serde_json::Value::String(s) => {
             out.push((prefix.to_string(), ParamValue::String(s.clone())))
         }
+        serde_json::Value::Array(items) if items.iter().all(|i| i.is_number()) => out.push((
+            prefix.to_string(),
+            ParamValue::DoubleArray(items.iter().filter_map(|i| i.as_f64()).collect()),
+        )),
         other => out.push((prefix.to_string(), ParamValue::String(other.to_string()))),
     }
 }
 
-/// Apply `--ros-args` to a validated configuration: remaps, node name and namespace, and the
-/// parameters `rate_hz`, `damping`, `singular_value_threshold`, `state_timeout_ms`,
-/// `max_in_band` and `tasks.<entry>.gain` (the entry's levels; `hierarchy` is handled by the
-/// caller, which loads that file first).
+/// Apply `--ros-args` to a validated configuration: the node name, namespace and remaps, then
+/// the parameters through [`Config::with_parameters`](crate::config::Config::with_parameters)
+/// (the same path as `set_parameters` on the running node, but read-only ones are allowed).
 ///
 /// # Errors
-/// [`RosError::Invalid`] naming the parameter, its value and what is allowed; the
-/// configuration is then unchanged only in part, so callers exit.
+/// [`RosError::Invalid`] naming the argument or parameter, its value and what is allowed.
 pub fn apply(cfg: &mut crate::config::Config, args: &RosArgs) -> Result<(), RosError> {
     if let Some(n) = &args.node_name {
         if n.is_empty() || !n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
@@ -240,110 +192,13 @@ pub fn apply(cfg: &mut crate::config::Config, args: &RosArgs) -> Result<(), RosE
     cfg.node
         .remaps
         .extend(args.remaps.iter().map(|(a, b)| (a.clone(), b.clone())));
-    let number = |name: &str, v: &ParamValue| {
-        v.as_f64()
-            .filter(|x| x.is_finite())
-            .ok_or_else(|| RosError::Invalid(format!("parameter {name} = {v}: must be a number")))
-    };
-    for (name, v) in &args.params {
-        match name.as_str() {
-            "hierarchy" => {}
-            "use_sim_time" => match v {
-                ParamValue::Bool(b) => cfg.node.use_sim_time = *b,
-                other => {
-                    return Err(RosError::Invalid(format!(
-                        "parameter use_sim_time = {other}: must be true or false"
-                    )))
-                }
-            },
-            "rate_hz" => {
-                let r = number(name, v)?;
-                let max_gain = cfg
-                    .hierarchy
-                    .levels
-                    .iter()
-                    .flat_map(|l| l.gain[..l.task.dim()].iter().cloned())
-                    .fold(0.0, f64::max);
-                if !(r > 0.0 && r <= 10_000.0 && max_gain <= r) {
-                    return Err(RosError::Invalid(format!(
-                        "parameter rate_hz = {r}: must be in (0, 10000] and at least the largest gain ({max_gain})"
-                    )));
-                }
-                cfg.timing.rate_hz = r;
-            }
-            "damping" | "singular_value_threshold" => {
-                let d = number(name, v)?;
-                if d < 0.0 {
-                    return Err(RosError::Invalid(format!(
-                        "parameter {name} = {d}: must be ≥ 0"
-                    )));
-                }
-                if name == "damping" {
-                    cfg.params.damping.max = d;
-                } else {
-                    cfg.params.damping.threshold = d;
-                }
-            }
-            "state_timeout_ms" => {
-                let t = number(name, v)?;
-                if t <= 0.0 {
-                    return Err(RosError::Invalid(format!(
-                        "parameter state_timeout_ms = {t}: must be > 0"
-                    )));
-                }
-                cfg.timing.state_timeout_ms = t;
-            }
-            "max_in_band" => {
-                let k = number(name, v)?;
-                if !(0.0..=8.0).contains(&k) || k.fract() != 0.0 {
-                    return Err(RosError::Invalid(format!(
-                        "parameter max_in_band = {k}: an integer 0..=8"
-                    )));
-                }
-                cfg.params.max_in_band = k as usize;
-            }
-            other => {
-                let Some(rest) = other.strip_prefix("tasks.") else {
-                    return Err(RosError::Invalid(format!(
-                        "unknown parameter {other:?}: known are rate_hz, damping, singular_value_threshold, state_timeout_ms, max_in_band, hierarchy, use_sim_time, tasks.<entry>.gain"
-                    )));
-                };
-                let Some((entry, "gain")) = rest.rsplit_once('.') else {
-                    return Err(RosError::Invalid(format!(
-                        "parameter {other:?}: per task only tasks.<entry>.gain is supported"
-                    )));
-                };
-                let g = number(other, v)?;
-                if !(0.0..=cfg.timing.rate_hz).contains(&g) {
-                    return Err(RosError::Invalid(format!(
-                        "parameter {other} = {g}: must be in [0, rate_hz = {}]",
-                        cfg.timing.rate_hz
-                    )));
-                }
-                let prefix = format!("{entry}/");
-                let mut hit = false;
-                for l in &mut cfg.hierarchy.levels {
-                    let twin = l.name.ends_with("/twin")
-                        || matches!(l.role, crate::Role::Optimization { twin_of: Some(_) });
-                    if l.name == entry || (l.name.starts_with(&prefix) && !twin) {
-                        l.gain = [g; crate::hierarchy::MAX_ROWS];
-                        hit = true;
-                    }
-                }
-                if !hit {
-                    let names: Vec<&str> = cfg
-                        .hierarchy
-                        .levels
-                        .iter()
-                        .map(|l| l.name.as_str())
-                        .collect();
-                    return Err(RosError::Invalid(format!(
-                        "parameter {other}: no task {entry:?}; the levels are {}",
-                        names.join(", ")
-                    )));
-                }
-            }
-        }
+    if let Some(level) = &args.log_level {
+        cfg.node.log_level = level.clone();
+    }
+    if !args.params.is_empty() {
+        *cfg = cfg
+            .with_parameters(&args.params, crate::config::params::Phase::Start)
+            .map_err(|e| RosError::Invalid(e.to_string()))?;
     }
     Ok(())
 }

@@ -19,6 +19,7 @@ pub mod args;
 pub mod loopback;
 pub mod msg;
 pub mod node;
+pub mod params;
 pub mod stats;
 
 use std::net::{IpAddr, Ipv4Addr};
@@ -110,7 +111,11 @@ pub fn spawn_node(
     let mut node = context
         .new_node(
             node_name,
-            ros2_client::NodeOptions::new().enable_rosout(rosout),
+            // ros2-client's parameter services answer the Fast DDS request format only;
+            // [`params`] replaces them.
+            ros2_client::NodeOptions::new()
+                .enable_rosout(rosout)
+                .start_parameter_services(false),
         )
         .map_err(|e| RosError::Create(format!("node {name}: {e:?}")))?;
     let spinner = node
@@ -120,6 +125,84 @@ pub fn spawn_node(
         let _ = spinner.spin().await;
     });
     Ok(node)
+}
+
+/// The node's log: stderr (as rclcpp prints it) and `/rosout` (rcl_interfaces/Log), for messages
+/// at or above the `--log-level` threshold.
+#[derive(Clone)]
+pub struct Logger {
+    handle: std::sync::Arc<ros2_client::NodeLoggingHandle>,
+    name: String,
+    min: u8,
+}
+
+impl std::fmt::Debug for Logger {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Logger({}, ≥ {})", self.name, self.min)
+    }
+}
+
+/// rcl_interfaces/Log severities.
+pub use ros2_client::ros2::LogLevel;
+
+impl Logger {
+    /// A log for `node` at `level` (debug, info, warn, error, fatal; anything else is info).
+    pub fn new(node: &ros2_client::Node, level: &str) -> Self {
+        let min = match level {
+            "debug" => LogLevel::Debug,
+            "warn" => LogLevel::Warn,
+            "error" => LogLevel::Error,
+            "fatal" => LogLevel::Fatal,
+            _ => LogLevel::Info,
+        } as u8;
+        Self {
+            handle: std::sync::Arc::new(node.logging_handle()),
+            name: node
+                .fully_qualified_name()
+                .trim_start_matches('/')
+                .replace('/', "."),
+            min,
+        }
+    }
+
+    /// Log `msg` at `level` if it is at or above the threshold.
+    pub fn log(&self, level: LogLevel, msg: &str) {
+        use ros2_client::RosoutRaw;
+        if (level as u8) < self.min {
+            return;
+        }
+        let tag = match level {
+            LogLevel::Debug => "DEBUG",
+            LogLevel::Info => "INFO",
+            LogLevel::Warn => "WARN",
+            LogLevel::Error => "ERROR",
+            LogLevel::Fatal => "FATAL",
+        };
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap_or_default()
+            .as_secs_f64();
+        eprintln!("[{tag}] [{now:.6}] [{}]: {msg}", self.name);
+        self.handle.rosout_raw(
+            ros2_client::builtin_interfaces::Time::now(),
+            level,
+            &self.name,
+            msg,
+            file!(),
+            "",
+            line!(),
+        );
+    }
+
+    /// [`Logger::log`] at info.
+    pub fn info(&self, msg: &str) {
+        self.log(LogLevel::Info, msg);
+    }
+
+    /// [`Logger::log`] at warn.
+    pub fn warn(&self, msg: &str) {
+        self.log(LogLevel::Warn, msg);
+    }
 }
 
 /// A ros2-client topic name from an absolute ROS name (`/a/b`).

@@ -11,10 +11,13 @@ use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternio
 use ros2_client::{Context, MessageTypeName, QosProfile};
 
 use super::msg::*;
+use super::params as srv;
 use super::stats::{self, Histogram};
 use super::{topic_name, RosError};
+use super::{LogLevel, Logger};
+use crate::config::params::{Phase, Value};
 use crate::config::{Config, OutputAdapter};
-use crate::controller::{Controller, ControllerOptions, Event, Status};
+use crate::controller::{Controller, ControllerOptions, Event, Prepared, Status};
 use crate::waypoints::Waypoint;
 
 /// Most joints a command carries (a 7-DOF arm plus fingers fits easily).
@@ -39,7 +42,7 @@ struct Latest {
 
 /// From the control thread to the publisher thread: fixed-size values only (the command is
 /// held inline on purpose: boxing it would allocate every cycle).
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 #[allow(clippy::large_enum_variant)]
 enum Out {
     /// The command, when it was computed, and when the state it was computed from arrived.
@@ -50,7 +53,20 @@ enum Out {
     Event(Event),
     /// A text event from a subscription (goal rejected); allocated off the control thread.
     Text(String),
+    /// The level names and thresholds of a hierarchy being switched in (for the diagnostics,
+    /// once it has taken over).
+    Levels(Box<(Vec<String>, Vec<String>)>),
+    /// A hierarchy the controller no longer uses: dropped here, not on the control thread.
+    Retired(#[allow(dead_code)] Box<Prepared>),
+    /// The command became zero, or stopped being zero (logged on the publisher thread).
+    StatusChanged(Status),
     Shutdown,
+}
+
+/// A configuration accepted by a parameter change, for the control thread.
+struct Switch {
+    prepared: Box<Prepared>,
+    rate_hz: f64,
 }
 
 /// What the diagnostics and `~/ee_pose` report, copied out of the controller.
@@ -159,6 +175,8 @@ fn create<T>(r: Result<T, impl std::fmt::Debug>, what: &str) -> Result<T, RosErr
 pub fn event_text(e: &Event) -> String {
     match e {
         Event::WaypointReached { index } => format!("waypoint_reached index={index}"),
+        Event::SwitchDone => "hierarchy_switched".to_string(),
+        Event::SwitchAborted(e) => format!("hierarchy_switch_aborted reason={e}"),
         Event::PathDone {
             rms_error_m,
             max_error_m,
@@ -262,6 +280,14 @@ pub async fn run(
         "events",
     )?;
     let cmd = CommandPublisher::new(&mut node, &cfg)?;
+    let log = Logger::new(&node, &cfg.node.log_level);
+    let param_events = create(
+        node.create_publisher::<ros2_client::parameters::raw::ParameterEvent>(
+            &context.get_parameter_events_topic(),
+            None,
+        ),
+        "/parameter_events",
+    )?;
 
     // Shared state.
     let latest = Arc::new(Mutex::new(Latest {
@@ -272,6 +298,59 @@ pub async fn run(
     let stop = Arc::new(AtomicBool::new(false));
     let (goal_tx, goal_rx) = mpsc::channel::<GoalMsg>();
     let (out_tx, out_rx) = mpsc::sync_channel::<Out>(64);
+    let (switch_tx, switch_rx) = mpsc::channel::<Switch>();
+
+    // Parameter services: answered on tokio from the configuration they own; an accepted
+    // change is validated and its solver built here, and only swapped in by the control thread.
+    {
+        let state = Mutex::new((cfg.clone(), cfg.parameters()));
+        let (out_tx, log) = (out_tx.clone(), log.clone());
+        let node_fqn = node.fully_qualified_name();
+        let handler: srv::Handler = Arc::new(move |service, payload| {
+            let mut st = state.lock().ok()?;
+            match srv::handle_read(service, payload, &st.1) {
+                Err(e) => {
+                    log.warn(&format!("{}: request not understood: {e}", service.name()));
+                    None
+                }
+                Ok(Ok(reply)) => Some(reply),
+                Ok(Err((format, (changes, atomically)))) => {
+                    let (next, results, changed) = set_parameters(&st.0, changes, atomically);
+                    if let Some(next) = next {
+                        let _ = out_tx.send(Out::Levels(Box::new(level_lists(&next.0))));
+                        let _ = switch_tx.send(Switch {
+                            prepared: next.1,
+                            rate_hz: next.0.timing.rate_hz,
+                        });
+                        let list: Vec<String> =
+                            changed.iter().map(|(n, v)| format!("{n} = {v}")).collect();
+                        log.info(&format!("parameters set: {}", list.join(", ")));
+                        let _ =
+                            param_events.publish(ros2_client::parameters::raw::ParameterEvent {
+                                stamp: ros2_client::builtin_interfaces::Time::now(),
+                                node: node_fqn.clone(),
+                                new_parameters: vec![],
+                                changed_parameters: changed
+                                    .iter()
+                                    .map(|(n, v)| ros2_client::parameters::raw::Parameter {
+                                        name: n.clone(),
+                                        value: srv::to_raw(v),
+                                    })
+                                    .collect(),
+                                deleted_parameters: vec![],
+                            });
+                        st.1 = next.0.parameters();
+                        st.0 = next.0;
+                    }
+                    for r in results.iter().filter(|r| !r.successful) {
+                        log.warn(&format!("{}: refused: {}", service.name(), r.reason));
+                    }
+                    Some(srv::encode_set(format, atomically, results))
+                }
+            }
+        });
+        srv::spawn_servers(&mut node, handler)?;
+    }
 
     // Joint states → latest slot, matched by name (extra names such as fingers ignored).
     let index: HashMap<String, usize> = cfg
@@ -385,18 +464,9 @@ pub async fn run(
     };
 
     // The publisher thread.
-    let level_names: Vec<String> = cfg
-        .hierarchy
-        .levels
-        .iter()
-        .map(|l| l.name.clone())
-        .collect();
-    let thresholds: Vec<String> = cfg
-        .hierarchy
-        .levels
-        .iter()
-        .map(|l| l.thresholds().map(|t| t.to_string()).unwrap_or_default())
-        .collect();
+    let (mut level_names, mut thresholds) = level_lists(&cfg);
+    let mut pending_levels: Option<(Vec<String>, Vec<String>)> = None;
+    let plog = log.clone();
     let base_frame = cfg.model.base.clone();
     let diag_node = node_name.clone();
     let cpu0 = stats::cpu_seconds();
@@ -438,13 +508,45 @@ pub async fn run(
                         ));
                     }
                     Out::Event(e) => {
-                        let _ = ev_pub.publish(StringMsg {
-                            data: event_text(&e),
-                        });
+                        let text = event_text(&e);
+                        match e {
+                            Event::SwitchDone => {
+                                if let Some((n, t)) = pending_levels.take() {
+                                    (level_names, thresholds) = (n, t);
+                                }
+                                plog.info(&text);
+                            }
+                            Event::SwitchAborted(_) => {
+                                pending_levels = None;
+                                plog.log(LogLevel::Error, &text);
+                            }
+                            _ => plog.info(&text),
+                        }
+                        let _ = ev_pub.publish(StringMsg { data: text });
                     }
                     Out::Text(t) => {
+                        plog.warn(&t);
                         let _ = ev_pub.publish(StringMsg { data: t });
                     }
+                    Out::Levels(l) => pending_levels = Some(*l),
+                    Out::Retired(_) => {}
+                    Out::StatusChanged(st) => match st {
+                        Status::Running => plog.info("control running"),
+                        Status::WaitingForState => {
+                            plog.info("waiting for joint states: zero command")
+                        }
+                        Status::StaleState { age_s } => plog.warn(&format!(
+                            "joint states stale ({:.0} ms old): zero command",
+                            age_s * 1e3
+                        )),
+                        Status::BadState(e) => {
+                            plog.warn(&format!("joint state refused ({e}): zero command"))
+                        }
+                        Status::SolverError(e) => plog.log(
+                            LogLevel::Error,
+                            &format!("solver error ({e}): zero command"),
+                        ),
+                    },
                     Out::Shutdown => {
                         // The zero command went before; give DDS a moment to send it reliably.
                         std::thread::sleep(Duration::from_millis(100));
@@ -456,15 +558,17 @@ pub async fn run(
         .map_err(|e| RosError::Create(format!("publisher thread: {e}")))?;
 
     // The control thread.
-    let options = ControllerOptions {
-        state_timeout_s: cfg.timing.state_timeout_ms / 1000.0,
-        predict: cfg.node.predict_state,
-        limits: cfg.node.limits,
-    };
-    let controller =
-        Controller::new(&cfg, options).map_err(|e| RosError::Invalid(e.to_string()))?;
+    let controller = Controller::new(&cfg, ControllerOptions::from_config(&cfg))
+        .map_err(|e| RosError::Invalid(e.to_string()))?;
     let rate = cfg.timing.rate_hz;
-    let status_every = (rate / cfg.node.status_rate_hz).round().max(1.0) as u64;
+    let status_rate = cfg.node.status_rate_hz;
+    log.info(&format!(
+        "{} joints, {} levels, {rate} Hz; commands on {} ({})",
+        cfg.model.dof(),
+        cfg.hierarchy.levels.len(),
+        cfg.node.topic(&cfg.node.command_topic),
+        cfg.node.output.name()
+    ));
     let control = {
         let (latest, stop, out_tx) = (latest.clone(), stop.clone(), out_tx.clone());
         std::thread::Builder::new()
@@ -473,9 +577,10 @@ pub async fn run(
                 control_loop(
                     controller,
                     rate,
-                    status_every,
+                    status_rate,
                     latest,
                     goal_rx,
+                    switch_rx,
                     out_tx,
                     stop,
                     sim_clock,
@@ -485,6 +590,7 @@ pub async fn run(
     };
 
     shutdown.await;
+    log.info("shutting down: zero command");
     stop.store(true, Ordering::SeqCst);
     let _ = tokio::task::spawn_blocking(move || {
         let _ = control.join();
@@ -498,17 +604,22 @@ pub async fn run(
 #[allow(clippy::too_many_arguments)]
 fn control_loop(
     mut controller: Controller,
-    rate_hz: f64,
-    status_every: u64,
+    mut rate_hz: f64,
+    status_rate_hz: f64,
     latest: Arc<Mutex<Latest>>,
     goals: Receiver<GoalMsg>,
+    switches: Receiver<Switch>,
     out: SyncSender<Out>,
     stop: Arc<AtomicBool>,
     sim_clock: Option<Arc<AtomicU64>>,
 ) {
     let n = controller.solver().model().dof();
-    let period = Duration::from_secs_f64(1.0 / rate_hz);
-    let t0 = Instant::now();
+    let mut period = Duration::from_secs_f64(1.0 / rate_hz);
+    let mut status_every = (rate_hz / status_rate_hz).round().max(1.0) as u64;
+    let start = Instant::now();
+    // Deadlines are t0 + k·period; a rate change starts a new series at the next deadline.
+    let mut t0 = start;
+    let mut last_status = Status::WaitingForState;
     let mut last_seq = 0u64;
     let mut q = [0.0f64; MAX_JOINTS];
     let mut cmd = [0.0f64; MAX_JOINTS];
@@ -522,8 +633,8 @@ fn control_loop(
     // Wall-clock arrival of the last state: in sim time the watchdog must still trip when the
     // states stop, even if /clock stops with them (a paused or finished bag).
     let mut last_state_wall: Option<Instant> = None;
-    let wall_timeout = Duration::from_secs_f64(controller.options().state_timeout_s);
     loop {
+        let wall_timeout = Duration::from_secs_f64(controller.options().state_timeout_s);
         if stop.load(Ordering::SeqCst) {
             break;
         }
@@ -538,9 +649,26 @@ fn control_loop(
         if k > 0 {
             lateness_hist.record(lateness);
         }
+        // A changed configuration, validated and built off this thread: swapped in here, at a
+        // cycle boundary (the controller blends it in).
+        if let Ok(sw) = switches.try_recv() {
+            match controller.switch(sw.prepared) {
+                Ok(Some(replaced)) | Err(replaced) => {
+                    let _ = out.try_send(Out::Retired(replaced));
+                }
+                Ok(None) => {}
+            }
+            if sw.rate_hz != rate_hz {
+                rate_hz = sw.rate_hz;
+                t0 = deadline;
+                k = 0;
+                period = Duration::from_secs_f64(1.0 / rate_hz);
+                status_every = (rate_hz / status_rate_hz).round().max(1.0) as u64;
+            }
+        }
         // The controller's time: wall time since start, or the latest /clock (None until one).
         let t = match &sim_clock {
-            None => Some(woke.duration_since(t0).as_secs_f64()),
+            None => Some(woke.duration_since(start).as_secs_f64()),
             Some(c) => Some(f64::from_bits(c.load(Ordering::Relaxed))).filter(|v| v.is_finite()),
         };
         // Latest value, never waiting: if the subscriber holds the lock, use what we have.
@@ -552,7 +680,7 @@ fn control_loop(
                     // In sim time a state is stamped with the clock when it is read.
                     (Some(_), t) => t.unwrap_or(0.0),
                     (None, t) => l.at.map_or(t.unwrap_or(0.0), |a| {
-                        a.duration_since(t0).as_secs_f64().max(0.0)
+                        a.saturating_duration_since(start).as_secs_f64()
                     }),
                 };
                 state_at = l.at;
@@ -585,6 +713,14 @@ fn control_loop(
         let _ = out.try_send(Out::Command(cmd, step_done, state_at.take()));
         if let Some(e) = event {
             let _ = out.try_send(Out::Event(e));
+        }
+        if let Some(r) = controller.take_retired() {
+            let _ = out.try_send(Out::Retired(r));
+        }
+        let status = controller.status();
+        if std::mem::discriminant(&status) != std::mem::discriminant(&last_status) {
+            last_status = status;
+            let _ = out.try_send(Out::StatusChanged(status));
         }
         if k % status_every == 0 {
             let desired = controller.desired_pose();
@@ -628,9 +764,106 @@ fn control_loop(
         step: step_hist,
         overruns,
         rate_hz,
-        wall_s: t0.elapsed().as_secs_f64(),
+        wall_s: start.elapsed().as_secs_f64(),
     })));
     let _ = out.send(Out::Shutdown);
+}
+
+/// The level names and their thresholds as text, for the diagnostics.
+fn level_lists(cfg: &Config) -> (Vec<String>, Vec<String>) {
+    let levels = &cfg.hierarchy.levels;
+    (
+        levels.iter().map(|l| l.name.clone()).collect(),
+        levels
+            .iter()
+            .map(|l| l.thresholds().map(|t| t.to_string()).unwrap_or_default())
+            .collect(),
+    )
+}
+
+type SetResult = ros2_client::parameters::raw::SetParametersResult;
+
+/// Apply a set request to `cfg`: the new configuration with its controller hierarchy built (if
+/// anything was accepted), one result per parameter (one in all for an atomic set), and the
+/// accepted changes.
+#[allow(clippy::type_complexity)]
+fn set_parameters(
+    cfg: &Config,
+    changes: Vec<(String, Result<Value, String>)>,
+    atomically: bool,
+) -> (
+    Option<(Config, Box<Prepared>)>,
+    Vec<SetResult>,
+    Vec<(String, Value)>,
+) {
+    let ok = || SetResult {
+        successful: true,
+        reason: String::new(),
+    };
+    let fail = |reason: String| SetResult {
+        successful: false,
+        reason,
+    };
+    let mut next = cfg.clone();
+    let mut results = Vec::new();
+    let mut changed = Vec::new();
+    if atomically {
+        let mut all = Vec::new();
+        for (name, v) in changes {
+            match v {
+                Ok(v) => all.push((name, v)),
+                Err(m) => return (None, vec![fail(format!("parameter {name}: {m}"))], vec![]),
+            }
+        }
+        match next.with_parameters(&all, Phase::Running) {
+            Ok(c) => {
+                next = c;
+                changed = all;
+                results.push(ok());
+            }
+            Err(e) => return (None, vec![fail(e.to_string())], vec![]),
+        }
+    } else {
+        for (name, v) in changes {
+            let applied = v
+                .map_err(|m| format!("parameter {name}: {m}"))
+                .and_then(|v| {
+                    next.with_parameters(&[(name.clone(), v.clone())], Phase::Running)
+                        .map(|c| (c, v))
+                        .map_err(|e| e.to_string())
+                });
+            match applied {
+                Ok((c, v)) => {
+                    next = c;
+                    changed.push((name, v));
+                    results.push(ok());
+                }
+                Err(m) => results.push(fail(m)),
+            }
+        }
+    }
+    if changed.is_empty() {
+        return (None, results, changed);
+    }
+    let built = if next.hierarchy.levels.len() > MAX_LEVELS {
+        Err(format!(
+            "{} levels: the node reports at most {MAX_LEVELS}",
+            next.hierarchy.levels.len()
+        ))
+    } else {
+        Prepared::new(&next, ControllerOptions::from_config(&next)).map_err(|e| e.to_string())
+    };
+    match built {
+        Ok(p) => (Some((next, Box::new(p))), results, changed),
+        Err(m) => {
+            let m = format!("the changed configuration cannot run: {m}");
+            let results = results
+                .into_iter()
+                .map(|r| if r.successful { fail(m.clone()) } else { r })
+                .collect();
+            (None, results, vec![])
+        }
+    }
 }
 
 /// Print the timing at exit (stderr) and write it to `$SETIK_STATS_JSON` if set.

@@ -234,18 +234,7 @@ fn run() -> anyhow::Result<()> {
         Command::Reproduce { out, no_plots } => simulate::reproduce(&out, !no_plots)?,
         Command::Run { config } => {
             let args = setik::ros::args::RosArgs::parse(&ros_args, "ik_controller")?;
-            // `-p hierarchy:=FILE` replaces the configuration.
-            let hierarchy = args
-                .params
-                .iter()
-                .rev()
-                .find_map(|(k, v)| match (k.as_str(), v) {
-                    ("hierarchy", setik::ros::args::ParamValue::String(p)) => {
-                        Some(PathBuf::from(p))
-                    }
-                    _ => None,
-                });
-            let mut cfg = load(hierarchy.as_ref().or(config.as_ref()))?;
+            let mut cfg = load(config.as_ref())?;
             setik::ros::args::apply(&mut cfg, &args)?;
             let network = setik::ros::Network::from_env()?;
             runtime()?.block_on(async move {

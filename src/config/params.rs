@@ -1,0 +1,842 @@
+//! The node's parameters, as `ros2 param` and `--ros-args -p` see them. Pure: no ROS.
+//!
+//! Every parameter is a view of the configuration: its value is read from the validated
+//! [`Config`], and setting it edits a copy of the YAML the configuration came from and validates
+//! that copy whole, with the same checks and messages as loading a file. So a parameter can never
+//! produce a hierarchy a file could not, and a refused change leaves nothing half-applied.
+//!
+//! - Solver and node: `rate_hz`, `composition`, `damping`, `singular_value_threshold`,
+//!   `max_in_band`, `state_timeout_ms`, `switch_blend_s`, the waypoint speed and acceleration
+//!   bounds `max_linear_speed`, …, and `velocity_limits.<joint>` (at most the URDF's limit).
+//! - `hierarchy`: a configuration file whose `solver:` and `hierarchy:` replace the running ones.
+//!   While running, its chain must be the running one (same base, tip and joints).
+//! - Per task entry `tasks.<entry>.<field>`: `gain`, `damping`, `singular_value_threshold`, and
+//!   as the task has them `desired`, the thresholds (`physical_min`, `safety_min`,
+//!   `activation_min`, and `_max`), `safety_margin_rad`, `activation_margin_rad`,
+//!   `release_rate`, `twin_gain`, `twin_desired`.
+//! - Read-only while running: `use_sim_time` and the topics (they are wired at start).
+//!
+//! Integers are accepted for floating-point parameters (`ros2 param set /ik_controller rate_hz
+//! 200` sends an integer; rclcpp would refuse it for a double, which surprises everyone).
+
+use std::fmt;
+use std::path::PathBuf;
+
+use super::schema::{RawConfig, RawGain, RawLevel};
+use super::{from_raw, Config};
+use crate::hierarchy::{Desired, Level, Role};
+
+/// A parameter value.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    /// `bool`
+    Bool(bool),
+    /// `integer` (i64)
+    Integer(i64),
+    /// `double`
+    Double(f64),
+    /// `string`
+    String(String),
+    /// `double[]`
+    DoubleArray(Vec<f64>),
+}
+
+impl fmt::Display for Value {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Bool(b) => write!(f, "{b}"),
+            Self::Integer(i) => write!(f, "{i}"),
+            Self::Double(d) => write!(f, "{d}"),
+            Self::String(s) => write!(f, "{s:?}"),
+            Self::DoubleArray(v) => write!(f, "{v:?}"),
+        }
+    }
+}
+
+impl Value {
+    /// Parse as the ROS 2 command line does (YAML scalars, and `[a, b]` number lists).
+    pub fn parse(s: &str) -> Self {
+        let t = s.trim();
+        match t {
+            "true" | "True" => return Self::Bool(true),
+            "false" | "False" => return Self::Bool(false),
+            _ => {}
+        }
+        if let Ok(i) = t.parse::<i64>() {
+            return Self::Integer(i);
+        }
+        if let Ok(f) = t.parse::<f64>() {
+            return Self::Double(f);
+        }
+        if let Some(inner) = t.strip_prefix('[').and_then(|r| r.strip_suffix(']')) {
+            let parsed: Option<Vec<f64>> = inner
+                .split(',')
+                .filter(|p| !p.trim().is_empty())
+                .map(|p| p.trim().parse::<f64>().ok())
+                .collect();
+            if let Some(v) = parsed {
+                return Self::DoubleArray(v);
+            }
+        }
+        Self::String(t.trim_matches(|c| c == '"' || c == '\'').to_string())
+    }
+
+    /// Its kind.
+    pub fn kind(&self) -> Kind {
+        match self {
+            Self::Bool(_) => Kind::Bool,
+            Self::Integer(_) => Kind::Integer,
+            Self::Double(_) => Kind::Double,
+            Self::String(_) => Kind::String,
+            Self::DoubleArray(_) => Kind::DoubleArray,
+        }
+    }
+
+    /// As a number (integer or double).
+    pub fn as_f64(&self) -> Option<f64> {
+        match self {
+            Self::Integer(i) => Some(*i as f64),
+            Self::Double(d) => Some(*d),
+            _ => None,
+        }
+    }
+}
+
+/// A parameter's type (rcl_interfaces/ParameterType numbering in [`Kind::ros_type`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// bool
+    Bool,
+    /// integer
+    Integer,
+    /// double
+    Double,
+    /// string
+    String,
+    /// double[]
+    DoubleArray,
+}
+
+impl Kind {
+    /// rcl_interfaces/msg/ParameterType.
+    pub fn ros_type(self) -> u8 {
+        match self {
+            Kind::Bool => 1,
+            Kind::Integer => 2,
+            Kind::Double => 3,
+            Kind::String => 4,
+            Kind::DoubleArray => 8,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Kind::Bool => "bool",
+            Kind::Integer => "integer",
+            Kind::Double => "double",
+            Kind::String => "string",
+            Kind::DoubleArray => "double array",
+        }
+    }
+}
+
+/// An inclusive range (rcl_interfaces FloatingPointRange / IntegerRange, step 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Range {
+    /// For doubles (and each entry of a double array).
+    Double(f64, f64),
+    /// For integers.
+    Integer(i64, i64),
+}
+
+/// What `ros2 param describe` shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Descriptor {
+    /// Full name.
+    pub name: String,
+    /// Type.
+    pub kind: Kind,
+    /// What it is, with its unit.
+    pub description: String,
+    /// Constraints beyond the range, in words.
+    pub constraints: String,
+    /// Allowed values.
+    pub range: Option<Range>,
+    /// Cannot change while the node runs.
+    pub read_only: bool,
+}
+
+/// A refused parameter: its name, the value and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("parameter {name} = {value}: {reason}")]
+pub struct ParamError {
+    /// The parameter.
+    pub name: String,
+    /// The value asked for.
+    pub value: String,
+    /// What is wrong and what is allowed.
+    pub reason: String,
+}
+
+/// When a change is made: read-only parameters and a different robot are allowed only at start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// `--ros-args` before the node starts.
+    Start,
+    /// `set_parameters` on the running node.
+    Running,
+}
+
+/// One parameter: its descriptor and current value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Parameter {
+    /// Descriptor.
+    pub descriptor: Descriptor,
+    /// Current value.
+    pub value: Value,
+}
+
+fn param(
+    name: impl Into<String>,
+    value: Value,
+    description: impl Into<String>,
+    range: Option<Range>,
+) -> Parameter {
+    Parameter {
+        descriptor: Descriptor {
+            name: name.into(),
+            kind: value.kind(),
+            description: description.into(),
+            constraints: String::new(),
+            range,
+            read_only: false,
+        },
+        value,
+    }
+}
+
+fn with_constraints(mut p: Parameter, c: &str) -> Parameter {
+    p.descriptor.constraints = c.to_string();
+    p
+}
+
+fn read_only(mut p: Parameter) -> Parameter {
+    p.descriptor.read_only = true;
+    p
+}
+
+/// The levels an entry expanded to (its twins excluded), and its twin levels.
+fn entry_levels<'a>(cfg: &'a Config, entry: &str) -> (Vec<&'a Level>, Vec<&'a Level>) {
+    let prefix = format!("{entry}/");
+    let mut own = Vec::new();
+    let mut twins = Vec::new();
+    for l in &cfg.hierarchy.levels {
+        if l.name == entry || l.name.starts_with(&prefix) {
+            if matches!(l.role, Role::Optimization { twin_of: Some(_) }) {
+                twins.push(l);
+            } else {
+                own.push(l);
+            }
+        }
+    }
+    (own, twins)
+}
+
+impl Config {
+    /// Every parameter with its descriptor and current value, in a stable order.
+    pub fn parameters(&self) -> Vec<Parameter> {
+        let s = &self.params;
+        let t = &self.timing;
+        let lim = &self.node.limits;
+        let mut out = vec![
+            with_constraints(
+                param(
+                    "rate_hz",
+                    Value::Double(t.rate_hz),
+                    "control loop rate [Hz]; the Jaco² driver needs 100",
+                    Some(Range::Double(1.0, 10_000.0)),
+                ),
+                "at least the largest gain",
+            ),
+            with_constraints(
+                param(
+                    "composition",
+                    Value::String(s.composition.name().to_string()),
+                    "how levels are composed: nsb (the paper's eq. 8) or recursive",
+                    None,
+                ),
+                "one of: nsb, recursive",
+            ),
+            param(
+                "damping",
+                Value::Double(s.damping.max),
+                "λ_max of the damped inverse",
+                Some(Range::Double(0.0, 1.0)),
+            ),
+            param(
+                "singular_value_threshold",
+                Value::Double(s.damping.threshold),
+                "ε: damping starts when the smallest singular value falls below it",
+                Some(Range::Double(0.0, 1.0)),
+            ),
+            param(
+                "max_in_band",
+                Value::Integer(s.max_in_band as i64),
+                "set-based tasks in their activation band searched per step (2^k modes)",
+                Some(Range::Integer(0, 8)),
+            ),
+            param(
+                "state_timeout_ms",
+                Value::Double(t.state_timeout_ms),
+                "joint-state watchdog [ms]: older states give zero commands",
+                Some(Range::Double(1.0, 60_000.0)),
+            ),
+            param(
+                "switch_blend_s",
+                Value::Double(self.node.switch_blend_s),
+                "a live hierarchy change blends the old and new commands over this time [s]",
+                Some(Range::Double(0.0, 10.0)),
+            ),
+            param(
+                "max_linear_speed",
+                Value::Double(lim.linear_speed),
+                "waypoint trajectories: largest tip speed [m/s]",
+                Some(Range::Double(0.0, 10.0)),
+            ),
+            param(
+                "max_angular_speed",
+                Value::Double(lim.angular_speed),
+                "waypoint trajectories: largest tip angular speed [rad/s]",
+                Some(Range::Double(0.0, 10.0)),
+            ),
+            param(
+                "max_linear_acceleration",
+                Value::Double(lim.linear_acceleration),
+                "waypoint trajectories: largest tip acceleration [m/s²]",
+                Some(Range::Double(0.0, 100.0)),
+            ),
+            param(
+                "max_angular_acceleration",
+                Value::Double(lim.angular_acceleration),
+                "waypoint trajectories: largest tip angular acceleration [rad/s²]",
+                Some(Range::Double(0.0, 100.0)),
+            ),
+            with_constraints(
+                param(
+                    "hierarchy",
+                    Value::String(self.source.clone()),
+                    "the configuration file in use; setting it switches to that file's solver: and hierarchy:",
+                    None,
+                ),
+                "a readable configuration file for the same chain (base, tip and joints)",
+            ),
+            read_only(param(
+                "use_sim_time",
+                Value::Bool(self.node.use_sim_time),
+                "follow /clock (rosgraph_msgs/Clock) instead of the wall clock",
+                None,
+            )),
+            read_only(param(
+                "joint_states_topic",
+                Value::String(self.node.topic(&self.node.joint_states_topic)),
+                "where joint states are read",
+                None,
+            )),
+            read_only(param(
+                "command_topic",
+                Value::String(self.node.topic(&self.node.command_topic)),
+                "where commands are published",
+                None,
+            )),
+            read_only(param(
+                "output",
+                Value::String(self.node.output.name().to_string()),
+                "the command's message type",
+                None,
+            )),
+        ];
+        for (j, joint) in self.model.joints.iter().enumerate() {
+            let urdf = self.origin.urdf_model.joints[j].velocity_limit;
+            out.push(param(
+                format!("velocity_limits.{}", joint.name),
+                Value::Double(self.params.velocity_limits[j]),
+                format!("joint {} velocity limit [rad/s or m/s]", joint.name),
+                urdf.is_finite().then_some(Range::Double(0.0, urdf)),
+            ));
+        }
+        for spanned in &self.origin.raw.hierarchy {
+            self.task_parameters(&spanned.value, &mut out);
+        }
+        out
+    }
+
+    fn task_parameters(&self, raw: &RawLevel, out: &mut Vec<Parameter>) {
+        let (own, twins) = entry_levels(self, &raw.name);
+        let Some(first) = own.first() else { return };
+        let p = |field: &str| format!("tasks.{}.{field}", raw.name);
+        let gain_range = Some(Range::Double(0.0, self.timing.rate_hz));
+        // One number per row for a multi-row task (a single number is accepted when setting).
+        let gain = if first.task.dim() > 1 {
+            Value::DoubleArray(first.gain[..first.task.dim()].to_vec())
+        } else {
+            Value::Double(first.gain[0])
+        };
+        out.push(with_constraints(
+            param(
+                p("gain"),
+                gain,
+                format!(
+                    "{}: CLIK gain K [1/s] (one number, or one per row)",
+                    raw.name
+                ),
+                gain_range,
+            ),
+            AT_MOST_RATE,
+        ));
+        let d = first.damping.unwrap_or(self.params.damping);
+        out.push(param(
+            p("damping"),
+            Value::Double(d.max),
+            format!("{}: λ_max of this entry's levels", raw.name),
+            Some(Range::Double(0.0, 1.0)),
+        ));
+        out.push(param(
+            p("singular_value_threshold"),
+            Value::Double(d.threshold),
+            format!("{}: ε of this entry's levels", raw.name),
+            Some(Range::Double(0.0, 1.0)),
+        ));
+        if let Desired::Scalar(v) = first.desired {
+            if !matches!(first.role, Role::SetBased(_)) {
+                out.push(param(
+                    p("desired"),
+                    Value::Double(v),
+                    format!("{}: desired value σ_d", raw.name),
+                    None,
+                ));
+            }
+        }
+        let set_based = |field: &str, v: f64, what: &str| {
+            with_constraints(
+                param(p(field), Value::Double(v), format!("{}: {what}", raw.name), None),
+                "physical_min ≤ safety_min < activation_min, activation_max < safety_max ≤ physical_max",
+            )
+        };
+        if raw.task == "joint_limits" {
+            out.push(param(
+                p("safety_margin_rad"),
+                Value::Double(raw.safety_margin_rad.unwrap_or(0.05)),
+                format!(
+                    "{}: safety thresholds inside the physical limits [rad]",
+                    raw.name
+                ),
+                Some(Range::Double(0.0, 1.0)),
+            ));
+            out.push(param(
+                p("activation_margin_rad"),
+                Value::Double(raw.activation_margin_rad.unwrap_or(0.1)),
+                format!(
+                    "{}: activation thresholds inside the safety thresholds [rad]",
+                    raw.name
+                ),
+                Some(Range::Double(0.0, 1.0)),
+            ));
+        } else if let Role::SetBased(t) = &first.role {
+            out.push(set_based(
+                "physical_min",
+                t.physical_min(),
+                "physical lower limit",
+            ));
+            out.push(set_based(
+                "physical_max",
+                t.physical_max(),
+                "physical upper limit",
+            ));
+            if let Some(s) = t.lower() {
+                out.push(set_based("safety_min", s.safety, "lower safety threshold"));
+                out.push(set_based(
+                    "activation_min",
+                    s.activation,
+                    "lower activation threshold",
+                ));
+            }
+            if let Some(s) = t.upper() {
+                out.push(set_based("safety_max", s.safety, "upper safety threshold"));
+                out.push(set_based(
+                    "activation_max",
+                    s.activation,
+                    "upper activation threshold",
+                ));
+            }
+        }
+        if let Role::SetBased(t) = &first.role {
+            out.push(param(
+                p("release_rate"),
+                Value::Double(t.release_rate()),
+                format!(
+                    "{}: release hysteresis [σ units/s]; 0 = the paper's rule",
+                    raw.name
+                ),
+                Some(Range::Double(0.0, 100.0)),
+            ));
+        }
+        if let Some(tw) = twins.first() {
+            out.push(with_constraints(
+                param(
+                    p("twin_gain"),
+                    Value::Double(tw.gain[0]),
+                    format!("{}: gain of its optimization twin [1/s]", raw.name),
+                    gain_range,
+                ),
+                AT_MOST_RATE,
+            ));
+            if let Desired::Scalar(v) = tw.desired {
+                out.push(param(
+                    p("twin_desired"),
+                    Value::Double(v),
+                    format!("{}: desired value of its optimization twin", raw.name),
+                    None,
+                ));
+            }
+        }
+    }
+
+    /// One parameter, if it exists.
+    pub fn parameter(&self, name: &str) -> Option<Parameter> {
+        self.parameters()
+            .into_iter()
+            .find(|p| p.descriptor.name == name)
+    }
+
+    /// This configuration with `changes` applied together (all or none), validated whole.
+    ///
+    /// # Errors
+    /// The first refused change: an unknown name, a read-only parameter while running, a wrong
+    /// type, a value out of range, or what validating the changed configuration says.
+    pub fn with_parameters(
+        &self,
+        changes: &[(String, Value)],
+        phase: Phase,
+    ) -> Result<Config, ParamError> {
+        let table = self.parameters();
+        let refuse = |name: &str, value: &Value, reason: String| ParamError {
+            name: name.to_string(),
+            value: value.to_string(),
+            reason,
+        };
+        // A new file first: the other changes apply on top of it.
+        let mut base = self.clone();
+        for (name, value) in changes.iter().filter(|(n, _)| n == "hierarchy") {
+            let Value::String(path) = value else {
+                return Err(refuse(
+                    name,
+                    value,
+                    format!(
+                        "must be a string (a configuration file path), not {}",
+                        value.kind().name()
+                    ),
+                ));
+            };
+            let next = super::load_path(&PathBuf::from(path))
+                .map_err(|e| refuse(name, value, e.to_string()))?;
+            if phase == Phase::Running {
+                let joints = |c: &Config| {
+                    c.model
+                        .joints
+                        .iter()
+                        .map(|j| j.name.clone())
+                        .collect::<Vec<_>>()
+                };
+                if next.model.base != self.model.base
+                    || next.model.tip != self.model.tip
+                    || joints(&next) != joints(self)
+                {
+                    return Err(refuse(name, value, format!(
+                        "its chain {} -> {} ({}) is not the running one {} -> {} ({}): the robot cannot change while the node runs",
+                        next.model.base, next.model.tip, joints(&next).join(", "),
+                        self.model.base, self.model.tip, joints(self).join(", "))));
+                }
+            }
+            let mut next = next;
+            match phase {
+                Phase::Running => keep_wiring(&mut next.node, &self.node),
+                // At start the file's node: section applies; the name and remaps were given
+                // on the command line.
+                Phase::Start => {
+                    next.node.name = self.node.name.clone();
+                    next.node.namespace = self.node.namespace.clone();
+                    next.node.remaps = self.node.remaps.clone();
+                    next.node.log_level = self.node.log_level.clone();
+                }
+            }
+            base = next;
+        }
+        let mut raw: RawConfig = base.origin.raw.clone();
+        let mut node = base.node.clone();
+        for (name, value) in changes.iter().filter(|(n, _)| n != "hierarchy") {
+            let Some(p) = table.iter().find(|p| &p.descriptor.name == name) else {
+                let known: Vec<&str> = table.iter().map(|p| p.descriptor.name.as_str()).collect();
+                let hint = if name.starts_with("tasks.") {
+                    let entry = name
+                        .trim_start_matches("tasks.")
+                        .split('.')
+                        .next()
+                        .unwrap_or("");
+                    let fields: Vec<&str> = known
+                        .iter()
+                        .filter_map(|k| k.strip_prefix(&format!("tasks.{entry}.")))
+                        .collect();
+                    if fields.is_empty() {
+                        let entries: Vec<&str> = self
+                            .origin
+                            .raw
+                            .hierarchy
+                            .iter()
+                            .map(|s| s.value.name.as_str())
+                            .collect();
+                        format!(
+                            "no task entry {entry:?}; the entries are: {}",
+                            entries.join(", ")
+                        )
+                    } else {
+                        format!("task entry {entry:?} has the fields: {}", fields.join(", "))
+                    }
+                } else {
+                    format!(
+                        "unknown parameter; the parameters are: {}",
+                        known
+                            .iter()
+                            .filter(
+                                |k| !k.starts_with("tasks.") && !k.starts_with("velocity_limits.")
+                            )
+                            .cloned()
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                            + ", velocity_limits.<joint>, tasks.<entry>.<field>"
+                    )
+                };
+                return Err(refuse(name, value, hint));
+            };
+            let d = &p.descriptor;
+            if d.read_only && phase == Phase::Running {
+                return Err(refuse(
+                    name,
+                    value,
+                    "is read-only while the node runs: set it at start (--ros-args -p)".into(),
+                ));
+            }
+            let value = coerce(d, value).map_err(|r| refuse(name, value, r))?;
+            apply(&mut raw, &mut node, name, &value).map_err(|r| refuse(name, &value, r))?;
+        }
+        if changes.iter().all(|(n, _)| n == "hierarchy") {
+            return Ok(base);
+        }
+        let mut next = from_raw(
+            raw,
+            base.origin.urdf_model.clone(),
+            &base.source,
+            base.urdf_path.clone(),
+        )
+        .map_err(|e| {
+            let (name, value) = changes
+                .iter()
+                .rfind(|(n, _)| n != "hierarchy")
+                .map(|(n, v)| (n.clone(), v.to_string()))
+                .unwrap_or_default();
+            ParamError {
+                name,
+                value,
+                reason: e.to_string(),
+            }
+        })?;
+        // Node settings that are not in the YAML (renames, remaps, sim time) carry over.
+        node.limits = next.node.limits;
+        node.switch_blend_s = next.node.switch_blend_s;
+        next.node = node;
+        Ok(next)
+    }
+}
+
+/// What is wired at start (topics, names, sim time) stays as it was.
+fn keep_wiring(next: &mut super::NodeConfig, running: &super::NodeConfig) {
+    let (limits, blend) = (next.limits, next.switch_blend_s);
+    *next = running.clone();
+    next.limits = limits;
+    next.switch_blend_s = blend;
+}
+
+/// A gain's range follows `rate_hz`, which the same atomic change may set: validating the
+/// changed configuration checks it, against the new rate.
+const AT_MOST_RATE: &str = "at most rate_hz";
+
+/// Check the type and range; integers become doubles where a double is expected.
+fn coerce(d: &Descriptor, v: &Value) -> Result<Value, String> {
+    let v = match (d.kind, v) {
+        (Kind::Double, Value::Integer(i)) => Value::Double(*i as f64),
+        // A gain is one number for every row or one per row, whichever the file had.
+        (Kind::DoubleArray | Kind::Double, Value::Double(_) | Value::Integer(_))
+            if d.name.ends_with(".gain") =>
+        {
+            Value::Double(v.as_f64().unwrap_or(f64::NAN))
+        }
+        (Kind::Double, Value::DoubleArray(_)) if d.name.ends_with(".gain") => v.clone(),
+        (Kind::DoubleArray, Value::Double(x)) => Value::DoubleArray(vec![*x]),
+        (k, v) if k == v.kind() => v.clone(),
+        (k, v) => {
+            return Err(format!(
+                "must be of type {}, not {}",
+                k.name(),
+                v.kind().name()
+            ))
+        }
+    };
+    let check = |x: f64| -> Result<(), String> {
+        if !x.is_finite() {
+            return Err(format!("{x} is not a finite number"));
+        }
+        match d.range {
+            _ if d.constraints == AT_MOST_RATE => Ok(()),
+            Some(Range::Double(a, b)) if !(a..=b).contains(&x) => {
+                Err(format!("must be in [{a}, {b}]"))
+            }
+            Some(Range::Integer(a, b)) if !(a as f64..=b as f64).contains(&x) => {
+                Err(format!("must be an integer in [{a}, {b}]"))
+            }
+            _ => Ok(()),
+        }
+    };
+    match &v {
+        Value::Double(x) => check(*x)?,
+        Value::Integer(i) => check(*i as f64)?,
+        Value::DoubleArray(xs) => xs.iter().try_for_each(|x| check(*x))?,
+        _ => {}
+    }
+    if d.constraints.starts_with("one of: ") {
+        if let Value::String(s) = &v {
+            let allowed: Vec<&str> = d.constraints["one of: ".len()..].split(", ").collect();
+            if !allowed.contains(&s.as_str()) {
+                return Err(format!("allowed values are {}", allowed.join(", ")));
+            }
+        }
+    }
+    Ok(v)
+}
+
+/// Write a checked value into the YAML copy (or the node settings).
+fn apply(
+    raw: &mut RawConfig,
+    node: &mut super::NodeConfig,
+    name: &str,
+    v: &Value,
+) -> Result<(), String> {
+    let num = v.as_f64().unwrap_or(f64::NAN);
+    match name {
+        "rate_hz" => raw.solver.rate_hz = num,
+        "composition" => {
+            if let Value::String(s) = v {
+                raw.solver.composition = s.clone();
+            }
+        }
+        "damping" => raw.solver.damping = num,
+        "singular_value_threshold" => raw.solver.singular_value_threshold = num,
+        "max_in_band" => raw.solver.max_in_band = num as usize,
+        "state_timeout_ms" => raw.solver.state_timeout_ms = num,
+        "switch_blend_s" => raw.node.switch_blend_s = Some(num),
+        "max_linear_speed" => raw.node.max_linear_speed = Some(num),
+        "max_angular_speed" => raw.node.max_angular_speed = Some(num),
+        "max_linear_acceleration" => raw.node.max_linear_acceleration = Some(num),
+        "max_angular_acceleration" => raw.node.max_angular_acceleration = Some(num),
+        "use_sim_time" => {
+            if let Value::Bool(b) = v {
+                node.use_sim_time = *b;
+            }
+        }
+        "joint_states_topic" | "command_topic" | "output" => {
+            return Err("is fixed by the configuration file's node: section".into())
+        }
+        other => {
+            if let Some(joint) = other.strip_prefix("velocity_limits.") {
+                if num <= 0.0 {
+                    return Err("must be > 0".into());
+                }
+                raw.robot.velocity_limits.insert(joint.to_string(), num);
+            } else if let Some(rest) = other.strip_prefix("tasks.") {
+                let (entry, field) = rest
+                    .rsplit_once('.')
+                    .ok_or("not a tasks.<entry>.<field> name")?;
+                let level = raw
+                    .hierarchy
+                    .iter_mut()
+                    .find(|s| s.value.name == entry)
+                    .map(|s| &mut s.value)
+                    .ok_or_else(|| format!("no task entry {entry:?}"))?;
+                task_field(level, field, v)?;
+            } else {
+                return Err("unknown parameter".into());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn task_field(l: &mut RawLevel, field: &str, v: &Value) -> Result<(), String> {
+    let x = v.as_f64();
+    let slot = match field {
+        "gain" => {
+            l.gain = Some(match v {
+                Value::DoubleArray(rows) => RawGain::Rows(rows.clone()),
+                _ => RawGain::Uniform(x.unwrap_or(f64::NAN)),
+            });
+            return Ok(());
+        }
+        "damping" => &mut l.damping,
+        "singular_value_threshold" => &mut l.singular_value_threshold,
+        "desired" => &mut l.desired,
+        "physical_min" => &mut l.physical_min,
+        "physical_max" => &mut l.physical_max,
+        "safety_min" => &mut l.safety_min,
+        "safety_max" => &mut l.safety_max,
+        "activation_min" => &mut l.activation_min,
+        "activation_max" => &mut l.activation_max,
+        "safety_margin_rad" => &mut l.safety_margin_rad,
+        "activation_margin_rad" => &mut l.activation_margin_rad,
+        "release_rate" => &mut l.release_rate,
+        "twin_gain" => &mut l.twin_gain,
+        "twin_desired" => &mut l.twin_desired,
+        other => return Err(format!("{other:?} is not a task field")),
+    };
+    *slot = x;
+    Ok(())
+}
+
+/// `list_parameters` as rclcpp answers it: names under any of `prefixes` (all when empty), at
+/// most `depth` levels of `.` below it (0 = any depth), and the distinct namespaces of those
+/// names.
+pub fn list<'a>(
+    names: impl IntoIterator<Item = &'a str>,
+    prefixes: &[String],
+    depth: u64,
+) -> (Vec<String>, Vec<String>) {
+    let within = |rest: &str| depth == 0 || (rest.matches('.').count() as u64) < depth;
+    let mut out = Vec::new();
+    let mut namespaces: Vec<String> = Vec::new();
+    for name in names {
+        let all = prefixes.is_empty() && within(name);
+        let under = prefixes.iter().any(|p| {
+            name == p
+                || name
+                    .strip_prefix(p.as_str())
+                    .and_then(|r| r.strip_prefix('.'))
+                    .is_some_and(within)
+        });
+        if all || under {
+            out.push(name.to_string());
+            if let Some((ns, _)) = name.rsplit_once('.') {
+                if !namespaces.iter().any(|n| n == ns) {
+                    namespaces.push(ns.to_string());
+                }
+            }
+        }
+    }
+    (out, namespaces)
+}

@@ -1,0 +1,177 @@
+//! The node's pure per-tick logic: a live hierarchy switch is blended in without a jump in the
+//! command, keeps the goal queue, and happens at once when nothing moves.
+
+use nalgebra::Vector3;
+use setik::config::params::{Phase, Value};
+use setik::config::Config;
+use setik::controller::{Controller, ControllerOptions, Event, Prepared};
+use setik::waypoints::Waypoint;
+
+const DT: f64 = 0.01;
+
+fn prepared(cfg: &Config) -> Box<Prepared> {
+    Box::new(Prepared::new(cfg, ControllerOptions::from_config(cfg)).unwrap())
+}
+
+/// A kinematic arm under the controller at 100 Hz: q += q̇·dt, measured every tick.
+struct Run {
+    c: Controller,
+    q: Vec<f64>,
+    cmd: Vec<f64>,
+    t: f64,
+}
+
+impl Run {
+    fn new(cfg: &Config) -> Self {
+        let mut c = Controller::new(cfg, ControllerOptions::from_config(cfg)).unwrap();
+        let q = setik::simulation::JACO2_HOME.to_vec();
+        let mut cmd = vec![0.0; q.len()];
+        c.measurement(&q, 0.0).unwrap();
+        c.tick(0.0, &mut cmd);
+        Self { c, q, cmd, t: 0.0 }
+    }
+
+    /// One tick; returns the largest change of a joint's command since the last one, and the
+    /// event.
+    fn tick(&mut self) -> (f64, Option<Event>) {
+        for (q, v) in self.q.iter_mut().zip(&self.cmd) {
+            *q += v * DT;
+        }
+        self.t += DT;
+        self.c.measurement(&self.q, self.t).unwrap();
+        let before = self.cmd.clone();
+        let e = self.c.tick(self.t, &mut self.cmd);
+        let jump = before
+            .iter()
+            .zip(&self.cmd)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        (jump, e)
+    }
+}
+
+fn moving(cfg: &Config) -> Run {
+    let mut r = Run::new(cfg);
+    let tip = r.c.output().tip;
+    let goal = Waypoint {
+        position: tip.translation.vector + Vector3::new(0.0, 0.05, -0.03),
+        orientation: None,
+        hold_s: 0.0,
+    };
+    r.c.goal(&[goal], false).unwrap();
+    for _ in 0..100 {
+        r.tick();
+    }
+    r
+}
+
+/// The largest per-tick command change before the switch, in the first 0.1 s after switching
+/// to `next`, and the events of the second after it.
+fn switch_and_watch(cfg: &Config, next: &Config) -> (f64, f64, Vec<Event>) {
+    let mut r = moving(cfg);
+    let calm = (0..20).map(|_| r.tick().0).fold(0.0, f64::max);
+    assert!(r.c.switch(prepared(next)).unwrap().is_none());
+    assert!(r.c.switching());
+    let mut worst = 0.0f64;
+    let mut events = Vec::new();
+    // The switch's own effect shows in the first ticks (later, set-based activations make
+    // their own, expected discontinuities, the same with or without a switch).
+    for k in 0..100 {
+        let (j, e) = r.tick();
+        if k < 10 {
+            worst = worst.max(j);
+        }
+        events.extend(e);
+    }
+    (calm, worst, events)
+}
+
+#[test]
+fn a_switch_under_motion_is_blended_without_a_jump() {
+    let cfg = setik::config::load_default().unwrap();
+    // A different optimization level: the joint optimization twin pulls ten times harder, and
+    // the operational gain changes. Its command differs from the running one at once.
+    let changes = [
+        (
+            "tasks.joint_limits.twin_gain".to_string(),
+            Value::Double(5.0),
+        ),
+        ("tasks.ee_pose.gain".to_string(), Value::Double(6.0)),
+        ("switch_blend_s".to_string(), Value::Double(0.0)),
+    ];
+    let instant = cfg.with_parameters(&changes, Phase::Running).unwrap();
+    let mut blended = changes.clone();
+    blended[2].1 = Value::Double(0.5);
+    let blended = cfg.with_parameters(&blended, Phase::Running).unwrap();
+
+    let (calm, worst_instant, _) = switch_and_watch(&cfg, &instant);
+    let (_, worst_blended, events) = switch_and_watch(&cfg, &blended);
+    eprintln!("per-tick command change: calm {calm:.2e}, instant switch {worst_instant:.2e}, blended {worst_blended:.2e} rad/s");
+    // Without the blend the command jumps …
+    assert!(
+        worst_instant > 5.0 * calm.max(1e-4),
+        "the test's switch should make a jump: {worst_instant} vs calm {calm}"
+    );
+    // … with it, each tick moves it by about 1/50 of that jump (0.5 s at 100 Hz).
+    assert!(
+        worst_blended < 0.05 * worst_instant,
+        "blended {worst_blended} vs instant {worst_instant}"
+    );
+    assert_eq!(
+        events.iter().filter(|e| **e == Event::SwitchDone).count(),
+        1,
+        "{events:?}"
+    );
+}
+
+#[test]
+fn the_switched_hierarchy_runs_and_the_goal_queue_carries_over() {
+    let cfg = setik::config::load_default().unwrap();
+    let next = cfg
+        .with_parameters(
+            &[("tasks.ee_pose.gain".to_string(), Value::Double(4.0))],
+            Phase::Running,
+        )
+        .unwrap();
+    let mut r = moving(&cfg);
+    r.c.switch(prepared(&next)).unwrap();
+    let mut done = None;
+    for _ in 0..1000 {
+        if let (_, Some(Event::PathDone { final_error_m, .. })) = r.tick() {
+            done = Some(final_error_m);
+            break;
+        }
+    }
+    let final_error = done.expect("the path queued before the switch finishes after it");
+    assert!(final_error < 5e-3, "{final_error}");
+    let pose =
+        r.c.solver()
+            .hierarchy()
+            .levels
+            .iter()
+            .find(|l| l.name == "ee_pose")
+            .unwrap();
+    assert_eq!(pose.gain[0], 4.0, "the new hierarchy is the running one");
+    assert!(r.c.take_retired().is_some() || !r.c.switching());
+}
+
+#[test]
+fn a_switch_while_nothing_moves_is_immediate() {
+    let cfg = setik::config::load_default().unwrap();
+    let next = cfg
+        .with_parameters(
+            &[("damping".to_string(), Value::Double(0.02))],
+            Phase::Running,
+        )
+        .unwrap();
+    let mut c = Controller::new(&cfg, ControllerOptions::from_config(&cfg)).unwrap();
+    let mut cmd = vec![0.0; 7];
+    c.switch(prepared(&next)).unwrap();
+    // No joint state yet: the command is zero anyway.
+    assert_eq!(c.tick(0.0, &mut cmd), Some(Event::SwitchDone));
+    assert_eq!(c.solver().params().damping.max, 0.02);
+    assert!(
+        c.take_retired().is_some(),
+        "the old hierarchy is handed back for dropping"
+    );
+}

@@ -1,0 +1,365 @@
+//! The node's parameters (`ros2 param`, `--ros-args -p`): every value reads the validated
+//! configuration, every change is validated whole, refusals name the parameter, the value and
+//! what is allowed, and `list` follows rclcpp's prefix/depth rule.
+
+mod common;
+
+use setik::config::params::{self, Kind, Phase, Range, Value};
+use setik::config::Config;
+use setik::hierarchy::{Desired, Role};
+
+fn default() -> Config {
+    setik::config::load_default().unwrap()
+}
+
+fn set(cfg: &Config, name: &str, v: Value) -> Result<Config, params::ParamError> {
+    cfg.with_parameters(&[(name.to_string(), v)], Phase::Running)
+}
+
+fn value(cfg: &Config, name: &str) -> Value {
+    cfg.parameter(name)
+        .unwrap_or_else(|| panic!("no parameter {name}"))
+        .value
+}
+
+#[test]
+fn values_are_the_running_configuration() {
+    let cfg = default();
+    assert_eq!(value(&cfg, "rate_hz"), Value::Double(cfg.timing.rate_hz));
+    assert_eq!(
+        value(&cfg, "damping"),
+        Value::Double(cfg.params.damping.max)
+    );
+    assert_eq!(
+        value(&cfg, "max_in_band"),
+        Value::Integer(cfg.params.max_in_band as i64)
+    );
+    // Per-row gains are a double array, in row order.
+    let pose = cfg
+        .hierarchy
+        .levels
+        .iter()
+        .find(|l| l.name == "ee_pose")
+        .unwrap();
+    assert_eq!(
+        value(&cfg, "tasks.ee_pose.gain"),
+        Value::DoubleArray(pose.gain[..6].to_vec())
+    );
+    // Thresholds come from the validated level.
+    let m = cfg
+        .hierarchy
+        .levels
+        .iter()
+        .find(|l| l.name == "manipulability")
+        .unwrap();
+    let Role::SetBased(t) = &m.role else { panic!() };
+    assert_eq!(
+        value(&cfg, "tasks.manipulability.safety_min"),
+        Value::Double(t.lower().unwrap().safety)
+    );
+    assert_eq!(
+        value(&cfg, "tasks.manipulability.twin_desired"),
+        Value::Double(1.2)
+    );
+    // Every joint's velocity limit, bounded by the URDF's.
+    for (j, joint) in cfg.model.joints.iter().enumerate() {
+        let p = cfg
+            .parameter(&format!("velocity_limits.{}", joint.name))
+            .unwrap();
+        assert_eq!(p.value, Value::Double(cfg.params.velocity_limits[j]));
+        assert!(
+            matches!(p.descriptor.range, Some(Range::Double(0.0, hi)) if hi >= cfg.params.velocity_limits[j])
+        );
+    }
+    // Descriptors: a description everywhere, ranges where a number has natural bounds.
+    for p in cfg.parameters() {
+        assert!(
+            !p.descriptor.description.is_empty(),
+            "{}",
+            p.descriptor.name
+        );
+        assert_eq!(p.descriptor.kind, p.value.kind(), "{}", p.descriptor.name);
+    }
+    assert!(cfg.parameter("use_sim_time").unwrap().descriptor.read_only);
+    assert_eq!(
+        cfg.parameter("rate_hz").unwrap().descriptor.range,
+        Some(Range::Double(1.0, 10_000.0))
+    );
+    assert_eq!(
+        cfg.parameter("max_in_band").unwrap().descriptor.kind,
+        Kind::Integer
+    );
+}
+
+#[test]
+fn accepted_changes_are_in_the_new_configuration_only() {
+    let cfg = default();
+    // An integer for a double, as `ros2 param set … rate_hz 200` sends it.
+    let next = set(&cfg, "rate_hz", Value::Integer(200)).unwrap();
+    assert_eq!(next.timing.rate_hz, 200.0);
+    assert_eq!(
+        cfg.timing.rate_hz, 100.0,
+        "the running configuration is untouched"
+    );
+
+    let next = set(&cfg, "tasks.joint_limits.gain", Value::Double(3.0)).unwrap();
+    for l in next
+        .hierarchy
+        .levels
+        .iter()
+        .filter(|l| l.name.starts_with("joint_limits/"))
+    {
+        if matches!(l.role, Role::SetBased(_)) {
+            assert_eq!(l.gain[0], 3.0, "{}", l.name);
+        } else {
+            assert_eq!(l.gain[0], 0.5, "the twin keeps its own gain: {}", l.name);
+        }
+    }
+    let next = set(
+        &cfg,
+        "tasks.manipulability.twin_desired",
+        Value::Double(0.9),
+    )
+    .unwrap();
+    let twin = next
+        .hierarchy
+        .levels
+        .iter()
+        .find(|l| l.name == "manipulability/twin")
+        .unwrap();
+    assert_eq!(twin.desired, Desired::Scalar(0.9));
+    let next = set(&cfg, "tasks.ee_pose.gain", Value::Double(1.0)).unwrap();
+    assert_eq!(
+        value(&next, "tasks.ee_pose.gain"),
+        Value::DoubleArray(vec![1.0; 6])
+    );
+    let j = &cfg.model.joints[0].name;
+    let next = set(&cfg, &format!("velocity_limits.{j}"), Value::Double(0.2)).unwrap();
+    assert_eq!(next.params.velocity_limits[0], 0.2);
+    assert_eq!(next.model.joints[0].velocity_limit, 0.2);
+    let next = set(&cfg, "max_linear_speed", Value::Double(0.02)).unwrap();
+    assert_eq!(next.node.limits.linear_speed, 0.02);
+    // Renames and remaps made at start survive a change.
+    let mut named = cfg.clone();
+    named.node.name = "left_arm".into();
+    named
+        .node
+        .remaps
+        .insert("joint_states".into(), "/left/joint_states".into());
+    let next = set(&named, "damping", Value::Double(0.01)).unwrap();
+    assert_eq!(next.node.name, "left_arm");
+    assert_eq!(next.node.remaps, named.node.remaps);
+    assert_eq!(next.params.damping.max, 0.01);
+}
+
+fn refused(cfg: &Config, name: &str, v: Value, expect: &[&str]) {
+    let e = set(cfg, name, v.clone()).expect_err(&format!("{name} = {v} accepted"));
+    assert_eq!(e.name, name);
+    let text = e.to_string();
+    assert!(text.contains(name), "{text}");
+    for x in expect {
+        assert!(text.contains(x), "{text:?} does not say {x:?}");
+    }
+}
+
+#[test]
+fn refusals_name_the_parameter_the_value_and_what_is_allowed() {
+    let cfg = default();
+    refused(&cfg, "rate_hz", Value::Double(0.0), &["0", "[1, 10000]"]);
+    refused(
+        &cfg,
+        "rate_hz",
+        Value::String("fast".into()),
+        &["double", "string"],
+    );
+    refused(&cfg, "damping", Value::Double(f64::NAN), &["finite"]);
+    refused(&cfg, "max_in_band", Value::Integer(9), &["[0, 8]"]);
+    refused(
+        &cfg,
+        "composition",
+        Value::String("magic".into()),
+        &["nsb", "recursive"],
+    );
+    // A gain above the rate makes the discrete loop overshoot.
+    refused(
+        &cfg,
+        "tasks.ee_pose.gain",
+        Value::Double(500.0),
+        &["500", "rate_hz = 100"],
+    );
+    // A gain vector of the wrong length.
+    refused(
+        &cfg,
+        "tasks.ee_pose.gain",
+        Value::DoubleArray(vec![1.0, 2.0]),
+        &["2 entries", "6 rows"],
+    );
+    // Cross-field: the rate may not fall below the largest gain.
+    refused(&cfg, "rate_hz", Value::Double(1.0), &["gain"]);
+    // Thresholds out of order: the whole set is validated, with the file's message.
+    refused(
+        &cfg,
+        "tasks.manipulability.activation_min",
+        Value::Double(0.001),
+        &["0.001"],
+    );
+    refused(&cfg, "use_sim_time", Value::Bool(true), &["read-only"]);
+    refused(
+        &cfg,
+        "command_topic",
+        Value::String("/x".into()),
+        &["read-only"],
+    );
+    refused(
+        &cfg,
+        "no_such_thing",
+        Value::Integer(1),
+        &["rate_hz", "tasks.<entry>.<field>"],
+    );
+    refused(
+        &cfg,
+        "tasks.nope.gain",
+        Value::Double(1.0),
+        &["ee_pose", "joint_limits"],
+    );
+    refused(&cfg, "tasks.ee_pose.desired", Value::Double(1.0), &["gain"]);
+    let j = &cfg.model.joints[1];
+    refused(
+        &cfg,
+        &format!("velocity_limits.{}", j.name),
+        Value::Double(j.velocity_limit * 2.0),
+        &["must be in [0, "],
+    );
+    // At start read-only parameters may be given.
+    let at_start = cfg
+        .with_parameters(&[("use_sim_time".into(), Value::Bool(true))], Phase::Start)
+        .unwrap();
+    assert!(at_start.node.use_sim_time);
+}
+
+#[test]
+fn several_changes_apply_together_or_not_at_all() {
+    let cfg = default();
+    // Each alone is refused (the gain is above the rate, the rate below the gain) …
+    let both = [
+        ("rate_hz".to_string(), Value::Double(400.0)),
+        ("tasks.ee_pose.gain".to_string(), Value::Double(300.0)),
+    ];
+    assert!(set(&cfg, "tasks.ee_pose.gain", Value::Double(300.0)).is_err());
+    // … together they are consistent.
+    let next = cfg.with_parameters(&both, Phase::Running).unwrap();
+    assert_eq!(next.timing.rate_hz, 400.0);
+    let bad = [
+        ("damping".to_string(), Value::Double(0.01)),
+        ("rate_hz".to_string(), Value::Double(-1.0)),
+    ];
+    let e = cfg.with_parameters(&bad, Phase::Running).unwrap_err();
+    assert_eq!(e.name, "rate_hz");
+}
+
+#[test]
+fn hierarchy_switches_to_a_file_of_the_same_chain_only() {
+    let cfg = default();
+    let case1 = common::repo().join("config/case1_joint_limits_opt.yaml");
+    let next = set(
+        &cfg,
+        "hierarchy",
+        Value::String(case1.display().to_string()),
+    )
+    .unwrap();
+    assert_eq!(next.source, case1.display().to_string());
+    assert!(next
+        .hierarchy
+        .levels
+        .iter()
+        .any(|l| l.name.contains("twin")));
+    assert_eq!(next.node.command_topic, cfg.node.command_topic);
+    assert_eq!(
+        value(&next, "hierarchy"),
+        Value::String(case1.display().to_string())
+    );
+
+    // A broken file: refused with the file's own error (path and what is wrong).
+    let dir = std::env::temp_dir().join(format!("setik_params_test_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let broken = dir.join("broken.yaml");
+    let text = std::fs::read_to_string(&case1)
+        .unwrap()
+        .replace("../urdf/", &format!("{}/urdf/", common::repo().display()))
+        .replace("role: set_based", "role: sometimes");
+    std::fs::write(&broken, text).unwrap();
+    refused(
+        &cfg,
+        "hierarchy",
+        Value::String(broken.display().to_string()),
+        &[
+            "broken.yaml",
+            "sometimes",
+            "equality, set_based, optimization",
+        ],
+    );
+    refused(
+        &cfg,
+        "hierarchy",
+        Value::String("/nonexistent/h.yaml".into()),
+        &["/nonexistent/h.yaml"],
+    );
+    // Another robot: only at start.
+    let planar = dir.join("planar.yaml");
+    std::fs::write(
+        &planar,
+        format!(
+            "robot: {{urdf: {}/urdf/planar_3r.urdf, base: base, tip: tip}}\nhierarchy:\n  - {{name: p, task: position, role: equality}}\n",
+            common::repo().display()
+        ),
+    )
+    .unwrap();
+    let planar_ok = setik::config::load_path(&planar);
+    if planar_ok.is_ok() {
+        refused(
+            &cfg,
+            "hierarchy",
+            Value::String(planar.display().to_string()),
+            &["cannot change while the node runs"],
+        );
+        let started = cfg
+            .with_parameters(
+                &[(
+                    "hierarchy".into(),
+                    Value::String(planar.display().to_string()),
+                )],
+                Phase::Start,
+            )
+            .unwrap();
+        assert_eq!(started.model.dof(), 3);
+    } else {
+        panic!("fixture does not load: {:?}", planar_ok.err());
+    }
+}
+
+#[test]
+fn list_follows_the_prefix_and_depth_rule_of_rclcpp() {
+    let names = [
+        "rate_hz",
+        "tasks.a.gain",
+        "tasks.a.b.c",
+        "tasks.b.gain",
+        "velocity_limits.j1",
+    ];
+    let (all, ns) = params::list(names, &[], 0);
+    assert_eq!(all.len(), 5);
+    assert_eq!(
+        ns,
+        vec!["tasks.a", "tasks.a.b", "tasks.b", "velocity_limits"]
+    );
+    let (top, _) = params::list(names, &[], 1);
+    assert_eq!(top, vec!["rate_hz"]);
+    let (a, ns) = params::list(names, &["tasks.a".into()], 0);
+    assert_eq!(a, vec!["tasks.a.gain", "tasks.a.b.c"]);
+    assert_eq!(ns, vec!["tasks.a", "tasks.a.b"]);
+    let (a1, _) = params::list(names, &["tasks.a".into()], 1);
+    assert_eq!(a1, vec!["tasks.a.gain"]);
+    // A prefix matches whole components only.
+    let (none, _) = params::list(names, &["tasks.a.g".into()], 0);
+    assert!(none.is_empty());
+}
