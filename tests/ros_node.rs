@@ -21,10 +21,7 @@ static NEXT_DOMAIN: AtomicU16 = AtomicU16::new(0);
 /// A fresh domain per test (tests run in parallel threads of one process).
 fn network() -> Network {
     let base = 150 + (std::process::id() % 40) as u16;
-    Network {
-        domain_id: base + NEXT_DOMAIN.fetch_add(1, Ordering::SeqCst),
-        localhost_only: true,
-    }
+    Network::localhost(base + NEXT_DOMAIN.fetch_add(1, Ordering::SeqCst))
 }
 
 fn runtime() -> tokio::runtime::Runtime {
@@ -494,5 +491,128 @@ fn kinova_adapter_sends_deg_per_s_and_tracks_with_10_hz_feedback() {
         let _ = stop_tx.send(true);
         node.await.unwrap().unwrap();
         lb.await.unwrap().unwrap();
+    });
+}
+
+/// ros2-client's own service clients in both mappings: Enhanced matches a reply to its request
+/// by the related sample identity (as rmw_fastrtps does), Cyclone by the 16-byte header. The
+/// node's parameter services answer both, and several requests in flight get their own replies.
+#[test]
+fn parameter_services_answer_sample_identity_and_cyclone_clients() {
+    use ros2_client::parameters::raw;
+    use ros2_client::rcl_interfaces::{
+        GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
+    };
+    use ros2_client::{ServiceMapping, ServiceTypeName};
+    runtime().block_on(async {
+        let net = network();
+        let cfg = setik::config::load_default().unwrap();
+        let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
+        let node = tokio::spawn(setik::ros::node::run(
+            cfg.clone(),
+            setik::ros::context(net).unwrap(),
+            async move {
+                let _ = stop_rx.wait_for(|v| *v).await;
+            },
+        ));
+        let qos = QosProfile::publisher_default();
+        for mapping in [ServiceMapping::Enhanced, ServiceMapping::Cyclone] {
+            // A participant per client, as two machines on two RMWs would be.
+            let mut peer = Peer::new(net);
+            let get = peer
+                .node
+                .create_client::<GetParametersRequest, GetParametersResponse>(
+                    mapping,
+                    &Name::new("/ik_controller", "get_parameters").unwrap(),
+                    &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
+                    qos.clone(),
+                    qos.clone(),
+                )
+                .unwrap();
+            let set = peer
+                .node
+                .create_client::<SetParametersRequest, SetParametersResponse>(
+                    mapping,
+                    &Name::new("/ik_controller", "set_parameters").unwrap(),
+                    &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
+                    qos.clone(),
+                    qos.clone(),
+                )
+                .unwrap();
+            tokio::time::timeout(Duration::from_secs(20), get.wait_for_service(&peer.node))
+                .await
+                .unwrap_or_else(|_| panic!("{mapping:?}: no get_parameters service"));
+            tokio::time::timeout(Duration::from_secs(20), set.wait_for_service(&peer.node))
+                .await
+                .unwrap_or_else(|_| panic!("{mapping:?}: no set_parameters service"));
+            tokio::time::sleep(Duration::from_millis(300)).await;
+            let value = if mapping == ServiceMapping::Enhanced {
+                0.01
+            } else {
+                0.04
+            };
+            let mut v = setik::ros::params::to_raw(&setik::config::params::Value::Double(value));
+            v.double_value = value;
+            let r = tokio::time::timeout(
+                Duration::from_secs(10),
+                set.async_call_service(SetParametersRequest {
+                    parameter: vec![raw::Parameter {
+                        name: "damping".into(),
+                        value: v,
+                    }],
+                }),
+            )
+            .await
+            .unwrap_or_else(|_| panic!("{mapping:?}: no set reply"))
+            .unwrap();
+            assert!(
+                r.results[0].successful,
+                "{mapping:?}: {}",
+                r.results[0].reason
+            );
+            // Three requests in flight at once: each reply is matched to its own request.
+            let ids = [
+                get.async_send_request(GetParametersRequest {
+                    names: vec!["damping".into()],
+                }),
+                get.async_send_request(GetParametersRequest {
+                    names: vec!["rate_hz".into()],
+                }),
+                get.async_send_request(GetParametersRequest {
+                    names: vec!["max_in_band".into()],
+                }),
+            ];
+            let mut sent = Vec::new();
+            for f in ids {
+                sent.push(f.await.unwrap());
+            }
+            // Replies in any order, each carrying the id of the request it answers.
+            let mut got: Vec<(ros2_client::RmwRequestId, raw::ParameterValue)> = Vec::new();
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while got.len() < 3 && Instant::now() < deadline {
+                match get.receive_response() {
+                    Ok(Some((id, resp))) => {
+                        got.push((id, resp.values[0].clone()));
+                    }
+                    _ => tokio::time::sleep(Duration::from_millis(5)).await,
+                }
+            }
+            assert_eq!(got.len(), 3, "{mapping:?}: {} of 3 replies", got.len());
+            let of = |id: &ros2_client::RmwRequestId| {
+                got.iter()
+                    .find(|(i, _)| i == id)
+                    .map(|(_, v)| v.clone())
+                    .unwrap_or_else(|| panic!("{mapping:?}: no reply carries the id {id:?}"))
+            };
+            assert_eq!(of(&sent[0]).double_value, value, "{mapping:?}: damping");
+            assert_eq!(of(&sent[1]).double_value, 100.0, "{mapping:?}: rate_hz");
+            assert_eq!(
+                (of(&sent[2]).ptype, of(&sent[2]).int_value),
+                (2, cfg.params.max_in_band as i64),
+                "{mapping:?}: max_in_band"
+            );
+        }
+        stop_tx.send(true).unwrap();
+        node.await.unwrap().unwrap();
     });
 }

@@ -13,7 +13,9 @@
 //!   own `Vec`s, so publishing allocates: that is why it is not the control thread).
 //!
 //! ros2-client gaps worked around here: `Context::new()` always uses domain 0 and ignores
-//! `ROS_DOMAIN_ID` / `ROS_LOCALHOST_ONLY`, so [`context`] builds the RustDDS participant itself.
+//! `ROS_DOMAIN_ID`, `ROS_LOCALHOST_ONLY` and `ROS_AUTOMATIC_DISCOVERY_RANGE`, so [`context`]
+//! builds the RustDDS participant itself; its parameter services answer one request format,
+//! so [`params`] replaces them.
 
 pub mod args;
 pub mod loopback;
@@ -39,40 +41,87 @@ pub enum RosError {
     Invalid(String),
 }
 
+/// How far discovery reaches (`ROS_AUTOMATIC_DISCOVERY_RANGE`, Jazzy; `ROS_LOCALHOST_ONLY=1`,
+/// Humble).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DiscoveryRange {
+    /// Every interface (the default, `SUBNET` / `SYSTEM_DEFAULT`).
+    Subnet,
+    /// The loopback interface only (`LOCALHOST`, or `ROS_LOCALHOST_ONLY=1`).
+    Localhost,
+    /// No automatic discovery at all (`OFF`): no multicast, no announcements to local peers.
+    Off,
+}
+
 /// Where a participant may talk.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Network {
     /// DDS domain id (0..=232).
     pub domain_id: u16,
-    /// Only the loopback interface (`ROS_LOCALHOST_ONLY=1`).
-    pub localhost_only: bool,
+    /// Discovery range.
+    pub range: DiscoveryRange,
 }
 
 impl Network {
-    /// From `ROS_DOMAIN_ID` (default 0) and `ROS_LOCALHOST_ONLY` /
-    /// `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`, which ros2-client ignores.
+    /// A network on `domain_id` limited to this machine (the tests and the demo).
+    pub fn localhost(domain_id: u16) -> Self {
+        Self {
+            domain_id,
+            range: DiscoveryRange::Localhost,
+        }
+    }
+
+    /// From `ROS_DOMAIN_ID` (default 0), `ROS_AUTOMATIC_DISCOVERY_RANGE` and
+    /// `ROS_LOCALHOST_ONLY`, which ros2-client ignores.
     ///
     /// # Errors
-    /// A message naming the variable and its value if it is not a valid domain id.
+    /// A message naming the variable, its value and what is allowed.
     pub fn from_env() -> Result<Self, RosError> {
-        let domain_id = match std::env::var("ROS_DOMAIN_ID") {
-            Ok(v) if !v.trim().is_empty() => v
-                .trim()
-                .parse::<u16>()
-                .ok()
-                .filter(|d| *d <= 232)
-                .ok_or_else(|| {
+        let var = |k: &str| std::env::var(k).ok();
+        Self::from_vars(
+            var("ROS_DOMAIN_ID").as_deref(),
+            var("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref(),
+            var("ROS_LOCALHOST_ONLY").as_deref(),
+        )
+    }
+
+    /// [`Network::from_env`] from given values. An explicit discovery range wins over
+    /// `ROS_LOCALHOST_ONLY` (which Jazzy deprecates in its favour).
+    ///
+    /// # Errors
+    /// As [`Network::from_env`].
+    pub fn from_vars(
+        domain: Option<&str>,
+        range: Option<&str>,
+        localhost_only: Option<&str>,
+    ) -> Result<Self, RosError> {
+        let domain_id = match domain.map(str::trim) {
+            Some(v) if !v.is_empty() => {
+                v.parse::<u16>().ok().filter(|d| *d <= 232).ok_or_else(|| {
                     RosError::Invalid(format!("ROS_DOMAIN_ID={v:?}: must be an integer 0..=232"))
-                })?,
+                })?
+            }
             _ => 0,
         };
-        let localhost_only = std::env::var("ROS_LOCALHOST_ONLY").is_ok_and(|v| v.trim() == "1")
-            || std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
-                .is_ok_and(|v| v.trim().eq_ignore_ascii_case("LOCALHOST"));
-        Ok(Self {
-            domain_id,
-            localhost_only,
-        })
+        let range = match range.map(|r| r.trim().to_ascii_uppercase()).as_deref() {
+            None | Some("") => {
+                if localhost_only.is_some_and(|v| v.trim() == "1") {
+                    DiscoveryRange::Localhost
+                } else {
+                    DiscoveryRange::Subnet
+                }
+            }
+            Some("SUBNET") | Some("SYSTEM_DEFAULT") => DiscoveryRange::Subnet,
+            Some("LOCALHOST") => DiscoveryRange::Localhost,
+            Some("OFF") => DiscoveryRange::Off,
+            Some(_) => {
+                return Err(RosError::Invalid(format!(
+                    "ROS_AUTOMATIC_DISCOVERY_RANGE={:?}: allowed SUBNET, LOCALHOST, OFF, SYSTEM_DEFAULT",
+                    range.unwrap_or_default()
+                )))
+            }
+        };
+        Ok(Self { domain_id, range })
     }
 }
 
@@ -82,9 +131,14 @@ impl Network {
 /// [`RosError::Create`] if the DDS participant cannot be created (ports in use, no interface).
 pub fn context(network: Network) -> Result<Context, RosError> {
     let mut builder = rustdds::DomainParticipantBuilder::new(network.domain_id);
-    if network.localhost_only {
-        builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
-    }
+    builder = match network.range {
+        DiscoveryRange::Subnet => builder,
+        DiscoveryRange::Localhost => builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]),
+        // No interface for multicast or advertised locators, and no SPDP to local peers.
+        DiscoveryRange::Off => builder
+            .with_only_networks(std::iter::empty::<IpAddr>())
+            .same_host_loopback(false),
+    };
     let participant = builder.build().map_err(|e| {
         RosError::Create(format!(
             "DDS participant on domain {}: {e:?}",
@@ -231,5 +285,38 @@ pub async fn shutdown_signal() {
     #[cfg(not(unix))]
     {
         let _ = ctrl_c.await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn environment_gives_domain_and_discovery_range() {
+        let n = Network::from_vars(Some("42"), None, None).unwrap();
+        assert_eq!((n.domain_id, n.range), (42, DiscoveryRange::Subnet));
+        let n = Network::from_vars(None, None, Some("1")).unwrap();
+        assert_eq!((n.domain_id, n.range), (0, DiscoveryRange::Localhost));
+        for (v, r) in [
+            ("LOCALHOST", DiscoveryRange::Localhost),
+            ("subnet", DiscoveryRange::Subnet),
+            ("OFF", DiscoveryRange::Off),
+            ("SYSTEM_DEFAULT", DiscoveryRange::Subnet),
+        ] {
+            assert_eq!(
+                Network::from_vars(None, Some(v), Some("1")).unwrap().range,
+                r,
+                "{v}"
+            );
+        }
+        let e = Network::from_vars(None, Some("MOON"), None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("MOON") && e.contains("LOCALHOST"), "{e}");
+        let e = Network::from_vars(Some("300"), None, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("300") && e.contains("0..=232"), "{e}");
     }
 }

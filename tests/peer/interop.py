@@ -58,8 +58,8 @@ _domain = [40 + os.getpid() % 20]
 class Setik:
     """A setik process on `domain`, stopped with SIGINT."""
 
-    def __init__(self, domain, *args):
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_LOCALHOST_ONLY="1")
+    def __init__(self, domain, *args, env=None):
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_LOCALHOST_ONLY="1", **(env or {}))
         self.log = open(os.path.join("/tmp", f"setik_interop_{domain}_{args[0]}.log"), "w")
         self.proc = subprocess.Popen([BIN, *args], env=env, stdout=self.log, stderr=subprocess.STDOUT, cwd=ROOT)
 
@@ -123,6 +123,84 @@ def joint_state(q, names=JOINTS, extra=()):
 def next_domain():
     _domain[0] += 1
     return _domain[0]
+
+
+class ParamClient:
+    """A parameter client of one RMW's request format: `cyclone=False` sends the bare request
+    (as rmw_fastrtps does; its id travels in the sample identity), `cyclone=True` puts
+    rmw_cyclonedds' 16-byte header first and checks that the reply echoes it."""
+
+    def __init__(self, domain, cyclone, node="/ik_controller"):
+        # One participant per format: the two forms are different types under one DDS name.
+        self.dp = DomainParticipant(domain)
+        self.cyclone = cyclone
+        self.node = node
+        self.guid = 0x5E71_C0DE_0000_0000 + os.getpid()
+        self.seq = 0
+        self.endpoints = {}
+
+    def _endpoints(self, service):
+        if service not in self.endpoints:
+            Req, Resp = M.service_types(service, self.cyclone)
+            w = DataWriter(self.dp, Topic(self.dp, f"rq{self.node}/{service}Request", Req), qos=RELIABLE)
+            r = DataReader(self.dp, Topic(self.dp, f"rr{self.node}/{service}Reply", Resp), qos=RELIABLE)
+            self.endpoints[service] = (Req, w, r)
+            end = time.time() + 15
+            # Wait for the service (as rclpy's wait_for_service): both directions matched, and
+            # a moment for the server to discover this reader too (a reply written before that
+            # is lost: the classic first-call race of ROS 2 services).
+            while time.time() < end and not (w.get_matched_subscriptions() and r.get_matched_publications()):
+                time.sleep(0.05)
+            assert w.get_matched_subscriptions(), f"{self.node}/{service}: no server"
+            time.sleep(0.3)
+        return self.endpoints[service]
+
+    def call(self, service, timeout=15, **fields):
+        Req, w, r = self._endpoints(service)
+        r.take(N=100)  # nothing stale
+        end = time.time() + timeout
+        while time.time() < end:
+            self.seq += 1
+            head = dict(client_guid=self.guid, sequence_number=self.seq) if self.cyclone else {}
+            w.write(Req(**head, **fields))
+            resend = time.time() + 2.0
+            while time.time() < min(end, resend):
+                for reply in r.take(N=10):
+                    if self.cyclone:
+                        assert reply.client_guid == self.guid and reply.sequence_number <= self.seq, \
+                            f"reply header {reply.client_guid:x}/{reply.sequence_number} does not echo a request's"
+                        if reply.sequence_number != self.seq:
+                            continue
+                    return reply
+                time.sleep(0.01)
+        raise AssertionError(f"{self.node}/{service}: no reply in {timeout} s")
+
+    def get(self, *names):
+        return self.call("get_parameters", names=list(names)).values
+
+    def set(self, name, value, atomically=False):
+        params = [M.Parameter(name=name, value=value)]
+        if atomically:
+            return [self.call("set_parameters_atomically", parameters=params).result]
+        return self.call("set_parameters", parameters=params).results
+
+    def set_all(self, pairs):
+        params = [M.Parameter(name=n, value=v) for n, v in pairs]
+        return self.call("set_parameters_atomically", parameters=params).result
+
+
+def pdouble(x):
+    return M.ParameterValue(type=3, double_value=float(x))
+
+
+def pstring(x):
+    return M.ParameterValue(type=4, string_value=x)
+
+
+def command_steps(samples):
+    """Largest change of any joint between consecutive commands."""
+    d = [s.data for s in samples]
+    return max((max(abs(a - b) for a, b in zip(u, v)) for u, v in zip(d, d[1:])), default=0.0)
 
 
 # --- tests -------------------------------------------------------------------------------
@@ -255,7 +333,7 @@ def test_ros_args_remaps_node_name_and_params_file():
     assert bad.proc.wait(timeout=20) != 0, "a bad parameter must be refused"
     bad.log.flush()
     log = open(bad.log.name).read()
-    assert "rate_hz" in log and "must be a number" in log, log
+    assert "rate_hz" in log and "must be of type double" in log, log
 
 
 def test_node_is_listed_in_ros_discovery_info():
@@ -456,6 +534,160 @@ def test_kinova_adapter_deg_per_s_with_13_name_states():
         assert abs(p.y - (start.pose.position.y + 0.03)) < 3e-3, p
     finally:
         assert node.stop() == 0
+
+
+def test_parameters_in_both_request_formats():
+    d = next_domain()
+    node = Setik(d, "run", "--ros-args", "--log-level", "info")
+    try:
+        peer = Peer(d)
+        rosout = peer.reader("/rosout", M.Log, Qos(
+            Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
+            Policy.History.KeepLast(1000), Policy.DataRepresentation(use_cdrv0_representation=True)))
+        for cyclone in (False, True):
+            c = ParamClient(d, cyclone)
+            form = "cyclone header" if cyclone else "sample identity"
+            names = c.call("list_parameters", prefixes=[], depth=0).result.names
+            for n in ("rate_hz", "damping", "hierarchy", "tasks.ee_pose.gain", "velocity_limits.j2s7s300_joint_1"):
+                assert n in names, (form, n, names)
+            only_tasks = c.call("list_parameters", prefixes=["tasks.ee_pose"], depth=0).result
+            assert only_tasks.names and all(n.startswith("tasks.ee_pose.") for n in only_tasks.names), only_tasks
+            rate, gain = c.get("rate_hz", "tasks.ee_pose.gain")
+            assert (rate.type, rate.double_value) == (3, 100.0), (form, rate)
+            assert gain.type == 8 and list(gain.double_array_value) == [2.0, 2.0, 2.0, 1.5, 1.5, 1.5], gain
+            assert c.get("no_such")[0].type == 0, "an unknown name is NOT_SET"
+            types = c.call("get_parameter_types", names=["max_in_band", "use_sim_time"]).types
+            assert list(types) == [2, 1], types
+            rd, sim = c.call("describe_parameters", names=["rate_hz", "use_sim_time"]).descriptors
+            assert rd.description and not rd.read_only, rd
+            assert [(r.from_value, r.to_value) for r in rd.floating_point_range] == [(1.0, 10000.0)], rd
+            assert sim.read_only, sim
+            # Accepted, then read back.
+            value = 0.02 if cyclone else 0.03
+            (r,) = c.set("damping", pdouble(value))
+            assert r.successful, (form, r.reason)
+            assert c.get("damping")[0].double_value == value, form
+            # Refused with the reason; the value is unchanged.
+            (r,) = c.set("rate_hz", pstring("fast"))
+            assert not r.successful and "rate_hz" in r.reason and "double" in r.reason, r
+            (r,) = c.set("tasks.ee_pose.gain", pdouble(500.0))
+            assert not r.successful and "rate_hz = 100" in r.reason, r
+            (r,) = c.set("use_sim_time", M.ParameterValue(type=1, bool_value=True))
+            assert not r.successful and "read-only" in r.reason, r
+            assert c.get("rate_hz")[0].double_value == 100.0
+            # Atomically: each alone is refused (gain > rate), together they are consistent.
+            r = c.set_all([("rate_hz", pdouble(400)), ("tasks.ee_pose.gain", pdouble(300))])
+            assert r.successful, r.reason
+            r = c.set_all([("rate_hz", pdouble(100)), ("tasks.ee_pose.gain", M.ParameterValue(
+                type=8, double_array_value=[2.0, 2.0, 2.0, 1.5, 1.5, 1.5]))])
+            assert r.successful, r.reason
+        logs = drain(rosout, 1.0)
+        infos = [m for m in logs if m.level == 20 and "parameters set: damping" in m.msg]
+        warns = [m for m in logs if m.level == 30 and "refused" in m.msg and "rate_hz" in m.msg]
+        assert infos and warns, [(m.level, m.msg) for m in logs]
+        assert all(m.name == "ik_controller" for m in infos + warns), infos[0].name
+    finally:
+        assert node.stop() == 0
+
+
+def test_log_level_filters_stderr_and_rosout():
+    d = next_domain()
+    node = Setik(d, "run", "--ros-args", "--log-level", "warn")
+    try:
+        peer = Peer(d)
+        rosout = peer.reader("/rosout", M.Log, Qos(
+            Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
+            Policy.History.KeepLast(1000), Policy.DataRepresentation(use_cdrv0_representation=True)))
+        c = ParamClient(d, cyclone=True)
+        assert c.set("damping", pdouble(0.02))[0].successful
+        assert not c.set("damping", pdouble(-1.0))[0].successful
+        logs = drain(rosout, 1.0)
+        assert any(m.level == 30 and "damping" in m.msg for m in logs), [(m.level, m.msg) for m in logs]
+        assert not any(m.level < 30 for m in logs), [(m.level, m.msg) for m in logs if m.level < 30]
+    finally:
+        assert node.stop() == 0
+    text = open(node.log.name).read()
+    assert "[WARN]" in text and "[INFO]" not in text, text
+
+
+def test_hierarchy_switch_under_motion_without_a_jump():
+    d = next_domain()
+    default = os.path.join(ROOT, "config", "jaco2_default.yaml")
+    # Another hierarchy for the same arm: the joint optimization twin pulls eight times harder;
+    # this one switches in at once (switch_blend_s: 0), to show the jump the blend avoids.
+    text = open(default).read().replace("../urdf/", os.path.join(ROOT, "urdf") + "/")
+    assert "twin_gain: 0.5" in text
+    instant = os.path.join("/tmp", f"setik_instant_{d}.yaml")
+    with open(instant, "w") as f:
+        f.write(text.replace("twin_gain: 0.5", "twin_gain: 4.0") + "\nnode:\n  switch_blend_s: 0.0\n")
+    broken = os.path.join("/tmp", f"setik_broken_{d}.yaml")
+    with open(broken, "w") as f:
+        f.write(text.replace("role: equality", "role: mandatory"))
+    loop = Setik(d, "loopback")
+    node = Setik(d, "run", default)
+    try:
+        peer = Peer(d)
+        ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)
+        cmds = peer.reader("/forward_velocity_controller/commands", M.Float64MultiArray)
+        events = peer.reader("/ik_controller/events", M.String)
+        path = peer.writer("/ik_controller/path", M.PoseArray)
+        c = ParamClient(d, cyclone=False)
+        start = take_until(ee, lambda s: True, 30)
+        assert start is not None, "no ~/ee_pose"
+        # A long path back and forth: the arm is moving through every switch below.
+        poses = []
+        for k in range(6):
+            p = copy.deepcopy(start.pose)
+            p.position.y += 0.04 if k % 2 == 0 else -0.02
+            poses.append(p)
+        path.write(M.PoseArray(header=M.Header(frame_id=""), poses=poses))
+        time.sleep(1.5)
+        calm = command_steps(drain(cmds, 1.0))
+
+        def switch(to):
+            before = drain(cmds, 0.3)
+            (r,) = c.set("hierarchy", pstring(to))
+            after = drain(cmds, 1.0)
+            return r, command_steps(before[-3:] + after)
+
+        r, jump = switch(instant)
+        assert r.successful, r.reason
+        assert take_until(events, lambda s: s.data == "hierarchy_switched", 5), "no hierarchy_switched"
+        r, blended = switch(default)
+        assert r.successful, r.reason
+        print(f"    command step per 10 ms: moving {calm:.4f}, instant switch {jump:.4f}, blended {blended:.4f} rad/s")
+        assert jump > 4 * calm, f"the instant switch should jump: {jump} vs {calm} while moving"
+        assert blended < 0.35 * jump, f"blended switch {blended} vs instant {jump}"
+        # A broken file: refused with the file's error; the running hierarchy stays and moves on.
+        r, after_broken = switch(broken)
+        assert not r.successful and "mandatory" in r.reason and broken in r.reason, r.reason
+        assert c.get("hierarchy")[0].string_value == default, c.get("hierarchy")[0]
+        moving = drain(cmds, 0.5)
+        assert moving and max(max(abs(v) for v in s.data) for s in moving) > 1e-3, "the node stopped moving"
+        assert after_broken < 0.35 * jump, after_broken
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
+
+
+def test_discovery_range_off_and_subnet():
+    # OFF: the node announces itself to no one (not even this host); SUBNET: every interface
+    # (here, inside netns-run, only loopback exists).
+    for rng, visible in (("OFF", False), ("SUBNET", True)):
+        d = next_domain()
+        node = Setik(d, "run", env={"ROS_AUTOMATIC_DISCOVERY_RANGE": rng})
+        try:
+            peer = Peer(d)
+            js = peer.writer("/joint_states", M.JointState, SENSOR)
+            ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)
+            got = take_until(ee, lambda s: True, 6 if not visible else 20, lambda: js.write(joint_state(HOME)))
+            assert (got is not None) == visible, f"ROS_AUTOMATIC_DISCOVERY_RANGE={rng}: ee_pose seen: {got is not None}"
+        finally:
+            assert node.stop() == 0
+    bad = Setik(next_domain(), "run", env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "MOON"})
+    assert bad.proc.wait(timeout=20) != 0
+    log = open(bad.log.name).read()
+    assert "MOON" in log and "LOCALHOST" in log, log
 
 
 def main():

@@ -143,3 +143,116 @@ class NodeEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::NodeEntit
 class ParticipantEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_"):
     gid: Gid = field(default_factory=Gid)
     node_entities_info_seq: sequence[NodeEntitiesInfo] = field(default_factory=list)
+
+
+# rcl_interfaces: parameters and rosout.
+from cyclonedds.idl.types import int64, uint64  # noqa: E402
+
+
+@dataclass
+class ParameterValue(IdlStruct, typename="rcl_interfaces::msg::dds_::ParameterValue_"):
+    type: uint8 = 0
+    bool_value: bool = False
+    integer_value: int64 = 0
+    double_value: float64 = 0.0
+    string_value: str = ""
+    byte_array_value: sequence[uint8] = field(default_factory=list)
+    bool_array_value: sequence[bool] = field(default_factory=list)
+    integer_array_value: sequence[int64] = field(default_factory=list)
+    double_array_value: sequence[float64] = field(default_factory=list)
+    string_array_value: sequence[str] = field(default_factory=list)
+
+
+@dataclass
+class Parameter(IdlStruct, typename="rcl_interfaces::msg::dds_::Parameter_"):
+    name: str = ""
+    value: ParameterValue = field(default_factory=ParameterValue)
+
+
+@dataclass
+class SetParametersResult(IdlStruct, typename="rcl_interfaces::msg::dds_::SetParametersResult_"):
+    successful: bool = False
+    reason: str = ""
+
+
+@dataclass
+class FloatingPointRange(IdlStruct, typename="rcl_interfaces::msg::dds_::FloatingPointRange_"):
+    from_value: float64 = 0.0
+    to_value: float64 = 0.0
+    step: float64 = 0.0
+
+
+@dataclass
+class IntegerRange(IdlStruct, typename="rcl_interfaces::msg::dds_::IntegerRange_"):
+    from_value: int64 = 0
+    to_value: int64 = 0
+    step: uint64 = 0
+
+
+@dataclass
+class ParameterDescriptor(IdlStruct, typename="rcl_interfaces::msg::dds_::ParameterDescriptor_"):
+    name: str = ""
+    type: uint8 = 0
+    description: str = ""
+    additional_constraints: str = ""
+    read_only: bool = False
+    dynamic_typing: bool = False
+    floating_point_range: sequence[FloatingPointRange, 1] = field(default_factory=list)
+    integer_range: sequence[IntegerRange, 1] = field(default_factory=list)
+
+
+@dataclass
+class ListParametersResult(IdlStruct, typename="rcl_interfaces::msg::dds_::ListParametersResult_"):
+    names: sequence[str] = field(default_factory=list)
+    prefixes: sequence[str] = field(default_factory=list)
+
+
+@dataclass
+class Log(IdlStruct, typename="rcl_interfaces::msg::dds_::Log_"):
+    stamp: Time = field(default_factory=Time)
+    level: uint8 = 0
+    name: str = ""
+    msg: str = ""
+    file: str = ""
+    function: str = ""
+    line: uint32 = 0
+
+
+# The six parameter services: request and response fields in .srv order.
+PARAMETER_SERVICES = {
+    "list_parameters": ("ListParameters", [("prefixes", sequence[str]), ("depth", uint64)],
+                        [("result", ListParametersResult)]),
+    "get_parameters": ("GetParameters", [("names", sequence[str])], [("values", sequence[ParameterValue])]),
+    "get_parameter_types": ("GetParameterTypes", [("names", sequence[str])], [("types", sequence[uint8])]),
+    "describe_parameters": ("DescribeParameters", [("names", sequence[str])],
+                            [("descriptors", sequence[ParameterDescriptor])]),
+    "set_parameters": ("SetParameters", [("parameters", sequence[Parameter])],
+                       [("results", sequence[SetParametersResult])]),
+    "set_parameters_atomically": ("SetParametersAtomically", [("parameters", sequence[Parameter])],
+                                  [("result", SetParametersResult)]),
+}
+
+# rmw_cyclonedds puts this before every request and reply: {uint64 client guid; int64 seq}.
+CYCLONE_HEADER = [("client_guid", uint64), ("sequence_number", int64)]
+
+
+def _struct(name, typename, fields):
+    import types
+    from dataclasses import dataclass as _dc
+
+    def body(ns):
+        ns["__annotations__"] = dict(fields)
+    cls = types.new_class(name, (IdlStruct,), {"typename": typename}, body)
+    return _dc(cls)
+
+
+def service_types(service, cyclone):
+    """(Request, Response) IDL structs of a parameter service, bare (Fast DDS: the id is in the
+    sample identity) or with the Cyclone header first."""
+    srv, req, resp = PARAMETER_SERVICES[service]
+    head = CYCLONE_HEADER if cyclone else []
+    suffix = "Cyclone" if cyclone else ""
+    return (
+        _struct(f"{srv}Request{suffix}", f"rcl_interfaces::srv::dds_::{srv}_Request_", head + req),
+        _struct(f"{srv}Response{suffix}", f"rcl_interfaces::srv::dds_::{srv}_Response_", head + resp),
+    )

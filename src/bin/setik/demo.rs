@@ -50,10 +50,7 @@ const SQUARE: &str = include_str!("../../../config/case1_square.yaml");
 pub(crate) async fn run(timeout_s: f64) -> Result<()> {
     let cfg = setik::config::load_default()?;
     // A domain of its own: derived from the process id, away from the default 0.
-    let network = Network {
-        domain_id: 100 + (std::process::id() % 100) as u16,
-        localhost_only: true,
-    };
+    let network = Network::localhost(100 + (std::process::id() % 100) as u16);
     println!(
         "setik demo: ik_controller + loopback on DDS domain {} (localhost only)",
         network.domain_id

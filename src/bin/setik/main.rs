@@ -240,16 +240,8 @@ fn run() -> anyhow::Result<()> {
             runtime()?.block_on(async move {
                 let context = setik::ros::context(network)?;
                 eprintln!(
-                    "setik: ik_controller on domain {}{}, {} Hz, commands on {} ({})",
-                    network.domain_id,
-                    if network.localhost_only {
-                        " (localhost only)"
-                    } else {
-                        ""
-                    },
-                    cfg.timing.rate_hz,
-                    cfg.node.command_topic,
-                    cfg.node.output.name()
+                    "setik: {} on domain {}, discovery range {:?}",
+                    cfg.node.name, network.domain_id, network.range
                 );
                 setik::ros::node::run(cfg, context, setik::ros::shutdown_signal()).await
             })?;
