@@ -104,6 +104,12 @@ pub async fn run(
         .node
         .topic_for(&cfg.node.command_topic, "setik_loopback");
     let joints = cfg.node.command_joints.clone();
+    // Holding the last command (ros2_control's way) needs only the latest sample: best effort,
+    // as sensor data. One point per message (the kinova driver's way) needs every one: reliable.
+    let cmd_qos = match options.hold {
+        Hold::LastCommand => QosProfile::subscription_default(),
+        Hold::PointPerMessage => reliable.clone(),
+    };
     macro_rules! subscribe {
         ($ty:ty, $pkg:expr, $name:expr, $convert:expr) => {{
             let topic = create(
@@ -115,7 +121,7 @@ pub async fn run(
                 &cmd_full,
             )?;
             let sub = create(
-                node.create_subscription::<$ty>(&topic, Some(reliable.clone())),
+                node.create_subscription::<$ty>(&topic, Some(cmd_qos.clone())),
                 &cmd_full,
             )?;
             let (commands, joints) = (commands.clone(), joints.clone());
