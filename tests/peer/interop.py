@@ -670,6 +670,24 @@ def test_hierarchy_switch_under_motion_without_a_jump():
         assert loop.stop() == 0
 
 
+def test_rate_hz_set_live_changes_the_command_rate():
+    d = next_domain()
+    node = Setik(d, "run")
+    try:
+        peer = Peer(d)
+        cmds = peer.reader("/forward_velocity_controller/commands", M.Float64MultiArray)
+        c = ParamClient(d, cyclone=True)
+        assert take_until(cmds, lambda s: True, 20) is not None, "no commands"
+        before = len(drain(cmds, 1.0))
+        (r,) = c.set("rate_hz", pdouble(50))
+        assert r.successful, r.reason
+        time.sleep(0.3)
+        after = len(drain(cmds, 1.0))
+        assert 80 <= before <= 120 and 35 <= after <= 65, f"commands per second: {before} at 100 Hz, {after} at 50 Hz"
+    finally:
+        assert node.stop() == 0
+
+
 def test_discovery_range_off_and_subnet():
     # OFF: the node announces itself to no one (not even this host); SUBNET: every interface
     # (here, inside netns-run, only loopback exists).
