@@ -278,6 +278,24 @@ fn hierarchy_switches_to_a_file_of_the_same_chain_only() {
         value(&next, "hierarchy"),
         Value::String(case1.display().to_string())
     );
+    // In the same atomic set, the new file's own entries can be set (`ee_position` is not in
+    // the running hierarchy).
+    let next = cfg
+        .with_parameters(
+            &[
+                (
+                    "hierarchy".into(),
+                    Value::String(case1.display().to_string()),
+                ),
+                ("tasks.ee_position.gain".into(), Value::Double(3.0)),
+            ],
+            Phase::Running,
+        )
+        .unwrap();
+    assert_eq!(
+        value(&next, "tasks.ee_position.gain"),
+        Value::DoubleArray(vec![3.0; 3])
+    );
 
     // A broken file: refused with the file's own error (path and what is wrong).
     let dir = std::env::temp_dir().join(format!("setik_params_test_{}", std::process::id()));

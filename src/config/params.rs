@@ -518,7 +518,6 @@ impl Config {
         changes: &[(String, Value)],
         phase: Phase,
     ) -> Result<Config, ParamError> {
-        let table = self.parameters();
         let refuse = |name: &str, value: &Value, reason: String| ParamError {
             name: name.to_string(),
             value: value.to_string(),
@@ -571,6 +570,8 @@ impl Config {
             }
             base = next;
         }
+        // The parameters of the configuration the other changes apply to (a new file's tasks).
+        let table = base.parameters();
         let mut raw: RawConfig = base.origin.raw.clone();
         let mut node = base.node.clone();
         for (name, value) in changes.iter().filter(|(n, _)| n != "hierarchy") {
@@ -587,7 +588,7 @@ impl Config {
                         .filter_map(|k| k.strip_prefix(&format!("tasks.{entry}.")))
                         .collect();
                     if fields.is_empty() {
-                        let entries: Vec<&str> = self
+                        let entries: Vec<&str> = base
                             .origin
                             .raw
                             .hierarchy
@@ -650,14 +651,13 @@ impl Config {
             }
         })?;
         // Node settings that are not in the YAML (renames, remaps, sim time) carry over.
-        node.limits = next.node.limits;
-        node.switch_blend_s = next.node.switch_blend_s;
-        next.node = node;
+        keep_wiring(&mut next.node, &node);
         Ok(next)
     }
 }
 
-/// What is wired at start (topics, names, sim time) stays as it was.
+/// What is wired at start (topics, names, remaps, sim time) stays as in `running`; what the
+/// YAML's `node:` section may change live (the trajectory bounds, the blend time) is `next`'s.
 fn keep_wiring(next: &mut super::NodeConfig, running: &super::NodeConfig) {
     let (limits, blend) = (next.limits, next.switch_blend_s);
     *next = running.clone();
@@ -711,14 +711,7 @@ fn coerce(d: &Descriptor, v: &Value) -> Result<Value, String> {
         Value::DoubleArray(xs) => xs.iter().try_for_each(|x| check(*x))?,
         _ => {}
     }
-    if d.constraints.starts_with("one of: ") {
-        if let Value::String(s) = &v {
-            let allowed: Vec<&str> = d.constraints["one of: ".len()..].split(", ").collect();
-            if !allowed.contains(&s.as_str()) {
-                return Err(format!("allowed values are {}", allowed.join(", ")));
-            }
-        }
-    }
+    // Allowed strings (`composition`) are checked by validating the changed configuration.
     Ok(v)
 }
 
@@ -756,9 +749,7 @@ fn apply(
         }
         other => {
             if let Some(joint) = other.strip_prefix("velocity_limits.") {
-                if num <= 0.0 {
-                    return Err("must be > 0".into());
-                }
+                // > 0 is checked with the other robot overrides when the YAML is validated.
                 raw.robot.velocity_limits.insert(joint.to_string(), num);
             } else if let Some(rest) = other.strip_prefix("tasks.") {
                 let (entry, field) = rest
