@@ -146,11 +146,6 @@ impl Prepared {
         })
     }
 
-    /// Its solver.
-    pub fn solver(&self) -> &Solver {
-        &self.solver
-    }
-
     /// Set the operational task's target and feed-forward from a trajectory sample, then step.
     fn track(&mut self, s: &crate::trajectory::Sample, q: &[f64]) -> Result<(), StepError> {
         let (desired, ff): (Desired, &[f64]) = match self.op_task {

@@ -303,19 +303,23 @@ pub async fn run(
     // Parameter services: answered on tokio from the configuration they own; an accepted
     // change is validated and its solver built here, and only swapped in by the control thread.
     {
-        let state = Mutex::new((cfg.clone(), cfg.parameters()));
+        let state = Mutex::new(cfg.clone());
         let (out_tx, log) = (out_tx.clone(), log.clone());
         let node_fqn = node.fully_qualified_name();
         let handler: srv::Handler = Arc::new(move |service, payload| {
-            let mut st = state.lock().ok()?;
-            match srv::handle_read(service, payload, &st.1) {
+            let mut running = state.lock().ok()?;
+            match srv::handle(service, payload, || running.parameters()) {
                 Err(e) => {
                     log.warn(&format!("{}: request not understood: {e}", service.name()));
                     None
                 }
-                Ok(Ok(reply)) => Some(reply),
-                Ok(Err((format, (changes, atomically)))) => {
-                    let (next, results, changed) = set_parameters(&st.0, changes, atomically);
+                Ok(srv::Handled::Reply(reply)) => Some(reply),
+                Ok(srv::Handled::Set {
+                    format,
+                    changes,
+                    atomically,
+                }) => {
+                    let (next, results, changed) = set_parameters(&running, changes, atomically);
                     if let Some(next) = next {
                         let _ = out_tx.send(Out::Levels(Box::new(level_lists(&next.0))));
                         let _ = switch_tx.send(Switch {
@@ -339,8 +343,7 @@ pub async fn run(
                                     .collect(),
                                 deleted_parameters: vec![],
                             });
-                        st.1 = next.0.parameters();
-                        st.0 = next.0;
+                        *running = next.0;
                     }
                     for r in results.iter().filter(|r| !r.successful) {
                         log.warn(&format!("{}: refused: {}", service.name(), r.reason));
@@ -530,23 +533,14 @@ pub async fn run(
                     }
                     Out::Levels(l) => pending_levels = Some(*l),
                     Out::Retired(_) => {}
-                    Out::StatusChanged(st) => match st {
-                        Status::Running => plog.info("control running"),
-                        Status::WaitingForState => {
-                            plog.info("waiting for joint states: zero command")
-                        }
-                        Status::StaleState { age_s } => plog.warn(&format!(
-                            "joint states stale ({:.0} ms old): zero command",
-                            age_s * 1e3
-                        )),
-                        Status::BadState(e) => {
-                            plog.warn(&format!("joint state refused ({e}): zero command"))
-                        }
-                        Status::SolverError(e) => plog.log(
-                            LogLevel::Error,
-                            &format!("solver error ({e}): zero command"),
-                        ),
-                    },
+                    Out::StatusChanged(st) => {
+                        let level = match (st, status_text(&st).0) {
+                            (Status::SolverError(_), _) => LogLevel::Error,
+                            (_, 2) => LogLevel::Warn,
+                            _ => LogLevel::Info,
+                        };
+                        plog.log(level, &format!("controller: {}", status_text(&st).1));
+                    }
                     Out::Shutdown => {
                         // The zero command went before; give DDS a moment to send it reliably.
                         std::thread::sleep(Duration::from_millis(100));
@@ -907,6 +901,24 @@ fn report_stats(l: &LoopStats, to_publish: &Histogram, state_to_command: &Histog
     }
 }
 
+/// What a status means: its diagnostic level (0 OK, 1 WARN, 2 ERROR) and a sentence, for
+/// `/diagnostics` and for the log line when it changes.
+fn status_text(status: &Status) -> (u8, String) {
+    match status {
+        Status::Running => (0, "running".to_string()),
+        Status::WaitingForState => (1, "waiting for joint states: zero command".to_string()),
+        Status::StaleState { age_s } => (
+            2,
+            format!(
+                "joint states stale ({:.0} ms old): zero command",
+                age_s * 1e3
+            ),
+        ),
+        Status::BadState(e) => (2, format!("joint state refused ({e}): zero command")),
+        Status::SolverError(e) => (2, format!("solver error ({e}): zero command")),
+    }
+}
+
 fn diagnostics(
     node: &str,
     s: &StatusReport,
@@ -918,19 +930,7 @@ fn diagnostics(
         key: k.to_string(),
         value: v,
     };
-    let (level, message) = match s.status {
-        Status::Running => (0u8, "running".to_string()),
-        Status::WaitingForState => (1, "waiting for joint states: zero command".to_string()),
-        Status::StaleState { age_s } => (
-            2,
-            format!(
-                "joint states stale ({:.0} ms old): zero command",
-                age_s * 1e3
-            ),
-        ),
-        Status::BadState(e) => (2, format!("joint state refused ({e}): zero command")),
-        Status::SolverError(e) => (2, format!("solver error ({e}): zero command")),
-    };
+    let (level, message) = status_text(&s.status);
     let p = s.tip.translation.vector;
     let d = s.desired.translation.vector;
     let mut status = vec![DiagnosticStatus {

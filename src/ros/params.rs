@@ -274,73 +274,98 @@ pub fn unknown_descriptor(name: &str) -> raw::ParameterDescriptor {
     }
 }
 
-/// What a set request asks, decoded: the changes and whether they go together.
-pub type Changes = (Vec<(String, Result<Value, String>)>, bool);
+/// A request, handled as far as the parameters allow.
+#[derive(Debug)]
+pub enum Handled {
+    /// The reply to a read-only request (list, get, get types, describe).
+    Reply(Vec<u8>),
+    /// A set request, decoded, for the caller, which owns the configuration.
+    Set {
+        /// The request's format, for the reply.
+        format: Format,
+        /// Each parameter with its value, or why its value has no parameter type here.
+        changes: Vec<(String, Result<Value, String>)>,
+        /// set_parameters_atomically: all or none.
+        atomically: bool,
+    },
+}
 
-/// Answer a read-only request (list, get, get types, describe) from the current parameters; a
-/// set request is returned decoded for the caller, which owns the configuration.
+/// Answer a read-only request from the parameters (`params` is called only for those); decode
+/// a set request for the caller.
 ///
 /// # Errors
 /// The decoding error of a payload in neither format (it cannot be answered).
-pub fn handle_read(
+pub fn handle(
     service: Service,
     payload: &[u8],
-    params: &[p::Parameter],
-) -> Result<Result<Vec<u8>, (Format, Changes)>, String> {
-    let find = |n: &str| params.iter().find(|x| x.descriptor.name == n);
-    Ok(Ok(match service {
+    params: impl FnOnce() -> Vec<p::Parameter>,
+) -> Result<Handled, String> {
+    let set = |format, ps: &[raw::Parameter], atomically| Handled::Set {
+        format,
+        changes: changes(ps),
+        atomically,
+    };
+    fn find<'a>(ps: &'a [p::Parameter], name: &str) -> Option<&'a p::Parameter> {
+        ps.iter().find(|x| x.descriptor.name == name)
+    }
+    Ok(match service {
+        Service::Set => {
+            let (f, r): (_, rcl::SetParametersRequest) = decode(payload)?;
+            set(f, &r.parameter, false)
+        }
+        Service::SetAtomically => {
+            let (f, r): (_, SetParametersAtomicallyRequest) = decode(payload)?;
+            set(f, &r.parameters, true)
+        }
         Service::List => {
             let (f, r): (_, rcl::ListParametersRequest) = decode(payload)?;
+            let params = params();
             let (names, prefixes) = p::list(
                 params.iter().map(|x| x.descriptor.name.as_str()),
                 &r.prefixes,
                 r.depth,
             );
-            encode(
+            Handled::Reply(encode(
                 f,
                 &rcl::ListParametersResponse {
                     result: rcl::ListParametersResult { names, prefixes },
                 },
-            )
+            ))
         }
         Service::Get => {
             let (f, r): (_, rcl::GetParametersRequest) = decode(payload)?;
+            let params = params();
             let values = r
                 .names
                 .iter()
-                .map(|n| find(n).map_or_else(not_set, |x| to_raw(&x.value)))
+                .map(|n| find(&params, n).map_or_else(not_set, |x| to_raw(&x.value)))
                 .collect();
-            encode(f, &rcl::GetParametersResponse { values })
+            Handled::Reply(encode(f, &rcl::GetParametersResponse { values }))
         }
         Service::GetTypes => {
             let (f, r): (_, rcl::GetParameterTypesRequest) = decode(payload)?;
+            let params = params();
             let values = r
                 .names
                 .iter()
-                .map(|n| find(n).map_or(0, |x| x.descriptor.kind.ros_type()))
+                .map(|n| find(&params, n).map_or(0, |x| x.descriptor.kind.ros_type()))
                 .collect();
-            encode(f, &rcl::GetParameterTypesResponse { values })
+            Handled::Reply(encode(f, &rcl::GetParameterTypesResponse { values }))
         }
         Service::Describe => {
             let (f, r): (_, rcl::DescribeParametersRequest) = decode(payload)?;
+            let params = params();
             let values = r
                 .names
                 .iter()
                 .map(|n| {
-                    find(n).map_or_else(|| unknown_descriptor(n), |x| descriptor(&x.descriptor))
+                    find(&params, n)
+                        .map_or_else(|| unknown_descriptor(n), |x| descriptor(&x.descriptor))
                 })
                 .collect();
-            encode(f, &rcl::DescribeParametersResponse { values })
+            Handled::Reply(encode(f, &rcl::DescribeParametersResponse { values }))
         }
-        Service::Set => {
-            let (f, r): (_, rcl::SetParametersRequest) = decode(payload)?;
-            return Ok(Err((f, (changes(&r.parameter), false))));
-        }
-        Service::SetAtomically => {
-            let (f, r): (_, SetParametersAtomicallyRequest) = decode(payload)?;
-            return Ok(Err((f, (changes(&r.parameters), true))));
-        }
-    }))
+    })
 }
 
 fn changes(ps: &[raw::Parameter]) -> Vec<(String, Result<Value, String>)> {
