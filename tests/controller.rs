@@ -1,17 +1,14 @@
 //! The node's pure per-tick logic: a live hierarchy switch is blended in without a jump in the
 //! command, keeps the goal queue, and happens at once when nothing moves.
 
-use nalgebra::Vector3;
+mod common;
+
+use common::{changed, prepared, started_controller};
 use setik::config::params::{Phase, Value};
 use setik::config::Config;
-use setik::controller::{Controller, ControllerOptions, Event, Prepared};
-use setik::waypoints::Waypoint;
+use setik::controller::{Controller, ControllerOptions, Event};
 
 const DT: f64 = 0.01;
-
-fn prepared(cfg: &Config) -> Box<Prepared> {
-    Box::new(Prepared::new(cfg, ControllerOptions::from_config(cfg)).unwrap())
-}
 
 /// A kinematic arm under the controller at 100 Hz: q += q̇·dt, measured every tick.
 struct Run {
@@ -22,15 +19,6 @@ struct Run {
 }
 
 impl Run {
-    fn new(cfg: &Config) -> Self {
-        let mut c = Controller::new(cfg, ControllerOptions::from_config(cfg)).unwrap();
-        let q = setik::simulation::JACO2_HOME.to_vec();
-        let mut cmd = vec![0.0; q.len()];
-        c.measurement(&q, 0.0).unwrap();
-        c.tick(0.0, &mut cmd);
-        Self { c, q, cmd, t: 0.0 }
-    }
-
     /// One tick; returns the largest change of a joint's command since the last one, and the
     /// event.
     fn tick(&mut self) -> (f64, Option<Event>) {
@@ -50,15 +38,10 @@ impl Run {
     }
 }
 
+/// 1 s along the started controller's path.
 fn moving(cfg: &Config) -> Run {
-    let mut r = Run::new(cfg);
-    let tip = r.c.output().tip;
-    let goal = Waypoint {
-        position: tip.translation.vector + Vector3::new(0.0, 0.05, -0.03),
-        orientation: None,
-        hold_s: 0.0,
-    };
-    r.c.goal(&[goal], false).unwrap();
+    let (c, q, cmd) = started_controller(cfg);
+    let mut r = Run { c, q, cmd, t: 0.0 };
     for _ in 0..100 {
         r.tick();
     }
@@ -127,12 +110,7 @@ fn a_switch_under_motion_is_blended_without_a_jump() {
 #[test]
 fn the_switched_hierarchy_runs_and_the_goal_queue_carries_over() {
     let cfg = setik::config::load_default().unwrap();
-    let next = cfg
-        .with_parameters(
-            &[("tasks.ee_pose.gain".to_string(), Value::Double(4.0))],
-            Phase::Running,
-        )
-        .unwrap();
+    let next = changed(&cfg, "tasks.ee_pose.gain", Value::Double(4.0));
     let mut r = moving(&cfg);
     r.c.switch(prepared(&next)).unwrap();
     let mut done = None;
@@ -158,12 +136,7 @@ fn the_switched_hierarchy_runs_and_the_goal_queue_carries_over() {
 #[test]
 fn a_switch_while_nothing_moves_is_immediate() {
     let cfg = setik::config::load_default().unwrap();
-    let next = cfg
-        .with_parameters(
-            &[("damping".to_string(), Value::Double(0.02))],
-            Phase::Running,
-        )
-        .unwrap();
+    let next = changed(&cfg, "damping", Value::Double(0.02));
     let mut c = Controller::new(&cfg, ControllerOptions::from_config(&cfg)).unwrap();
     let mut cmd = vec![0.0; 7];
     c.switch(prepared(&next)).unwrap();

@@ -4,10 +4,11 @@
 // A global allocator must implement the `unsafe` trait `GlobalAlloc`; it only forwards to `System`.
 #![allow(unsafe_code)]
 
+mod common;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::f64::consts::PI;
-use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use setik::config::SplitMix64;
@@ -71,12 +72,8 @@ fn allocations_during<R>(f: impl FnOnce() -> R) -> (u64, R) {
     (ALLOCATIONS.with(|n| n.get()), r)
 }
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
 const CANDLE: [f64; 7] = [0.0, PI, 0.0, PI, 0.0, PI, 0.0];
-const HOME: [f64; 7] = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88];
+const HOME: [f64; 7] = setik::simulation::JACO2_HOME;
 
 /// The counter itself works (else every "0 allocations" below would be vacuous).
 #[test]
@@ -214,12 +211,7 @@ fn default_hierarchy_steps_do_not_allocate() {
 /// an optimization level, plus joint-limit levels, with damping off (the exact path).
 #[test]
 fn finite_difference_manipulability_steps_do_not_allocate() {
-    let model = Model::from_urdf_file(
-        &repo().join("urdf/j2s7s300.urdf"),
-        "j2s7s300_link_base",
-        "j2s7s300_end_effector",
-    )
-    .unwrap();
+    let model = common::jaco2();
     let manip = Task::Manipulability {
         rows: ManipulabilityRows::Pose,
         gradient: Gradient::FiniteDifference { step: 1e-6 },
@@ -367,27 +359,15 @@ fn failing_steps_do_not_allocate_and_zero_qdot() {
 /// retired one is taken out to be dropped elsewhere).
 #[test]
 fn controller_ticks_and_a_switch_do_not_allocate() {
-    use setik::config::params::{Phase, Value};
-    use setik::controller::{Controller, ControllerOptions, Event, Prepared};
+    use setik::controller::Event;
     let cfg = setik::config::load_default().unwrap();
-    let next = cfg
-        .with_parameters(
-            &[("tasks.ee_pose.gain".to_string(), Value::Double(4.0))],
-            Phase::Running,
-        )
-        .unwrap();
-    let mut c = Controller::new(&cfg, ControllerOptions::from_config(&cfg)).unwrap();
-    let prepared = Box::new(Prepared::new(&next, ControllerOptions::from_config(&next)).unwrap());
-    let mut q = HOME.to_vec();
-    let mut cmd = vec![0.0; 7];
-    c.measurement(&q, 0.0).unwrap();
-    c.tick(0.0, &mut cmd);
-    let goal = setik::waypoints::Waypoint {
-        position: c.output().tip.translation.vector + Vector3::new(0.0, 0.05, -0.03),
-        orientation: None,
-        hold_s: 0.0,
-    };
-    c.goal(&[goal], false).unwrap();
+    let next = common::changed(
+        &cfg,
+        "tasks.ee_pose.gain",
+        setik::config::params::Value::Double(4.0),
+    );
+    let prepared = common::prepared(&next);
+    let (mut c, mut q, mut cmd) = common::started_controller(&cfg);
     let mut retired = None;
     let mut prepared = Some(prepared);
     let (n, switched) = allocations_during(|| {

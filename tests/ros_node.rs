@@ -551,8 +551,7 @@ fn parameter_services_answer_sample_identity_and_cyclone_clients() {
             } else {
                 0.04
             };
-            let mut v = setik::ros::params::to_raw(&setik::config::params::Value::Double(value));
-            v.double_value = value;
+            let v = setik::ros::params::to_raw(&setik::config::params::Value::Double(value));
             let r = tokio::time::timeout(
                 Duration::from_secs(10),
                 set.async_call_service(SetParametersRequest {

@@ -6,7 +6,8 @@ use std::collections::BTreeMap;
 
 use super::RosError;
 
-pub use crate::config::params::Value as ParamValue;
+// The parameter values are the configuration's own (one type for -p, files and the services).
+use crate::config::params::Value as ParamValue;
 
 /// What `--ros-args` said.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -70,3 +70,45 @@ pub fn random_q(model: &Model, rng: &mut SplitMix64) -> Vec<f64> {
         })
         .collect()
 }
+
+/// The default configuration with one parameter changed while running.
+#[allow(dead_code)]
+pub fn changed(
+    cfg: &setik::config::Config,
+    name: &str,
+    value: setik::config::params::Value,
+) -> setik::config::Config {
+    cfg.with_parameters(
+        &[(name.to_string(), value)],
+        setik::config::params::Phase::Running,
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The hierarchy of `cfg`, prepared for [`setik::controller::Controller::switch`].
+#[allow(dead_code)]
+pub fn prepared(cfg: &setik::config::Config) -> Box<setik::controller::Prepared> {
+    use setik::controller::{ControllerOptions, Prepared};
+    Box::new(Prepared::new(cfg, ControllerOptions::from_config(cfg)).unwrap())
+}
+
+/// A controller started at Home (one state at t = 0, one tick) with a waypoint 5 cm to the
+/// side and 3 cm down queued; with its configuration and command, for a kinematic loop.
+#[allow(dead_code)]
+pub fn started_controller(
+    cfg: &setik::config::Config,
+) -> (setik::controller::Controller, Vec<f64>, Vec<f64>) {
+    use setik::controller::{Controller, ControllerOptions};
+    let mut c = Controller::new(cfg, ControllerOptions::from_config(cfg)).unwrap();
+    let q = setik::simulation::JACO2_HOME.to_vec();
+    let mut cmd = vec![0.0; q.len()];
+    c.measurement(&q, 0.0).unwrap();
+    c.tick(0.0, &mut cmd);
+    let goal = setik::waypoints::Waypoint {
+        position: c.output().tip.translation.vector + nalgebra::Vector3::new(0.0, 0.05, -0.03),
+        orientation: None,
+        hold_s: 0.0,
+    };
+    c.goal(&[goal], false).unwrap();
+    (c, q, cmd)
+}

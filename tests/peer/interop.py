@@ -52,6 +52,14 @@ SENSOR = Qos(
     Policy.DataRepresentation(use_cdrv0_representation=True),
 )
 
+# /rosout: reliable, transient-local, keep-last 1000.
+ROSOUT = Qos(
+    Policy.Reliability.Reliable(duration(seconds=1)),
+    Policy.Durability.TransientLocal,
+    Policy.History.KeepLast(1000),
+    Policy.DataRepresentation(use_cdrv0_representation=True),
+)
+
 _domain = [40 + os.getpid() % 20]
 
 
@@ -541,9 +549,7 @@ def test_parameters_in_both_request_formats():
     node = Setik(d, "run", "--ros-args", "--log-level", "info")
     try:
         peer = Peer(d)
-        rosout = peer.reader("/rosout", M.Log, Qos(
-            Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
-            Policy.History.KeepLast(1000), Policy.DataRepresentation(use_cdrv0_representation=True)))
+        rosout = peer.reader("/rosout", M.Log, ROSOUT)
         for cyclone in (False, True):
             c = ParamClient(d, cyclone)
             form = "cyclone header" if cyclone else "sample identity"
@@ -595,9 +601,7 @@ def test_log_level_filters_stderr_and_rosout():
     node = Setik(d, "run", "--ros-args", "--log-level", "warn")
     try:
         peer = Peer(d)
-        rosout = peer.reader("/rosout", M.Log, Qos(
-            Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
-            Policy.History.KeepLast(1000), Policy.DataRepresentation(use_cdrv0_representation=True)))
+        rosout = peer.reader("/rosout", M.Log, ROSOUT)
         c = ParamClient(d, cyclone=True)
         assert c.set("damping", pdouble(0.02))[0].successful
         assert not c.set("damping", pdouble(-1.0))[0].successful
