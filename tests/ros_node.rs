@@ -9,11 +9,11 @@
 use std::sync::atomic::{AtomicU16, Ordering};
 use std::time::{Duration, Instant};
 
-use futures::StreamExt;
 use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
 use setik::config::{Config, OutputAdapter};
 use setik::ros::loopback::{Hold, LoopbackOptions};
 use setik::ros::msg::*;
+use setik::ros::next_message as next;
 use setik::ros::Network;
 
 static NEXT_DOMAIN: AtomicU16 = AtomicU16::new(0);
@@ -97,26 +97,6 @@ impl Peer {
             .create_publisher::<M>(&t, Some(QosProfile::publisher_default()))
             .unwrap()
     }
-}
-
-/// Next message within `timeout`.
-async fn next<M: ros2_client::Message + 'static>(
-    s: &mut (impl futures::Stream<
-        Item = Result<(M, ros2_client::MessageInfo), ros2_client::ros2::ReadError>,
-    > + Unpin),
-    timeout: Duration,
-) -> Option<M> {
-    tokio::time::timeout(timeout, async {
-        while let Some(r) = s.next().await {
-            if let Ok((m, _)) = r {
-                return Some(m);
-            }
-        }
-        None
-    })
-    .await
-    .ok()
-    .flatten()
 }
 
 /// The last message received during `window` (older, buffered samples are skipped).

@@ -259,6 +259,28 @@ impl Logger {
     }
 }
 
+/// The next message of a subscription's stream within `timeout` (read errors are skipped), for
+/// clients such as the demo and the tests.
+pub async fn next_message<M: ros2_client::Message + 'static>(
+    s: &mut (impl futures::Stream<
+        Item = Result<(M, ros2_client::MessageInfo), ros2_client::ros2::ReadError>,
+    > + Unpin),
+    timeout: std::time::Duration,
+) -> Option<M> {
+    use futures::StreamExt;
+    tokio::time::timeout(timeout, async {
+        while let Some(r) = s.next().await {
+            if let Ok((m, _)) = r {
+                return Some(m);
+            }
+        }
+        None
+    })
+    .await
+    .ok()
+    .flatten()
+}
+
 /// A ros2-client topic name from an absolute ROS name (`/a/b`).
 pub(crate) fn topic_name(full: &str) -> Result<ros2_client::Name, RosError> {
     ros2_client::Name::parse(full).map_err(|e| RosError::Invalid(format!("topic {full:?}: {e:?}")))

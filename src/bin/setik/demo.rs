@@ -131,18 +131,9 @@ async fn drive(network: Network, cfg: &Config, timeout_s: f64) -> Result<()> {
     let mut ee_stream = std::pin::pin!(ee.async_stream());
     let mut ev_stream = std::pin::pin!(ev.async_stream());
     // 1. The controller is up and holding the current pose.
-    let start = tokio::time::timeout(Duration::from_secs(30), async {
-        while let Some(r) = ee_stream.next().await {
-            if let Ok((m, _)) = r {
-                return Some(m);
-            }
-        }
-        None
-    })
-    .await
-    .ok()
-    .flatten()
-    .context("no ~/ee_pose from ik_controller within 30 s")?;
+    let start = setik::ros::next_message(&mut ee_stream, Duration::from_secs(30))
+        .await
+        .context("no ~/ee_pose from ik_controller within 30 s")?;
     let start_pose = pose_from_msg(&start.pose);
     let p = start_pose.translation.vector;
     println!(
