@@ -116,12 +116,13 @@ pub struct Prepared {
 }
 
 impl Prepared {
-    /// Build the solver of a validated configuration.
+    /// Build the solver of a validated configuration; the options are the configuration's
+    /// ([`ControllerOptions::from_config`]).
     ///
     /// # Errors
     /// [`Error::Invalid`] if the hierarchy has no equality frame task to follow goals, or the
     /// solver cannot be built.
-    pub fn new(cfg: &Config, options: ControllerOptions) -> Result<Self, Error> {
+    pub fn new(cfg: &Config) -> Result<Self, Error> {
         let solver = cfg.solver()?;
         let Some(op_level) = solver
             .hierarchy()
@@ -138,7 +139,7 @@ impl Prepared {
             out: solver.output(),
             op_level,
             op_task: solver.hierarchy().levels[op_level].task.clone(),
-            options,
+            options: ControllerOptions::from_config(cfg),
             lower: cfg.model.joints.iter().map(|j| j.lower).collect(),
             upper: cfg.model.joints.iter().map(|j| j.upper).collect(),
             blend_s: cfg.node.switch_blend_s,
@@ -195,11 +196,11 @@ impl Controller {
     ///
     /// # Errors
     /// As [`Prepared::new`].
-    pub fn new(cfg: &Config, options: ControllerOptions) -> Result<Self, Error> {
-        let active = Box::new(Prepared::new(cfg, options)?);
+    pub fn new(cfg: &Config) -> Result<Self, Error> {
+        let active = Box::new(Prepared::new(cfg)?);
         let n = cfg.model.dof();
         Ok(Self {
-            traj: Trajectory::new(Isometry3::identity(), options.limits, 1024),
+            traj: Trajectory::new(Isometry3::identity(), active.options.limits, 1024),
             active,
             incoming: None,
             retired: None,

@@ -6,7 +6,7 @@ mod common;
 use common::{changed, prepared, started_controller};
 use setik::config::params::{Phase, Value};
 use setik::config::Config;
-use setik::controller::{Controller, ControllerOptions, Event};
+use setik::controller::{Controller, Event};
 
 const DT: f64 = 0.01;
 
@@ -137,7 +137,7 @@ fn the_switched_hierarchy_runs_and_the_goal_queue_carries_over() {
 fn a_switch_while_nothing_moves_is_immediate() {
     let cfg = setik::config::load_default().unwrap();
     let next = changed(&cfg, "damping", Value::Double(0.02));
-    let mut c = Controller::new(&cfg, ControllerOptions::from_config(&cfg)).unwrap();
+    let mut c = Controller::new(&cfg).unwrap();
     let mut cmd = vec![0.0; 7];
     c.switch(prepared(&next)).unwrap();
     // No joint state yet: the command is zero anyway.

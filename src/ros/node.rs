@@ -17,7 +17,7 @@ use super::{topic_name, RosError};
 use super::{LogLevel, Logger};
 use crate::config::params::{Phase, Value};
 use crate::config::{Config, OutputAdapter};
-use crate::controller::{Controller, ControllerOptions, Event, Prepared, Status};
+use crate::controller::{Controller, Event, Prepared, Status};
 use crate::waypoints::Waypoint;
 
 /// Most joints a command carries (a 7-DOF arm plus fingers fits easily).
@@ -552,8 +552,7 @@ pub async fn run(
         .map_err(|e| RosError::Create(format!("publisher thread: {e}")))?;
 
     // The control thread.
-    let controller = Controller::new(&cfg, ControllerOptions::from_config(&cfg))
-        .map_err(|e| RosError::Invalid(e.to_string()))?;
+    let controller = Controller::new(&cfg).map_err(|e| RosError::Invalid(e.to_string()))?;
     let rate = cfg.timing.rate_hz;
     let status_rate = cfg.node.status_rate_hz;
     log.info(&format!(
@@ -845,7 +844,7 @@ fn set_parameters(
             next.hierarchy.levels.len()
         ))
     } else {
-        Prepared::new(&next, ControllerOptions::from_config(&next)).map_err(|e| e.to_string())
+        Prepared::new(&next).map_err(|e| e.to_string())
     };
     match built {
         Ok(p) => (Some((next, Box::new(p))), results, changed),

@@ -88,8 +88,8 @@ pub fn changed(
 /// The hierarchy of `cfg`, prepared for [`setik::controller::Controller::switch`].
 #[allow(dead_code)]
 pub fn prepared(cfg: &setik::config::Config) -> Box<setik::controller::Prepared> {
-    use setik::controller::{ControllerOptions, Prepared};
-    Box::new(Prepared::new(cfg, ControllerOptions::from_config(cfg)).unwrap())
+    use setik::controller::Prepared;
+    Box::new(Prepared::new(cfg).unwrap())
 }
 
 /// A controller started at Home (one state at t = 0, one tick) with a waypoint 5 cm to the
@@ -98,8 +98,8 @@ pub fn prepared(cfg: &setik::config::Config) -> Box<setik::controller::Prepared>
 pub fn started_controller(
     cfg: &setik::config::Config,
 ) -> (setik::controller::Controller, Vec<f64>, Vec<f64>) {
-    use setik::controller::{Controller, ControllerOptions};
-    let mut c = Controller::new(cfg, ControllerOptions::from_config(cfg)).unwrap();
+    use setik::controller::Controller;
+    let mut c = Controller::new(cfg).unwrap();
     let q = setik::simulation::JACO2_HOME.to_vec();
     let mut cmd = vec![0.0; q.len()];
     c.measurement(&q, 0.0).unwrap();
