@@ -113,6 +113,7 @@ pub struct Prepared {
     lower: Vec<f64>,
     upper: Vec<f64>,
     blend_s: f64,
+    rate_hz: f64,
 }
 
 impl Prepared {
@@ -143,8 +144,14 @@ impl Prepared {
             lower: cfg.model.joints.iter().map(|j| j.lower).collect(),
             upper: cfg.model.joints.iter().map(|j| j.upper).collect(),
             blend_s: cfg.node.switch_blend_s,
+            rate_hz: cfg.timing.rate_hz,
             solver,
         })
+    }
+
+    /// The control rate it was configured for [Hz] (the caller's loop runs at it).
+    pub fn rate_hz(&self) -> f64 {
+        self.rate_hz
     }
 
     /// Set the operational task's target and feed-forward from a trajectory sample, then step.

@@ -63,12 +63,6 @@ enum Out {
     Shutdown,
 }
 
-/// A configuration accepted by a parameter change, for the control thread.
-struct Switch {
-    prepared: Box<Prepared>,
-    rate_hz: f64,
-}
-
 /// What the diagnostics and `~/ee_pose` report, copied out of the controller.
 #[derive(Debug, Clone, Copy)]
 struct StatusReport {
@@ -298,7 +292,7 @@ pub async fn run(
     let stop = Arc::new(AtomicBool::new(false));
     let (goal_tx, goal_rx) = mpsc::channel::<GoalMsg>();
     let (out_tx, out_rx) = mpsc::sync_channel::<Out>(64);
-    let (switch_tx, switch_rx) = mpsc::channel::<Switch>();
+    let (switch_tx, switch_rx) = mpsc::channel::<Box<Prepared>>();
 
     // Parameter services: answered on tokio from the configuration they own; an accepted
     // change is validated and its solver built here, and only swapped in by the control thread.
@@ -322,10 +316,7 @@ pub async fn run(
                     let (next, results, changed) = set_parameters(&running, changes, atomically);
                     if let Some(next) = next {
                         let _ = out_tx.send(Out::Levels(Box::new(level_lists(&next.0))));
-                        let _ = switch_tx.send(Switch {
-                            prepared: next.1,
-                            rate_hz: next.0.timing.rate_hz,
-                        });
+                        let _ = switch_tx.send(next.1);
                         let list: Vec<String> =
                             changed.iter().map(|(n, v)| format!("{n} = {v}")).collect();
                         log.info(&format!("parameters set: {}", list.join(", ")));
@@ -601,7 +592,7 @@ fn control_loop(
     status_rate_hz: f64,
     latest: Arc<Mutex<Latest>>,
     goals: Receiver<GoalMsg>,
-    switches: Receiver<Switch>,
+    switches: Receiver<Box<Prepared>>,
     out: SyncSender<Out>,
     stop: Arc<AtomicBool>,
     sim_clock: Option<Arc<AtomicU64>>,
@@ -644,15 +635,16 @@ fn control_loop(
         }
         // A changed configuration, validated and built off this thread: swapped in here, at a
         // cycle boundary (the controller blends it in).
-        if let Ok(sw) = switches.try_recv() {
-            match controller.switch(sw.prepared) {
+        if let Ok(next) = switches.try_recv() {
+            let next_rate = next.rate_hz();
+            match controller.switch(next) {
                 Ok(Some(replaced)) | Err(replaced) => {
                     let _ = out.try_send(Out::Retired(replaced));
                 }
                 Ok(None) => {}
             }
-            if sw.rate_hz != rate_hz {
-                rate_hz = sw.rate_hz;
+            if next_rate != rate_hz {
+                rate_hz = next_rate;
                 t0 = deadline;
                 k = 0;
                 period = Duration::from_secs_f64(1.0 / rate_hz);
