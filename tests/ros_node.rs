@@ -42,6 +42,7 @@ fn loopback_options(cfg: &Config, hold: Hold, rate_hz: f64) -> LoopbackOptions {
         drop_fraction: 0.0,
         hold,
         topic: cfg.node.joint_states_topic.clone(),
+        reliable_commands: false,
     }
 }
 
@@ -593,5 +594,49 @@ fn parameter_services_answer_sample_identity_and_cyclone_clients() {
         }
         stop_tx.send(true).unwrap();
         node.await.unwrap().unwrap();
+    });
+}
+
+/// `setik sleep-bench --publish`, the floor the node's CPU is compared with, must really publish:
+/// one command per cycle, through the configured adapter, on the node's command topic, with the
+/// node's hand-off and (`--from-loop`) without it.
+#[test]
+fn publish_floor_sends_one_zero_command_per_cycle() {
+    runtime().block_on(async {
+        let cfg = setik::config::load_default().unwrap();
+        let width = cfg.node.command_joints.len() + cfg.node.extra_zero_entries;
+        for from_loop in [false, true] {
+            let net = network();
+            let mut peer = Peer::new(net);
+            let cmds = peer.sub::<Float64MultiArray>(
+                "/forward_velocity_controller/commands",
+                "std_msgs",
+                "Float64MultiArray",
+            );
+            let mut cmds = std::pin::pin!(cmds.async_stream());
+            let floor = {
+                let cfg = cfg.clone();
+                tokio::spawn(async move {
+                    let context = setik::ros::context(net).unwrap();
+                    setik::ros::node::publish_floor(&cfg, &context, 200.0, 2.0, from_loop).await
+                })
+            };
+            let mut received = 0;
+            while !floor.is_finished() {
+                if let Some(m) = next(&mut cmds, Duration::from_millis(100)).await {
+                    assert_eq!(m.data.len(), width, "{:?}", m.data);
+                    assert!(m.data.iter().all(|v| *v == 0.0), "{:?}", m.data);
+                    received += 1;
+                }
+            }
+            let (lateness, cpu) = floor.await.unwrap().unwrap();
+            assert_eq!(lateness.count(), 400, "one deadline per cycle");
+            assert!(cpu > 0.0 && cpu < 100.0, "CPU {cpu} %");
+            // Discovery has 2 s before the loop starts; a reliable reader then gets every cycle.
+            assert!(
+                received >= 380,
+                "from_loop {from_loop}: {received} of 400 commands received"
+            );
+        }
     });
 }

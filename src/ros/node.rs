@@ -93,6 +93,142 @@ struct LoopStats {
     wall_s: f64,
 }
 
+/// What the publisher thread publishes on.
+struct Publishers {
+    cmd: CommandPublisher,
+    ee_pose: ros2_client::Publisher<PoseStamped>,
+    diagnostics: ros2_client::Publisher<DiagnosticArray>,
+    events: ros2_client::Publisher<StringMsg>,
+    log: Logger,
+    base_frame: String,
+    node_name: String,
+    /// The level names and thresholds the diagnostics show.
+    levels: (Vec<String>, Vec<String>),
+}
+
+impl Publishers {
+    /// The node's publishers: the command adapter's, `~/ee_pose`, `/diagnostics`, `~/events`.
+    fn new(node: &mut ros2_client::Node, cfg: &Config, log: Logger) -> Result<Self, RosError> {
+        let reliable = QosProfile::publisher_default();
+        let topic = |node: &mut ros2_client::Node, name: &str, pkg: &str, ty: &str| {
+            let full = cfg.node.topic(name);
+            let topic = create(
+                node.create_topic(
+                    &topic_name(&full)?,
+                    MessageTypeName::new(pkg, ty),
+                    &reliable,
+                ),
+                &full,
+            )?;
+            Ok::<_, RosError>((topic, full))
+        };
+        let (ee, ee_name) = topic(node, "~/ee_pose", "geometry_msgs", "PoseStamped")?;
+        let (diag, diag_name) = topic(node, "/diagnostics", "diagnostic_msgs", "DiagnosticArray")?;
+        let (ev, ev_name) = topic(node, "~/events", "std_msgs", "String")?;
+        let qos = Some(reliable.clone());
+        Ok(Self {
+            ee_pose: create(node.create_publisher(&ee, qos.clone()), &ee_name)?,
+            diagnostics: create(node.create_publisher(&diag, qos.clone()), &diag_name)?,
+            events: create(node.create_publisher(&ev, qos), &ev_name)?,
+            cmd: CommandPublisher::new(node, cfg)?,
+            log,
+            base_frame: cfg.model.base.clone(),
+            node_name: cfg.node.name.clone(),
+            levels: level_lists(cfg),
+        })
+    }
+
+    /// The publisher thread: everything that allocates or may wait on DDS, off the control
+    /// thread. It runs until [`Out::Shutdown`] or until every sender is gone.
+    fn spawn(
+        mut self,
+        queue: Receiver<Out>,
+        cpu0: f64,
+    ) -> Result<std::thread::JoinHandle<()>, RosError> {
+        std::thread::Builder::new()
+            .name("setik-publish".into())
+            .spawn(move || {
+                let mut to_publish = Histogram::new();
+                let mut state_to_command = Histogram::new();
+                let mut pending_levels = None;
+                while let Ok(out) = queue.recv() {
+                    match out {
+                        Out::Command(v, computed, state_at) => {
+                            self.cmd.publish(&v);
+                            let done = Instant::now();
+                            to_publish.record(
+                                done.saturating_duration_since(computed).as_secs_f64() * 1e6,
+                            );
+                            if let Some(at) = state_at {
+                                state_to_command
+                                    .record(done.saturating_duration_since(at).as_secs_f64() * 1e6);
+                            }
+                        }
+                        Out::Final(l) => report_stats(&l, &to_publish, &state_to_command, cpu0),
+                        Out::Status(s) => self.status(&s),
+                        Out::Event(e) => {
+                            let text = event_text(&e);
+                            match e {
+                                Event::SwitchDone => {
+                                    if let Some(levels) = pending_levels.take() {
+                                        self.levels = levels;
+                                    }
+                                    self.log.info(&text);
+                                }
+                                Event::SwitchAborted(_) => {
+                                    pending_levels = None;
+                                    self.log.log(LogLevel::Error, &text);
+                                }
+                                _ => self.log.info(&text),
+                            }
+                            let _ = self.events.publish(StringMsg { data: text });
+                        }
+                        Out::Text(t) => {
+                            self.log.warn(&t);
+                            let _ = self.events.publish(StringMsg { data: t });
+                        }
+                        Out::Levels(l) => pending_levels = Some(*l),
+                        Out::Retired(_) => {}
+                        Out::StatusChanged(st) => {
+                            let (severity, text) = status_text(&st);
+                            let level = match (st, severity) {
+                                (Status::SolverError(_), _) => LogLevel::Error,
+                                (_, 2) => LogLevel::Warn,
+                                _ => LogLevel::Info,
+                            };
+                            self.log.log(level, &format!("controller: {text}"));
+                        }
+                        Out::Shutdown => {
+                            // The zero command went before; give DDS a moment to send it
+                            // reliably.
+                            std::thread::sleep(Duration::from_millis(100));
+                            break;
+                        }
+                    }
+                }
+            })
+            .map_err(|e| RosError::Create(format!("publisher thread: {e}")))
+    }
+
+    /// `~/ee_pose` (once the pose is known) and `/diagnostics`.
+    fn status(&self, s: &StatusReport) {
+        let stamp = Time::now();
+        if s.started {
+            let _ = self.ee_pose.publish(PoseStamped {
+                header: Header {
+                    stamp,
+                    frame_id: self.base_frame.clone(),
+                },
+                pose: pose_msg(&s.tip),
+            });
+        }
+        let (names, thresholds) = &self.levels;
+        let _ = self
+            .diagnostics
+            .publish(diagnostics(&self.node_name, s, names, thresholds, stamp));
+    }
+}
+
 /// A goal for the control thread.
 #[derive(Debug)]
 struct GoalMsg {
@@ -246,34 +382,6 @@ pub async fn run(
         "path subscription",
     )?;
 
-    let ee_topic = topic(
-        &mut node,
-        "~/ee_pose",
-        "geometry_msgs",
-        "PoseStamped",
-        &reliable,
-    )?;
-    let ee_pub = create(
-        node.create_publisher::<PoseStamped>(&ee_topic, Some(reliable.clone())),
-        "ee_pose",
-    )?;
-    let diag_topic = topic(
-        &mut node,
-        "/diagnostics",
-        "diagnostic_msgs",
-        "DiagnosticArray",
-        &reliable,
-    )?;
-    let diag_pub = create(
-        node.create_publisher::<DiagnosticArray>(&diag_topic, Some(reliable.clone())),
-        "diagnostics",
-    )?;
-    let ev_topic = topic(&mut node, "~/events", "std_msgs", "String", &reliable)?;
-    let ev_pub = create(
-        node.create_publisher::<StringMsg>(&ev_topic, Some(reliable.clone())),
-        "events",
-    )?;
-    let cmd = CommandPublisher::new(&mut node, &cfg)?;
     let log = Logger::new(&node, &cfg.node.log_level);
     let param_events = create(
         node.create_publisher::<ros2_client::parameters::raw::ParameterEvent>(
@@ -291,7 +399,9 @@ pub async fn run(
     }));
     let stop = Arc::new(AtomicBool::new(false));
     let (goal_tx, goal_rx) = mpsc::channel::<GoalMsg>();
+    let cpu0 = stats::cpu_seconds();
     let (out_tx, out_rx) = mpsc::sync_channel::<Out>(64);
+    let publisher = Publishers::new(&mut node, &cfg, log.clone())?.spawn(out_rx, cpu0)?;
     let (switch_tx, switch_rx) = mpsc::channel::<Box<Prepared>>();
 
     // Parameter services: answered on tokio from the configuration they own; an accepted
@@ -457,91 +567,6 @@ pub async fn run(
         None
     };
 
-    // The publisher thread.
-    let (mut level_names, mut thresholds) = level_lists(&cfg);
-    let mut pending_levels: Option<(Vec<String>, Vec<String>)> = None;
-    let plog = log.clone();
-    let base_frame = cfg.model.base.clone();
-    let diag_node = node_name.clone();
-    let cpu0 = stats::cpu_seconds();
-    let publisher = std::thread::Builder::new()
-        .name("setik-publish".into())
-        .spawn(move || {
-            let mut to_publish = Histogram::new();
-            let mut state_to_command = Histogram::new();
-            while let Ok(out) = out_rx.recv() {
-                match out {
-                    Out::Command(v, computed, state_at) => {
-                        cmd.publish(&v);
-                        let done = Instant::now();
-                        to_publish
-                            .record(done.saturating_duration_since(computed).as_secs_f64() * 1e6);
-                        if let Some(at) = state_at {
-                            state_to_command
-                                .record(done.saturating_duration_since(at).as_secs_f64() * 1e6);
-                        }
-                    }
-                    Out::Final(l) => report_stats(&l, &to_publish, &state_to_command, cpu0),
-                    Out::Status(s) => {
-                        let stamp = Time::now();
-                        if s.started {
-                            let _ = ee_pub.publish(PoseStamped {
-                                header: Header {
-                                    stamp,
-                                    frame_id: base_frame.clone(),
-                                },
-                                pose: pose_msg(&s.tip),
-                            });
-                        }
-                        let _ = diag_pub.publish(diagnostics(
-                            &diag_node,
-                            &s,
-                            &level_names,
-                            &thresholds,
-                            stamp,
-                        ));
-                    }
-                    Out::Event(e) => {
-                        let text = event_text(&e);
-                        match e {
-                            Event::SwitchDone => {
-                                if let Some((n, t)) = pending_levels.take() {
-                                    (level_names, thresholds) = (n, t);
-                                }
-                                plog.info(&text);
-                            }
-                            Event::SwitchAborted(_) => {
-                                pending_levels = None;
-                                plog.log(LogLevel::Error, &text);
-                            }
-                            _ => plog.info(&text),
-                        }
-                        let _ = ev_pub.publish(StringMsg { data: text });
-                    }
-                    Out::Text(t) => {
-                        plog.warn(&t);
-                        let _ = ev_pub.publish(StringMsg { data: t });
-                    }
-                    Out::Levels(l) => pending_levels = Some(*l),
-                    Out::Retired(_) => {}
-                    Out::StatusChanged(st) => {
-                        let level = match (st, status_text(&st).0) {
-                            (Status::SolverError(_), _) => LogLevel::Error,
-                            (_, 2) => LogLevel::Warn,
-                            _ => LogLevel::Info,
-                        };
-                        plog.log(level, &format!("controller: {}", status_text(&st).1));
-                    }
-                    Out::Shutdown => {
-                        // The zero command went before; give DDS a moment to send it reliably.
-                        std::thread::sleep(Duration::from_millis(100));
-                        break;
-                    }
-                }
-            }
-        })
-        .map_err(|e| RosError::Create(format!("publisher thread: {e}")))?;
-
     // The control thread.
     let controller = Controller::new(&cfg).map_err(|e| RosError::Invalid(e.to_string()))?;
     let rate = cfg.timing.rate_hz;
@@ -583,6 +608,58 @@ pub async fn run(
     .await;
     drop(node);
     Ok(())
+}
+
+/// The floor of the node's CPU at `rate_hz`: the control thread's deadline loop and its command
+/// hand-off to the publisher thread, which publishes through `cfg`'s command adapter, as
+/// [`run`] does, with nothing solved and nothing subscribed. What it costs is what DDS and the
+/// hand-off cost; the node's figure above it is the controller's (launch_scripts/bench_node.sh
+/// prints both). Runs for `seconds` after 2 s of discovery, as node `setik_publish_floor`.
+///
+/// With `from_loop` the loop publishes itself, without the hand-off: what the node would cost
+/// if its control thread allocated (serialization, the DDS history) and took RustDDS's
+/// send-buffer lock every cycle, which it must not.
+///
+/// Returns the loop's lateness and the process's CPU [% of a core] over the run.
+///
+/// # Errors
+/// [`RosError`] if a publisher or a thread cannot be created.
+pub async fn publish_floor(
+    cfg: &Config,
+    context: &Context,
+    rate_hz: f64,
+    seconds: f64,
+    from_loop: bool,
+) -> Result<(Histogram, f64), RosError> {
+    let mut cfg = cfg.clone();
+    cfg.node.name = "setik_publish_floor".into();
+    let mut node = super::spawn_node(context, &cfg.node.namespace, &cfg.node.name, false)?;
+    let log = Logger::new(&node, &cfg.node.log_level);
+    let publishers = Publishers::new(&mut node, &cfg, log)?;
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let zero = [0.0; MAX_JOINTS];
+    let loop_ = move || -> Result<_, RosError> {
+        let (cpu0, t0) = (stats::cpu_seconds(), Instant::now());
+        let cpu = move || (stats::cpu_seconds() - cpu0) / t0.elapsed().as_secs_f64() * 100.0;
+        if from_loop {
+            let lateness = stats::deadline_loop(rate_hz, seconds, || publishers.cmd.publish(&zero));
+            return Ok((lateness, cpu()));
+        }
+        let (out, queue) = mpsc::sync_channel::<Out>(64);
+        let publisher = publishers.spawn(queue, f64::NAN)?;
+        let lateness = stats::deadline_loop(rate_hz, seconds, || {
+            let _ = out.try_send(Out::Command(zero, Instant::now(), None));
+        });
+        let cpu = cpu();
+        let _ = out.send(Out::Shutdown);
+        let _ = publisher.join();
+        Ok((lateness, cpu))
+    };
+    let measured = tokio::task::spawn_blocking(loop_)
+        .await
+        .map_err(|e| RosError::Create(format!("publish floor loop: {e}")))??;
+    drop(node);
+    Ok(measured)
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -115,6 +115,12 @@ pub fn rss_mb() -> (f64, f64) {
 /// A bare loop sleeping to absolute deadlines at `rate_hz` for `seconds`, with the node's own
 /// sleep method: the reference its loop lateness is compared with.
 pub fn bare_loop(rate_hz: f64, seconds: f64) -> Histogram {
+    deadline_loop(rate_hz, seconds, || {})
+}
+
+/// Sleep to absolute deadlines at `rate_hz` for `seconds`, calling `each` after every wake-up;
+/// the lateness of the wake-ups.
+pub fn deadline_loop(rate_hz: f64, seconds: f64, mut each: impl FnMut()) -> Histogram {
     let mut h = Histogram::new();
     let period = std::time::Duration::from_secs_f64(1.0 / rate_hz);
     let t0 = Instant::now();
@@ -131,6 +137,7 @@ pub fn bare_loop(rate_hz: f64, seconds: f64) -> Histogram {
                 .as_secs_f64()
                 * 1e6,
         );
+        each();
     }
     h
 }

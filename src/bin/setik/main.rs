@@ -146,6 +146,10 @@ enum Command {
         /// (ros2_control).
         #[arg(long)]
         point_per_message: bool,
+        /// Subscribe to commands reliably while holding the last one, as ros2_control does
+        /// (default: best effort, which only the latest command needs).
+        #[arg(long)]
+        reliable_commands: bool,
         /// Start configuration, comma separated [rad] (default: Jaco² Home or limit mid-points).
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         initial_q: Option<Vec<f64>>,
@@ -159,6 +163,10 @@ enum Command {
     },
     /// A bare loop sleeping to absolute deadlines (the node's sleep method): the reference for
     /// the node's loop lateness. Prints p50/p99/p99.9 lateness.
+    ///
+    /// With --publish, every cycle also hands a zero command to a publisher thread that
+    /// publishes it through the configuration's command adapter, as `setik run` does with
+    /// nothing solved: the floor of the node's CPU (DDS and the hand-off). Prints the CPU too.
     SleepBench {
         /// Rate [Hz].
         #[arg(long, default_value_t = 1000.0)]
@@ -169,6 +177,17 @@ enum Command {
         /// Print exactly one JSON object.
         #[arg(long)]
         json: bool,
+        /// Publish a command every cycle (node `setik_publish_floor`; DDS, so on this
+        /// project's machines under ../shared/netns-run).
+        #[arg(long)]
+        publish: bool,
+        /// Configuration YAML for --publish (the command adapter and topic).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// With --publish: publish from the loop itself, without the node's hand-off to a
+        /// publisher thread (what the node does not do: it would allocate and lock per cycle).
+        #[arg(long)]
+        from_loop: bool,
     },
     /// Time the solver step over a fixed pseudo-random set of configurations and targets.
     Bench {
@@ -252,11 +271,12 @@ fn run() -> anyhow::Result<()> {
             latency_ms,
             drop,
             point_per_message,
+            reliable_commands,
             initial_q,
         } => {
             let cfg = load(config.as_ref())?;
             let network = setik::ros::Network::from_env()?;
-            let options = demo::loopback_options(
+            let mut options = demo::loopback_options(
                 &cfg,
                 rate_hz,
                 latency_ms,
@@ -264,6 +284,7 @@ fn run() -> anyhow::Result<()> {
                 point_per_message,
                 initial_q,
             )?;
+            options.reliable_commands = reliable_commands;
             runtime()?.block_on(async move {
                 let context = setik::ros::context(network)?;
                 setik::ros::loopback::run(cfg, options, context, setik::ros::shutdown_signal())
@@ -274,19 +295,45 @@ fn run() -> anyhow::Result<()> {
             rate_hz,
             seconds,
             json,
+            publish,
+            config,
+            from_loop,
         } => {
             if !(rate_hz > 0.0 && rate_hz <= 100_000.0 && seconds > 0.0 && seconds <= 3600.0) {
                 bail!("--rate-hz must be in (0, 100000] and --seconds in (0, 3600]");
             }
-            let h = setik::ros::stats::bare_loop(rate_hz, seconds);
+            let (h, cpu) = if publish {
+                let cfg = load(config.as_ref())?;
+                let network = setik::ros::Network::from_env()?;
+                runtime()?.block_on(async move {
+                    let context = setik::ros::context(network)?;
+                    setik::ros::node::publish_floor(&cfg, &context, rate_hz, seconds, from_loop)
+                        .await
+                })?
+            } else {
+                if config.is_some() || from_loop {
+                    bail!("--config and --from-loop are for --publish only");
+                }
+                (setik::ros::stats::bare_loop(rate_hz, seconds), f64::NAN)
+            };
             if json {
-                println!("{{\"rate_hz\":{rate_hz},\"lateness\":{}}}", h.json());
+                let cpu = if cpu.is_nan() {
+                    "null".into()
+                } else {
+                    format!("{cpu:.2}")
+                };
+                println!(
+                    "{{\"rate_hz\":{rate_hz},\"lateness\":{},\"cpu_percent\":{cpu}}}",
+                    h.json()
+                );
             } else {
                 println!(
-                    "bare loop at {rate_hz} Hz for {seconds} s: lateness p50 {:.0} µs p99 {:.0} µs p99.9 {:.0} µs",
+                    "{} at {rate_hz} Hz for {seconds} s: lateness p50 {:.0} µs p99 {:.0} µs p99.9 {:.0} µs{}",
+                    if publish { "publishing loop" } else { "bare loop" },
                     h.percentile(0.5),
                     h.percentile(0.99),
-                    h.percentile(0.999)
+                    h.percentile(0.999),
+                    if publish { format!("; CPU {cpu:.1} % of a core") } else { String::new() }
                 );
             }
         }
