@@ -2,7 +2,12 @@
 # Performance of the node (issue 4): loop lateness next to a bare absolute-deadline sleep loop
 # run at the same time, compute-to-publish and state-to-command latency, CPU and resident memory,
 # at 100 Hz and 1 kHz, with the kinematic loopback closing the loop and the case-1 square sent.
+# Then, with the node stopped, the floor of its CPU: the same loop, hand-off and command
+# publisher with nothing solved (`setik sleep-bench --publish`), to the same loopback; and the
+# same publishing straight from the loop (`--from-loop`, which the node must not do).
 #   launch_scripts/bench_node.sh [SECONDS]        (on this project's machines: under ../shared/netns-run)
+#   LOOPBACK_ARGS=--reliable-commands launch_scripts/bench_node.sh
+#     the loopback subscribes to the commands reliably, as ros2_control's controllers do
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs="${1:-20}"
@@ -14,7 +19,7 @@ for rate in 100 1000; do
   cfg="$out/node_${rate}.yaml"
   sed -e "s#urdf: ../urdf/j2s7s300.urdf#urdf: $PWD/urdf/j2s7s300.urdf#" \
       -e "s#rate_hz: 100 .*#rate_hz: $rate#" config/jaco2_default.yaml > "$cfg"
-  $bin loopback "$cfg" > "$out/loop_$rate.log" 2>&1 &
+  $bin loopback "$cfg" ${LOOPBACK_ARGS:-} > "$out/loop_$rate.log" 2>&1 &
   lb=$!
   SETIK_STATS_JSON="$out/node_$rate.json" $bin run "$cfg" > "$out/node_$rate.log" 2>&1 &
   node=$!
@@ -43,15 +48,19 @@ PY
   $bin sleep-bench --rate-hz "$rate" --seconds "$secs" --json > "$out/bare_$rate.json"
   wait $peer || true
   kill -INT $node; wait $node || true
+  $bin sleep-bench --publish --config "$cfg" --rate-hz "$rate" --seconds "$secs" --json > "$out/floor_$rate.json"
+  $bin sleep-bench --publish --from-loop --config "$cfg" --rate-hz "$rate" --seconds "$secs" --json > "$out/direct_$rate.json"
   kill -INT $lb; wait $lb || true
 done
 python3 - "$out" <<'PY'
 import json, sys
 out = sys.argv[1]
-print(f"{'rate':>6} | {'loop lateness p50/p99/p99.9 [µs]':>34} | {'bare loop p50/p99/p99.9 [µs]':>30} | {'compute→publish p50/p99 [µs]':>28} | {'state→command p50/p99 [µs]':>27} | {'CPU %':>6} | {'RSS MB':>6}")
+print(f"{'rate':>6} | {'loop lateness p50/p99/p99.9 [µs]':>34} | {'bare loop p50/p99/p99.9 [µs]':>30} | {'compute→publish p50/p99 [µs]':>28} | {'state→command p50/p99 [µs]':>27} | {'CPU %':>6} | {'floor CPU % (from loop)':>23} | {'RSS MB':>6}")
 for rate in (100, 1000):
     n = json.load(open(f"{out}/node_{rate}.json"))
     b = json.load(open(f"{out}/bare_{rate}.json"))["lateness"]
+    floor = json.load(open(f"{out}/floor_{rate}.json"))["cpu_percent"]
+    direct = json.load(open(f"{out}/direct_{rate}.json"))["cpu_percent"]
     l, c, s = n["loop_lateness"], n["compute_to_publish"], n["state_to_command"]
-    print(f"{rate:>6} | {l['p50_us']:>10.0f} {l['p99_us']:>10.0f} {l['p999_us']:>10.0f}   | {b['p50_us']:>8.0f} {b['p99_us']:>9.0f} {b['p999_us']:>9.0f}   | {c['p50_us']:>12.0f} {c['p99_us']:>12.0f}   | {s['p50_us']:>11.0f} {s['p99_us']:>11.0f}   | {n['cpu_percent']:>6.1f} | {n['rss_peak_mb']:>6.1f}")
+    print(f"{rate:>6} | {l['p50_us']:>10.0f} {l['p99_us']:>10.0f} {l['p999_us']:>10.0f}   | {b['p50_us']:>8.0f} {b['p99_us']:>9.0f} {b['p999_us']:>9.0f}   | {c['p50_us']:>12.0f} {c['p99_us']:>12.0f}   | {s['p50_us']:>11.0f} {s['p99_us']:>11.0f}   | {n['cpu_percent']:>6.1f} | {floor:>11.1f} ({direct:>4.1f})       | {n['rss_peak_mb']:>6.1f}")
 PY

@@ -40,6 +40,11 @@ pub struct LoopbackOptions {
     pub drop_fraction: f64,
     /// Command semantics.
     pub hold: Hold,
+    /// Subscribe to commands reliably even when holding the last one, as ros2_control's
+    /// controllers do (their default QoS): the node's writer then gets an ACKNACK for every
+    /// command, which costs CPU on both sides (README, performance). Taking one point per
+    /// message always subscribes reliably: it needs every command.
+    pub reliable_commands: bool,
     /// Joint-state topic.
     pub topic: String,
 }
@@ -107,8 +112,8 @@ pub async fn run(
     // Holding the last command (ros2_control's way) needs only the latest sample: best effort,
     // as sensor data. One point per message (the kinova driver's way) needs every one: reliable.
     let cmd_qos = match options.hold {
-        Hold::LastCommand => QosProfile::subscription_default(),
-        Hold::PointPerMessage => reliable.clone(),
+        Hold::LastCommand if !options.reliable_commands => QosProfile::subscription_default(),
+        _ => reliable.clone(),
     };
     macro_rules! subscribe {
         ($ty:ty, $pkg:expr, $name:expr, $convert:expr) => {{

@@ -42,6 +42,7 @@ pub(crate) fn loopback_options(
             Hold::LastCommand
         },
         topic: cfg.node.joint_states_topic.clone(),
+        reliable_commands: false,
     })
 }
 
