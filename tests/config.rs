@@ -507,3 +507,46 @@ fn unreadable_config_file() {
     assert!(matches!(e, Error::Io { .. }), "{e:?}");
     assert!(e.to_string().contains("does-not-exist.yaml"), "{e}");
 }
+
+/// The real-time settings (as ros2_control's `thread_priority`, `cpu_affinity`,
+/// `lock_memory`): defaults leave scheduling alone; out-of-range values are refused by name.
+#[test]
+fn real_time_settings_default_off_and_refuse_bad_values() {
+    let dir = TempDir::new("rt_good");
+    let path = dir.0.join("rt.yaml");
+    std::fs::write(&path, GOOD.replace("{URDF}", &urdf())).unwrap();
+    let cfg = setik::config::load_path(&path).unwrap();
+    assert_eq!(cfg.node.thread_priority, 0);
+    assert!(cfg.node.cpu_affinity.is_empty());
+    assert!(!cfg.node.lock_memory);
+    let set = format!(
+        "{}node:\n  thread_priority: 99\n  cpu_affinity: [1, 0]\n  lock_memory: true\n",
+        GOOD
+    );
+    std::fs::write(&path, set.replace("{URDF}", &urdf())).unwrap();
+    let cfg = setik::config::load_path(&path).unwrap();
+    assert_eq!(cfg.node.thread_priority, 99);
+    assert_eq!(cfg.node.cpu_affinity, [1, 0]);
+    assert!(cfg.node.lock_memory);
+    for (node, parts) in [
+        (
+            "thread_priority: 100",
+            &["node.thread_priority", "100", "1–99"][..],
+        ),
+        (
+            "thread_priority: -5",
+            &["node.thread_priority", "-5", "0 (normal scheduling)"][..],
+        ),
+        (
+            "cpu_affinity: [0, -1]",
+            &["node.cpu_affinity", "-1", "≥ 0"][..],
+        ),
+        (
+            "cpu_affinity: [1, 1]",
+            &["node.cpu_affinity", "CPU 1", "twice"][..],
+        ),
+    ] {
+        let (msg, file) = load_error("rt_bad", &format!("{GOOD}node:\n  {node}\n"));
+        assert_mentions(&msg, &file, parts);
+    }
+}

@@ -640,3 +640,140 @@ fn publish_floor_sends_one_zero_command_per_cycle() {
         }
     });
 }
+
+/// A node process's threads as (name, allowed CPUs, scheduling policy, real-time priority),
+/// from /proc.
+fn threads_of(pid: u32) -> Vec<(String, String, u32, u32)> {
+    let mut out = Vec::new();
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return out;
+    };
+    for t in tasks.flatten() {
+        let p = t.path();
+        let read = |f: &str| std::fs::read_to_string(p.join(f)).unwrap_or_default();
+        let cpus = read("status")
+            .lines()
+            .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+            .unwrap_or("")
+            .trim()
+            .to_string();
+        // After the ")" of the name, field 3 of stat comes first: rt_priority is field 40,
+        // policy field 41.
+        let stat = read("stat");
+        let rest: Vec<&str> = stat
+            .rsplit_once(')')
+            .map_or("", |(_, r)| r)
+            .split_whitespace()
+            .collect();
+        let field = |n: usize| rest.get(n - 3).and_then(|v| v.parse().ok()).unwrap_or(99);
+        out.push((read("comm").trim().to_string(), cpus, field(41), field(40)));
+    }
+    out
+}
+
+/// `thread_priority` and `cpu_affinity` on the real binary: every thread of the node (ours,
+/// tokio's, RustDDS's) on the chosen CPU, the control and publisher threads under SCHED_FIFO;
+/// a CPU the process may not use stops it at start with the reason, exit 1.
+#[test]
+fn real_time_settings_pin_the_node_and_run_its_loop_under_sched_fifo() {
+    let dir = std::env::temp_dir().join(format!("setik_rt_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let base = std::fs::read_to_string(repo.join("config/jaco2_default.yaml"))
+        .unwrap()
+        .replace(
+            "urdf: ../urdf/j2s7s300.urdf",
+            &format!("urdf: {}", repo.join("urdf/j2s7s300.urdf").display()),
+        );
+    let cpu = *allowed_cpus().last().unwrap();
+    let run = |name: &str, node: &str| {
+        let path = dir.join(name);
+        std::fs::write(&path, format!("{base}\nnode:\n{node}")).unwrap();
+        let net = network();
+        std::process::Command::new(env!("CARGO_BIN_EXE_setik"))
+            .arg("run")
+            .arg(&path)
+            .env("ROS_DOMAIN_ID", net.domain_id.to_string())
+            .env("ROS_LOCALHOST_ONLY", "1")
+            .stderr(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+
+    let child = run(
+        "rt.yaml",
+        &format!("  thread_priority: 30\n  cpu_affinity: [{cpu}]\n"),
+    );
+    let pid = child.id();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut threads = threads_of(pid);
+    while !threads.iter().any(|t| t.0 == "setik-publish")
+        || !threads.iter().any(|t| t.0 == "setik-control")
+    {
+        assert!(Instant::now() < deadline, "no control thread: {threads:?}");
+        std::thread::sleep(Duration::from_millis(100));
+        threads = threads_of(pid);
+    }
+    let _ = std::process::Command::new("kill")
+        .arg("-INT")
+        .arg(pid.to_string())
+        .status();
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    for (name, cpus, _, _) in &threads {
+        assert_eq!(
+            cpus,
+            &cpu.to_string(),
+            "thread {name} not pinned: {threads:?}"
+        );
+    }
+    let refused = stderr.contains("thread_priority 30: SCHED_FIFO refused");
+    for name in ["setik-control", "setik-publish"] {
+        let t = threads.iter().find(|t| t.0 == name).unwrap();
+        // Where the OS refuses SCHED_FIFO (no rtprio, no CAP_SYS_NICE) the node says so and
+        // runs on; where it allows it, both threads have it.
+        if !refused {
+            assert_eq!(
+                (t.2, t.3),
+                (1, 30),
+                "{name}: policy, priority: {threads:?}\n{stderr}"
+            );
+        }
+    }
+    // RustDDS's and tokio's threads keep the normal scheduler.
+    assert!(threads
+        .iter()
+        .filter(|t| t.0.starts_with("RustDDS"))
+        .all(|t| t.2 == 0));
+
+    let child = run("bad_cpu.yaml", "  cpu_affinity: [4000]\n");
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("node.cpu_affinity: CPU 4000 is not one this process may run on"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The CPUs this test process may run on.
+fn allowed_cpus() -> Vec<usize> {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let list = status
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+        .unwrap()
+        .trim()
+        .to_string();
+    let mut cpus = Vec::new();
+    for part in list.split(',') {
+        match part.split_once('-') {
+            Some((a, b)) => cpus.extend(a.parse::<usize>().unwrap()..=b.parse().unwrap()),
+            None => cpus.push(part.parse().unwrap()),
+        }
+    }
+    cpus
+}

@@ -141,6 +141,16 @@ pub struct NodeConfig {
     /// Least severe message logged (stderr and /rosout): debug, info, warn, error or fatal
     /// (`--ros-args --log-level`).
     pub log_level: String,
+    /// SCHED_FIFO priority of the control and publisher threads, 1–99; 0 leaves them to the
+    /// normal scheduler. As ros2_control's `thread_priority`: if the OS refuses it, the node
+    /// says so and runs with normal scheduling.
+    pub thread_priority: u8,
+    /// CPUs all of the node's threads may run on (empty: any), as `taskset` would pin them.
+    /// Keeping the control thread, the publisher thread and RustDDS's threads on one CPU spares
+    /// the cross-CPU wake-ups of each cycle (README, performance).
+    pub cpu_affinity: Vec<usize>,
+    /// Lock the node's memory (mlockall) at start, so the loop never waits on a page fault.
+    pub lock_memory: bool,
 }
 
 impl Config {

@@ -37,6 +37,12 @@ pub(crate) struct RawNode {
     pub(crate) loopback_rate_hz: Option<f64>,
     /// Blend time of a live hierarchy switch [s].
     pub(crate) switch_blend_s: Option<f64>,
+    /// SCHED_FIFO priority of the control and publisher threads (0: normal scheduling).
+    pub(crate) thread_priority: Option<i64>,
+    /// CPUs the node's threads may run on (empty: any).
+    pub(crate) cpu_affinity: Option<Vec<i64>>,
+    /// Lock the node's memory (mlockall) so the loop never waits on a page fault.
+    pub(crate) lock_memory: Option<bool>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -177,6 +177,28 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
         }
         Ok(t)
     };
+    let thread_priority = match n.thread_priority.unwrap_or(0) {
+        p @ 0..=99 => p as u8,
+        p => {
+            return Err(err(
+                "node.thread_priority",
+                format!("{p}: must be 0 (normal scheduling) or a SCHED_FIFO priority 1–99"),
+            ))
+        }
+    };
+    let mut cpu_affinity: Vec<usize> = Vec::new();
+    for &c in n.cpu_affinity.iter().flatten() {
+        match usize::try_from(c) {
+            Ok(c) if !cpu_affinity.contains(&c) => cpu_affinity.push(c),
+            Ok(_) => return Err(err("node.cpu_affinity", format!("CPU {c} is listed twice"))),
+            Err(_) => {
+                return Err(err(
+                    "node.cpu_affinity",
+                    format!("{c}: a CPU number is ≥ 0"),
+                ))
+            }
+        }
+    }
     Ok(super::NodeConfig {
         name: "ik_controller".to_string(),
         namespace: String::new(),
@@ -206,6 +228,9 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
         loopback_rate_hz: pos(n.loopback_rate_hz, 100.0, "loopback_rate_hz")?,
         switch_blend_s: nonneg(n.switch_blend_s, 0.5, "node.switch_blend_s")?,
         log_level: "info".to_string(),
+        thread_priority,
+        cpu_affinity,
+        lock_memory: n.lock_memory.unwrap_or(false),
     })
 }
 

@@ -104,6 +104,8 @@ struct Publishers {
     node_name: String,
     /// The level names and thresholds the diagnostics show.
     levels: (Vec<String>, Vec<String>),
+    /// SCHED_FIFO priority of the thread (0: normal scheduling).
+    thread_priority: u8,
 }
 
 impl Publishers {
@@ -135,6 +137,7 @@ impl Publishers {
             base_frame: cfg.model.base.clone(),
             node_name: cfg.node.name.clone(),
             levels: level_lists(cfg),
+            thread_priority: cfg.node.thread_priority,
         })
     }
 
@@ -148,6 +151,9 @@ impl Publishers {
         std::thread::Builder::new()
             .name("setik-publish".into())
             .spawn(move || {
+                // The same priority as the control thread, whose commands it publishes: the
+                // control thread reports a refusal (it would be the same one).
+                let _ = super::realtime::set_fifo(self.thread_priority);
                 let mut to_publish = Histogram::new();
                 let mut state_to_command = Histogram::new();
                 let mut pending_levels = None;
@@ -338,6 +344,8 @@ pub async fn run(
             cfg.hierarchy.levels.len()
         )));
     }
+    // Pinned first, so that the threads created from here on inherit it.
+    super::realtime::pin_process(&cfg.node.cpu_affinity)?;
     let node_name = cfg.node.name.clone();
     let mut node = super::spawn_node(&context, &cfg.node.namespace, &node_name, true)?;
 
@@ -383,6 +391,11 @@ pub async fn run(
     )?;
 
     let log = Logger::new(&node, &cfg.node.log_level);
+    if cfg.node.lock_memory {
+        if let Err(e) = super::realtime::lock_memory() {
+            log.warn(&e);
+        }
+    }
     let param_events = create(
         node.create_publisher::<ros2_client::parameters::raw::ParameterEvent>(
             &context.get_parameter_events_topic(),
@@ -580,9 +593,14 @@ pub async fn run(
     ));
     let control = {
         let (latest, stop, out_tx) = (latest.clone(), stop.clone(), out_tx.clone());
+        let (priority, log) = (cfg.node.thread_priority, log.clone());
         std::thread::Builder::new()
             .name("setik-control".into())
             .spawn(move || {
+                // At setup, before the loop: the warning allocates.
+                if let Err(e) = super::realtime::set_fifo(priority) {
+                    log.warn(&e);
+                }
                 control_loop(
                     controller,
                     rate,
@@ -616,6 +634,8 @@ pub async fn run(
 /// hand-off cost; the node's figure above it is the controller's (launch_scripts/bench_node.sh
 /// prints both). Runs for `seconds` after 2 s of discovery, as node `setik_publish_floor`.
 ///
+/// It runs with the node's real-time settings (`thread_priority`, `cpu_affinity`).
+///
 /// With `from_loop` the loop publishes itself, without the hand-off: what the node would cost
 /// if its control thread allocated (serialization, the DDS history) and took RustDDS's
 /// send-buffer lock every cycle, which it must not.
@@ -631,6 +651,7 @@ pub async fn publish_floor(
     seconds: f64,
     from_loop: bool,
 ) -> Result<(Histogram, f64), RosError> {
+    super::realtime::pin_process(&cfg.node.cpu_affinity)?;
     let mut cfg = cfg.clone();
     cfg.node.name = "setik_publish_floor".into();
     let mut node = super::spawn_node(context, &cfg.node.namespace, &cfg.node.name, false)?;
@@ -638,7 +659,10 @@ pub async fn publish_floor(
     let publishers = Publishers::new(&mut node, &cfg, log)?;
     tokio::time::sleep(Duration::from_secs(2)).await;
     let zero = [0.0; MAX_JOINTS];
+    let priority = cfg.node.thread_priority;
     let loop_ = move || -> Result<_, RosError> {
+        // As the node's control thread (a refusal leaves both at normal scheduling).
+        let _ = super::realtime::set_fifo(priority);
         let (cpu0, t0) = (stats::cpu_seconds(), Instant::now());
         let cpu = move || (stats::cpu_seconds() - cpu0) / t0.elapsed().as_secs_f64() * 100.0;
         if from_loop {

@@ -181,7 +181,9 @@ enum Command {
         /// project's machines under ../shared/netns-run).
         #[arg(long)]
         publish: bool,
-        /// Configuration YAML for --publish (the command adapter and topic).
+        /// Configuration YAML: the node's real-time settings (`thread_priority`,
+        /// `cpu_affinity`), so that the loop runs as the node's would, and for --publish the
+        /// command adapter and topic.
         #[arg(long)]
         config: Option<PathBuf>,
         /// With --publish: publish from the loop itself, without the node's hand-off to a
@@ -302,8 +304,8 @@ fn run() -> anyhow::Result<()> {
             if !(rate_hz > 0.0 && rate_hz <= 100_000.0 && seconds > 0.0 && seconds <= 3600.0) {
                 bail!("--rate-hz must be in (0, 100000] and --seconds in (0, 3600]");
             }
+            let cfg = load(config.as_ref())?;
             let (h, cpu) = if publish {
-                let cfg = load(config.as_ref())?;
                 let network = setik::ros::Network::from_env()?;
                 runtime()?.block_on(async move {
                     let context = setik::ros::context(network)?;
@@ -311,8 +313,12 @@ fn run() -> anyhow::Result<()> {
                         .await
                 })?
             } else {
-                if config.is_some() || from_loop {
-                    bail!("--config and --from-loop are for --publish only");
+                if from_loop {
+                    bail!("--from-loop is for --publish only");
+                }
+                setik::ros::realtime::pin_process(&cfg.node.cpu_affinity)?;
+                if let Err(e) = setik::ros::realtime::set_fifo(cfg.node.thread_priority) {
+                    eprintln!("setik: warning: {e}");
                 }
                 (setik::ros::stats::bare_loop(rate_hz, seconds), f64::NAN)
             };

@@ -1,0 +1,108 @@
+//! Real-time scheduling of the node, as ros2_control's controller manager offers it
+//! (`thread_priority`, `cpu_affinity`, `lock_memory`): SCHED_FIFO for the control and
+//! publisher threads, the whole process pinned to chosen CPUs, memory locked.
+//!
+//! Measured at 1 kHz on this project's 2-core machine (README, performance): SCHED_FIFO takes
+//! the loop's lateness p50 from about 60 µs to 16 µs, and pinning the node to one CPU removes
+//! the cross-CPU wake-ups between the control, publisher and RustDDS threads (compute→publish
+//! p99 from about 90 µs to 16 µs, and about 1 point of CPU).
+
+use nix::sched::{sched_getaffinity, sched_setaffinity, CpuSet};
+use nix::sys::mman::{mlockall, MlockAllFlags};
+use nix::unistd::Pid;
+use thread_priority::{
+    set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadPriority,
+    ThreadPriorityValue, ThreadSchedulePolicy,
+};
+
+use super::RosError;
+
+/// The CPUs this process may run on now.
+fn allowed_cpus() -> Vec<usize> {
+    let Ok(set) = sched_getaffinity(Pid::from_raw(0)) else {
+        return Vec::new();
+    };
+    (0..CpuSet::count())
+        .filter(|&c| set.is_set(c).unwrap_or(false))
+        .collect()
+}
+
+/// Pin every thread of this process to `cpus` (nothing if empty). Threads created afterwards
+/// inherit it from their creator, so RustDDS's and tokio's threads stay there too.
+///
+/// # Errors
+/// [`RosError::Invalid`] naming `node.cpu_affinity` if a CPU is not one this process may run
+/// on, with the ones it may.
+pub fn pin_process(cpus: &[usize]) -> Result<(), RosError> {
+    if cpus.is_empty() {
+        return Ok(());
+    }
+    let allowed = allowed_cpus();
+    let list = |v: &[usize]| {
+        v.iter()
+            .map(|c| c.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut set = CpuSet::new();
+    for &c in cpus {
+        if !allowed.contains(&c) || set.set(c).is_err() {
+            return Err(RosError::Invalid(format!(
+                "node.cpu_affinity: CPU {c} is not one this process may run on (it may: {})",
+                list(&allowed)
+            )));
+        }
+    }
+    // sched_setaffinity pins one thread: every thread there is now, by its id.
+    let tasks = std::fs::read_dir("/proc/self/task")
+        .map_err(|e| RosError::Create(format!("node.cpu_affinity: /proc/self/task: {e}")))?;
+    for tid in tasks
+        .flatten()
+        .filter_map(|t| t.file_name().to_str()?.parse::<i32>().ok())
+    {
+        // A thread that ended since the listing is no error.
+        match sched_setaffinity(Pid::from_raw(tid), &set) {
+            Ok(()) | Err(nix::errno::Errno::ESRCH) => {}
+            Err(e) => {
+                return Err(RosError::Create(format!(
+                    "node.cpu_affinity [{}]: {e}",
+                    list(cpus)
+                )))
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Run the calling thread under SCHED_FIFO at `priority` (1–99; 0 leaves it alone).
+///
+/// # Errors
+/// The OS's reason, for a warning: the thread then keeps its normal scheduling.
+pub fn set_fifo(priority: u8) -> Result<(), String> {
+    if priority == 0 {
+        return Ok(());
+    }
+    let value = ThreadPriorityValue::try_from(priority).map_err(|e| e.to_string())?;
+    set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Crossplatform(value),
+        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+    )
+    .map_err(|e| {
+        format!(
+            "thread_priority {priority}: SCHED_FIFO refused ({e:?}); running with normal \
+             scheduling (allow it with an rtprio limit in /etc/security/limits.conf, or \
+             CAP_SYS_NICE)"
+        )
+    })
+}
+
+/// Lock all of the process's memory, now and to come (mlockall).
+///
+/// # Errors
+/// The OS's reason, for a warning (usually RLIMIT_MEMLOCK).
+pub fn lock_memory() -> Result<(), String> {
+    mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).map_err(|e| {
+        format!("lock_memory: mlockall refused ({e}); memory stays pageable (raise memlock in /etc/security/limits.conf)")
+    })
+}
