@@ -30,6 +30,7 @@ node:
   predict_state: true
   max_linear_speed: 0.05             # m/s; the driver's own Cartesian limit is 0.1 m/s by default
   max_angular_speed: 0.3
+  thread_priority: 50                # SCHED_FIFO for the loop, as ros2_control's default; warns if refused
 
 hierarchy:
   - name: joint_limits

@@ -8,6 +8,8 @@
 #   launch_scripts/bench_node.sh [SECONDS]        (on this project's machines: under ../shared/netns-run)
 #   LOOPBACK_ARGS=--reliable-commands launch_scripts/bench_node.sh
 #     the loopback subscribes to the commands reliably, as ros2_control's controllers do
+#   NODE_YAML='  thread_priority: 50\n  cpu_affinity: [1]' launch_scripts/bench_node.sh
+#     lines of the node: section (real-time settings); the bare loop and the floor use them too
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs="${1:-20}"
@@ -19,6 +21,7 @@ for rate in 100 1000; do
   cfg="$out/node_${rate}.yaml"
   sed -e "s#urdf: ../urdf/j2s7s300.urdf#urdf: $PWD/urdf/j2s7s300.urdf#" \
       -e "s#rate_hz: 100 .*#rate_hz: $rate#" config/jaco2_default.yaml > "$cfg"
+  if [ -n "${NODE_YAML:-}" ]; then printf '\nnode:\n%b\n' "$NODE_YAML" >> "$cfg"; fi
   $bin loopback "$cfg" ${LOOPBACK_ARGS:-} > "$out/loop_$rate.log" 2>&1 &
   lb=$!
   SETIK_STATS_JSON="$out/node_$rate.json" $bin run "$cfg" > "$out/node_$rate.log" 2>&1 &
@@ -45,7 +48,7 @@ if start is not None:
 time.sleep(float(sys.argv[1]))
 PY
   peer=$!
-  $bin sleep-bench --rate-hz "$rate" --seconds "$secs" --json > "$out/bare_$rate.json"
+  $bin sleep-bench --config "$cfg" --rate-hz "$rate" --seconds "$secs" --json > "$out/bare_$rate.json"
   wait $peer || true
   kill -INT $node; wait $node || true
   $bin sleep-bench --publish --config "$cfg" --rate-hz "$rate" --seconds "$secs" --json > "$out/floor_$rate.json"
