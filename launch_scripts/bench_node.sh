@@ -24,6 +24,8 @@ for rate in 100 1000; do
   if [ -n "${NODE_YAML:-}" ]; then printf '\nnode:\n%b\n' "$NODE_YAML" >> "$cfg"; fi
   $bin loopback "$cfg" ${LOOPBACK_ARGS:-} > "$out/loop_$rate.log" 2>&1 &
   lb=$!
+  # A failing run (set -e) must not leave the loopback or the node behind.
+  trap 'kill $lb ${node:-} 2>/dev/null || true' EXIT
   SETIK_STATS_JSON="$out/node_$rate.json" $bin run "$cfg" > "$out/node_$rate.log" 2>&1 &
   node=$!
   sleep 2

@@ -631,7 +631,9 @@ fn publish_floor_sends_one_zero_command_per_cycle() {
             }
             let (lateness, cpu) = floor.await.unwrap().unwrap();
             assert_eq!(lateness.count(), 400, "one deadline per cycle");
-            assert!(cpu > 0.0 && cpu < 100.0, "CPU {cpu} %");
+            // The whole test process's CPU (the peer, other tests): at most every core.
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+            assert!(cpu > 0.0 && cpu <= 100.0 * cores, "CPU {cpu} %");
             // Discovery has 2 s before the loop starts; a reliable reader then gets every cycle.
             assert!(
                 received >= 380,
@@ -706,12 +708,17 @@ fn real_time_settings_pin_the_node_and_run_its_loop_under_sched_fifo() {
         &format!("  thread_priority: 30\n  cpu_affinity: [{cpu}]\n"),
     );
     let pid = child.id();
+    // A thread is named before it runs, so wait for both to have switched, or for the time a
+    // refusal would take to show.
+    let fifo = |threads: &[(String, String, u32, u32)], name: &str| {
+        threads.iter().any(|t| t.0 == name && t.2 == 1)
+    };
     let deadline = Instant::now() + Duration::from_secs(20);
     let mut threads = threads_of(pid);
-    while !threads.iter().any(|t| t.0 == "setik-publish")
-        || !threads.iter().any(|t| t.0 == "setik-control")
-    {
-        assert!(Instant::now() < deadline, "no control thread: {threads:?}");
+    while !(fifo(&threads, "setik-control") && fifo(&threads, "setik-publish")) {
+        if Instant::now() > deadline {
+            break;
+        }
         std::thread::sleep(Duration::from_millis(100));
         threads = threads_of(pid);
     }
@@ -722,6 +729,10 @@ fn real_time_settings_pin_the_node_and_run_its_loop_under_sched_fifo() {
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
+    assert!(
+        threads.iter().any(|t| t.0.starts_with("RustDDS")),
+        "RustDDS's threads not seen: {threads:?}"
+    );
     for (name, cpus, _, _) in &threads {
         assert_eq!(
             cpus,
@@ -729,12 +740,13 @@ fn real_time_settings_pin_the_node_and_run_its_loop_under_sched_fifo() {
             "thread {name} not pinned: {threads:?}"
         );
     }
-    let refused = stderr.contains("thread_priority 30: SCHED_FIFO refused");
-    for name in ["setik-control", "setik-publish"] {
-        let t = threads.iter().find(|t| t.0 == name).unwrap();
-        // Where the OS refuses SCHED_FIFO (no rtprio, no CAP_SYS_NICE) the node says so and
-        // runs on; where it allows it, both threads have it.
-        if !refused {
+    if stderr.contains("thread_priority 30: SCHED_FIFO refused") {
+        // The OS refuses SCHED_FIFO here (no rtprio limit, no CAP_SYS_NICE): the node said so
+        // and ran on, which is the behaviour asked for; there is no priority to check.
+        eprintln!("SCHED_FIFO refused on this machine: priority not checked");
+    } else {
+        for name in ["setik-control", "setik-publish"] {
+            let t = threads.iter().find(|t| t.0 == name).unwrap();
             assert_eq!(
                 (t.2, t.3),
                 (1, 30),
@@ -745,7 +757,7 @@ fn real_time_settings_pin_the_node_and_run_its_loop_under_sched_fifo() {
     // RustDDS's and tokio's threads keep the normal scheduler.
     assert!(threads
         .iter()
-        .filter(|t| t.0.starts_with("RustDDS"))
+        .filter(|t| !t.0.starts_with("setik-"))
         .all(|t| t.2 == 0));
 
     let child = run("bad_cpu.yaml", "  cpu_affinity: [4000]\n");

@@ -634,7 +634,7 @@ pub async fn run(
 /// hand-off cost; the node's figure above it is the controller's (launch_scripts/bench_node.sh
 /// prints both). Runs for `seconds` after 2 s of discovery, as node `setik_publish_floor`.
 ///
-/// It runs with the node's real-time settings (`thread_priority`, `cpu_affinity`).
+/// It runs with the node's `thread_priority` and `cpu_affinity` (not `lock_memory`).
 ///
 /// With `from_loop` the loop publishes itself, without the hand-off: what the node would cost
 /// if its control thread allocated (serialization, the DDS history) and took RustDDS's
@@ -656,13 +656,16 @@ pub async fn publish_floor(
     cfg.node.name = "setik_publish_floor".into();
     let mut node = super::spawn_node(context, &cfg.node.namespace, &cfg.node.name, false)?;
     let log = Logger::new(&node, &cfg.node.log_level);
-    let publishers = Publishers::new(&mut node, &cfg, log)?;
+    let publishers = Publishers::new(&mut node, &cfg, log.clone())?;
     tokio::time::sleep(Duration::from_secs(2)).await;
     let zero = [0.0; MAX_JOINTS];
     let priority = cfg.node.thread_priority;
+    // A thread of its own, named as the node's, not one of tokio's blocking pool: its
+    // priority must not outlive the run.
     let loop_ = move || -> Result<_, RosError> {
-        // As the node's control thread (a refusal leaves both at normal scheduling).
-        let _ = super::realtime::set_fifo(priority);
+        if let Err(e) = super::realtime::set_fifo(priority) {
+            log.warn(&e);
+        }
         let (cpu0, t0) = (stats::cpu_seconds(), Instant::now());
         let cpu = move || (stats::cpu_seconds() - cpu0) / t0.elapsed().as_secs_f64() * 100.0;
         if from_loop {
@@ -679,9 +682,14 @@ pub async fn publish_floor(
         let _ = publisher.join();
         Ok((lateness, cpu))
     };
-    let measured = tokio::task::spawn_blocking(loop_)
+    let control = std::thread::Builder::new()
+        .name("setik-control".into())
+        .spawn(loop_)
+        .map_err(|e| RosError::Create(format!("publish floor loop: {e}")))?;
+    let measured = tokio::task::spawn_blocking(move || control.join())
         .await
-        .map_err(|e| RosError::Create(format!("publish floor loop: {e}")))??;
+        .map_err(|e| RosError::Create(format!("publish floor loop: {e}")))?
+        .map_err(|_| RosError::Create("publish floor loop ended abnormally".into()))??;
     drop(node);
     Ok(measured)
 }

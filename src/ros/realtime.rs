@@ -2,10 +2,10 @@
 //! (`thread_priority`, `cpu_affinity`, `lock_memory`): SCHED_FIFO for the control and
 //! publisher threads, the whole process pinned to chosen CPUs, memory locked.
 //!
-//! Measured at 1 kHz on this project's 2-core machine (README, performance): SCHED_FIFO takes
-//! the loop's lateness p50 from about 60 µs to 16 µs, and pinning the node to one CPU removes
-//! the cross-CPU wake-ups between the control, publisher and RustDDS threads (compute→publish
-//! p99 from about 90 µs to 16 µs, and about 1 point of CPU).
+//! Measured at 1 kHz on this project's 2-core machine with both, priority 50 and the node on
+//! one CPU (README, performance): loop lateness p50 / p99 from 60 / 98 µs to 16 / 22 µs,
+//! compute→publish p99 from 58 µs to 16 µs, CPU from 6.9 % to 5.9 %. One CPU spares the
+//! cross-CPU wake-ups between the control, publisher and RustDDS threads of each cycle.
 
 use nix::sched::{sched_getaffinity, sched_setaffinity, CpuSet};
 use nix::sys::mman::{mlockall, MlockAllFlags};
@@ -53,25 +53,34 @@ pub fn pin_process(cpus: &[usize]) -> Result<(), RosError> {
             )));
         }
     }
-    // sched_setaffinity pins one thread: every thread there is now, by its id.
-    let tasks = std::fs::read_dir("/proc/self/task")
-        .map_err(|e| RosError::Create(format!("node.cpu_affinity: /proc/self/task: {e}")))?;
-    for tid in tasks
-        .flatten()
-        .filter_map(|t| t.file_name().to_str()?.parse::<i32>().ok())
-    {
-        // A thread that ended since the listing is no error.
-        match sched_setaffinity(Pid::from_raw(tid), &set) {
-            Ok(()) | Err(nix::errno::Errno::ESRCH) => {}
-            Err(e) => {
-                return Err(RosError::Create(format!(
-                    "node.cpu_affinity [{}]: {e}",
-                    list(cpus)
-                )))
+    // sched_setaffinity pins one thread: every thread there is, by its id. A thread started
+    // by one not yet pinned may appear after the listing, so list again until nothing is new.
+    let mut pinned = std::collections::HashSet::new();
+    loop {
+        let tasks = std::fs::read_dir("/proc/self/task")
+            .map_err(|e| RosError::Create(format!("node.cpu_affinity: /proc/self/task: {e}")))?;
+        let new: Vec<i32> = tasks
+            .flatten()
+            .filter_map(|t| t.file_name().to_str()?.parse::<i32>().ok())
+            .filter(|tid| !pinned.contains(tid))
+            .collect();
+        if new.is_empty() {
+            return Ok(());
+        }
+        for tid in new {
+            // A thread that ended since the listing is no error.
+            match sched_setaffinity(Pid::from_raw(tid), &set) {
+                Ok(()) | Err(nix::errno::Errno::ESRCH) => {}
+                Err(e) => {
+                    return Err(RosError::Create(format!(
+                        "node.cpu_affinity [{}]: {e}",
+                        list(cpus)
+                    )))
+                }
             }
+            pinned.insert(tid);
         }
     }
-    Ok(())
 }
 
 /// Run the calling thread under SCHED_FIFO at `priority` (1–99; 0 leaves it alone).

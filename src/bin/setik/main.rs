@@ -147,7 +147,8 @@ enum Command {
         #[arg(long)]
         point_per_message: bool,
         /// Subscribe to commands reliably while holding the last one, as ros2_control does
-        /// (default: best effort, which only the latest command needs).
+        /// (default: best effort when holding the last command, which needs only the latest;
+        /// --point-per-message always subscribes reliably).
         #[arg(long)]
         reliable_commands: bool,
         /// Start configuration, comma separated [rad] (default: Jaco² Home or limit mid-points).
