@@ -381,3 +381,41 @@ fn list_follows_the_prefix_and_depth_rule_of_rclcpp() {
     let (none, _) = params::list(names, &["tasks.a.g".into()], 0);
     assert!(none.is_empty());
 }
+
+/// `--ros-args -p thread_priority:=50 -p lock_memory:=true`, as ros2_control's node takes
+/// them: set at start, read-only while running, refused out of range.
+#[test]
+fn real_time_settings_are_start_parameters() {
+    let cfg = default();
+    assert_eq!(value(&cfg, "thread_priority"), Value::Integer(0));
+    assert_eq!(value(&cfg, "lock_memory"), Value::Bool(false));
+    let at_start = cfg
+        .with_parameters(
+            &[
+                ("thread_priority".into(), Value::Integer(50)),
+                ("lock_memory".into(), Value::Bool(true)),
+            ],
+            Phase::Start,
+        )
+        .unwrap();
+    assert_eq!(at_start.node.thread_priority, 50);
+    assert!(at_start.node.lock_memory);
+    assert_eq!(value(&at_start, "thread_priority"), Value::Integer(50));
+    refused(&cfg, "thread_priority", Value::Integer(50), &["read-only"]);
+    refused(&cfg, "lock_memory", Value::Bool(true), &["read-only"]);
+    let e = cfg
+        .with_parameters(
+            &[("thread_priority".into(), Value::Integer(120))],
+            Phase::Start,
+        )
+        .expect_err("120 accepted");
+    assert_eq!(e.name, "thread_priority");
+    assert!(
+        e.to_string().contains("120") && e.to_string().contains("[0, 99]"),
+        "{e}"
+    );
+    let d = cfg.parameter("thread_priority").unwrap().descriptor;
+    assert!(d.read_only);
+    assert_eq!(d.kind, Kind::Integer);
+    assert!(matches!(d.range, Some(Range::Integer(0, 99))));
+}

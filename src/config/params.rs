@@ -14,7 +14,9 @@
 //!   as the task has them `desired`, the thresholds (`physical_min`, `safety_min`,
 //!   `activation_min`, and `_max`), `safety_margin_rad`, `activation_margin_rad`,
 //!   `release_rate`, `twin_gain`, `twin_desired`.
-//! - Read-only while running: `use_sim_time` and the topics (they are wired at start).
+//! - Read-only while running: `use_sim_time`, `thread_priority`, `lock_memory` and the topics
+//!   (they act at start). `cpu_affinity` is the YAML's only: a parameter of it would need the
+//!   integer-array type, which no other parameter has.
 //!
 //! Integers are accepted for floating-point parameters (`ros2 param set /ik_controller rate_hz
 //! 200` sends an integer; rclcpp would refuse it for a double, which surprises everyone).
@@ -337,6 +339,18 @@ impl Config {
                 None,
             )),
             read_only(param(
+                "thread_priority",
+                Value::Integer(self.node.thread_priority.into()),
+                "SCHED_FIFO priority of the control and publisher threads; 0: normal scheduling",
+                Some(Range::Integer(0, 99)),
+            )),
+            read_only(param(
+                "lock_memory",
+                Value::Bool(self.node.lock_memory),
+                "lock the node's memory (mlockall) at start",
+                None,
+            )),
+            read_only(param(
                 "joint_states_topic",
                 Value::String(self.node.topic(&self.node.joint_states_topic)),
                 "where joint states are read",
@@ -558,7 +572,7 @@ impl Config {
             }
             let mut next = next;
             match phase {
-                Phase::Running => keep_wiring(&mut next.node, &self.node),
+                Phase::Running => keep_wiring(&mut next.node, &self.node, phase),
                 // At start the file's node: section applies; the name and remaps were given
                 // on the command line.
                 Phase::Start => {
@@ -651,18 +665,24 @@ impl Config {
             }
         })?;
         // Node settings that are not in the YAML (renames, remaps, sim time) carry over.
-        keep_wiring(&mut next.node, &node);
+        keep_wiring(&mut next.node, &node, phase);
         Ok(next)
     }
 }
 
 /// What is wired at start (topics, names, remaps, sim time) stays as in `running`; what the
 /// YAML's `node:` section may change live (the trajectory bounds, the blend time) is `next`'s.
-fn keep_wiring(next: &mut super::NodeConfig, running: &super::NodeConfig) {
+fn keep_wiring(next: &mut super::NodeConfig, running: &super::NodeConfig, phase: Phase) {
     let (limits, blend) = (next.limits, next.switch_blend_s);
+    let real_time = (next.thread_priority, next.lock_memory);
     *next = running.clone();
     next.limits = limits;
     next.switch_blend_s = blend;
+    // The real-time settings act once, as the threads are made: from the command line at
+    // start, never while running.
+    if phase == Phase::Start {
+        (next.thread_priority, next.lock_memory) = real_time;
+    }
 }
 
 /// A gain's range follows `rate_hz`, which the same atomic change may set: validating the
@@ -742,6 +762,12 @@ fn apply(
         "use_sim_time" => {
             if let Value::Bool(b) = v {
                 node.use_sim_time = *b;
+            }
+        }
+        "thread_priority" => raw.node.thread_priority = Some(num as i64),
+        "lock_memory" => {
+            if let Value::Bool(b) = v {
+                raw.node.lock_memory = Some(*b);
             }
         }
         "joint_states_topic" | "command_topic" | "output" => {
