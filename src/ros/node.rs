@@ -91,6 +91,8 @@ struct LoopStats {
     overruns: u64,
     rate_hz: f64,
     wall_s: f64,
+    /// The process's CPU [% of a core] over the same `wall_s`.
+    cpu_percent: f64,
 }
 
 /// What the publisher thread publishes on.
@@ -143,11 +145,7 @@ impl Publishers {
 
     /// The publisher thread: everything that allocates or may wait on DDS, off the control
     /// thread. It runs until [`Out::Shutdown`] or until every sender is gone.
-    fn spawn(
-        mut self,
-        queue: Receiver<Out>,
-        cpu0: f64,
-    ) -> Result<std::thread::JoinHandle<()>, RosError> {
+    fn spawn(mut self, queue: Receiver<Out>) -> Result<std::thread::JoinHandle<()>, RosError> {
         std::thread::Builder::new()
             .name("setik-publish".into())
             .spawn(move || {
@@ -170,7 +168,7 @@ impl Publishers {
                                     .record(done.saturating_duration_since(at).as_secs_f64() * 1e6);
                             }
                         }
-                        Out::Final(l) => report_stats(&l, &to_publish, &state_to_command, cpu0),
+                        Out::Final(l) => report_stats(&l, &to_publish, &state_to_command),
                         Out::Status(s) => self.status(&s),
                         Out::Event(e) => {
                             let text = event_text(&e);
@@ -412,9 +410,8 @@ pub async fn run(
     }));
     let stop = Arc::new(AtomicBool::new(false));
     let (goal_tx, goal_rx) = mpsc::channel::<GoalMsg>();
-    let cpu0 = stats::cpu_seconds();
     let (out_tx, out_rx) = mpsc::sync_channel::<Out>(64);
-    let publisher = Publishers::new(&mut node, &cfg, log.clone())?.spawn(out_rx, cpu0)?;
+    let publisher = Publishers::new(&mut node, &cfg, log.clone())?.spawn(out_rx)?;
     let (switch_tx, switch_rx) = mpsc::channel::<Box<Prepared>>();
 
     // Parameter services: answered on tokio from the configuration they own; an accepted
@@ -666,18 +663,17 @@ pub async fn publish_floor(
         if let Err(e) = super::realtime::set_fifo(priority) {
             log.warn(&e);
         }
-        let (cpu0, t0) = (stats::cpu_seconds(), Instant::now());
-        let cpu = move || (stats::cpu_seconds() - cpu0) / t0.elapsed().as_secs_f64() * 100.0;
+        let cpu = stats::CpuMeter::start();
         if from_loop {
             let lateness = stats::deadline_loop(rate_hz, seconds, || publishers.cmd.publish(&zero));
-            return Ok((lateness, cpu()));
+            return Ok((lateness, cpu.percent()));
         }
         let (out, queue) = mpsc::sync_channel::<Out>(64);
-        let publisher = publishers.spawn(queue, f64::NAN)?;
+        let publisher = publishers.spawn(queue)?;
         let lateness = stats::deadline_loop(rate_hz, seconds, || {
             let _ = out.try_send(Out::Command(zero, Instant::now(), None));
         });
-        let cpu = cpu();
+        let cpu = cpu.percent();
         let _ = out.send(Out::Shutdown);
         let _ = publisher.join();
         Ok((lateness, cpu))
@@ -710,6 +706,8 @@ fn control_loop(
     let mut period = Duration::from_secs_f64(1.0 / rate_hz);
     let mut status_every = (rate_hz / status_rate_hz).round().max(1.0) as u64;
     let start = Instant::now();
+    // The CPU over the loop's own window, the one `wall_s` measures (setup excluded).
+    let cpu = stats::CpuMeter::start();
     // Deadlines are t0 + k·period; a rate change starts a new series at the next deadline.
     let mut t0 = start;
     let mut last_status = Status::WaitingForState;
@@ -859,6 +857,7 @@ fn control_loop(
         overruns,
         rate_hz,
         wall_s: start.elapsed().as_secs_f64(),
+        cpu_percent: cpu.percent(),
     })));
     let _ = out.send(Out::Shutdown);
 }
@@ -961,8 +960,8 @@ fn set_parameters(
 }
 
 /// Print the timing at exit (stderr) and write it to `$SETIK_STATS_JSON` if set.
-fn report_stats(l: &LoopStats, to_publish: &Histogram, state_to_command: &Histogram, cpu0: f64) {
-    let cpu = (stats::cpu_seconds() - cpu0) / l.wall_s.max(1e-9) * 100.0;
+fn report_stats(l: &LoopStats, to_publish: &Histogram, state_to_command: &Histogram) {
+    let cpu = l.cpu_percent;
     let (rss, peak) = stats::rss_mb();
     eprintln!(
         "setik: {:.0} Hz for {:.1} s: loop lateness p50 {:.0} µs p99 {:.0} µs p99.9 {:.0} µs ({} overruns); step p50 {:.1} µs p99 {:.1} µs; \

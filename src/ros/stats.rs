@@ -97,6 +97,28 @@ pub fn cpu_seconds() -> f64 {
     (ticks(11) + ticks(12)) / 100.0
 }
 
+/// This process's CPU use over a window, in % of one core.
+#[derive(Debug, Clone, Copy)]
+pub struct CpuMeter {
+    cpu0: f64,
+    t0: Instant,
+}
+
+impl CpuMeter {
+    /// Open the window now. Reads /proc (allocates): at setup, not in a cycle.
+    pub fn start() -> Self {
+        Self {
+            cpu0: cpu_seconds(),
+            t0: Instant::now(),
+        }
+    }
+
+    /// CPU [% of a core] since [`Self::start`]; NaN where /proc is not. Reads /proc too.
+    pub fn percent(&self) -> f64 {
+        (cpu_seconds() - self.cpu0) / self.t0.elapsed().as_secs_f64().max(1e-9) * 100.0
+    }
+}
+
 /// Resident memory now and at peak [MB], from /proc/self/status; NaN elsewhere.
 pub fn rss_mb() -> (f64, f64) {
     let Ok(s) = std::fs::read_to_string("/proc/self/status") else {
