@@ -13,11 +13,8 @@ last line is "N passed, M failed".
 import copy
 import math
 import os
-import signal
-import subprocess
 import sys
 import time
-import traceback
 
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
@@ -33,13 +30,8 @@ sys.path.insert(0, os.path.join(ROOT, "launch_scripts"))
 
 import ros2_types as M  # noqa: E402
 import setik_common  # noqa: E402
+from harness import FINGERS, HOME, JOINTS, ROOT, Domains, Setik, run_tests  # noqa: E402
 
-BIN = os.environ.get("SETIK_BIN", os.path.join(ROOT, "target", "release", "setik"))
-HOME = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88]
-JOINTS = [f"j2s7s300_joint_{i}" for i in range(1, 8)]
-FINGERS = [f"j2s7s300_joint_finger_{i}" for i in range(1, 4)] + [
-    f"j2s7s300_joint_finger_tip_{i}" for i in range(1, 4)
-]
 # ROS 2 defaults: reliable, volatile, keep-last 10; XCDR1 as the ROS 2 RMWs use.
 RELIABLE = Qos(
     Policy.Reliability.Reliable(duration(seconds=1)),
@@ -60,26 +52,7 @@ ROSOUT = Qos(
     Policy.DataRepresentation(use_cdrv0_representation=True),
 )
 
-_domain = [40 + os.getpid() % 20]
-
-
-class Setik:
-    """A setik process on `domain`, stopped with SIGINT."""
-
-    def __init__(self, domain, *args, env=None):
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_LOCALHOST_ONLY="1", **(env or {}))
-        self.log = open(os.path.join("/tmp", f"setik_interop_{domain}_{args[0]}.log"), "w")
-        self.proc = subprocess.Popen([BIN, *args], env=env, stdout=self.log, stderr=subprocess.STDOUT, cwd=ROOT)
-
-    def stop(self):
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                return self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                return self.proc.wait()
-        return self.proc.returncode
+DOMAINS = Domains(40)
 
 
 class Peer:
@@ -129,8 +102,7 @@ def joint_state(q, names=JOINTS, extra=()):
 
 
 def next_domain():
-    _domain[0] += 1
-    return _domain[0]
+    return DOMAINS.next()
 
 
 class ParamClient:
@@ -712,25 +684,5 @@ def test_discovery_range_off_and_subnet():
     assert "MOON" in log and "LOCALHOST" in log, log
 
 
-def main():
-    if not os.path.exists(BIN):
-        print(f"setik binary not found at {BIN}: build with cargo build --release", file=sys.stderr)
-        return 2
-    tests = [(n, f) for n, f in sorted(globals().items()) if n.startswith("test_") and callable(f)]
-    passed = failed = 0
-    for name, f in tests:
-        t0 = time.time()
-        try:
-            f()
-            passed += 1
-            print(f"test {name} ... ok ({time.time() - t0:.1f} s)", flush=True)
-        except Exception:  # noqa: BLE001 - report every failure and continue
-            failed += 1
-            print(f"test {name} ... FAILED", flush=True)
-            traceback.print_exc()
-    print(f"{passed} passed, {failed} failed")
-    return 0 if failed == 0 else 1
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_tests(globals()))

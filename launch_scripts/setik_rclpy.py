@@ -1,0 +1,65 @@
+"""rclpy helpers shared by the scripts in launch_scripts/: what every script that talks to the
+setik node has to get right on a real ROS 2 client (rclpy Jazzy, rmw_fastrtps_cpp by default).
+
+- Ctrl-C: Jazzy's rclpy installs its own SIGINT handler, which shuts the context down. `spin()`
+  then raises KeyboardInterrupt or ExternalShutdownException, and a later `rclpy.shutdown()`
+  raises RCLError ("rcl_shutdown already called"). `main()` below catches both, and shuts down
+  with `try_shutdown()`, so Ctrl-C exits 0 with no traceback.
+- Discovery: a publisher used right after it is created loses what it sends until the node's
+  subscription has matched it (durability is volatile). `wait_for_subscribers()` waits for the
+  match, with a timeout and an error that says what to check.
+"""
+
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+
+class SetikScriptError(RuntimeError):
+    """A script could not do its job; the message says what was missing and what to check."""
+
+
+def wait_for_subscribers(node, publisher, timeout_s, what):
+    """Spin `node` until `publisher` has a matched subscription, else raise SetikScriptError."""
+    end = time.monotonic() + timeout_s
+    while publisher.get_subscription_count() == 0:
+        if time.monotonic() > end or not rclpy.ok():
+            raise SetikScriptError(
+                f"no subscriber on {publisher.topic_name} after {timeout_s:g} s: is {what} running, "
+                "on the same ROS_DOMAIN_ID and discovery range?"
+            )
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
+def wait_for_message(node, msg_type, topic, timeout_s, what, qos=10):
+    """The first message on `topic` (spinning `node`), else raise SetikScriptError."""
+    got = []
+    sub = node.create_subscription(msg_type, topic, got.append, qos)
+    try:
+        end = time.monotonic() + timeout_s
+        while not got:
+            if time.monotonic() > end or not rclpy.ok():
+                raise SetikScriptError(f"nothing on {topic} after {timeout_s:g} s: is {what} running?")
+            rclpy.spin_once(node, timeout_sec=0.05)
+        return got[0]
+    finally:
+        node.destroy_subscription(sub)
+
+
+def main(body):
+    """Run body() inside rclpy.init()/try_shutdown(); exit 0 on Ctrl-C, 1 with the message on a
+    SetikScriptError (no traceback: the message is the whole story)."""
+    rclpy.init()
+    status = 0
+    try:
+        body()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SetikScriptError as e:
+        print(f"error: {e}", file=sys.stderr)
+        status = 1
+    finally:
+        rclpy.try_shutdown()
+    sys.exit(status)

@@ -1,0 +1,414 @@
+#!/usr/bin/env python3
+"""Tests of `setik run`, `setik loopback` and the project's own rclpy scripts against a real ROS 2
+client: rclpy Jazzy on rmw_fastrtps_cpp (Fast DDS, the default RMW), from the ROS 2 pip wheels.
+What a user does with the `ros2` CLI is done here with rclpy's own graph, parameter-client and
+subscription APIs (the wheels have no ros2cli).
+
+Run with the venv's python inside ../shared/netns-run (tests/run.sh does both). Exit status 0
+when every test passes; the last line is "N passed, M failed".
+"""
+
+import copy
+import importlib.util
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from harness import BIN, HOME, JOINTS, ROOT, Domains, Setik, run_tests  # noqa: E402
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rcl_interfaces.msg import Log, ParameterType  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+
+PYTHON = sys.executable
+SCRIPTS = os.path.join(ROOT, "launch_scripts")
+DOMAINS = Domains(70)
+# /rosout as rcl publishes it: reliable, transient-local, keep-last 1000.
+ROSOUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def setik(domain, *args):
+    return Setik(domain, *args, tag="rclpy")
+
+
+class Client:
+    """One rclpy context and node on `domain`, spun on its own thread (a peer that plays a robot
+    must not depend on a busy executor's timers)."""
+
+    def __init__(self, domain, name="setik_rclpy_peer"):
+        self.context = rclpy.Context()
+        # Signal handlers are the scripts' business (tested there), not the peer's.
+        rclpy.init(context=self.context, domain_id=domain,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.lock = threading.Lock()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception:  # noqa: BLE001 - the context was shut down under the executor
+            pass
+
+    def collect(self, msg_type, topic, qos=10):
+        """A list that fills with every message received on `topic`."""
+        got = []
+        self.node.create_subscription(msg_type, topic, got.append, qos)
+        return got
+
+    def close(self):
+        self.context.try_shutdown()
+        self.thread.join(timeout=5)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def wait(pred, timeout, what):
+    end = time.time() + timeout
+    while time.time() < end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def future_result(future, timeout, what):
+    wait(future.done, timeout, what)
+    return future.result()
+
+
+class Robot:
+    """Plays a joint_states publisher (as a driver does) at 100 Hz from its own thread."""
+
+    def __init__(self, client, q=HOME):
+        self.pub = client.node.create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
+        self.q = list(q)
+        self.running = True
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        while self.running:
+            m = JointState()
+            m.name = JOINTS
+            m.position = self.q
+            m.velocity = [0.0] * len(JOINTS)
+            try:
+                self.pub.publish(m)
+            except Exception:  # noqa: BLE001 - the context went away: stop
+                return
+            time.sleep(0.01)
+
+    def stop(self):
+        self.running = False
+        self.thread.join(timeout=2)
+
+
+# --- the graph: what `ros2 node list`, `ros2 topic list -t`, `ros2 service list -t` show -------
+
+def test_node_topics_and_services_in_the_rclpy_graph():
+    d = DOMAINS.next()
+    node = setik(d, "run")
+    try:
+        with Client(d) as c:
+            wait(lambda: ("ik_controller", "/") in c.node.get_node_names_and_namespaces(), 20,
+                 "ik_controller in get_node_names_and_namespaces")
+            want_topics = {
+                "/joint_states": "sensor_msgs/msg/JointState",
+                "/ik_controller/waypoint": "geometry_msgs/msg/PoseStamped",
+                "/ik_controller/path": "geometry_msgs/msg/PoseArray",
+                "/ik_controller/ee_pose": "geometry_msgs/msg/PoseStamped",
+                "/ik_controller/events": "std_msgs/msg/String",
+                "/forward_velocity_controller/commands": "std_msgs/msg/Float64MultiArray",
+                "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+                "/rosout": "rcl_interfaces/msg/Log",
+                "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
+            }
+
+            def topics_seen():
+                have = dict(c.node.get_topic_names_and_types())
+                return all(t in have and ty in have[t] for t, ty in want_topics.items()) and have
+
+            have = wait(topics_seen, 20, f"topics {sorted(want_topics)}")
+            want_services = {f"/ik_controller/{s}": f"rcl_interfaces/srv/{t}" for s, t in (
+                ("get_parameters", "GetParameters"), ("set_parameters", "SetParameters"),
+                ("set_parameters_atomically", "SetParametersAtomically"),
+                ("list_parameters", "ListParameters"), ("describe_parameters", "DescribeParameters"),
+                ("get_parameter_types", "GetParameterTypes"))}
+
+            def services_seen():
+                have = dict(c.node.get_service_names_and_types())
+                return all(s in have and ty in have[s] for s, ty in want_services.items()) and have
+
+            wait(services_seen, 20, f"services {sorted(want_services)}")
+            # Per node, as `ros2 node info` reads them (from ros_discovery_info).
+            pubs = dict(c.node.get_publisher_names_and_types_by_node("ik_controller", "/"))
+            subs = dict(c.node.get_subscriber_names_and_types_by_node("ik_controller", "/"))
+            assert "/forward_velocity_controller/commands" in pubs and "/ik_controller/ee_pose" in pubs, pubs
+            assert "/joint_states" in subs and "/ik_controller/path" in subs, subs
+            print(f"    graph: {len(have)} topics, ik_controller publishes {len(pubs)} and subscribes {len(subs)}")
+    finally:
+        assert node.stop() == 0
+
+
+# --- a driver in rclpy: states in, commands out -------------------------------------------------
+
+def test_rclpy_driver_receives_commands_and_diagnostics():
+    d = DOMAINS.next()
+    node = setik(d, "run")
+    try:
+        with Client(d) as c:
+            cmds = c.collect(Float64MultiArray, "/forward_velocity_controller/commands")
+            diag = c.collect(DiagnosticArray, "/diagnostics")
+            ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
+            robot = Robot(c)
+            try:
+                wait(lambda: any(s.status and s.status[0].message == "running" for s in diag), 20,
+                     "/diagnostics status running")
+                wait(lambda: len(cmds) > 20, 10, "commands")
+                assert all(len(m.data) == 7 for m in cmds[-20:]), [len(m.data) for m in cmds[-20:]]
+                # The arm is held at HOME here, so the twins keep pulling it towards mid-range in
+                # the null space: non-zero, finite commands within the Jaco²'s limits (36°/s and 48°/s).
+                limits = [0.628] * 4 + [0.838] * 3
+                assert all(abs(v) <= lim + 1e-9 for m in cmds[-20:] for v, lim in zip(m.data, limits)), cmds[-1].data
+                wait(lambda: ee, 5, "ee_pose")
+                assert ee[-1].header.frame_id == "j2s7s300_link_base", ee[-1].header.frame_id
+                # The watchdog: states stop, the node says so and commands zero.
+                robot.stop()
+                wait(lambda: any(s.status and s.status[0].message.startswith("joint states stale") for s in diag[-5:]), 5,
+                     "/diagnostics stale after the states stop")
+                n = len(cmds)
+                wait(lambda: len(cmds) > n + 5, 5, "commands after the states stopped")
+                assert all(v == 0.0 for m in cmds[-5:] for v in m.data), cmds[-1].data
+            finally:
+                robot.stop()
+    finally:
+        assert node.stop() == 0
+
+
+# --- parameters: what `ros2 param list/get/set/describe` do ------------------------------------
+
+def test_parameters_through_async_parameter_client():
+    d = DOMAINS.next()
+    default = os.path.join(ROOT, "config", "jaco2_default.yaml")
+    # Another hierarchy for the same arm: the joint optimization twin pulls harder.
+    text = open(default).read().replace("../urdf/", os.path.join(ROOT, "urdf") + "/")
+    assert "twin_gain: 0.5" in text
+    other = os.path.join("/tmp", f"setik_rclpy_other_{d}.yaml")
+    with open(other, "w") as f:
+        f.write(text.replace("twin_gain: 0.5", "twin_gain: 1.0"))
+    node = setik(d, "run", default, "--ros-args", "--log-level", "info")
+    try:
+        with Client(d) as c:
+            rosout = c.collect(Log, "/rosout", ROSOUT)
+            events = c.collect(String, "/ik_controller/events")
+            robot = Robot(c)
+            try:
+                p = AsyncParameterClient(c.node, "ik_controller")
+                assert p.wait_for_services(timeout_sec=20), "the parameter services are not there"
+                names = future_result(p.list_parameters(), 10, "list_parameters").result.names
+                for n in ("rate_hz", "damping", "hierarchy", "tasks.ee_pose.gain", "velocity_limits.j2s7s300_joint_1"):
+                    assert n in names, (n, names)
+                pre = future_result(p.list_parameters(prefixes=["tasks.ee_pose"], depth=0), 10, "list prefix").result
+                assert pre.names and all(n.startswith("tasks.ee_pose.") for n in pre.names), pre.names
+
+                rate, gain = future_result(p.get_parameters(["rate_hz", "tasks.ee_pose.gain"]), 10, "get").values
+                assert rate.type == ParameterType.PARAMETER_DOUBLE and rate.double_value == 100.0, rate
+                assert list(gain.double_array_value) == [2.0, 2.0, 2.0, 1.5, 1.5, 1.5], gain
+                (desc,) = future_result(p.describe_parameters(["rate_hz"]), 10, "describe").descriptors
+                assert desc.description and not desc.read_only, desc
+                assert [(r.from_value, r.to_value) for r in desc.floating_point_range] == [(1.0, 10000.0)], desc
+                (sim,) = future_result(p.describe_parameters(["use_sim_time"]), 10, "describe").descriptors
+                assert sim.read_only, sim
+
+                # Set and read back; integers are accepted for doubles, as `ros2 param set` sends 200.
+                (r,) = future_result(p.set_parameters([Parameter("damping", value=0.03)]), 10, "set").results
+                assert r.successful, r.reason
+                (r,) = future_result(p.set_parameters([Parameter("rate_hz", value=200)]), 10, "set int").results
+                assert r.successful, r.reason
+                got = future_result(p.get_parameters(["damping", "rate_hz"]), 10, "get").values
+                assert [v.double_value for v in got] == [0.03, 200.0], got
+                # Refusals name the parameter, its value and what is allowed; nothing changes.
+                (r,) = future_result(p.set_parameters([Parameter("rate_hz", value="fast")]), 10, "refuse").results
+                assert not r.successful and "rate_hz" in r.reason and "double" in r.reason, r.reason
+                (r,) = future_result(p.set_parameters([Parameter("damping", value=-1.0)]), 10, "refuse").results
+                assert not r.successful and "damping" in r.reason and "-1" in r.reason, r.reason
+                (r,) = future_result(p.set_parameters([Parameter("use_sim_time", value=True)]), 10, "ro").results
+                assert not r.successful and "read-only" in r.reason, r.reason
+                assert future_result(p.get_parameters(["damping"]), 10, "get").values[0].double_value == 0.03
+                # Atomically: the gain alone is refused at 100 Hz (gain × period ≥ 1), with the rate it is not.
+                (r,) = future_result(p.set_parameters([Parameter("rate_hz", value=100.0)]), 10, "set").results
+                assert r.successful, r.reason
+                (r,) = future_result(p.set_parameters([Parameter("tasks.ee_pose.gain", value=300.0)]), 10, "gain").results
+                assert not r.successful and "rate_hz = 100" in r.reason, r.reason
+                r = future_result(p.set_parameters_atomically(
+                    [Parameter("rate_hz", value=400.0), Parameter("tasks.ee_pose.gain", value=300.0)]), 10, "atomic").result
+                assert r.successful, r.reason
+                r = future_result(p.set_parameters_atomically(
+                    [Parameter("rate_hz", value=100.0),
+                     Parameter("tasks.ee_pose.gain", value=[2.0, 2.0, 2.0, 1.5, 1.5, 1.5])]), 10, "atomic").result
+                assert r.successful, r.reason
+                # A hierarchy switch to another file of the same chain.
+                (r,) = future_result(p.set_parameters([Parameter("hierarchy", value=other)]), 20, "switch").results
+                assert r.successful, r.reason
+                wait(lambda: any(e.data == "hierarchy_switched" for e in events), 10, "hierarchy_switched on ~/events")
+                got = future_result(p.get_parameters(["hierarchy", "tasks.joint_limits.twin_gain"]), 10, "get").values
+                assert got[0].string_value == other and got[1].double_value == 1.0, got
+                # /rosout: the accepted and the refused changes, from the node.
+                wait(lambda: any(m.level == Log.INFO and "parameters set: damping" in m.msg for m in rosout), 5,
+                     "the info record of the damping change on /rosout")
+                warns = [m for m in rosout if m.level == Log.WARN and "refused" in m.msg and "rate_hz" in m.msg]
+                assert warns and all(m.name == "ik_controller" for m in warns), [(m.level, m.msg) for m in rosout]
+            finally:
+                robot.stop()
+    finally:
+        assert node.stop() == 0
+
+
+# --- the project's own scripts, run as a user runs them -----------------------------------------
+
+def script(name, *args, domain):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    return subprocess.Popen([PYTHON, os.path.join(SCRIPTS, name), *args], env=env, cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+class Lines:
+    """The lines a process prints, read on a thread so that a test can wait for one."""
+
+    def __init__(self, stream):
+        self.lines = []
+        self.thread = threading.Thread(target=lambda: [self.lines.append(x.rstrip("\n")) for x in stream], daemon=True)
+        self.thread.start()
+
+
+def test_publish_waypoints_and_print_events_as_a_user():
+    d = DOMAINS.next()
+    loop = setik(d, "loopback")
+    node = setik(d, "run")
+    printer = script("print_events.py", domain=d)
+    out = Lines(printer.stdout)
+    try:
+        wait(lambda: out.lines, 20, "print_events.py to start")
+        time.sleep(1.0)  # its subscription matches the node's publisher
+        t0 = time.time()
+        sender = script("publish_waypoints.py", "config/case1_square.yaml", domain=d)
+        so, se = sender.communicate(timeout=60)
+        assert sender.returncode == 0, (sender.returncode, so, se)
+        assert "sent 4 waypoints from config/case1_square.yaml" in so, so
+        done = wait(lambda: [x for x in out.lines if x.startswith("path_done")], 60, "path_done printed")
+        reached = [x for x in out.lines if x.startswith("waypoint_reached")]
+        assert len(reached) >= 3, out.lines  # the last waypoint is path_done
+        rms = float(re.search(r"rms_error_m=([0-9.e-]+)", done[0]).group(1))
+        assert rms < 1e-3, done
+        print(f"    case-1 square through publish_waypoints.py: path_done after {time.time() - t0:.1f} s, "
+              f"RMS {rms * 1e3:.2f} mm")
+        # The same file, one ~/waypoint each.
+        n = len(out.lines)
+        sender = script("publish_waypoints.py", "config/case1_square.yaml", "--waypoint", domain=d)
+        so, se = sender.communicate(timeout=60)
+        assert sender.returncode == 0, (sender.returncode, so, se)
+        wait(lambda: [x for x in out.lines[n:] if x.startswith("path_done")], 60, "path_done of the --waypoint run")
+        # Ctrl-C: exit 0 and no traceback.
+        printer.send_signal(signal.SIGINT)
+        err = printer.stderr.read()
+        assert printer.wait(timeout=10) == 0, (printer.returncode, err)
+        assert "Traceback" not in err and "RCLError" not in err, err
+    finally:
+        if printer.poll() is None:
+            printer.kill()
+        assert node.stop() == 0
+        assert loop.stop() == 0
+
+
+def test_publish_waypoints_without_a_node_fails_clearly():
+    d = DOMAINS.next()
+    sender = script("publish_waypoints.py", "config/case1_square.yaml", "--timeout", "2", domain=d)
+    so, se = sender.communicate(timeout=30)
+    assert sender.returncode == 1, (sender.returncode, so, se)
+    assert "/ik_controller/ee_pose" in se and "Traceback" not in se, se
+    bad = script("publish_waypoints.py", "config/no_such_file.yaml", domain=d)
+    so, se = bad.communicate(timeout=30)
+    assert bad.returncode == 1 and "no_such_file.yaml" in se and "Traceback" not in se, se
+
+
+def test_every_launch_script_imports_and_runs_on_real_rclpy():
+    for f in sorted(os.listdir(SCRIPTS)):
+        if not f.endswith(".py"):
+            continue
+        path = os.path.join(SCRIPTS, f)
+        if f.endswith(".launch.py"):
+            # ros2 launch files need the `launch` package, which has no pip wheel: they are
+            # checked where ROS 2 is installed (README).
+            if importlib.util.find_spec("launch") is None:
+                print(f"    {f}: no `launch` package here, not run")
+                continue
+            code = f"import runpy; runpy.run_path({path!r})['generate_launch_description']()"
+            r = subprocess.run([PYTHON, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=30)
+        elif f.startswith("setik_"):  # modules
+            r = subprocess.run([PYTHON, "-c", f"import {f[:-3]}"], cwd=SCRIPTS, capture_output=True, text=True)
+        else:
+            r = subprocess.run([PYTHON, path, "--help"], cwd=ROOT, capture_output=True, text=True, timeout=30)
+        assert r.returncode == 0 and "Traceback" not in r.stderr, (f, r.returncode, r.stderr)
+
+
+# --- the README's main command ------------------------------------------------------------------
+
+def test_readme_main_command_demo_tracks_the_square():
+    t0 = time.time()
+    r = subprocess.run([BIN, "demo"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, (r.returncode, r.stdout[-2000:], r.stderr[-2000:])
+    m = re.search(r"tracking over the square: RMS ([0-9.]+) mm, max ([0-9.]+) mm", r.stdout)
+    assert m, r.stdout
+    rms, mx = float(m.group(1)), float(m.group(2))
+    assert rms < 0.5 and mx < 2.0, m.group(0)
+    print(f"    setik demo: exit 0 in {time.time() - t0:.1f} s, {m.group(0)}")
+
+
+def test_goal_in_the_wrong_frame_is_rejected_over_rclpy():
+    d = DOMAINS.next()
+    node = setik(d, "run")
+    try:
+        with Client(d) as c:
+            events = c.collect(String, "/ik_controller/events")
+            ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
+            robot = Robot(c)
+            try:
+                wait(lambda: ee, 20, "ee_pose")
+                pub = c.node.create_publisher(PoseStamped, "/ik_controller/waypoint", 10)
+                wait(lambda: pub.get_subscription_count() > 0, 10, "the node's ~/waypoint subscription")
+                goal = copy.deepcopy(ee[-1])
+                goal.header.frame_id = "world"
+                pub.publish(goal)
+                rej = wait(lambda: [e.data for e in events if e.data.startswith("goal_rejected")], 10, "goal_rejected")
+                assert "world" in rej[0] and "j2s7s300_link_base" in rej[0], rej
+            finally:
+                robot.stop()
+    finally:
+        assert node.stop() == 0
+
+
+if __name__ == "__main__":
+    print(f"rclpy on {rclpy.utilities.get_rmw_implementation_identifier()}", flush=True)
+    sys.exit(run_tests(globals()))
