@@ -5,8 +5,8 @@
 //! `cargo bench --bench simulate`
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use setik::config::waypoints::WaypointFile;
 use setik::simulation::{simulate, SimOptions};
-use setik::waypoints::WaypointFile;
 
 fn bench(c: &mut Criterion) {
     let mut cfg = setik::config::load_default().unwrap();

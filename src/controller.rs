@@ -28,7 +28,7 @@ use crate::error::StepError;
 use crate::hierarchy::{Desired, Role};
 use crate::task::Task;
 use crate::trajectory::Trajectory;
-use crate::waypoints::{Limits, Waypoint};
+use crate::trajectory::{Limits, Waypoint};
 use crate::{Error, Solver, StepOutput};
 
 /// Why the last command was what it was.

@@ -6,6 +6,7 @@
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
+use crate::numeric::dls::Damping;
 use crate::set_based::Thresholds;
 
 /// Most rows a level may have (the 6-D pose, or a group of up to 8 joints).
@@ -74,7 +75,7 @@ pub struct Level {
     /// This level's own damping (λ_max, ε), overriding the solver's: a task whose Jacobian is
     /// small by nature (a manipulability gradient of a few 1e-2) needs a smaller ε, or it is
     /// damped, and leaks, all the time.
-    pub damping: Option<crate::solver::Damping>,
+    pub damping: Option<Damping>,
 }
 
 impl Level {

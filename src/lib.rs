@@ -15,7 +15,11 @@
 //! - [`set_based`]: thresholds and the activation logic of eqs. (10)–(12).
 //! - [`hierarchy`]: ordered levels, each a task in a [`Role`].
 //! - [`solver`]: [`Solver::new`] allocates, [`Solver::step`] does not.
-//! - [`config`]: YAML → validated [`config::Config`] (model, hierarchy, parameters).
+//! - [`numeric`]: the damped inverse ([`numeric::dls`]), a leaf that `task`, `hierarchy` and
+//!   `solver` use without importing each other.
+//! - [`config`]: YAML → validated [`config::Config`] (model, hierarchy, parameters), and the
+//!   waypoint file format ([`config::waypoints`]).
+//! - [`trajectory`]: waypoints and speed limits → σ_d(t), σ̇_d(t) for the operational task.
 //!
 //! ## Glossary (the paper's vocabulary)
 //! - **σ, σ_d, σ̃ = σ_d − σ**: task value, desired value, error. **J** = ∂σ/∂q (eq. 1).
@@ -40,6 +44,7 @@ pub mod controller;
 pub mod error;
 pub mod hierarchy;
 pub mod model;
+pub mod numeric;
 pub mod ros;
 pub mod set_based;
 pub mod sim;
@@ -48,7 +53,6 @@ pub mod solver;
 pub mod spatial;
 pub mod task;
 pub mod trajectory;
-pub mod waypoints;
 
 pub use error::{ConfigError, Error, ModelError, Result, StepError};
 pub use hierarchy::{Desired, Hierarchy, Level, Role};

@@ -8,12 +8,12 @@ use std::collections::BTreeMap;
 
 use nalgebra::Isometry3;
 
+use crate::config::waypoints::WaypointFile;
 use crate::config::Config;
 use crate::hierarchy::{Desired, Role};
 use crate::sim::{Integrator, IntegratorOptions};
 use crate::task::Task;
 use crate::trajectory::Trajectory;
-use crate::waypoints::WaypointFile;
 use crate::{Error, Solver};
 
 /// The Jaco² "Home" configuration (JACO2.md), the default start when a waypoint file for the

@@ -14,7 +14,29 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
-use crate::waypoints::{Limits, Waypoint};
+/// One waypoint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Waypoint {
+    /// Tip position in the base frame [m].
+    pub position: Vector3<f64>,
+    /// Tip orientation; `None` keeps the orientation the path has when it gets there.
+    pub orientation: Option<UnitQuaternion<f64>>,
+    /// Time to stay at the waypoint after reaching it [s].
+    pub hold_s: f64,
+}
+
+/// Speed and acceleration bounds of the generated trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// [m/s]
+    pub linear_speed: f64,
+    /// [rad/s]
+    pub angular_speed: f64,
+    /// [m/s²]
+    pub linear_acceleration: f64,
+    /// [rad/s²]
+    pub angular_acceleration: f64,
+}
 
 /// A trapezoidal time scaling of s from 0 to 1 with peak rate `v` and acceleration `a`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -10,8 +10,8 @@
 
 use std::path::PathBuf;
 
+use setik::config::waypoints::WaypointFile;
 use setik::simulation::{simulate, SimOptions, SimRecord, Summary};
-use setik::waypoints::WaypointFile;
 
 fn config_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config")

@@ -11,6 +11,7 @@
 pub mod params;
 mod schema;
 pub mod validate;
+pub mod waypoints;
 
 use std::path::{Path, PathBuf};
 
@@ -128,7 +129,7 @@ pub struct NodeConfig {
     /// Predict the state from the commands between measurements.
     pub predict_state: bool,
     /// Trajectory bounds of incoming waypoints.
-    pub limits: crate::waypoints::Limits,
+    pub limits: crate::trajectory::Limits,
     /// Follow `/clock` (rosgraph_msgs/Clock) instead of the wall clock for the controller's time
     /// (trajectories, watchdog); the loop still ticks at `rate_hz` of wall time.
     pub use_sim_time: bool,

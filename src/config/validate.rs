@@ -210,7 +210,7 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
         extra_zero_entries: n.extra_zero_entries.unwrap_or(0),
         predict_state: n.predict_state.unwrap_or(true),
         use_sim_time: n.use_sim_time.unwrap_or(false),
-        limits: crate::waypoints::Limits {
+        limits: crate::trajectory::Limits {
             linear_speed,
             angular_speed,
             linear_acceleration: pos(

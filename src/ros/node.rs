@@ -18,7 +18,7 @@ use super::{LogLevel, Logger};
 use crate::config::params::{Phase, Value};
 use crate::config::{Config, OutputAdapter};
 use crate::controller::{Controller, Event, Prepared, Status};
-use crate::waypoints::Waypoint;
+use crate::trajectory::Waypoint;
 
 /// Most joints a command carries (a 7-DOF arm plus fingers fits easily).
 pub const MAX_JOINTS: usize = 32;
@@ -253,8 +253,8 @@ pub fn goal_pose(frame_id: &str, pose: &Pose, base: &str) -> Result<Waypoint, St
     }
     let p = pose.position;
     let o = pose.orientation;
-    let position =
-        crate::waypoints::position(&[p.x, p.y, p.z]).map_err(|m| format!("position {m}"))?;
+    let position = crate::config::waypoints::position(&[p.x, p.y, p.z])
+        .map_err(|m| format!("position {m}"))?;
     let q = [o.x, o.y, o.z, o.w];
     if let Some(v) = q.iter().find(|v| !v.is_finite()) {
         return Err(format!("orientation {q:?} has the non-finite entry {v}"));

@@ -34,7 +34,6 @@
 //! `damping.max = 0` every inverse is exact (up to [`dls::LAMBDA2_FLOOR`]) and P is an exact
 //! projector; the tests check idempotence and annihilation on that path.
 
-pub mod dls;
 pub mod modes;
 
 use nalgebra::{Const, DMatrix, DVector, Dim, Isometry3, SMatrix, SVector};
@@ -42,6 +41,7 @@ use nalgebra::{Const, DMatrix, DVector, Dim, Isometry3, SMatrix, SVector};
 use crate::error::StepError;
 use crate::hierarchy::{Desired, Hierarchy, Role, MAX_ROWS};
 use crate::model::{forward_kinematics, Data, Model};
+use crate::numeric::dls;
 use crate::set_based::Band;
 use crate::spatial::{orientation_error, position_error};
 use crate::task::{manipulability, Task};
@@ -64,7 +64,8 @@ macro_rules! dispatch_rows {
     };
 }
 
-pub use dls::Damping;
+/// Re-exported: the solver's parameters name it.
+pub use crate::numeric::dls::Damping;
 
 /// How the levels are combined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

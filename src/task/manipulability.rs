@@ -14,7 +14,7 @@
 use nalgebra::{Const, DVector, Dim, SMatrix, SVector};
 
 use crate::model::{forward_kinematics, jacobian_derivative_column, Data, Model};
-use crate::solver::dls::SmallSymmetric;
+use crate::numeric::dls::SmallSymmetric;
 
 /// Which Jacobian the measure is of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -104,7 +104,7 @@ pub fn started_controller(
     let mut cmd = vec![0.0; q.len()];
     c.measurement(&q, 0.0).unwrap();
     c.tick(0.0, &mut cmd);
-    let goal = setik::waypoints::Waypoint {
+    let goal = setik::trajectory::Waypoint {
         position: c.output().tip.translation.vector + nalgebra::Vector3::new(0.0, 0.05, -0.03),
         orientation: None,
         hold_s: 0.0,

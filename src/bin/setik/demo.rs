@@ -6,12 +6,12 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context as _, Result};
 use futures::StreamExt;
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
+use setik::config::waypoints::WaypointFile;
 use setik::config::Config;
 use setik::ros::loopback::{Hold, LoopbackOptions};
 use setik::ros::msg::{Header, Pose, PoseArray, PoseStamped, StringMsg, Time};
 use setik::ros::node::pose_from_msg;
 use setik::ros::Network;
-use setik::waypoints::WaypointFile;
 
 pub(crate) fn loopback_options(
     cfg: &Config,

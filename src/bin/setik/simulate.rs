@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use setik::config::waypoints::WaypointFile;
 use setik::simulation::{simulate, SimOptions, SimRecord};
-use setik::waypoints::WaypointFile;
 
 /// A progress bar on stderr when it is a terminal.
 fn progress_bar(label: &str) -> impl FnMut(f64) + '_ {

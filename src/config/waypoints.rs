@@ -1,4 +1,6 @@
 //! Waypoint files: an end-effector path for `setik simulate` and for the ROS 2 node's scripts.
+//! The file format lives with the other YAML formats; what it produces ([`Waypoint`],
+//! [`Limits`]) belongs to [`crate::trajectory`], which so does not depend on the configuration.
 //!
 //! ```yaml
 //! frame: j2s7s300_link_base        # the chain's base link
@@ -16,31 +18,8 @@
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
+use crate::trajectory::{Limits, Waypoint};
 use crate::ConfigError;
-
-/// One waypoint.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Waypoint {
-    /// Tip position in the base frame [m].
-    pub position: Vector3<f64>,
-    /// Tip orientation; `None` keeps the orientation the path has when it gets there.
-    pub orientation: Option<UnitQuaternion<f64>>,
-    /// Time to stay at the waypoint after reaching it [s].
-    pub hold_s: f64,
-}
-
-/// Speed and acceleration bounds of the generated trajectory.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Limits {
-    /// [m/s]
-    pub linear_speed: f64,
-    /// [rad/s]
-    pub angular_speed: f64,
-    /// [m/s²]
-    pub linear_acceleration: f64,
-    /// [rad/s²]
-    pub angular_acceleration: f64,
-}
 
 /// A validated waypoint file.
 #[derive(Debug, Clone, PartialEq)]
