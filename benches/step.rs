@@ -8,7 +8,7 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use setik::{Desired, Solver};
+use setik::{Solver, Target};
 
 const HOME: [f64; 7] = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88];
 
@@ -25,8 +25,7 @@ fn bench_case(c: &mut Criterion, name: &str, q: [f64; 7]) {
         Translation3::from(out.tip.translation.vector + Vector3::new(0.03, -0.02, 0.01)),
         UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.1, 0.05)) * out.tip.rotation,
     );
-    s.set_desired(pose, Desired::Pose(target), &[0.0; 6])
-        .unwrap();
+    s.set_target(pose, Target::Pose(target), &[0.0; 6]).unwrap();
     s.step(&q, &mut out).unwrap();
     let in_band = out.in_band_count;
     assert_eq!(

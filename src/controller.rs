@@ -25,8 +25,8 @@ use nalgebra::Isometry3;
 
 use crate::config::Config;
 use crate::error::StepError;
-use crate::hierarchy::{Desired, Role};
-use crate::task::Task;
+use crate::hierarchy::Role;
+use crate::task::{Target, Task};
 use crate::trajectory::Trajectory;
 use crate::trajectory::{Limits, Waypoint};
 use crate::{Error, Solver, StepOutput};
@@ -108,7 +108,8 @@ pub struct Prepared {
     solver: Solver,
     out: StepOutput,
     op_level: usize,
-    op_task: Task,
+    /// The first manipulability level, for the diagnostics.
+    manipulability_level: Option<usize>,
     options: ControllerOptions,
     lower: Vec<f64>,
     upper: Vec<f64>,
@@ -129,7 +130,7 @@ impl Prepared {
             .hierarchy()
             .levels
             .iter()
-            .position(|l| matches!(l.role, Role::Equality) && !l.task.is_scalar())
+            .position(|l| matches!(l.role(), Role::Equality) && !l.task().is_scalar())
         else {
             return Err(Error::Invalid(
                 "the hierarchy has no equality position/orientation/pose level for the goals"
@@ -139,7 +140,11 @@ impl Prepared {
         Ok(Self {
             out: solver.output(),
             op_level,
-            op_task: solver.hierarchy().levels[op_level].task.clone(),
+            manipulability_level: solver
+                .hierarchy()
+                .levels
+                .iter()
+                .position(|l| matches!(l.task(), Task::Manipulability(_))),
             options: ControllerOptions::from_config(cfg),
             lower: cfg.model.joints.iter().map(|j| j.lower).collect(),
             upper: cfg.model.joints.iter().map(|j| j.upper).collect(),
@@ -156,13 +161,10 @@ impl Prepared {
 
     /// Set the operational task's target and feed-forward from a trajectory sample, then step.
     fn track(&mut self, s: &crate::trajectory::Sample, q: &[f64]) -> Result<(), StepError> {
-        let (desired, ff): (Desired, &[f64]) = match self.op_task {
-            Task::Position => (Desired::Position(s.pose.translation.vector), &s.twist[..3]),
-            Task::Orientation => (Desired::Orientation(s.pose.rotation), &s.twist[3..]),
-            _ => (Desired::Pose(s.pose), &s.twist[..]),
-        };
-        // Cannot fail: the pose is finite and fits the frame task.
-        let _ = self.solver.set_desired(self.op_level, desired, ff);
+        // Cannot fail: the pose and twist are finite, and a frame task takes its part of both.
+        let _ = self
+            .solver
+            .set_target(self.op_level, Target::Pose(s.pose), &s.twist);
         self.solver.step(q, &mut self.out)
     }
 }
@@ -271,6 +273,14 @@ impl Controller {
     /// running).
     pub fn output(&self) -> &StepOutput {
         &self.active.out
+    }
+
+    /// Manipulability w of the running hierarchy's first manipulability level at the last step,
+    /// NaN if it has none.
+    pub fn manipulability(&self) -> f64 {
+        self.active
+            .manipulability_level
+            .map_or(f64::NAN, |k| self.active.out.value[k])
     }
 
     /// The running hierarchy's options.

@@ -3,32 +3,14 @@
 //!
 //! The paper's recommended shape (§III, its Fig. 2) is: safety tasks as set-based levels on top,
 //! the operational task in the middle, and one optimization "twin" per safety task at the bottom.
-
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+//!
+//! A [`Level`] is valid by construction ([`Level::new`] and its builders check it, its fields
+//! are private), so the solver takes it as it is.
 
 use crate::numeric::dls::Damping;
 use crate::set_based::Thresholds;
-
-/// Most rows a level may have (the 6-D pose, or a group of up to 8 joints).
-pub const MAX_ROWS: usize = 8;
-use crate::task::Task;
-
-/// The desired value of an equality or optimization level.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Desired {
-    /// Not set yet: the solver takes the current value at the next step (no jump at start).
-    HoldCurrent,
-    /// Desired tip position [m] (position task).
-    Position(Vector3<f64>),
-    /// Desired tip orientation (orientation task).
-    Orientation(UnitQuaternion<f64>),
-    /// Desired tip pose (pose task).
-    Pose(Isometry3<f64>),
-    /// Desired scalar (joint position [rad or m], manipulability).
-    Scalar(f64),
-    /// Desired positions of a group of joints (the first `task.dim()` entries) [rad or m].
-    Joints([f64; MAX_ROWS]),
-}
+pub use crate::task::MAX_ROWS;
+use crate::task::{Target, Task, TaskError};
 
 /// How the hierarchy uses a level's task.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,45 +39,223 @@ impl Role {
     }
 }
 
-/// One level of the hierarchy.
-#[derive(Debug, Clone)]
+/// A level that cannot be built: which level, and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum LevelError {
+    /// The task refused its target or its rows.
+    #[error("level {level:?}: {source}")]
+    Task {
+        /// The level's name.
+        level: String,
+        /// Why.
+        source: TaskError,
+    },
+    /// A task of more than one row in the set-based role.
+    #[error(
+        "level {level:?}: a {task} task ({rows} rows) cannot be set-based; only 1-row tasks can"
+    )]
+    NotScalar {
+        /// The level's name.
+        level: String,
+        /// The task's YAML name.
+        task: &'static str,
+        /// Its rows.
+        rows: usize,
+    },
+    /// A set-based level given a target.
+    #[error("level {level:?} is set-based: its desired value is its safety threshold (eq. 10)")]
+    SetBasedTarget {
+        /// The level's name.
+        level: String,
+    },
+    /// A negative or non-finite gain, or the wrong number of gains.
+    #[error("level {level:?}: {message}")]
+    Gain {
+        /// The level's name.
+        level: String,
+        /// The gains and what is allowed.
+        message: String,
+    },
+    /// A damping parameter negative or not finite.
+    #[error("level {level:?}: damping max = {max}, threshold = {threshold}: both must be finite and ≥ 0")]
+    Damping {
+        /// The level's name.
+        level: String,
+        /// λ_max.
+        max: f64,
+        /// ε.
+        threshold: f64,
+    },
+}
+
+/// One level of the hierarchy: a task (with its target) in a role, its gains and its damping.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Level {
-    /// Unique name (the YAML `name`, with `/<joint>` for expanded joint limits and `/twin` for twins).
-    pub name: String,
-    /// What the task is.
-    pub task: Task,
-    /// How it is used.
-    pub role: Role,
-    /// Diagonal gain K per row [1/s]; only the first `task.dim()` entries are used.
-    pub gain: [f64; MAX_ROWS],
-    /// Desired value σ_d (equality and optimization levels; ignored by set-based ones).
-    pub desired: Desired,
-    /// Feed-forward σ̇_d per row ([m/s; rad/s] for frame tasks), first `task.dim()` entries used.
-    pub feedforward: [f64; MAX_ROWS],
-    /// This level's own damping (λ_max, ε), overriding the solver's: a task whose Jacobian is
-    /// small by nature (a manipulability gradient of a few 1e-2) needs a smaller ε, or it is
-    /// damped, and leaks, all the time.
-    pub damping: Option<Damping>,
+    name: String,
+    task: Task,
+    role: Role,
+    gain: [f64; MAX_ROWS],
+    damping: Option<Damping>,
 }
 
 impl Level {
-    /// A level with a uniform gain and no feed-forward, holding its current value.
-    pub fn new(name: impl Into<String>, task: Task, role: Role, gain: f64) -> Self {
+    /// A level with gain `gain` on every row and no damping of its own. The task keeps the
+    /// target it was built with (none: it holds its current value at the first step).
+    ///
+    /// # Errors
+    /// [`LevelError`] if the task has no row or more than [`MAX_ROWS`], a set-based task has
+    /// more than one row or a target, or the gain is negative or not finite.
+    pub fn new(
+        name: impl Into<String>,
+        task: Task,
+        role: Role,
+        gain: f64,
+    ) -> Result<Self, LevelError> {
+        let name = name.into();
+        let rows = task.dim();
+        if rows == 0 || rows > MAX_ROWS {
+            return Err(LevelError::Task {
+                level: name,
+                source: TaskError::Rows {
+                    task: task.type_name(),
+                    rows,
+                },
+            });
+        }
+        if matches!(role, Role::SetBased(_)) {
+            if rows != 1 {
+                return Err(LevelError::NotScalar {
+                    level: name,
+                    task: task.type_name(),
+                    rows,
+                });
+            }
+            if task.target().is_some() {
+                return Err(LevelError::SetBasedTarget { level: name });
+            }
+        }
         Self {
-            name: name.into(),
+            name,
             task,
             role,
-            gain: [gain; MAX_ROWS],
-            desired: Desired::HoldCurrent,
-            feedforward: [0.0; MAX_ROWS],
+            gain: [0.0; MAX_ROWS],
             damping: None,
         }
+        .with_gains(&[gain])
     }
 
-    /// Builder: set the desired value.
-    pub fn with_desired(mut self, desired: Desired) -> Self {
-        self.desired = desired;
-        self
+    /// Builder: per-row gains K [1/s], one per row, or one for every row.
+    ///
+    /// # Errors
+    /// [`LevelError::Gain`] for another count, or a gain negative or not finite.
+    pub fn with_gains(mut self, gains: &[f64]) -> Result<Self, LevelError> {
+        let m = self.task.dim();
+        if gains.len() != 1 && gains.len() != m {
+            return Err(LevelError::Gain {
+                level: self.name,
+                message: format!("{} gains for {m} rows: give 1 or {m}", gains.len()),
+            });
+        }
+        if let Some(g) = gains.iter().find(|g| !(g.is_finite() && **g >= 0.0)) {
+            return Err(LevelError::Gain {
+                level: self.name,
+                message: format!("gain {g} must be finite and ≥ 0"),
+            });
+        }
+        for (r, k) in self.gain.iter_mut().enumerate().take(m) {
+            *k = gains[r.min(gains.len() - 1)];
+        }
+        Ok(self)
+    }
+
+    /// Builder: this level's own damping (λ_max, ε), overriding the solver's: a task whose
+    /// Jacobian is small by nature (a manipulability gradient of a few 1e-2) needs a smaller ε,
+    /// or it is damped, and leaks, all the time.
+    ///
+    /// # Errors
+    /// [`LevelError::Damping`] if either is negative or not finite.
+    pub fn with_damping(mut self, damping: Damping) -> Result<Self, LevelError> {
+        let ok = |v: f64| v.is_finite() && v >= 0.0;
+        if !(ok(damping.max) && ok(damping.threshold)) {
+            return Err(LevelError::Damping {
+                level: self.name,
+                max: damping.max,
+                threshold: damping.threshold,
+            });
+        }
+        self.damping = Some(damping);
+        Ok(self)
+    }
+
+    /// Builder: the task's target, with zero feed-forward.
+    ///
+    /// # Errors
+    /// [`LevelError::SetBasedTarget`] for a set-based level; [`LevelError::Task`] if the task
+    /// refuses the target.
+    pub fn with_target(mut self, target: Target) -> Result<Self, LevelError> {
+        let zero = [0.0; MAX_ROWS];
+        let m = self.task.dim();
+        self.set_target(target, &zero[..m])?;
+        Ok(self)
+    }
+
+    /// Set the task's σ_d and σ̇_d (see [`Task::set_target`]). Allocation-free on success.
+    ///
+    /// # Errors
+    /// As [`Level::with_target`]; the target is then unchanged.
+    pub fn set_target(&mut self, target: Target, rate: &[f64]) -> Result<(), LevelError> {
+        if matches!(self.role, Role::SetBased(_)) {
+            return Err(LevelError::SetBasedTarget {
+                level: self.name.clone(),
+            });
+        }
+        self.task
+            .set_target(target, rate)
+            .map_err(|source| LevelError::Task {
+                level: self.name.clone(),
+                source,
+            })
+    }
+
+    /// Unique name (the YAML `name`, with `/<joint>` for expanded joint limits and `/twin` for
+    /// twins).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// What the task is, with its target.
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// The task, for the solver's evaluation and target updates (its kind and rows are fixed).
+    pub(crate) fn task_mut(&mut self) -> &mut Task {
+        &mut self.task
+    }
+
+    /// How it is used.
+    pub fn role(&self) -> &Role {
+        &self.role
+    }
+
+    /// Diagonal gain K, one per row [1/s].
+    pub fn gain(&self) -> &[f64] {
+        &self.gain[..self.task.dim()]
+    }
+
+    /// This level's own damping, if it has one (else the solver's).
+    pub fn damping(&self) -> Option<Damping> {
+        self.damping
+    }
+
+    /// The task's desired value σ_d; `None` while it holds its current value, and for a
+    /// set-based level (whose desired value is its safety threshold, eq. 10).
+    pub fn target(&self) -> Option<Target> {
+        match self.role {
+            Role::SetBased(_) => None,
+            _ => self.task.target(),
+        }
     }
 
     /// The set-based thresholds, for set-based levels.

@@ -11,10 +11,14 @@
 //! A pure core, no clock, logging or ROS:
 //! - [`model`]: the serial chain from a URDF ([`Model`], immutable) and its scratch ([`Data`]);
 //!   forward kinematics, geometric Jacobian and its derivative.
-//! - [`task`]: what a task is: σ(q), J(q) ([`Task`]).
+//! - [`task`]: what a task is: σ(q), J(q) and its target σ_d, σ̇_d ([`Task`], [`Target`]). Each
+//!   kind is a struct in its own file that owns its target and has one evaluation writing σ,
+//!   σ̃ and the Jacobian rows into the solver's buffers ([`task::Kind`]).
 //! - [`set_based`]: thresholds and the activation logic of eqs. (10)–(12).
-//! - [`hierarchy`]: ordered levels, each a task in a [`Role`].
-//! - [`solver`]: [`Solver::new`] allocates, [`Solver::step`] does not.
+//! - [`hierarchy`]: ordered levels, each a task in a [`Role`]; a [`Level`] is valid by
+//!   construction ([`Level::new`]).
+//! - [`solver`]: [`Solver::new`] allocates, [`Solver::step`] does not. It keeps band → mode
+//!   search → composition → saturation and names no task kind.
 //! - [`numeric`]: the damped inverse ([`numeric::dls`]), a leaf that `task`, `hierarchy` and
 //!   `solver` use without importing each other.
 //! - [`config`]: YAML → validated [`config::Config`] (model, hierarchy, parameters), and the
@@ -55,7 +59,7 @@ pub mod task;
 pub mod trajectory;
 
 pub use error::{ConfigError, Error, ModelError, Result, StepError};
-pub use hierarchy::{Desired, Hierarchy, Level, Role};
+pub use hierarchy::{Hierarchy, Level, LevelError, Role};
 pub use model::{Data, Model};
 pub use solver::{Composition, Solver, SolverParams, StepOutput};
-pub use task::Task;
+pub use task::{Target, Task, TaskError};

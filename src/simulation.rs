@@ -10,9 +10,9 @@ use nalgebra::Isometry3;
 
 use crate::config::waypoints::WaypointFile;
 use crate::config::Config;
-use crate::hierarchy::{Desired, Role};
+use crate::hierarchy::Role;
 use crate::sim::{Integrator, IntegratorOptions};
-use crate::task::Task;
+use crate::task::{Target, Task};
 use crate::trajectory::Trajectory;
 use crate::{Error, Solver};
 
@@ -119,7 +119,7 @@ fn operational_level(solver: &Solver) -> Option<usize> {
         .hierarchy()
         .levels
         .iter()
-        .position(|l| matches!(l.role, Role::Equality) && !l.task.is_scalar())
+        .position(|l| matches!(l.role(), Role::Equality) && !l.task().is_scalar())
 }
 
 /// The start configuration: the file's `initial_q`, the Jaco² Home for a j2s7s300 chain, else
@@ -187,7 +187,6 @@ pub fn simulate(
                 .into(),
         ));
     };
-    let op_task = solver.hierarchy().levels[op].task.clone();
     let dt = 1.0 / cfg.timing.rate_hz;
     let q0 = initial_q(cfg, wp)?;
     let mut arm = Integrator::new(
@@ -211,7 +210,7 @@ pub fn simulate(
 
     let levels = &solver.hierarchy().levels;
     let nl = levels.len();
-    let level_names: Vec<String> = levels.iter().map(|l| l.name.clone()).collect();
+    let level_names: Vec<String> = levels.iter().map(|l| l.name().to_string()).collect();
     let joint_names = cfg.model.joint_names();
     let mut header = vec!["t".to_string()];
     header.extend(joint_names.iter().map(|j| format!("q.{j}")));
@@ -250,7 +249,7 @@ pub fn simulate(
     let mut rows = Vec::with_capacity(stride * (steps + 1));
 
     let set_based: Vec<usize> = (0..nl)
-        .filter(|&k| matches!(levels[k].role, Role::SetBased(_)))
+        .filter(|&k| matches!(levels[k].role(), Role::SetBased(_)))
         .collect();
     let mut activations = vec![0usize; nl];
     let mut active_time = vec![0.0f64; nl];
@@ -271,11 +270,11 @@ pub fn simulate(
         .fold(0.0, f64::max);
     let joint_tolerance = vmax * dt + 1e-9;
     let manip_levels: Vec<usize> = (0..nl)
-        .filter(|&k| matches!(levels[k].task, Task::Manipulability { .. }))
+        .filter(|&k| matches!(levels[k].task(), Task::Manipulability(_)))
         .collect();
     let manip_threshold = set_based
         .iter()
-        .find(|&&k| matches!(levels[k].task, Task::Manipulability { .. }))
+        .find(|&&k| matches!(levels[k].task(), Task::Manipulability(_)))
         .and_then(|&k| {
             levels[k]
                 .thresholds()
@@ -290,17 +289,8 @@ pub fn simulate(
     for step in 0..=steps {
         let t = step as f64 * dt;
         let s = traj.sample(t);
-        let desired = match op_task {
-            Task::Position => Desired::Position(s.pose.translation.vector),
-            Task::Orientation => Desired::Orientation(s.pose.rotation),
-            _ => Desired::Pose(s.pose),
-        };
-        let ff: &[f64] = match op_task {
-            Task::Position => &s.twist[..3],
-            Task::Orientation => &s.twist[3..],
-            _ => &s.twist,
-        };
-        solver.set_desired(op, desired, ff)?;
+        // A frame task takes its part of the pose and of the twist.
+        solver.set_target(op, Target::Pose(s.pose), &s.twist)?;
         let q_meas = arm.measured().to_vec();
         let ok = solver.step(&q_meas, &mut out).is_ok();
         if !ok {
@@ -324,7 +314,7 @@ pub fn simulate(
         for k in 0..nl {
             let l = &levels[k];
             let sigma = out.value[k];
-            let sigma_d = match (&l.role, l.desired) {
+            let sigma_d = match (&l.role(), l.target()) {
                 (Role::SetBased(th), _) => {
                     if out.active[k] {
                         th.desired(th.band(sigma)).unwrap_or(f64::NAN)
@@ -332,13 +322,13 @@ pub fn simulate(
                         f64::NAN
                     }
                 }
-                (_, Desired::Scalar(v)) => v,
+                (_, Some(Target::Scalar(v))) => v,
                 _ => 0.0,
             };
             rows.push(sigma);
             rows.push(sigma_d);
             rows.push(if out.active[k] { 1.0 } else { 0.0 });
-            if let Role::SetBased(th) = &l.role {
+            if let Role::SetBased(th) = &l.role() {
                 if out.active[k] && !was_active[k] {
                     activations[k] += 1;
                 }
@@ -346,11 +336,11 @@ pub fn simulate(
                     active_time[k] += dt;
                 }
                 was_active[k] = out.active[k];
-                let actual_sigma = match l.task {
-                    Task::JointPosition { joint } => q_act[joint],
+                let actual_sigma = match l.task() {
+                    Task::JointPosition(t) => q_act[t.joint()],
                     _ => sigma,
                 };
-                if let Task::JointPosition { .. } = l.task {
+                if let Task::JointPosition(_) = l.task() {
                     let phys = th.margin_to_physical(actual_sigma);
                     if phys.is_finite() {
                         min_phys = Some(min_phys.map_or(phys, |m| m.min(phys)));
@@ -430,8 +420,8 @@ pub fn simulate(
         joints_reaching_limits: set_based
             .iter()
             .filter(|&&k| activations[k] > 0)
-            .filter_map(|&k| match levels[k].task {
-                Task::JointPosition { joint } => Some(joint_names[joint].clone()),
+            .filter_map(|&k| match levels[k].task() {
+                Task::JointPosition(t) => Some(joint_names[t.joint()].clone()),
                 _ => None,
             })
             .collect(),
@@ -454,8 +444,8 @@ pub fn simulate(
             Some((
                 level_names[k].clone(),
                 LevelThresholds {
-                    joint: match levels[k].task {
-                        Task::JointPosition { joint } => Some(joint_names[joint].clone()),
+                    joint: match levels[k].task() {
+                        Task::JointPosition(t) => Some(joint_names[t.joint()].clone()),
                         _ => None,
                     },
                     safety: sides.iter().flatten().map(|s| s.safety).collect(),

@@ -62,10 +62,10 @@ fn every_config_file_loads_and_validates() {
         let text = cfg.describe();
         for l in &cfg.hierarchy.levels {
             assert!(
-                text.contains(&l.name),
+                text.contains(l.name()),
                 "{}: describe() misses {}",
                 path.display(),
-                l.name
+                l.name()
             );
         }
         loaded.push(path.file_name().unwrap().to_string_lossy().into_owned());
@@ -85,15 +85,21 @@ fn embedded_default_equals_its_file() {
         c.hierarchy
             .levels
             .iter()
-            .map(|l| (l.name.clone(), l.role.name().to_string(), l.task.dim()))
+            .map(|l| {
+                (
+                    l.name().to_string(),
+                    l.role().name().to_string(),
+                    l.task().dim(),
+                )
+            })
             .collect()
     };
     assert_eq!(shape(&embedded), shape(&file));
     for (a, b) in embedded.hierarchy.levels.iter().zip(&file.hierarchy.levels) {
-        assert_eq!(a.role, b.role, "level {}", a.name);
-        assert_eq!(a.task, b.task, "level {}", a.name);
-        assert_eq!(a.gain, b.gain, "level {}", a.name);
-        assert_eq!(a.desired, b.desired, "level {}", a.name);
+        assert_eq!(a.role(), b.role(), "level {}", a.name());
+        assert_eq!(a.task(), b.task(), "level {}", a.name());
+        assert_eq!(a.gain(), b.gain(), "level {}", a.name());
+        assert_eq!(a.target(), b.target(), "level {}", a.name());
     }
     assert_eq!(embedded.params, file.params);
     assert_eq!(embedded.timing, file.timing);
@@ -106,7 +112,7 @@ fn embedded_default_equals_its_file() {
         Some(true)
     );
     // The paper's shape (§III, Fig. 2): set-based levels first, then the pose, then the twins.
-    let roles: Vec<&Role> = embedded.hierarchy.levels.iter().map(|l| &l.role).collect();
+    let roles: Vec<&Role> = embedded.hierarchy.levels.iter().map(|l| l.role()).collect();
     let first_eq = roles
         .iter()
         .position(|r| matches!(r, Role::Equality))
@@ -211,12 +217,7 @@ fn good_template_loads() {
     std::fs::write(&path, GOOD.replace("{URDF}", &urdf())).unwrap();
     let cfg = setik::config::load_path(&path).expect("the template is valid");
     // joint_limits expands to the Jaco²'s three limited joints (2, 4, 6), then the pose.
-    let names: Vec<&str> = cfg
-        .hierarchy
-        .levels
-        .iter()
-        .map(|l| l.name.as_str())
-        .collect();
+    let names: Vec<&str> = cfg.hierarchy.levels.iter().map(|l| l.name()).collect();
     assert_eq!(
         names,
         [

@@ -127,9 +127,9 @@ fn the_switched_hierarchy_runs_and_the_goal_queue_carries_over() {
             .hierarchy()
             .levels
             .iter()
-            .find(|l| l.name == "ee_pose")
+            .find(|l| l.name() == "ee_pose")
             .unwrap();
-    assert_eq!(pose.gain[0], 4.0, "the new hierarchy is the running one");
+    assert_eq!(pose.gain()[0], 4.0, "the new hierarchy is the running one");
     assert!(r.c.take_retired().is_some() || !r.c.switching());
 }
 

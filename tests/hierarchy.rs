@@ -17,7 +17,7 @@ use setik::config::SplitMix64;
 use setik::set_based::{Side, Thresholds};
 use setik::solver::Damping;
 use setik::task::{Gradient, ManipulabilityRows};
-use setik::{Composition, Desired, Hierarchy, Level, Model, Role, Solver, SolverParams, Task};
+use setik::{Composition, Hierarchy, Level, Model, Role, Solver, SolverParams, Target, Task};
 
 // ---------------------------------------------------------------------------------------------
 // Fixtures (local: tests/common is written by someone else).
@@ -123,33 +123,44 @@ fn diff(a: &[f64], b: &[f64]) -> Vec<f64> {
 fn task_jacobian(task: &Task, jac: &nalgebra::Matrix6xX<f64>) -> DMatrix<f64> {
     let n = jac.ncols();
     match task {
-        Task::Position => DMatrix::from_fn(3, n, |r, c| jac[(r, c)]),
-        Task::Orientation => DMatrix::from_fn(3, n, |r, c| jac[(r + 3, c)]),
-        Task::Pose => DMatrix::from_fn(6, n, |r, c| jac[(r, c)]),
-        Task::JointPosition { joint } => {
-            DMatrix::from_fn(1, n, |_, c| if c == *joint { 1.0 } else { 0.0 })
+        Task::Position(_) => DMatrix::from_fn(3, n, |r, c| jac[(r, c)]),
+        Task::Orientation(_) => DMatrix::from_fn(3, n, |r, c| jac[(r + 3, c)]),
+        Task::Pose(_) => DMatrix::from_fn(6, n, |r, c| jac[(r, c)]),
+        Task::JointPosition(t) => {
+            DMatrix::from_fn(1, n, |_, c| if c == t.joint() { 1.0 } else { 0.0 })
         }
         other => panic!("no reference Jacobian for {other:?}"),
     }
 }
 
 /// σ̃ = σ_d − σ: position p_d − p, orientation log(R_d Rᵀ) (angle < π here), joint s − q_j.
-fn task_error(task: &Task, desired: &Desired, tip: &Isometry3<f64>, q: &[f64]) -> DVector<f64> {
+fn task_error(task: &Task, desired: &Target, tip: &Isometry3<f64>, q: &[f64]) -> DVector<f64> {
     let pos = |d: &Isometry3<f64>| d.translation.vector - tip.translation.vector;
     let rot = |d: &Isometry3<f64>| {
         let r: Rotation3<f64> = (d.rotation * tip.rotation.inverse()).to_rotation_matrix();
         r.scaled_axis()
     };
+    // A position or orientation task keeps its part of a pose target.
+    let part = |p: Option<&Vector3<f64>>, r: Option<&UnitQuaternion<f64>>| {
+        Isometry3::from_parts(
+            Translation3::from(p.copied().unwrap_or(tip.translation.vector)),
+            r.copied().unwrap_or(tip.rotation),
+        )
+    };
     match (task, desired) {
-        (Task::Position, Desired::Pose(d)) => DVector::from_column_slice(pos(d).as_slice()),
-        (Task::Orientation, Desired::Pose(d)) => DVector::from_column_slice(rot(d).as_slice()),
-        (Task::Pose, Desired::Pose(d)) => {
+        (Task::Position(_), Target::Pose(d)) => DVector::from_column_slice(pos(d).as_slice()),
+        (Task::Position(_), Target::Position(p)) => {
+            DVector::from_column_slice(pos(&part(Some(p), None)).as_slice())
+        }
+        (Task::Orientation(_), Target::Pose(d)) => DVector::from_column_slice(rot(d).as_slice()),
+        (Task::Orientation(_), Target::Orientation(r)) => {
+            DVector::from_column_slice(rot(&part(None, Some(r))).as_slice())
+        }
+        (Task::Pose(_), Target::Pose(d)) => {
             let (p, r) = (pos(d), rot(d));
             DVector::from_vec(vec![p.x, p.y, p.z, r.x, r.y, r.z])
         }
-        (Task::JointPosition { joint }, Desired::Scalar(s)) => {
-            DVector::from_element(1, s - q[*joint])
-        }
+        (Task::JointPosition(t), Target::Scalar(s)) => DVector::from_element(1, s - q[t.joint()]),
         _ => panic!("no reference error for {task:?} with {desired:?}"),
     }
 }
@@ -166,11 +177,11 @@ fn reference_levels(
     levels
         .iter()
         .map(|l| {
-            if let (Task::Manipulability { rows, .. }, Desired::Scalar(d)) = (&l.task, &l.desired) {
+            if let (Task::Manipulability(m), Some(Target::Scalar(d))) = (l.task(), l.target()) {
                 let w = |q: &[f64]| {
                     let mut dd = model.data();
                     setik::model::forward_kinematics(model, &mut dd, q);
-                    setik::task::manipulability::value(&dd, *rows)
+                    setik::task::manipulability::value(&dd, m.rows())
                 };
                 let h = 1e-6;
                 let g = DMatrix::from_fn(1, q.len(), |_, i| {
@@ -179,11 +190,12 @@ fn reference_levels(
                     b[i] -= h;
                     (w(&a) - w(&b)) / (2.0 * h)
                 });
-                return (g, DVector::from_element(1, l.gain[0] * (d - w(q))));
+                return (g, DVector::from_element(1, l.gain()[0] * (d - w(q))));
             }
-            let j = task_jacobian(&l.task, &data.jacobian);
-            let e = task_error(&l.task, &l.desired, &data.tip, q);
-            let xd = DVector::from_fn(e.len(), |i, _| l.gain[i] * e[i]);
+            let j = task_jacobian(l.task(), &data.jacobian);
+            let desired = l.target().expect("reference levels have a target");
+            let e = task_error(l.task(), &desired, &data.tip, q);
+            let xd = DVector::from_fn(e.len(), |i, _| l.gain()[i] * e[i]);
             (j, xd)
         })
         .collect()
@@ -258,19 +270,25 @@ fn random_lower_level(k: usize, tip: &Isometry3<f64>, q: &[f64], rng: &mut Split
     let target = perturbed(tip, rng, 0.2, 0.5);
     let gain = 0.5 + 3.0 * rng.next_f64();
     match rng.next_u64() % 4 {
-        0 => Level::new(format!("pos{k}"), Task::Position, Role::Equality, gain)
-            .with_desired(Desired::Pose(target)),
-        1 => Level::new(format!("rot{k}"), Task::Orientation, Role::Equality, gain)
-            .with_desired(Desired::Pose(target)),
+        0 => Level::new(format!("pos{k}"), Task::position(), Role::Equality, gain)
+            .unwrap()
+            .with_target(Target::Pose(target))
+            .unwrap(),
+        1 => Level::new(format!("rot{k}"), Task::orientation(), Role::Equality, gain)
+            .unwrap()
+            .with_target(Target::Pose(target))
+            .unwrap(),
         _ => {
             let joint = (rng.next_u64() % q.len() as u64) as usize;
             Level::new(
                 format!("joint{k}"),
-                Task::JointPosition { joint },
+                Task::joint_position(joint),
                 Role::Equality,
                 gain,
             )
-            .with_desired(Desired::Scalar(q[joint] + uniform(rng, 0.5)))
+            .unwrap()
+            .with_target(Target::Scalar(q[joint] + uniform(rng, 0.5)))
+            .unwrap()
         }
     }
 }
@@ -278,12 +296,14 @@ fn random_lower_level(k: usize, tip: &Isometry3<f64>, q: &[f64], rng: &mut Split
 fn random_top_level(tip: &Isometry3<f64>, rng: &mut SplitMix64) -> Level {
     let target = perturbed(tip, rng, 0.2, 0.5);
     let task = match rng.next_u64() % 3 {
-        0 => Task::Pose,
-        1 => Task::Position,
-        _ => Task::Orientation,
+        0 => Task::pose(),
+        1 => Task::position(),
+        _ => Task::orientation(),
     };
     Level::new("top", task, Role::Equality, 0.5 + 3.0 * rng.next_f64())
-        .with_desired(Desired::Pose(target))
+        .unwrap()
+        .with_target(Target::Pose(target))
+        .unwrap()
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -325,7 +345,7 @@ fn exact_path_matches_reference_compositions() {
             assert!(
                 err <= 1e-8 * (1.0 + reference.norm()),
                 "trial {trial}, {composition:?}, levels {:?}: |q̇ − q̇_ref| = {err:e}\n q̇ = {qd:?}\n ref = {:?}",
-                levels.iter().map(|l| &l.name).collect::<Vec<_>>(),
+                levels.iter().map(|l| l.name()).collect::<Vec<_>>(),
                 reference.as_slice()
             );
             checked[c] += 1;
@@ -364,17 +384,16 @@ fn lower_levels_never_change_top_rate_exact() {
             levels.push(
                 Level::new(
                     "manip",
-                    Task::Manipulability {
-                        rows: ManipulabilityRows::Pose,
-                        gradient: Gradient::Analytic,
-                    },
+                    Task::manipulability(ManipulabilityRows::Pose, Gradient::Analytic),
                     Role::Optimization { twin_of: None },
                     1.0,
                 )
-                .with_desired(Desired::Scalar(1.2)),
+                .unwrap()
+                .with_target(Target::Scalar(1.2))
+                .unwrap(),
             );
         }
-        let j1 = task_jacobian(&top.task, &model_jacobian(&model, &q));
+        let j1 = task_jacobian(top.task(), &model_jacobian(&model, &q));
         if j1.singular_values().min() < 0.05 {
             continue;
         }
@@ -395,15 +414,15 @@ fn lower_levels_never_change_top_rate_exact() {
             let p = params(&model, composition, 0.0);
             let (alone, s_alone) = qdot_of(&model, &levels[..1], &p, &q);
             let (with, s_with) = qdot_of(&model, &levels, &p, &q);
-            let r_alone = task_rate(&top.task, &s_alone, &alone);
-            let r_with = task_rate(&top.task, &s_with, &with);
+            let r_alone = task_rate(top.task(), &s_alone, &alone);
+            let r_with = task_rate(top.task(), &s_with, &with);
             // Relative to what could leak: the top rate itself and |J_1|·|q̇|.
             let scale = r_alone.norm().max(j1.norm() * norm(&with));
             let rel = (&r_with - &r_alone).norm() / scale;
             worst = worst.max(rel);
             assert!(
                 rel <= 1e-9,
-                "trial {trial}, {composition:?}: top rate changed by {rel:e} (relative), levels {:?}\n alone {r_alone}\n with {r_with}", levels.iter().map(|l| (&l.name, &l.task)).collect::<Vec<_>>()
+                "trial {trial}, {composition:?}: top rate changed by {rel:e} (relative), levels {:?}\n alone {r_alone}\n with {r_with}", levels.iter().map(|l| (l.name(), l.task())).collect::<Vec<_>>()
             );
         }
     }
@@ -436,14 +455,17 @@ fn lower_level_leak_is_damping_sized_nsb() {
         let joint = (rng.next_u64() % 7) as usize;
         let gain = 2.0;
         let sd = q[joint] + uniform(&mut rng, 0.5);
-        let lower = Level::new("joint", Task::JointPosition { joint }, Role::Equality, gain)
-            .with_desired(Desired::Scalar(sd));
+        let lower = Level::new("joint", Task::joint_position(joint), Role::Equality, gain)
+            .unwrap()
+            .with_target(Target::Scalar(sd))
+            .unwrap();
         let levels = vec![top.clone(), lower];
         let p = params(&model, Composition::Nsb, lambda_max);
         let (alone, s_alone) = qdot_of(&model, &levels[..1], &p, &q);
         let (with, s_with) = qdot_of(&model, &levels, &p, &q);
-        let leak =
-            (task_rate(&top.task, &s_with, &with) - task_rate(&top.task, &s_alone, &alone)).norm();
+        let leak = (task_rate(top.task(), &s_with, &with)
+            - task_rate(top.task(), &s_alone, &alone))
+        .norm();
         let bound = lambda_max / 2.0 * (gain * (sd - q[joint])).abs() + 1e-12;
         assert!(
             leak <= bound,
@@ -469,8 +491,11 @@ fn top_level_gets_its_clik_rate() {
     for trial in 0..200 {
         let q = random_q(&model, &mut rng, 0.2);
         let tip = tip_of(&model, &q);
-        let mut top = random_top_level(&tip, &mut rng);
-        top.gain[..6].copy_from_slice(&[1.0, 2.0, 3.0, 0.5, 1.5, 2.5]);
+        let top = random_top_level(&tip, &mut rng);
+        let m = top.task().dim();
+        let top = top
+            .with_gains(&[1.0, 2.0, 3.0, 0.5, 1.5, 2.5][..m])
+            .unwrap();
         let levels = vec![top.clone(), random_lower_level(0, &tip, &q, &mut rng)];
         let lv = reference_levels(&levels, &model, &q);
         if lv[0].0.singular_values().min() < 0.05 {
@@ -483,7 +508,7 @@ fn top_level_gets_its_clik_rate() {
                 continue;
             }
             let (qd, s) = qdot_of(&model, &levels, &params(&model, composition, 0.0), &q);
-            let rate = task_rate(&top.task, &s, &qd);
+            let rate = task_rate(top.task(), &s, &qd);
             let want = &lv[0].1;
             let err = (&rate - want).norm();
             assert!(
@@ -491,7 +516,7 @@ fn top_level_gets_its_clik_rate() {
                 "trial {trial} {composition:?}: {:?} J_1 q̇ = {rate} but K σ̃ = {want}",
                 levels
                     .iter()
-                    .map(|l| (&l.name, &l.task))
+                    .map(|l| (l.name(), l.task()))
                     .collect::<Vec<_>>()
             );
         }
@@ -505,26 +530,41 @@ fn dependent_pairs(q: &[f64], tip: &Isometry3<f64>, rng: &mut SplitMix64) -> Vec
     let t1 = perturbed(tip, rng, 0.2, 0.5);
     let t2 = perturbed(tip, rng, 0.2, 0.5);
     let joint = (rng.next_u64() % 7) as usize;
-    let pose = Level::new("pose", Task::Pose, Role::Equality, 2.0).with_desired(Desired::Pose(t1));
+    let pose = Level::new("pose", Task::pose(), Role::Equality, 2.0)
+        .unwrap()
+        .with_target(Target::Pose(t1))
+        .unwrap();
     vec![
         (
             pose.clone(),
-            Level::new("pos", Task::Position, Role::Equality, 2.0).with_desired(Desired::Pose(t2)),
+            Level::new("pos", Task::position(), Role::Equality, 2.0)
+                .unwrap()
+                .with_target(Target::Pose(t2))
+                .unwrap(),
         ),
         (
             pose.clone(),
-            Level::new("rot", Task::Orientation, Role::Equality, 2.0)
-                .with_desired(Desired::Pose(t2)),
+            Level::new("rot", Task::orientation(), Role::Equality, 2.0)
+                .unwrap()
+                .with_target(Target::Pose(t2))
+                .unwrap(),
         ),
         (
             pose,
-            Level::new("pose2", Task::Pose, Role::Equality, 2.0).with_desired(Desired::Pose(t2)),
+            Level::new("pose2", Task::pose(), Role::Equality, 2.0)
+                .unwrap()
+                .with_target(Target::Pose(t2))
+                .unwrap(),
         ),
         (
-            Level::new("j", Task::JointPosition { joint }, Role::Equality, 2.0)
-                .with_desired(Desired::Scalar(q[joint] + 0.3)),
-            Level::new("j2", Task::JointPosition { joint }, Role::Equality, 2.0)
-                .with_desired(Desired::Scalar(q[joint] - 0.3)),
+            Level::new("j", Task::joint_position(joint), Role::Equality, 2.0)
+                .unwrap()
+                .with_target(Target::Scalar(q[joint] + 0.3))
+                .unwrap(),
+            Level::new("j2", Task::joint_position(joint), Role::Equality, 2.0)
+                .unwrap()
+                .with_target(Target::Scalar(q[joint] - 0.3))
+                .unwrap(),
         ),
     ]
 }
@@ -540,8 +580,8 @@ fn dependent_disturbance(
     let levels = vec![top.clone(), lower.clone()];
     let (alone, s_alone) = qdot_of(model, &levels[..1], p, q);
     let (with, s_with) = qdot_of(model, &levels, p, q);
-    let r_alone = task_rate(&top.task, &s_alone, &alone);
-    let r_with = task_rate(&top.task, &s_with, &with);
+    let r_alone = task_rate(top.task(), &s_alone, &alone);
+    let r_with = task_rate(top.task(), &s_with, &with);
     let rel = (&r_with - &r_alone).norm() / r_alone.norm().max(1e-12);
     let dq = norm(&diff(&with, &alone)) / norm(&alone).max(1e-12);
     (rel, dq)
@@ -576,12 +616,15 @@ fn active_set_based_top_level_gets_its_rate() {
         let mut levels = vec![
             Level::new(
                 "limit",
-                Task::JointPosition { joint },
+                Task::joint_position(joint),
                 Role::SetBased(t),
                 k_set,
-            ),
-            Level::new("push", Task::JointPosition { joint }, Role::Equality, 1.0)
-                .with_desired(Desired::Scalar(q[joint] + 0.5)),
+            )
+            .unwrap(),
+            Level::new("push", Task::joint_position(joint), Role::Equality, 1.0)
+                .unwrap()
+                .with_target(Target::Scalar(q[joint] + 0.5))
+                .unwrap(),
             random_top_level(&tip, &mut rng),
         ];
         levels.push(random_lower_level(3, &tip, &q, &mut rng));
@@ -626,7 +669,7 @@ fn dependent_level_does_not_disturb_higher() {
         let q = random_q(&model, &mut rng, 0.2);
         let tip = tip_of(&model, &q);
         for (top, lower) in dependent_pairs(&q, &tip, &mut rng) {
-            let j1 = task_jacobian(&top.task, &model_jacobian(&model, &q));
+            let j1 = task_jacobian(top.task(), &model_jacobian(&model, &q));
             if j1.singular_values().min() < 0.05 {
                 continue;
             }
@@ -645,7 +688,7 @@ fn dependent_level_does_not_disturb_higher() {
                 if rel > tol || dq > tol {
                     failures.push(format!(
                         "trial {trial} {} under {} {composition:?} λ_max={damping}: |ΔJ_1q̇|/|J_1q̇| = {rel:e}, |Δq̇|/|q̇| = {dq:e}",
-                        lower.name, top.name
+                        lower.name(), top.name()
                     ));
                 }
             }
@@ -679,7 +722,7 @@ fn dependent_level_recursive_exact_path() {
         let q = random_q(&model, &mut rng, 0.2);
         let tip = tip_of(&model, &q);
         for (top, lower) in dependent_pairs(&q, &tip, &mut rng) {
-            let j1 = task_jacobian(&top.task, &model_jacobian(&model, &q));
+            let j1 = task_jacobian(top.task(), &model_jacobian(&model, &q));
             if j1.singular_values().min() < 0.05 {
                 continue;
             }
@@ -688,7 +731,8 @@ fn dependent_level_recursive_exact_path() {
             if rel > 1e-9 || dq > 1e-9 {
                 failures.push(format!(
                     "trial {trial} {} under {}: |ΔJ_1q̇|/|J_1q̇| = {rel:e}, |Δq̇|/|q̇| = {dq:e}",
-                    lower.name, top.name
+                    lower.name(),
+                    top.name()
                 ));
             }
         }
@@ -711,14 +755,11 @@ fn dependent_level_recursive_exact_path() {
         )
         .unwrap();
         let levels = vec![
-            Level::new(
-                "limit",
-                Task::JointPosition { joint },
-                Role::SetBased(t),
-                2.0,
-            ),
-            Level::new("twin", Task::JointPosition { joint }, Role::Equality, 1.0)
-                .with_desired(Desired::Scalar(q[joint] + 0.5)),
+            Level::new("limit", Task::joint_position(joint), Role::SetBased(t), 2.0).unwrap(),
+            Level::new("twin", Task::joint_position(joint), Role::Equality, 1.0)
+                .unwrap()
+                .with_target(Target::Scalar(q[joint] + 0.5))
+                .unwrap(),
         ];
         let (qd, _) = qdot_of(
             &model,
@@ -788,13 +829,17 @@ fn nsb_exact_path_levels_after_rank_is_exhausted() {
     for trial in 0..40 {
         let q = random_q(&model, &mut rng, 0.2);
         let tip = tip_of(&model, &q);
-        let top = Level::new("top", Task::Pose, Role::Equality, 2.0)
-            .with_desired(Desired::Pose(perturbed(&tip, &mut rng, 0.2, 0.5)));
+        let top = Level::new("top", Task::pose(), Role::Equality, 2.0)
+            .unwrap()
+            .with_target(Target::Pose(perturbed(&tip, &mut rng, 0.2, 0.5)))
+            .unwrap();
         let joint = (rng.next_u64() % 7) as usize;
         let mut levels = vec![
             top.clone(),
-            Level::new("joint", Task::JointPosition { joint }, Role::Equality, 2.0)
-                .with_desired(Desired::Scalar(q[joint] + 0.3)),
+            Level::new("joint", Task::joint_position(joint), Role::Equality, 2.0)
+                .unwrap()
+                .with_target(Target::Scalar(q[joint] + 0.3))
+                .unwrap(),
         ];
         if block_singular_values(&levels, &model, &q)
             .iter()
@@ -810,14 +855,14 @@ fn nsb_exact_path_levels_after_rank_is_exhausted() {
             let p = params(&model, Composition::Nsb, 0.0);
             let (alone, s_alone) = qdot_of(&model, &levels[..1], &p, &q);
             let (with, s_with) = qdot_of(&model, &levels[..cut], &p, &q);
-            let r_alone = task_rate(&top.task, &s_alone, &alone);
-            let r_with = task_rate(&top.task, &s_with, &with);
+            let r_alone = task_rate(top.task(), &s_alone, &alone);
+            let r_with = task_rate(top.task(), &s_with, &with);
             let rel = (&r_with - &r_alone).norm() / r_alone.norm();
             if rel > 1e-9 {
                 failures.push(format!(
                     "trial {trial}, {} dependent levels ({:?}): J_1 q̇ changed by {rel:.1e} (relative)",
                     cut - 2,
-                    levels[2..cut].iter().map(|l| &l.name).collect::<Vec<_>>()
+                    levels[2..cut].iter().map(|l| l.name()).collect::<Vec<_>>()
                 ));
             }
         }
@@ -887,7 +932,7 @@ fn hard_configurations(model: &Model) -> Vec<(String, Vec<f64>)> {
 fn finite_at_singular_and_at_limit_configurations() {
     let base = setik::config::load_default().expect("default config");
     let model = base.model.clone();
-    let single = vec![Level::new("pose", Task::Pose, Role::Equality, 2.0)];
+    let single = vec![Level::new("pose", Task::pose(), Role::Equality, 2.0).unwrap()];
     let mut rng = SplitMix64(51);
     for (name, q) in hard_configurations(&model) {
         for composition in [Composition::Nsb, Composition::Recursive] {
@@ -914,7 +959,7 @@ fn finite_at_singular_and_at_limit_configurations() {
                         perturbed(&tip, &mut rng, 0.1, 0.3),
                         perturbed(&tip, &mut rng, 3.0, 3.0),
                     ] {
-                        s.set_desired(pose_level, Desired::Pose(target), &[0.0; 6])
+                        s.set_target(pose_level, Target::Pose(target), &[0.0; 6])
                             .unwrap();
                         let mut qq = q.clone();
                         for step in 0..5 {
@@ -972,9 +1017,14 @@ fn saturation_scales_uniformly() {
         };
         let joint = (rng.next_u64() % 7) as usize;
         let levels = vec![
-            Level::new("pose", Task::Pose, Role::Equality, 2.0).with_desired(Desired::Pose(target)),
-            Level::new("joint", Task::JointPosition { joint }, Role::Equality, 1.0)
-                .with_desired(Desired::Scalar(q[joint] + uniform(&mut rng, 1.0))),
+            Level::new("pose", Task::pose(), Role::Equality, 2.0)
+                .unwrap()
+                .with_target(Target::Pose(target))
+                .unwrap(),
+            Level::new("joint", Task::joint_position(joint), Role::Equality, 1.0)
+                .unwrap()
+                .with_target(Target::Scalar(q[joint] + uniform(&mut rng, 1.0)))
+                .unwrap(),
         ];
         let free = params(&model, composition, 0.05);
         let mut limited = free.clone();
@@ -1066,9 +1116,10 @@ fn pose_task_converges_to_reachable_target() {
         };
         let mut p = SolverParams::defaults_for(&model);
         p.composition = composition;
-        let levels =
-            vec![Level::new("pose", Task::Pose, Role::Equality, 2.0)
-                .with_desired(Desired::Pose(target))];
+        let levels = vec![Level::new("pose", Task::pose(), Role::Equality, 2.0)
+            .unwrap()
+            .with_target(Target::Pose(target))
+            .unwrap()];
         let mut s = solver(&model, levels, p);
         let mut out = s.output();
         let mut q = q0.clone();
@@ -1109,9 +1160,10 @@ fn unreachable_target_stays_bounded() {
         );
         let mut p = SolverParams::defaults_for(&model);
         p.composition = composition;
-        let levels =
-            vec![Level::new("pose", Task::Pose, Role::Equality, 2.0)
-                .with_desired(Desired::Pose(target))];
+        let levels = vec![Level::new("pose", Task::pose(), Role::Equality, 2.0)
+            .unwrap()
+            .with_target(Target::Pose(target))
+            .unwrap()];
         let mut s = solver(&model, levels, p);
         let mut out = s.output();
         let mut q = HOME.to_vec();
@@ -1193,9 +1245,9 @@ fn rollout(
         .hierarchy
         .levels
         .iter()
-        .find_map(|l| match (&l.task, &l.role) {
-            (Task::Manipulability { rows, .. }, Role::SetBased(t)) => {
-                Some((*rows, t.lower().expect("a lower side").safety))
+        .find_map(|l| match (l.task(), l.role()) {
+            (Task::Manipulability(m), Role::SetBased(t)) => {
+                Some((m.rows(), t.lower().expect("a lower side").safety))
             }
             _ => None,
         })
@@ -1218,8 +1270,7 @@ fn rollout(
             Translation3::from(start.translation.vector + Vector3::from(*dp)),
             UnitQuaternion::from_scaled_axis(Vector3::from(*dr)) * start.rotation,
         );
-        s.set_desired(pose, Desired::Pose(target), &[0.0; 6])
-            .unwrap();
+        s.set_target(pose, Target::Pose(target), &[0.0; 6]).unwrap();
         for _ in 0..(seconds / dt) as usize {
             s.step(&q, &mut out).expect("step");
             for (v, qd) in q.iter_mut().zip(&out.qdot) {
@@ -1229,11 +1280,11 @@ fn rollout(
                 ex.physical = ex.physical.max(joint.lower - q[j]).max(q[j] - joint.upper);
             }
             for l in &s.hierarchy().levels {
-                if let (Role::SetBased(t), Task::JointPosition { joint }) = (&l.role, &l.task) {
-                    ex.safety = ex.safety.max(-t.margin_to_safety(q[*joint]));
+                if let (Role::SetBased(t), Task::JointPosition(jp)) = (l.role(), l.task()) {
+                    ex.safety = ex.safety.max(-t.margin_to_safety(q[jp.joint()]));
                 }
             }
-            // w at the new q (out.manipulability is that of the q the step was computed at).
+            // w at the new q (out.value of the manipulability level is that of the q the step was computed at).
             setik::model::forward_kinematics(&cfg.model, &mut d, &q);
             let w = setik::task::manipulability::value(&d, w_rows);
             ex.w_min = ex.w_min.min(w);

@@ -13,7 +13,8 @@ use std::f64::consts::PI;
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 use setik::config::SplitMix64;
 use setik::model::{forward_kinematics, jacobian_derivative_column};
-use setik::task::manipulability::{self, Gradient, ManipulabilityRows, Scratch};
+use setik::task::manipulability::{self, Gradient, ManipulabilityRows};
+use setik::task::{Context, Rows, Shared};
 use setik::{Data, Model, Task};
 
 /// Step of the central differences of FK quantities [rad or m].
@@ -138,45 +139,51 @@ fn task_value(task: &Task, model: &Model, q: &[f64]) -> Sigma {
     let d = fk(model, q);
     let p = d.tip.translation.vector;
     match task {
-        Task::Position => Sigma::Vector(DVector::from_column_slice(p.as_slice())),
-        Task::Orientation => Sigma::Rotation(d.tip.rotation),
-        Task::Pose => Sigma::Pose(p, d.tip.rotation),
-        Task::JointPosition { joint } => Sigma::Vector(DVector::from_element(1, q[*joint])),
-        Task::JointPositions { joints } => Sigma::Vector(DVector::from_iterator(
-            joints.len(),
-            joints.iter().map(|&j| q[j]),
+        Task::Position(_) => Sigma::Vector(DVector::from_column_slice(p.as_slice())),
+        Task::Orientation(_) => Sigma::Rotation(d.tip.rotation),
+        Task::Pose(_) => Sigma::Pose(p, d.tip.rotation),
+        Task::JointPosition(t) => Sigma::Vector(DVector::from_element(1, q[t.joint()])),
+        Task::JointPositions(t) => Sigma::Vector(DVector::from_iterator(
+            t.joints().len(),
+            t.joints().iter().map(|&j| q[j]),
         )),
-        Task::Manipulability { rows, .. } => {
-            Sigma::Vector(DVector::from_element(1, manipulability::value(&d, *rows)))
-        }
+        Task::Manipulability(t) => Sigma::Vector(DVector::from_element(
+            1,
+            manipulability::value(&d, t.rows()),
+        )),
     }
 }
 
-/// The crate's J(q) for `task`; for manipulability also returns w.
+/// The crate's J(q) for `task`, from the task's own evaluation (the one the solver calls); for
+/// manipulability also returns w.
 fn task_jacobian(task: &Task, model: &Model, q: &[f64]) -> (DMatrix<f64>, f64) {
     let d = fk(model, q);
     let n = model.dof();
-    match task {
-        Task::Manipulability { rows, gradient } => {
-            let mut scratch = Scratch::new(model);
-            let mut grad = vec![f64::NAN; n];
-            let w = manipulability::value_and_gradient(
-                model,
-                &d,
-                q,
-                *rows,
-                *gradient,
-                &mut scratch,
-                &mut grad,
-            );
-            (DMatrix::from_row_slice(1, n, &grad), w)
-        }
-        _ => {
-            let mut out = DMatrix::from_element(task.dim(), n, f64::NAN);
-            task.frame_jacobian_into(&d, &mut out);
-            (out, f64::NAN)
-        }
-    }
+    let m = task.dim();
+    let mut task = task.clone();
+    let mut shared = Shared::for_tasks(model, [&task]);
+    shared.begin_step();
+    let (mut value, mut error, mut rate) = (f64::NAN, vec![f64::NAN; m], vec![f64::NAN; m]);
+    let mut jacobian = DMatrix::from_element(m, n, f64::NAN);
+    task.evaluate(
+        &mut Context {
+            model,
+            data: &d,
+            q,
+            shared: &mut shared,
+        },
+        &mut Rows {
+            value: &mut value,
+            error: &mut error,
+            rate: &mut rate,
+            jacobian: &mut jacobian,
+        },
+    );
+    let w = match task {
+        Task::Manipulability(_) => value,
+        _ => f64::NAN,
+    };
+    (jacobian, w)
 }
 
 /// Check `task`'s Jacobian on every model at seeded random configurations.
@@ -206,28 +213,28 @@ fn check_task_on_all_models(task_for: impl Fn(&Model) -> Vec<Task>, abs: f64) {
 
 #[test]
 fn position_rows_match_central_differences_of_the_tip_position() {
-    check_task_on_all_models(|_| vec![Task::Position], 1e-8);
+    check_task_on_all_models(|_| vec![Task::position()], 1e-8);
 }
 
 #[test]
 fn orientation_rows_match_log_of_relative_rotation() {
-    check_task_on_all_models(|_| vec![Task::Orientation], 1e-8);
+    check_task_on_all_models(|_| vec![Task::orientation()], 1e-8);
 }
 
 #[test]
 fn pose_is_the_full_geometric_jacobian_linear_then_angular() {
-    check_task_on_all_models(|_| vec![Task::Pose], 1e-8);
-    // And Task::Pose is data.jacobian itself, with the linear rows first.
+    check_task_on_all_models(|_| vec![Task::pose()], 1e-8);
+    // And Task::pose() is data.jacobian itself, with the linear rows first.
     let model = common::jaco2();
     let q = [0.3, 2.0, -0.4, 1.5, 0.7, 3.0, -1.0];
     let d = fk(&model, &q);
-    let (pose, _) = task_jacobian(&Task::Pose, &model, &q);
+    let (pose, _) = task_jacobian(&Task::pose(), &model, &q);
     assert_eq!(
         pose,
         DMatrix::from_column_slice(6, 7, d.jacobian.as_slice())
     );
-    let (pos, _) = task_jacobian(&Task::Position, &model, &q);
-    let (ori, _) = task_jacobian(&Task::Orientation, &model, &q);
+    let (pos, _) = task_jacobian(&Task::position(), &model, &q);
+    let (ori, _) = task_jacobian(&Task::orientation(), &model, &q);
     assert_eq!(pos, pose.rows(0, 3));
     assert_eq!(ori, pose.rows(3, 3));
 }
@@ -236,13 +243,11 @@ fn pose_is_the_full_geometric_jacobian_linear_then_angular() {
 fn joint_task_is_a_unit_row() {
     check_task_on_all_models(
         |m| {
-            let mut tasks: Vec<Task> = (0..m.dof())
-                .map(|joint| Task::JointPosition { joint })
-                .collect();
+            let mut tasks: Vec<Task> = (0..m.dof()).map(Task::joint_position).collect();
             // The grouped form: one unit row per joint, in the order given.
-            tasks.push(Task::JointPositions {
-                joints: (0..m.dof()).rev().step_by(2).collect(),
-            });
+            tasks.push(Task::joint_positions(
+                (0..m.dof()).rev().step_by(2).collect(),
+            ));
             tasks
         },
         1e-9,
@@ -250,19 +255,13 @@ fn joint_task_is_a_unit_row() {
     let model = common::jaco2();
     let q = [0.1; 7];
     for joint in 0..7 {
-        let (j, _) = task_jacobian(&Task::JointPosition { joint }, &model, &q);
+        let (j, _) = task_jacobian(&Task::joint_position(joint), &model, &q);
         let mut e = DMatrix::zeros(1, 7);
         e[(0, joint)] = 1.0;
         assert_eq!(j, e, "joint {joint}");
     }
     let joints = vec![5, 1, 3];
-    let (j, _) = task_jacobian(
-        &Task::JointPositions {
-            joints: joints.clone(),
-        },
-        &model,
-        &q,
-    );
+    let (j, _) = task_jacobian(&Task::joint_positions(joints.clone()), &model, &q);
     let mut e = DMatrix::zeros(3, 7);
     for (row, &col) in joints.iter().enumerate() {
         e[(row, col)] = 1.0;
@@ -346,10 +345,7 @@ fn well_conditioned_configurations(
 fn manipulability_analytic_gradient_matches_central_differences() {
     for rows in ALL_ROWS {
         for (name, model) in manipulability_models(rows) {
-            let task = Task::Manipulability {
-                rows,
-                gradient: Gradient::Analytic,
-            };
+            let task = Task::manipulability(rows, Gradient::Analytic);
             for q in well_conditioned_configurations(&model, rows, 0xa11a, 200) {
                 let (g, w) = task_jacobian(&task, &model, &q);
                 let d = fk(&model, &q);
@@ -391,14 +387,9 @@ fn manipulability_analytic_gradient_agrees_with_algorithm_1() {
     for rows in ALL_ROWS {
         for (name, model) in manipulability_models(rows) {
             for q in well_conditioned_configurations(&model, rows, 0xa161, 200) {
-                let analytic = Task::Manipulability {
-                    rows,
-                    gradient: Gradient::Analytic,
-                };
-                let algorithm_1 = Task::Manipulability {
-                    rows,
-                    gradient: Gradient::FiniteDifference { step: STEP },
-                };
+                let analytic = Task::manipulability(rows, Gradient::Analytic);
+                let algorithm_1 =
+                    Task::manipulability(rows, Gradient::FiniteDifference { step: STEP });
                 let (ga, wa) = task_jacobian(&analytic, &model, &q);
                 let (gf, wf) = task_jacobian(&algorithm_1, &model, &q);
                 let d = fk(&model, &q);
@@ -438,7 +429,7 @@ fn manipulability_of_a_planar_arm_is_identically_zero_with_a_zero_gradient() {
                 Gradient::Analytic,
                 Gradient::FiniteDifference { step: 1e-7 },
             ] {
-                let (g, w) = task_jacobian(&Task::Manipulability { rows, gradient }, &model, &q);
+                let (g, w) = task_jacobian(&Task::manipulability(rows, gradient), &model, &q);
                 assert_eq!(w, 0.0, "{rows:?} {gradient:?}");
                 assert!(g.iter().all(|v| *v == 0.0), "{rows:?} {gradient:?}: {g}");
             }
@@ -486,7 +477,7 @@ fn manipulability_gradient_is_finite_at_the_candle_singularity() {
                 Gradient::Analytic,
                 Gradient::FiniteDifference { step: 1e-7 },
             ] {
-                let (g, w) = task_jacobian(&Task::Manipulability { rows, gradient }, &model, &q);
+                let (g, w) = task_jacobian(&Task::manipulability(rows, gradient), &model, &q);
                 assert!(w.is_finite() && w < 1e-12, "{rows:?} {gradient:?}: w = {w}");
                 assert!(
                     g.iter().all(|v| v.is_finite()),
@@ -511,10 +502,7 @@ fn manipulability_analytic_gradient_stays_accurate_near_the_candle() {
             *qi += 1e-2 * (2.0 * rng.next_f64() - 1.0);
         }
         for rows in ALL_ROWS {
-            let task = Task::Manipulability {
-                rows,
-                gradient: Gradient::Analytic,
-            };
+            let task = Task::manipulability(rows, Gradient::Analytic);
             let (g, w) = task_jacobian(&task, &model, &q);
             assert!(w > 0.0);
             let label = format!("near-candle manipulability {rows:?}");

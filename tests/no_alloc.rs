@@ -15,7 +15,7 @@ use setik::config::SplitMix64;
 use setik::set_based::{Side, Thresholds};
 use setik::task::{Gradient, ManipulabilityRows};
 use setik::{
-    Composition, Desired, Hierarchy, Level, Model, Role, Solver, SolverParams, StepError, Task,
+    Composition, Hierarchy, Level, Model, Role, Solver, SolverParams, StepError, Target, Task,
 };
 
 struct CountingAllocator;
@@ -160,7 +160,7 @@ fn inputs(model: &Model, n: usize, seed: u64) -> Vec<Input> {
 }
 
 /// `Solver::new`, one step, then 1000 steps over `inputs` (with new targets through
-/// `set_desired`, `hold_current`, `reset`) must allocate 0 times.
+/// `set_target`, `hold_current`, `reset`) must allocate 0 times.
 fn assert_steps_do_not_allocate(name: &str, mut solver: Solver, pose_level: usize) {
     let model = solver.model().clone();
     let ins = inputs(&model, 1000, 0xa110c);
@@ -173,7 +173,7 @@ fn assert_steps_do_not_allocate(name: &str, mut solver: Solver, pose_level: usiz
         for (i, input) in ins.iter().enumerate() {
             if let Some(t) = input.target {
                 solver
-                    .set_desired(pose_level, Desired::Pose(t), &[0.0; 6])
+                    .set_target(pose_level, Target::Pose(t), &[0.0; 6])
                     .expect("valid target");
             }
             if input.hold_current {
@@ -212,10 +212,10 @@ fn default_hierarchy_steps_do_not_allocate() {
 #[test]
 fn finite_difference_manipulability_steps_do_not_allocate() {
     let model = common::jaco2();
-    let manip = Task::Manipulability {
-        rows: ManipulabilityRows::Pose,
-        gradient: Gradient::FiniteDifference { step: 1e-6 },
-    };
+    let manip = Task::manipulability(
+        ManipulabilityRows::Pose,
+        Gradient::FiniteDifference { step: 1e-6 },
+    );
     let mut levels = Vec::new();
     for j in [1usize, 3, 5] {
         let (lo, hi) = (model.joints[j].lower, model.joints[j].upper);
@@ -232,12 +232,15 @@ fn finite_difference_manipulability_steps_do_not_allocate() {
             }),
         )
         .unwrap();
-        levels.push(Level::new(
-            format!("limit{j}"),
-            Task::JointPosition { joint: j },
-            Role::SetBased(t),
-            2.0,
-        ));
+        levels.push(
+            Level::new(
+                format!("limit{j}"),
+                Task::joint_position(j),
+                Role::SetBased(t),
+                2.0,
+            )
+            .unwrap(),
+        );
     }
     let wt = Thresholds::new(
         0.0,
@@ -249,8 +252,8 @@ fn finite_difference_manipulability_steps_do_not_allocate() {
         None,
     )
     .unwrap();
-    levels.push(Level::new("manip", manip.clone(), Role::SetBased(wt), 2.0));
-    levels.push(Level::new("pose", Task::Pose, Role::Equality, 2.0));
+    levels.push(Level::new("manip", manip.clone(), Role::SetBased(wt), 2.0).unwrap());
+    levels.push(Level::new("pose", Task::pose(), Role::Equality, 2.0).unwrap());
     levels.push(
         Level::new(
             "manip/twin",
@@ -258,16 +261,20 @@ fn finite_difference_manipulability_steps_do_not_allocate() {
             Role::Optimization { twin_of: Some(3) },
             0.5,
         )
-        .with_desired(Desired::Scalar(1.2)),
+        .unwrap()
+        .with_target(Target::Scalar(1.2))
+        .unwrap(),
     );
     levels.push(
         Level::new(
             "j1",
-            Task::JointPosition { joint: 0 },
+            Task::joint_position(0),
             Role::Optimization { twin_of: None },
             0.5,
         )
-        .with_desired(Desired::Scalar(0.0)),
+        .unwrap()
+        .with_target(Target::Scalar(0.0))
+        .unwrap(),
     );
     for composition in [Composition::Nsb, Composition::Recursive] {
         let mut params = SolverParams::defaults_for(&model);
@@ -329,7 +336,7 @@ fn failing_steps_do_not_allocate_and_zero_qdot() {
     for (q, want) in cases {
         // A moving command first, so that zeroing is visible.
         solver
-            .set_desired(pose, Desired::Pose(target), &[0.0; 6])
+            .set_target(pose, Target::Pose(target), &[0.0; 6])
             .unwrap();
         solver.step(&HOME, &mut out).unwrap();
         assert!(out.qdot.iter().any(|v| *v != 0.0));

@@ -6,7 +6,8 @@ mod common;
 
 use setik::config::params::{self, Kind, Phase, Range, Value};
 use setik::config::Config;
-use setik::hierarchy::{Desired, Role};
+use setik::hierarchy::Role;
+use setik::task::Target;
 
 fn default() -> Config {
     setik::config::load_default().unwrap()
@@ -39,20 +40,22 @@ fn values_are_the_running_configuration() {
         .hierarchy
         .levels
         .iter()
-        .find(|l| l.name == "ee_pose")
+        .find(|l| l.name() == "ee_pose")
         .unwrap();
     assert_eq!(
         value(&cfg, "tasks.ee_pose.gain"),
-        Value::DoubleArray(pose.gain[..6].to_vec())
+        Value::DoubleArray(pose.gain()[..6].to_vec())
     );
     // Thresholds come from the validated level.
     let m = cfg
         .hierarchy
         .levels
         .iter()
-        .find(|l| l.name == "manipulability")
+        .find(|l| l.name() == "manipulability")
         .unwrap();
-    let Role::SetBased(t) = &m.role else { panic!() };
+    let Role::SetBased(t) = &m.role() else {
+        panic!()
+    };
     assert_eq!(
         value(&cfg, "tasks.manipulability.safety_min"),
         Value::Double(t.lower().unwrap().safety)
@@ -107,12 +110,17 @@ fn accepted_changes_are_in_the_new_configuration_only() {
         .hierarchy
         .levels
         .iter()
-        .filter(|l| l.name.starts_with("joint_limits/"))
+        .filter(|l| l.name().starts_with("joint_limits/"))
     {
-        if matches!(l.role, Role::SetBased(_)) {
-            assert_eq!(l.gain[0], 3.0, "{}", l.name);
+        if matches!(l.role(), Role::SetBased(_)) {
+            assert_eq!(l.gain()[0], 3.0, "{}", l.name());
         } else {
-            assert_eq!(l.gain[0], 0.5, "the twin keeps its own gain: {}", l.name);
+            assert_eq!(
+                l.gain()[0],
+                0.5,
+                "the twin keeps its own gain: {}",
+                l.name()
+            );
         }
     }
     let next = set(
@@ -125,9 +133,9 @@ fn accepted_changes_are_in_the_new_configuration_only() {
         .hierarchy
         .levels
         .iter()
-        .find(|l| l.name == "manipulability/twin")
+        .find(|l| l.name() == "manipulability/twin")
         .unwrap();
-    assert_eq!(twin.desired, Desired::Scalar(0.9));
+    assert_eq!(twin.target(), Some(Target::Scalar(0.9)));
     let next = set(&cfg, "tasks.ee_pose.gain", Value::Double(1.0)).unwrap();
     assert_eq!(
         value(&next, "tasks.ee_pose.gain"),
@@ -272,7 +280,7 @@ fn hierarchy_switches_to_a_file_of_the_same_chain_only() {
         .hierarchy
         .levels
         .iter()
-        .any(|l| l.name.contains("twin")));
+        .any(|l| l.name().contains("twin")));
     assert_eq!(next.node.command_topic, cfg.node.command_topic);
     assert_eq!(
         value(&next, "hierarchy"),

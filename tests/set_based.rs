@@ -9,7 +9,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use setik::config::SplitMix64;
 use setik::set_based::{Band, Side, Thresholds};
 use setik::solver::modes::ordered_modes;
-use setik::{Composition, Desired, Hierarchy, Level, Model, Role, Solver, SolverParams, Task};
+use setik::{Composition, Hierarchy, Level, Model, Role, Solver, SolverParams, Target, Task};
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -72,17 +72,15 @@ fn limit_over_joint_task(target: f64) -> Vec<Level> {
     vec![
         Level::new(
             "limit/j2",
-            Task::JointPosition { joint: JOINT },
+            Task::joint_position(JOINT),
             Role::SetBased(limit_thresholds()),
             K_SET,
-        ),
-        Level::new(
-            "push/j2",
-            Task::JointPosition { joint: JOINT },
-            Role::Equality,
-            1.0,
         )
-        .with_desired(Desired::Scalar(target)),
+        .unwrap(),
+        Level::new("push/j2", Task::joint_position(JOINT), Role::Equality, 1.0)
+            .unwrap()
+            .with_target(Target::Scalar(target))
+            .unwrap(),
     ]
 }
 
@@ -158,7 +156,7 @@ fn activation_cycle(sign: f64, composition: Composition) {
 
     // Phase 2: the lower task's target moves back inward. The solution without the set-based
     // task (mode 0) now moves σ inward, so eq. (11)/(12) deactivates it on the very first step.
-    s.set_desired(1, Desired::Scalar(0.0), &[0.0]).unwrap();
+    s.set_target(1, Target::Scalar(0.0), &[0.0]).unwrap();
     for k in 0..300 {
         let sigma = q[JOINT];
         s.step(&q, &mut out).unwrap();
@@ -248,7 +246,7 @@ fn tangent_motion_neither_activates_nor_releases() {
     s.step(&q, &mut out).unwrap();
     assert!(out.active[0]);
     integrate(&mut q, &out.qdot, 0.01);
-    s.set_desired(1, Desired::Scalar(q[JOINT]), &[0.0]).unwrap();
+    s.set_target(1, Target::Scalar(q[JOINT]), &[0.0]).unwrap();
     s.step(&q, &mut out).unwrap();
     assert!(
         out.active[0],
@@ -256,7 +254,7 @@ fn tangent_motion_neither_activates_nor_releases() {
     );
     // Strictly inward by a hair: released.
     integrate(&mut q, &out.qdot, 0.01);
-    s.set_desired(1, Desired::Scalar(q[JOINT] - 1e-9), &[0.0])
+    s.set_target(1, Target::Scalar(q[JOINT] - 1e-9), &[0.0])
         .unwrap();
     s.step(&q, &mut out).unwrap();
     assert!(
@@ -382,19 +380,17 @@ impl Scenario {
             Translation3::from(data.tip.translation.vector + dp),
             UnitQuaternion::from_scaled_axis(dr) * data.tip.rotation,
         );
-        let mut lower =
-            vec![Level::new("pose", Task::Pose, Role::Equality, 2.0)
-                .with_desired(Desired::Pose(target))];
+        let mut lower = vec![Level::new("pose", Task::pose(), Role::Equality, 2.0)
+            .unwrap()
+            .with_target(Target::Pose(target))
+            .unwrap()];
         if rng.next_u64() % 2 == 0 {
             let j = (rng.next_u64() % model.dof() as u64) as usize;
             lower.push(
-                Level::new(
-                    "joint",
-                    Task::JointPosition { joint: j },
-                    Role::Equality,
-                    1.0,
-                )
-                .with_desired(Desired::Scalar(q[j] + rng.next_f64() - 0.5)),
+                Level::new("joint", Task::joint_position(j), Role::Equality, 1.0)
+                    .unwrap()
+                    .with_target(Target::Scalar(q[j] + rng.next_f64() - 0.5))
+                    .unwrap(),
             );
         }
         Self {
@@ -412,10 +408,11 @@ impl Scenario {
             .map(|(b, (j, t))| {
                 Level::new(
                     format!("limit{b}"),
-                    Task::JointPosition { joint: *j },
+                    Task::joint_position(*j),
                     Role::SetBased(*t),
                     2.0,
                 )
+                .unwrap()
             })
             .collect();
         levels.extend(self.lower.iter().cloned());
@@ -436,11 +433,13 @@ impl Scenario {
                 levels.push(
                     Level::new(
                         format!("limit{b}"),
-                        Task::JointPosition { joint: *j },
+                        Task::joint_position(*j),
                         Role::Equality,
                         2.0,
                     )
-                    .with_desired(Desired::Scalar(sd)),
+                    .unwrap()
+                    .with_target(Target::Scalar(sd))
+                    .unwrap(),
                 );
             }
         }
@@ -592,21 +591,24 @@ fn max_in_band_bounds_the_search() {
             .map(|j| {
                 Level::new(
                     format!("limit{j}"),
-                    Task::JointPosition { joint: j },
+                    Task::joint_position(j),
                     Role::SetBased(thresholds(j)),
                     2.0,
                 )
+                .unwrap()
             })
             .collect();
         for j in 0..3 {
             levels.push(
                 Level::new(
                     format!("push{j}"),
-                    Task::JointPosition { joint: j },
+                    Task::joint_position(j),
                     Role::Equality,
                     1.0,
                 )
-                .with_desired(Desired::Scalar(2.9)),
+                .unwrap()
+                .with_target(Target::Scalar(2.9))
+                .unwrap(),
             );
         }
         let mut params = SolverParams::defaults_for(&model);
@@ -638,21 +640,24 @@ fn max_in_band_bounds_the_search() {
         .map(|j| {
             Level::new(
                 format!("limit{j}"),
-                Task::JointPosition { joint: j },
+                Task::joint_position(j),
                 Role::SetBased(thresholds(j)),
                 2.0,
             )
+            .unwrap()
         })
         .collect();
     for j in 0..3 {
         levels.push(
             Level::new(
                 format!("pull{j}"),
-                Task::JointPosition { joint: j },
+                Task::joint_position(j),
                 Role::Equality,
                 1.0,
             )
-            .with_desired(Desired::Scalar(0.0)),
+            .unwrap()
+            .with_target(Target::Scalar(0.0))
+            .unwrap(),
         );
     }
     let mut params = SolverParams::defaults_for(&model);
@@ -730,8 +735,8 @@ fn twin_drifts_joint_to_midpoint_while_pose_holds() {
         if twin {
             // The twin sits at the lowest priority and serves level 0 (its desired value, the
             // mid-point, is checked by behaviour below).
-            assert!(levels[2].name.ends_with("/twin"), "{}", levels[2].name);
-            assert_eq!(levels[2].role, Role::Optimization { twin_of: Some(0) });
+            assert!(levels[2].name().ends_with("/twin"), "{}", levels[2].name());
+            assert_eq!(levels[2].role(), &Role::Optimization { twin_of: Some(0) });
         }
         let mut s = cfg.solver().unwrap();
         let mut out = s.output();

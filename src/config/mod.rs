@@ -307,7 +307,8 @@ impl Config {
     /// The resolved configuration as text: robot, joints, solver, and every level with its role,
     /// rows, gains, thresholds, desired values and twins (what `setik check` prints).
     pub fn describe(&self) -> String {
-        use crate::hierarchy::{Desired, Role};
+        use crate::hierarchy::Role;
+        use crate::task::Target;
         use std::fmt::Write;
         let m = &self.model;
         let mut s = String::new();
@@ -367,36 +368,40 @@ impl Config {
             self.hierarchy.levels.len()
         );
         for (k, l) in self.hierarchy.levels.iter().enumerate() {
-            let dim = l.task.dim();
-            let gains: Vec<String> = l.gain[..dim].iter().map(|g| format!("{g}")).collect();
+            let dim = l.task().dim();
+            let gains: Vec<String> = l.gain()[..dim].iter().map(|g| format!("{g}")).collect();
             let _ = write!(
                 s,
                 "  [{k}] {:<36} {:<12} {:<40} rows {dim}  gain [{}]",
-                l.name,
-                l.role.name(),
-                l.task.describe(m),
+                l.name(),
+                l.role().name(),
+                l.task().describe(m),
                 gains.join(", ")
             );
-            match &l.role {
+            match &l.role() {
                 Role::SetBased(t) => {
                     let _ = write!(s, "  {t}");
                 }
                 Role::Optimization { twin_of } => {
                     if let Some(src) = twin_of {
-                        let _ = write!(s, "  twin of [{src}] {}", self.hierarchy.levels[*src].name);
+                        let _ = write!(
+                            s,
+                            "  twin of [{src}] {}",
+                            self.hierarchy.levels[*src].name()
+                        );
                     }
                 }
                 Role::Equality => {}
             }
-            match l.desired {
-                Desired::Scalar(v) => {
+            match l.target() {
+                Some(Target::Scalar(v)) => {
                     let _ = write!(s, "  desired {v:.6}");
                 }
-                Desired::Joints(v) => {
+                Some(Target::Joints(v)) => {
                     let d: Vec<String> = v[..dim].iter().map(|x| format!("{x:.4}")).collect();
                     let _ = write!(s, "  desired [{}]", d.join(", "));
                 }
-                Desired::HoldCurrent if !matches!(l.role, Role::SetBased(_)) => {
+                None if !matches!(l.role(), Role::SetBased(_)) => {
                     let _ = write!(s, "  desired: current value at start");
                 }
                 _ => {}

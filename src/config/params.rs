@@ -26,7 +26,8 @@ use std::path::PathBuf;
 
 use super::schema::{RawConfig, RawGain, RawLevel};
 use super::{from_raw, Config};
-use crate::hierarchy::{Desired, Level, Role};
+use crate::hierarchy::{Level, Role};
+use crate::task::Target;
 
 /// A parameter value.
 #[derive(Debug, Clone, PartialEq)]
@@ -233,8 +234,8 @@ fn entry_levels<'a>(cfg: &'a Config, entry: &str) -> (Vec<&'a Level>, Vec<&'a Le
     let mut own = Vec::new();
     let mut twins = Vec::new();
     for l in &cfg.hierarchy.levels {
-        if l.name == entry || l.name.starts_with(&prefix) {
-            if matches!(l.role, Role::Optimization { twin_of: Some(_) }) {
+        if l.name() == entry || l.name().starts_with(&prefix) {
+            if matches!(l.role(), Role::Optimization { twin_of: Some(_) }) {
                 twins.push(l);
             } else {
                 own.push(l);
@@ -390,10 +391,10 @@ impl Config {
         let p = |field: &str| format!("tasks.{}.{field}", raw.name);
         let gain_range = Some(Range::Double(0.0, self.timing.rate_hz));
         // One number per row for a multi-row task (a single number is accepted when setting).
-        let gain = if first.task.dim() > 1 {
-            Value::DoubleArray(first.gain[..first.task.dim()].to_vec())
+        let gain = if first.task().dim() > 1 {
+            Value::DoubleArray(first.gain()[..first.task().dim()].to_vec())
         } else {
-            Value::Double(first.gain[0])
+            Value::Double(first.gain()[0])
         };
         out.push(with_constraints(
             param(
@@ -407,7 +408,7 @@ impl Config {
             ),
             AT_MOST_RATE,
         ));
-        let d = first.damping.unwrap_or(self.params.damping);
+        let d = first.damping().unwrap_or(self.params.damping);
         out.push(param(
             p("damping"),
             Value::Double(d.max),
@@ -420,8 +421,8 @@ impl Config {
             format!("{}: ε of this entry's levels", raw.name),
             Some(Range::Double(0.0, 1.0)),
         ));
-        if let Desired::Scalar(v) = first.desired {
-            if !matches!(first.role, Role::SetBased(_)) {
+        if let Some(Target::Scalar(v)) = first.target() {
+            if !matches!(first.role(), Role::SetBased(_)) {
                 out.push(param(
                     p("desired"),
                     Value::Double(v),
@@ -455,7 +456,7 @@ impl Config {
                 ),
                 Some(Range::Double(0.0, 1.0)),
             ));
-        } else if let Role::SetBased(t) = &first.role {
+        } else if let Role::SetBased(t) = &first.role() {
             out.push(set_based(
                 "physical_min",
                 t.physical_min(),
@@ -483,7 +484,7 @@ impl Config {
                 ));
             }
         }
-        if let Role::SetBased(t) = &first.role {
+        if let Role::SetBased(t) = &first.role() {
             out.push(param(
                 p("release_rate"),
                 Value::Double(t.release_rate()),
@@ -498,13 +499,13 @@ impl Config {
             out.push(with_constraints(
                 param(
                     p("twin_gain"),
-                    Value::Double(tw.gain[0]),
+                    Value::Double(tw.gain()[0]),
                     format!("{}: gain of its optimization twin [1/s]", raw.name),
                     gain_range,
                 ),
                 AT_MOST_RATE,
             ));
-            if let Desired::Scalar(v) = tw.desired {
+            if let Some(Target::Scalar(v)) = tw.target() {
                 out.push(param(
                     p("twin_desired"),
                     Value::Double(v),

@@ -6,11 +6,11 @@
 use std::collections::{BTreeMap, HashSet};
 
 use super::schema::{RawConfig, RawGain, RawJointLimit, RawLevel, RawSolver};
-use crate::hierarchy::{Desired, Hierarchy, Level, Role, MAX_ROWS};
+use crate::hierarchy::{Hierarchy, Level, LevelError, Role, MAX_ROWS};
 use crate::model::{forward_kinematics, JointKind, Model};
 use crate::set_based::{Side, Thresholds};
 use crate::solver::{modes::MAX_IN_BAND_LIMIT, Composition, Damping, SolverParams};
-use crate::task::{manipulability, Gradient, ManipulabilityRows, Task};
+use crate::task::{manipulability, Gradient, ManipulabilityRows, Target, Task};
 use crate::ConfigError;
 
 /// Validated node-level settings that the solver itself does not use.
@@ -258,26 +258,32 @@ pub(crate) fn hierarchy(raw: &RawConfig, model: &Model, rate_hz: f64) -> R<Hiera
             .map_err(|e| e.at_line(line, column))?;
         debug_assert!(levels.len() > before);
         if let Some(d) = level_damping(l, &path, raw).map_err(|e| e.at_line(line, column))? {
-            for lv in &mut levels[before..] {
-                lv.damping = Some(d);
+            let own: Vec<Level> = levels.drain(before..).collect();
+            for lv in own {
+                levels.push(built(lv.with_damping(d), &path).map_err(|e| e.at_line(line, column))?);
             }
         }
     }
     // §III / Fig. 2: the twins go to the low-priority end, in the order of their safety tasks.
     for t in twins {
-        levels.push(
-            Level::new(
-                t.name,
-                t.task,
-                Role::Optimization {
-                    twin_of: Some(t.twin_of),
-                },
-                t.gain,
-            )
-            .with_desired(t.desired),
-        );
+        let twin = Level::new(
+            t.name,
+            t.task,
+            Role::Optimization {
+                twin_of: Some(t.twin_of),
+            },
+            t.gain,
+        )
+        .and_then(|l| l.with_target(t.desired));
+        levels.push(built(twin, &t.path)?);
     }
     Ok(Hierarchy { levels })
+}
+
+/// A level the checks above let through; should `Level::new` still refuse it, its reason, at
+/// the entry.
+fn built(level: Result<Level, LevelError>, path: &str) -> R<Level> {
+    level.map_err(|e| err(path, e.to_string()))
 }
 
 /// An entry's own damping: `damping` (λ_max) and/or `singular_value_threshold` (ε), the other
@@ -297,9 +303,11 @@ fn level_damping(l: &RawLevel, path: &str, raw: &RawConfig) -> R<Option<Damping>
 
 /// An optimization twin, appended after every YAML level.
 struct Twin {
+    /// The YAML entry it comes from.
+    path: String,
     name: String,
     task: Task,
-    desired: Desired,
+    desired: Target,
     gain: f64,
     /// The (first) set-based level it serves.
     twin_of: usize,
@@ -409,9 +417,9 @@ fn level(
     match l.task.as_str() {
         "position" | "orientation" | "pose" => {
             let task = match l.task.as_str() {
-                "position" => Task::Position,
-                "orientation" => Task::Orientation,
-                _ => Task::Pose,
+                "position" => Task::position(),
+                "orientation" => Task::orientation(),
+                _ => Task::pose(),
             };
             if role != "equality" {
                 return Err(err(
@@ -438,9 +446,11 @@ fn level(
                     ("activation_margin_rad", l.activation_margin_rad.is_some()),
                 ],
             )?;
-            let mut level = Level::new(&l.name, task.clone(), Role::Equality, 1.0);
-            level.gain = gains(&l.gain, task.dim(), 1.0, path, rate_hz)?;
-            levels.push(level);
+            let k = gains(&l.gain, task.dim(), 1.0, path, rate_hz)?;
+            let dim = task.dim();
+            let level = Level::new(&l.name, task, Role::Equality, 1.0)
+                .and_then(|level| level.with_gains(&k[..dim]));
+            levels.push(built(level, path)?);
         }
         "joint_limits" => {
             if role != "set_based" {
@@ -549,12 +559,15 @@ fn level(
                 .and_then(|t| t.with_release_rate(l.release_rate.unwrap_or(0.0)))
                 .map_err(|m| err(&jpath, format!("joint {} [rad]: {m}", joint.name)))?;
                 let k = levels.len();
-                levels.push(Level::new(
-                    format!("{}/{}", l.name, joint.name),
-                    Task::JointPosition { joint: j },
-                    Role::SetBased(t),
-                    gain,
-                ));
+                levels.push(built(
+                    Level::new(
+                        format!("{}/{}", l.name, joint.name),
+                        Task::joint_position(j),
+                        Role::SetBased(t),
+                        gain,
+                    ),
+                    &jpath,
+                )?);
                 group.push((j, t.twin_desired(plo, phi), k));
             }
             if l.twin {
@@ -565,15 +578,14 @@ fn level(
                         *d = *v;
                     }
                     twins.push(Twin {
+                        path: path.to_string(),
                         name: if chunks.len() == 1 {
                             format!("{}/twin", l.name)
                         } else {
                             format!("{}/twin{}", l.name, c + 1)
                         },
-                        task: Task::JointPositions {
-                            joints: chunk.iter().map(|(j, _, _)| *j).collect(),
-                        },
-                        desired: Desired::Joints(desired),
+                        task: Task::joint_positions(chunk.iter().map(|(j, _, _)| *j).collect()),
+                        desired: Target::Joints(desired),
                         gain: twin_gain,
                         twin_of: chunk[0].2,
                     });
@@ -592,7 +604,7 @@ fn level(
                 let j = model
                     .joint_index(name)
                     .map_err(|m| err(format!("{path}.joint"), m))?;
-                Task::JointPosition { joint: j }
+                Task::joint_position(j)
             } else {
                 forbid(path, &what, &[("joint", l.joint.is_some())])?;
                 let rows = match l.jacobian.as_deref().unwrap_or("pose") {
@@ -622,7 +634,7 @@ fn level(
                         ))
                     }
                 };
-                Task::Manipulability { rows, gradient }
+                Task::manipulability(rows, gradient)
             };
             forbid(path, &what, &jl_keys)?;
             let gain = gains(&l.gain, 1, 1.0, path, rate_hz)?[0];
@@ -634,9 +646,9 @@ fn level(
                         "a set-based task (its desired value is its safety threshold, eq. 10)",
                         &[("desired", l.desired.is_some())],
                     )?;
-                    let (pmin_default, pmax_default) = match task {
-                        Task::JointPosition { joint } => {
-                            (model.joints[joint].lower, model.joints[joint].upper)
+                    let (pmin_default, pmax_default) = match &task {
+                        Task::JointPosition(t) => {
+                            (model.joints[t.joint()].lower, model.joints[t.joint()].upper)
                         }
                         _ => (0.0, f64::INFINITY),
                     };
@@ -664,16 +676,20 @@ fn level(
                         .and_then(|t| t.with_release_rate(l.release_rate.unwrap_or(0.0)))
                         .map_err(|m| err(path, m))?;
                     let k = levels.len();
-                    levels.push(Level::new(&l.name, task, Role::SetBased(t), gain));
+                    levels.push(built(
+                        Level::new(&l.name, task, Role::SetBased(t), gain),
+                        path,
+                    )?);
                     if l.twin {
                         let desired = match l.twin_desired {
                             Some(d) => finite(d, &format!("{path}.twin_desired"))?,
                             None => t.twin_desired(tmin, tmax),
                         };
                         twins.push(Twin {
+                            path: path.to_string(),
                             name: format!("{}/twin", l.name),
-                            task: levels[k].task.clone(),
-                            desired: Desired::Scalar(desired),
+                            task: levels[k].task().clone(),
+                            desired: Target::Scalar(desired),
                             gain: twin_gain(l, path, rate_hz)?,
                             twin_of: k,
                         });
@@ -695,21 +711,27 @@ fn level(
                         &[("activation_margin_rad", l.activation_margin_rad.is_some())],
                     )?;
                     let desired = match l.desired {
-                        Some(d) => Desired::Scalar(finite(d, &format!("{path}.desired"))?),
+                        Some(d) => Some(Target::Scalar(finite(d, &format!("{path}.desired"))?)),
                         None if role == "optimization"
-                            && matches!(task, Task::Manipulability { .. }) =>
+                            && matches!(task, Task::Manipulability(_)) =>
                         {
                             // "Greater than the maximum value the arm can exhibit" (§III).
-                            Desired::Scalar(tmax)
+                            Some(Target::Scalar(tmax))
                         }
-                        None => Desired::HoldCurrent,
+                        // Hold the value of the first step.
+                        None => None,
                     };
                     let r = if role == "equality" {
                         Role::Equality
                     } else {
                         Role::Optimization { twin_of: None }
                     };
-                    levels.push(Level::new(&l.name, task, r, gain).with_desired(desired));
+                    let level =
+                        Level::new(&l.name, task, r, gain).and_then(|level| match desired {
+                            Some(d) => level.with_target(d),
+                            None => Ok(level),
+                        });
+                    levels.push(built(level, path)?);
                 }
             }
         }
@@ -762,11 +784,11 @@ fn nonneg(v: Option<f64>, default: f64, path: &str) -> R<f64> {
 /// within the limits, i.e. beyond anything the arm reaches (the paper picks 1.2 for its Jaco²).
 fn task_range(task: &Task, model: &Model) -> (f64, f64) {
     match task {
-        Task::JointPosition { joint } => {
-            let j = &model.joints[*joint];
+        Task::JointPosition(t) => {
+            let j = &model.joints[t.joint()];
             (j.lower, j.upper)
         }
-        Task::Manipulability { rows, .. } => (0.0, 1.5 * sampled_max_manipulability(model, *rows)),
+        Task::Manipulability(t) => (0.0, 1.5 * sampled_max_manipulability(model, t.rows())),
         _ => (f64::NEG_INFINITY, f64::INFINITY),
     }
 }

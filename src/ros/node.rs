@@ -828,7 +828,7 @@ fn control_loop(
                 in_band: [false; MAX_LEVELS],
                 value: [f64::NAN; MAX_LEVELS],
                 error: [f64::NAN; MAX_LEVELS],
-                manipulability: o.manipulability,
+                manipulability: controller.manipulability(),
                 scale: o.scale,
                 step_us: step_done.duration_since(woke).as_secs_f64() * 1e6,
                 lateness_us_max: lateness_max,
@@ -866,7 +866,7 @@ fn control_loop(
 fn level_lists(cfg: &Config) -> (Vec<String>, Vec<String>) {
     let levels = &cfg.hierarchy.levels;
     (
-        levels.iter().map(|l| l.name.clone()).collect(),
+        levels.iter().map(|l| l.name().to_string()).collect(),
         levels
             .iter()
             .map(|l| l.thresholds().map(|t| t.to_string()).unwrap_or_default())

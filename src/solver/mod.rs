@@ -3,8 +3,10 @@
 //!
 //! # One step
 //! 1. Forward kinematics and the geometric Jacobian, once.
-//! 2. Every level's task value σ_k, Jacobian J_k and error σ̃_k (manipulability and its gradient
-//!    once per distinct manipulability task).
+//! 2. Every level's task value σ_k, Jacobian J_k and error σ̃_k, from the task's own evaluation
+//!    ([`crate::task::Task::evaluate`]; what tasks share, such as a manipulability gradient, is
+//!    computed once per step in [`crate::task::Shared`]). The solver names no task kind: it
+//!    sees rows, a value for the set-based thresholds and the role.
 //! 3. The set-based levels in their activation band are collected in priority order; the mode
 //!    search ([`modes`]) composes the hierarchy for each candidate mode and accepts the first
 //!    whose q̇ pushes no left-out in-band task outward (eqs. 10–12).
@@ -39,12 +41,11 @@ pub mod modes;
 use nalgebra::{Const, DMatrix, DVector, Dim, Isometry3, SMatrix, SVector};
 
 use crate::error::StepError;
-use crate::hierarchy::{Desired, Hierarchy, Role, MAX_ROWS};
+use crate::hierarchy::{Hierarchy, Role, MAX_ROWS};
 use crate::model::{forward_kinematics, Data, Model};
 use crate::numeric::dls;
 use crate::set_based::Band;
-use crate::spatial::{orientation_error, position_error};
-use crate::task::{manipulability, Task};
+use crate::task::{Context, Rows, Shared, Target};
 use crate::Error;
 
 /// Call `f::<M>(args)` for the level's row count m ∈ 1..=8 (the m×m inverse lives on the stack).
@@ -58,7 +59,7 @@ macro_rules! dispatch_rows {
             5 => $f::<5>($($arg),*),
             6 => $f::<6>($($arg),*),
             7 => $f::<7>($($arg),*),
-            // Solver::new refuses more than MAX_ROWS rows.
+            // Level::new refuses more than MAX_ROWS rows.
             _ => $f::<8>($($arg),*),
         }
     };
@@ -140,8 +141,6 @@ pub struct StepOutput {
     /// Smallest singular value of any level's projected Jacobian J̃_k in the accepted mode; exact
     /// below the damping threshold ε, reported as ε when every level is above it.
     pub min_singular_value: f64,
-    /// Manipulability of the first manipulability level, NaN if the hierarchy has none.
-    pub manipulability: f64,
     /// Tip pose in the base frame.
     pub tip: Isometry3<f64>,
 }
@@ -158,6 +157,8 @@ struct LevelWs {
     x: DMatrix<f64>,
     /// σ̃ (first m entries).
     err: [f64; MAX_ROWS],
+    /// σ̇_d (first m entries).
+    rate: [f64; MAX_ROWS],
     /// ẋ = σ̇_d + K σ̃ (eq. 4; first m entries).
     xdot: [f64; MAX_ROWS],
     /// NSB: this level's own velocity q̇_k = J_k# ẋ_k (n).
@@ -171,8 +172,6 @@ struct LevelWs {
     /// σ (scalar tasks).
     value: f64,
     band: Band,
-    /// The level that evaluates the same manipulability task (itself if first).
-    manip_source: Option<usize>,
 }
 
 /// The solver: a model, a hierarchy, parameters and all the workspace a step needs.
@@ -182,7 +181,8 @@ pub struct Solver {
     hierarchy: Hierarchy,
     params: SolverParams,
     data: Data,
-    manip_scratch: manipulability::Scratch,
+    /// What the tasks share within a step.
+    shared: Shared,
     levels: Vec<LevelWs>,
     /// P (n×n).
     p: DMatrix<f64>,
@@ -203,9 +203,13 @@ pub struct Solver {
 impl Solver {
     /// Build a solver. This is the only place that allocates.
     ///
+    /// The levels were validated when built ([`crate::Level::new`]); what is left to check is
+    /// what needs the model (a task's joint indices) and the parameters.
+    ///
     /// # Errors
-    /// [`Error::Invalid`] if the hierarchy is empty, a level's joint index or gains are invalid,
-    /// a velocity limit is not positive, or `max_in_band` exceeds [`modes::MAX_IN_BAND_LIMIT`].
+    /// [`Error::Invalid`] if the hierarchy is empty, a level's task does not fit the model, a
+    /// velocity limit is not positive, the damping is negative, or `max_in_band` exceeds
+    /// [`modes::MAX_IN_BAND_LIMIT`].
     pub fn new(model: Model, hierarchy: Hierarchy, params: SolverParams) -> Result<Self, Error> {
         let n = model.dof();
         if hierarchy.levels.is_empty() {
@@ -241,89 +245,34 @@ impl Solver {
             )));
         }
         let mut levels = Vec::with_capacity(hierarchy.levels.len());
-        for (k, level) in hierarchy.levels.iter().enumerate() {
-            if let Task::JointPosition { joint } = level.task {
-                if joint >= n {
-                    return Err(Error::Invalid(format!(
-                        "level {:?}: joint index {joint} out of range (n = {n})",
-                        level.name
-                    )));
-                }
-            }
-            if matches!(level.role, Role::SetBased(_)) && !level.task.is_scalar() {
-                return Err(Error::Invalid(format!(
-                    "level {:?}: a {} task ({} rows) cannot be set-based; only 1-row tasks can",
-                    level.name,
-                    level.task.type_name(),
-                    level.task.dim()
-                )));
-            }
-            let m = level.task.dim();
-            if m == 0 || m > MAX_ROWS {
-                return Err(Error::Invalid(format!(
-                    "level {:?} has {m} rows; a level has 1 to {MAX_ROWS}",
-                    level.name
-                )));
-            }
-            if let Task::JointPositions { joints } = &level.task {
-                if let Some(j) = joints.iter().find(|&&j| j >= n) {
-                    return Err(Error::Invalid(format!(
-                        "level {:?}: joint index {j} out of range (n = {n})",
-                        level.name
-                    )));
-                }
-            }
-            if let Some(d) = level.damping {
-                if !(d.max >= 0.0
-                    && d.max.is_finite()
-                    && d.threshold >= 0.0
-                    && d.threshold.is_finite())
-                {
-                    return Err(Error::Invalid(format!(
-                        "level {:?}: damping max = {}, threshold = {}: both must be finite and ≥ 0",
-                        level.name, d.max, d.threshold
-                    )));
-                }
-            }
-            for g in &level.gain[..m] {
-                if !(g.is_finite() && *g >= 0.0) {
-                    return Err(Error::Invalid(format!(
-                        "level {:?}: gain {g} must be finite and ≥ 0",
-                        level.name
-                    )));
-                }
-            }
-            let manip_source = match level.task {
-                Task::Manipulability { .. } => Some(
-                    hierarchy.levels[..=k]
-                        .iter()
-                        .position(|l| l.task == level.task)
-                        .unwrap_or(k),
-                ),
-                _ => None,
-            };
+        for level in &hierarchy.levels {
+            level
+                .task()
+                .check(&model)
+                .map_err(|e| Error::Invalid(format!("level {:?}: {e}", level.name())))?;
+            let m = level.task().dim();
             levels.push(LevelWs {
                 m,
                 jac: DMatrix::zeros(m, n),
                 jt: DMatrix::zeros(m, n),
                 x: DMatrix::zeros(m, n),
                 err: [0.0; MAX_ROWS],
+                rate: [0.0; MAX_ROWS],
                 xdot: [0.0; MAX_ROWS],
                 own: DVector::zeros(n),
                 own_damping: (dls::LAMBDA2_FLOOR, f64::INFINITY),
                 scale: 0.0,
-                damping: level.damping.unwrap_or(params.damping),
+                damping: level.damping().unwrap_or(params.damping),
                 value: 0.0,
                 band: Band::Free,
-                manip_source,
             });
         }
         let nsb = hierarchy.set_based_count();
         let nl = hierarchy.levels.len();
         let mode_lists = (0..=params.max_in_band).map(modes::ordered_modes).collect();
-        let mut solver = Self {
+        Ok(Self {
             data: model.data(),
-            manip_scratch: manipulability::Scratch::new(&model),
+            shared: Shared::for_tasks(&model, hierarchy.levels.iter().map(|l| l.task())),
             levels,
             p: DMatrix::identity(n, n),
             qdot: DVector::zeros(n),
@@ -335,18 +284,7 @@ impl Solver {
             model,
             hierarchy,
             params,
-        };
-        solver.validate_desired()?;
-        Ok(solver)
-    }
-
-    fn validate_desired(&mut self) -> Result<(), Error> {
-        for k in 0..self.hierarchy.levels.len() {
-            let l = &self.hierarchy.levels[k];
-            let (d, ff) = (l.desired, l.feedforward);
-            self.set_desired(k, d, &ff[..l.task.dim()])?;
-        }
-        Ok(())
+        })
     }
 
     /// A [`StepOutput`] sized for this solver.
@@ -363,7 +301,6 @@ impl Solver {
             modes_tried: 0,
             scale: 1.0,
             min_singular_value: f64::INFINITY,
-            manipulability: f64::NAN,
             tip: Isometry3::identity(),
         }
     }
@@ -393,76 +330,30 @@ impl Solver {
         self.hierarchy.index_of(name)
     }
 
-    /// Set the desired value σ_d and feed-forward σ̇_d of an equality or optimization level.
-    /// Allocation-free on success.
+    /// Set the desired value σ_d and feed-forward σ̇_d of an equality or optimization level: the
+    /// level's task takes it ([`crate::task::Task::set_target`]); the solver does not look
+    /// inside. Allocation-free on success.
     ///
     /// # Errors
-    /// [`Error::Invalid`] (allocates) if the level does not exist, is set-based, the value does not
-    /// fit the task type, or any number is not finite.
-    pub fn set_desired(
+    /// [`Error::Invalid`] if there is no level `level`; [`Error::Level`] (allocates) if it is
+    /// set-based or its task refuses the target, which is then unchanged.
+    pub fn set_target(
         &mut self,
         level: usize,
-        desired: Desired,
+        target: Target,
         feedforward: &[f64],
     ) -> Result<(), Error> {
         let Some(l) = self.hierarchy.levels.get_mut(level) else {
             return Err(Error::Invalid(format!("no level {level}")));
         };
-        let m = l.task.dim();
-        if feedforward.len() != m {
-            return Err(Error::Invalid(format!(
-                "level {:?}: feed-forward has {} entries; the task has {m} rows",
-                l.name,
-                feedforward.len()
-            )));
-        }
-        if let Some(v) = feedforward.iter().find(|v| !v.is_finite()) {
-            return Err(Error::Invalid(format!(
-                "level {:?}: feed-forward entry {v} is not finite",
-                l.name
-            )));
-        }
-        let fits = match (&l.task, &desired) {
-            (_, Desired::HoldCurrent) => true,
-            (Task::Position, Desired::Position(p)) => p.iter().all(|v| v.is_finite()),
-            (Task::Position | Task::Orientation | Task::Pose, Desired::Pose(t)) => {
-                t.translation.vector.iter().all(|v| v.is_finite())
-                    && t.rotation.coords.iter().all(|v| v.is_finite())
-            }
-            (Task::Orientation, Desired::Orientation(r)) => r.coords.iter().all(|v| v.is_finite()),
-            (Task::JointPosition { .. } | Task::Manipulability { .. }, Desired::Scalar(s)) => {
-                s.is_finite()
-            }
-            (Task::JointPositions { joints }, Desired::Joints(v)) => {
-                v[..joints.len()].iter().all(|x| x.is_finite())
-            }
-            _ => false,
-        };
-        if !fits {
-            return Err(Error::Invalid(format!(
-                "level {:?} ({} task): desired value {desired:?} does not fit the task or is not finite",
-                l.name,
-                l.task.type_name()
-            )));
-        }
-        if matches!(l.role, Role::SetBased(_)) && desired != Desired::HoldCurrent {
-            return Err(Error::Invalid(format!(
-                "level {:?} is set-based: its desired value is its safety threshold (eq. 10)",
-                l.name
-            )));
-        }
-        l.desired = desired;
-        l.feedforward[..m].copy_from_slice(feedforward);
-        l.feedforward[m..].fill(0.0);
-        Ok(())
+        Ok(l.set_target(target, feedforward)?)
     }
 
     /// Let every equality level take its current value as desired at the next step.
     pub fn hold_current(&mut self) {
         for l in &mut self.hierarchy.levels {
-            if matches!(l.role, Role::Equality) {
-                l.desired = Desired::HoldCurrent;
-                l.feedforward = [0.0; MAX_ROWS];
+            if matches!(l.role(), Role::Equality) {
+                l.task_mut().hold_current();
             }
         }
     }
@@ -503,7 +394,7 @@ impl Solver {
             tried += 1;
             // Which levels are in the hierarchy for this mode.
             for (k, ws) in self.levels.iter().enumerate() {
-                self.inserted[k] = match self.hierarchy.levels[k].role {
+                self.inserted[k] = match self.hierarchy.levels[k].role() {
                     Role::SetBased(_) => ws.band != Band::Free,
                     _ => true,
                 };
@@ -556,7 +447,6 @@ impl Solver {
         out.scale = scale;
         out.min_singular_value = self.sigma_min;
         out.tip = self.data.tip;
-        out.manipulability = f64::NAN;
         for (k, ws) in self.levels.iter().enumerate() {
             let l = &self.hierarchy.levels[k];
             let active = self.inserted[k];
@@ -568,133 +458,52 @@ impl Solver {
                 norm(&ws.err[..ws.m])
             };
             out.error[k] = if active { norm(&ws.err[..ws.m]) } else { 0.0 };
-            if out.manipulability.is_nan() && matches!(l.task, Task::Manipulability { .. }) {
-                out.manipulability = ws.value;
-            }
-            self.was_active[k] = active && matches!(l.role, Role::SetBased(_));
+            self.was_active[k] = active && matches!(l.role(), Role::SetBased(_));
         }
         Ok(())
     }
 
     /// Step 2: values, Jacobians and errors of every level.
     fn evaluate_levels(&mut self, q: &[f64]) {
-        let tip = self.data.tip;
-        for k in 0..self.levels.len() {
-            let level = &mut self.hierarchy.levels[k];
-            // Copy the manipulability of an identical, earlier level instead of recomputing it.
-            let (before, rest) = self.levels.split_at_mut(k);
-            let ws = &mut rest[0];
-            match level.task {
-                Task::Manipulability { rows, gradient } => match ws.manip_source {
-                    Some(src) if src < k => {
-                        ws.value = before[src].value;
-                        ws.jac.copy_from(&before[src].jac);
-                    }
-                    _ => {
-                        ws.value = manipulability::value_and_gradient(
-                            &self.model,
-                            &self.data,
-                            q,
-                            rows,
-                            gradient,
-                            &mut self.manip_scratch,
-                            ws.jac.as_mut_slice(),
-                        );
-                    }
-                },
-                Task::JointPosition { joint } => {
-                    ws.value = q[joint];
-                    level.task.frame_jacobian_into(&self.data, &mut ws.jac);
-                }
-                Task::JointPositions { .. } => {
-                    ws.value = 0.0;
-                    level.task.frame_jacobian_into(&self.data, &mut ws.jac);
-                }
-                _ => level.task.frame_jacobian_into(&self.data, &mut ws.jac),
-            }
+        self.shared.begin_step();
+        let nsb = self.params.composition == Composition::Nsb;
+        for (level, ws) in self.hierarchy.levels.iter_mut().zip(self.levels.iter_mut()) {
+            let m = ws.m;
+            let mut ctx = Context {
+                model: &self.model,
+                data: &self.data,
+                q,
+                shared: &mut self.shared,
+            };
+            let mut rows = Rows {
+                value: &mut ws.value,
+                error: &mut ws.err[..m],
+                rate: &mut ws.rate[..m],
+                jacobian: &mut ws.jac,
+            };
+            level.task_mut().evaluate(&mut ctx, &mut rows);
 
-            if let Desired::HoldCurrent = level.desired {
-                if !matches!(level.role, Role::SetBased(_)) {
-                    level.desired = match &level.task {
-                        Task::Position | Task::Orientation | Task::Pose => Desired::Pose(tip),
-                        Task::JointPositions { joints } => {
-                            let mut d = [0.0; MAX_ROWS];
-                            for (di, &j) in d.iter_mut().zip(joints) {
-                                *di = q[j];
-                            }
-                            Desired::Joints(d)
-                        }
-                        _ => Desired::Scalar(ws.value),
-                    };
-                }
-            }
-
-            ws.err = [0.0; MAX_ROWS];
             ws.band = Band::Free;
-            match &level.role {
-                Role::SetBased(t) => {
-                    ws.band = t.band(ws.value);
-                    if let Some(sd) = t.desired(ws.band) {
-                        // Eq. (10): σ_d = the safety threshold of the band reached.
-                        ws.err[0] = sd - ws.value;
-                    }
-                }
-                Role::Equality | Role::Optimization { .. } => {
-                    frame_error(&level.task, &level.desired, &tip, ws.value, q, &mut ws.err);
-                }
-            }
-            // ẋ = σ̇_d + K σ̃ (eq. 4). Set-based levels: σ̇_d = 0 (eq. 10).
-            let set_based = matches!(level.role, Role::SetBased(_));
-            for i in 0..MAX_ROWS {
-                let ff = if set_based { 0.0 } else { level.feedforward[i] };
-                ws.xdot[i] = if i < ws.m {
-                    ff + level.gain[i] * ws.err[i]
-                } else {
-                    0.0
-                };
+            let set_based = if let Role::SetBased(t) = level.role() {
+                ws.band = t.band(ws.value);
+                // Eq. (10): σ_d = the safety threshold of the band reached, σ̇_d = 0. Out of
+                // its band the level is not inserted; its error is reported as 0.
+                ws.err[0] = t.desired(ws.band).map_or(0.0, |sd| sd - ws.value);
+                ws.rate[0] = 0.0;
+                true
+            } else {
+                false
+            };
+            // ẋ = σ̇_d + K σ̃ (eq. 4).
+            ws.xdot = [0.0; MAX_ROWS];
+            for (i, k) in level.gain().iter().enumerate() {
+                ws.xdot[i] = ws.rate[i] + k * ws.err[i];
             }
             let needed = !set_based || ws.band != Band::Free;
-            if self.params.composition == Composition::Nsb && needed {
+            if nsb && needed {
                 dispatch_rows!(ws.m, own_velocity(ws));
             }
         }
-    }
-}
-
-/// σ̃ = σ_d − σ for an equality/optimization level.
-fn frame_error(
-    task: &Task,
-    desired: &Desired,
-    tip: &Isometry3<f64>,
-    value: f64,
-    q: &[f64],
-    err: &mut [f64; MAX_ROWS],
-) {
-    let pose_d = match desired {
-        Desired::Pose(t) => Some(*t),
-        Desired::Position(p) => Some(Isometry3::from_parts((*p).into(), tip.rotation)),
-        Desired::Orientation(r) => Some(Isometry3::from_parts(tip.translation, *r)),
-        _ => None,
-    };
-    match (task, pose_d, desired) {
-        (Task::Position, Some(d), _) => {
-            err[..3].copy_from_slice(position_error(&d, tip).as_slice())
-        }
-        (Task::Orientation, Some(d), _) => {
-            err[..3].copy_from_slice(orientation_error(&d.rotation, &tip.rotation).as_slice())
-        }
-        (Task::Pose, Some(d), _) => {
-            err[..3].copy_from_slice(position_error(&d, tip).as_slice());
-            err[3..6].copy_from_slice(orientation_error(&d.rotation, &tip.rotation).as_slice());
-        }
-        (_, _, Desired::Scalar(s)) => err[0] = s - value,
-        (Task::JointPositions { joints }, _, Desired::Joints(d)) => {
-            for (row, &j) in joints.iter().enumerate() {
-                err[row] = d[row] - q[j];
-            }
-        }
-        // HoldCurrent was resolved just before; any other pairing was refused by set_desired.
-        _ => {}
     }
 }
 
@@ -715,7 +524,7 @@ fn acceptable(
         if inserted[k] {
             continue;
         }
-        let Role::SetBased(t) = &hierarchy.levels[k].role else {
+        let Role::SetBased(t) = hierarchy.levels[k].role() else {
             continue;
         };
         // σ̇ = J_k q̇ (1 row).

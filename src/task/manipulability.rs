@@ -10,11 +10,177 @@
 //! `tests/jacobians.rs` shows the two agree. At an exact singularity (A not positive definite)
 //! the analytic form divides by zero, so the finite-difference form is used there: the output is
 //! always finite.
+//!
+//! The gradient is the most expensive evaluation of a step (n Hessian columns, or n forward
+//! kinematics), and a set-based manipulability task and its twin need the same one: the
+//! [`Manipulability`] task computes it once per step per distinct (rows, gradient) in the
+//! [`Cache`] of [`super::Shared`], and the other tasks copy it.
 
 use nalgebra::{Const, DVector, Dim, SMatrix, SVector};
 
+use super::{Context, Kind, Rows, ScalarTarget, Shared, Target, TaskError};
 use crate::model::{forward_kinematics, jacobian_derivative_column, Data, Model};
 use crate::numeric::dls::SmallSymmetric;
+
+/// The manipulability task: σ = w(q), J = ∂w/∂q (1 row). Its target w_d is for the optimization
+/// role (a twin's "beyond the maximum", §III); set-based, the solver drives it to its safety
+/// threshold instead (eq. 10).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Manipulability {
+    rows: ManipulabilityRows,
+    gradient: Gradient,
+    target: ScalarTarget,
+}
+
+impl Manipulability {
+    /// Manipulability of `rows`, its gradient by `gradient`, holding its current value.
+    pub fn new(rows: ManipulabilityRows, gradient: Gradient) -> Self {
+        Self {
+            rows,
+            gradient,
+            target: ScalarTarget::default(),
+        }
+    }
+
+    /// Which Jacobian the measure is of.
+    pub fn rows(&self) -> ManipulabilityRows {
+        self.rows
+    }
+
+    /// How ∂w/∂q is computed.
+    pub fn gradient(&self) -> Gradient {
+        self.gradient
+    }
+}
+
+impl Kind for Manipulability {
+    fn type_name(&self) -> &'static str {
+        "manipulability"
+    }
+
+    fn dim(&self) -> usize {
+        1
+    }
+
+    fn describe(&self, _model: &Model) -> String {
+        format!(
+            "manipulability({}, gradient {})",
+            self.rows.name(),
+            self.gradient.name()
+        )
+    }
+
+    fn reserve(&self, model: &Model, shared: &mut Shared) {
+        shared
+            .manipulability
+            .reserve(self.rows, self.gradient, model.dof());
+    }
+
+    fn set_target(&mut self, target: Target, rate: &[f64]) -> Result<(), TaskError> {
+        self.target.set(self.type_name(), target, rate)
+    }
+
+    fn target(&self) -> Option<Target> {
+        self.target.get()
+    }
+
+    fn hold_current(&mut self) {
+        self.target.hold_current();
+    }
+
+    fn evaluate(&mut self, ctx: &mut Context<'_>, out: &mut Rows<'_>) {
+        let w = ctx.shared.manipulability.evaluate(
+            ctx.model,
+            ctx.data,
+            ctx.q,
+            self.rows,
+            self.gradient,
+            out.jacobian.as_mut_slice(),
+        );
+        self.target.write(w, out);
+    }
+}
+
+/// w and ∂w/∂q of one (rows, gradient) this step.
+#[derive(Debug, Clone)]
+struct Slot {
+    rows: ManipulabilityRows,
+    gradient: Gradient,
+    /// Computed for this step's q.
+    fresh: bool,
+    value: f64,
+    grad: Vec<f64>,
+}
+
+/// The per-step cache of manipulability values and gradients, one slot per distinct
+/// (rows, gradient) of the hierarchy, reserved at setup.
+#[derive(Debug, Clone)]
+pub struct Cache {
+    scratch: Scratch,
+    slots: Vec<Slot>,
+}
+
+impl Cache {
+    /// An empty cache for `model`.
+    pub fn new(model: &Model) -> Self {
+        Self {
+            scratch: Scratch::new(model),
+            slots: Vec::new(),
+        }
+    }
+
+    /// A slot for (rows, gradient), unless there is one (setup time).
+    pub fn reserve(&mut self, rows: ManipulabilityRows, gradient: Gradient, dof: usize) {
+        if !self
+            .slots
+            .iter()
+            .any(|s| s.rows == rows && s.gradient == gradient)
+        {
+            self.slots.push(Slot {
+                rows,
+                gradient,
+                fresh: false,
+                value: f64::NAN,
+                grad: vec![0.0; dof],
+            });
+        }
+    }
+
+    /// A new step: every slot is stale.
+    pub fn begin_step(&mut self) {
+        for s in &mut self.slots {
+            s.fresh = false;
+        }
+    }
+
+    /// w(q), with ∂w/∂q written into `grad`: from the slot if it was computed this step, else
+    /// computed (into the slot when one was reserved). Allocation-free.
+    pub fn evaluate(
+        &mut self,
+        model: &Model,
+        data: &Data,
+        q: &[f64],
+        rows: ManipulabilityRows,
+        gradient: Gradient,
+        grad: &mut [f64],
+    ) -> f64 {
+        let Self { scratch, slots } = self;
+        let Some(slot) = slots
+            .iter_mut()
+            .find(|s| s.rows == rows && s.gradient == gradient && s.grad.len() == grad.len())
+        else {
+            // Not reserved: computed alone, still correct.
+            return value_and_gradient(model, data, q, rows, gradient, scratch, grad);
+        };
+        if !slot.fresh {
+            slot.value =
+                value_and_gradient(model, data, q, rows, gradient, scratch, &mut slot.grad);
+            slot.fresh = true;
+        }
+        grad.copy_from_slice(&slot.grad);
+        slot.value
+    }
+}
 
 /// Which Jacobian the measure is of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use setik::config::{Config, SplitMix64};
-use setik::{Desired, Role, Solver, Task};
+use setik::{Role, Solver, Target, Task};
 
 /// Timings of one scenario.
 pub(crate) struct Scenario {
@@ -108,12 +108,13 @@ fn random_q(cfg: &Config, rng: &mut SplitMix64, in_band: &[usize]) -> Vec<f64> {
         .collect();
     // Keep every joint-limit task inside its free band, except those asked to be in band.
     for (k, l) in h.levels.iter().enumerate() {
-        if let (Role::SetBased(t), Task::JointPosition { joint }) = (&l.role, &l.task) {
+        if let (Role::SetBased(t), Task::JointPosition(jp)) = (l.role(), l.task()) {
+            let joint = jp.joint();
             let (lo, hi) = (t.lower().unwrap().activation, t.upper().unwrap().activation);
             if in_band.contains(&k) {
                 // Between the safety and the activation threshold, on a random side.
                 let u = rng.next_f64();
-                q[*joint] = if rng.next_f64() < 0.5 {
+                q[joint] = if rng.next_f64() < 0.5 {
                     let s = t.lower().unwrap();
                     s.safety + u * (s.activation - s.safety)
                 } else {
@@ -122,7 +123,7 @@ fn random_q(cfg: &Config, rng: &mut SplitMix64, in_band: &[usize]) -> Vec<f64> {
                 };
             } else {
                 let margin = 0.05 * (hi - lo);
-                q[*joint] = lo + margin + (hi - lo - 2.0 * margin) * rng.next_f64();
+                q[joint] = lo + margin + (hi - lo - 2.0 * margin) * rng.next_f64();
             }
         }
     }
@@ -141,7 +142,7 @@ fn samples(
         .levels
         .iter()
         .enumerate()
-        .filter(|(_, l)| matches!((&l.role, &l.task), (Role::SetBased(t), Task::JointPosition { .. }) if t.lower().is_some() && t.upper().is_some()))
+        .filter(|(_, l)| matches!((l.role(), l.task()), (Role::SetBased(t), Task::JointPosition(_)) if t.lower().is_some() && t.upper().is_some()))
         .map(|(k, _)| k)
         .collect();
     if in_band_wanted > joint_limit_levels.len() {
@@ -194,7 +195,7 @@ fn time(name: &'static str, solver: &mut Solver, set: &[Sample], steps: usize) -
         .levels
         .iter()
         .enumerate()
-        .filter(|(_, l)| matches!(l.role, Role::Equality) && !l.task.is_scalar())
+        .filter(|(_, l)| matches!(l.role(), Role::Equality) && !l.task().is_scalar())
         .map(|(k, _)| k)
         .collect();
     let mut out = solver.output();
@@ -206,9 +207,9 @@ fn time(name: &'static str, solver: &mut Solver, set: &[Sample], steps: usize) -
     for i in 0..steps {
         let s = &set[i % set.len()];
         for &k in &frame_levels {
-            let dim = solver.hierarchy().levels[k].task.dim();
+            let dim = solver.hierarchy().levels[k].task().dim();
             // Cannot fail: a pose always fits a frame task, and the values are finite.
-            let _ = solver.set_desired(k, Desired::Pose(s.target), &zero[..dim]);
+            let _ = solver.set_target(k, Target::Pose(s.target), &zero[..dim]);
         }
         let t0 = Instant::now();
         let r = solver.step(&s.q, &mut out);
