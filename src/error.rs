@@ -120,12 +120,6 @@ pub enum Error {
     /// Configuration error.
     #[error(transparent)]
     Config(#[from] ConfigError),
-    /// A level that cannot be built, or a target its task refuses.
-    #[error(transparent)]
-    Level(#[from] crate::hierarchy::LevelError),
-    /// A task refused a target or a model.
-    #[error(transparent)]
-    Task(#[from] crate::task::TaskError),
     /// A bad argument to a setup-time API (solver construction, target setting...).
     #[error("{0}")]
     Invalid(String),

@@ -39,10 +39,16 @@ impl Role {
     }
 }
 
-/// A level that cannot be built: which level, and why.
+/// A level that cannot be built, or a target it refuses: which level, and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum LevelError {
+    /// No level has this index.
+    #[error("no level {index}")]
+    NoLevel {
+        /// The index asked for.
+        index: usize,
+    },
     /// The task refused its target or its rows.
     #[error("level {level:?}: {source}")]
     Task {
@@ -87,6 +93,14 @@ pub enum LevelError {
         /// ε.
         threshold: f64,
     },
+}
+
+/// For `?` in setup code returning [`crate::Error`]; defined here so that `error.rs` stays a
+/// leaf that `model` can import.
+impl From<LevelError> for crate::Error {
+    fn from(e: LevelError) -> Self {
+        crate::Error::Invalid(e.to_string())
+    }
 }
 
 /// One level of the hierarchy: a task (with its target) in a role, its gains and its damping.

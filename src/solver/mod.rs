@@ -41,7 +41,7 @@ pub mod modes;
 use nalgebra::{Const, DMatrix, DVector, Dim, Isometry3, SMatrix, SVector};
 
 use crate::error::StepError;
-use crate::hierarchy::{Hierarchy, Role, MAX_ROWS};
+use crate::hierarchy::{Hierarchy, LevelError, Role, MAX_ROWS};
 use crate::model::{forward_kinematics, Data, Model};
 use crate::numeric::dls;
 use crate::set_based::Band;
@@ -325,6 +325,12 @@ impl Solver {
         &self.data
     }
 
+    /// What the tasks share (see [`crate::task::Shared`]), to update between steps state that
+    /// several tasks read, such as an obstacle set. The solver does not look inside.
+    pub fn shared_mut(&mut self) -> &mut Shared {
+        &mut self.shared
+    }
+
     /// Index of the level named `name`.
     pub fn level_index(&self, name: &str) -> Option<usize> {
         self.hierarchy.index_of(name)
@@ -335,18 +341,18 @@ impl Solver {
     /// inside. Allocation-free on success.
     ///
     /// # Errors
-    /// [`Error::Invalid`] if there is no level `level`; [`Error::Level`] (allocates) if it is
+    /// [`LevelError`] if there is no level `level`, or (allocating the level's name) it is
     /// set-based or its task refuses the target, which is then unchanged.
     pub fn set_target(
         &mut self,
         level: usize,
         target: Target,
         feedforward: &[f64],
-    ) -> Result<(), Error> {
+    ) -> Result<(), LevelError> {
         let Some(l) = self.hierarchy.levels.get_mut(level) else {
-            return Err(Error::Invalid(format!("no level {level}")));
+            return Err(LevelError::NoLevel { index: level });
         };
-        Ok(l.set_target(target, feedforward)?)
+        l.set_target(target, feedforward)
     }
 
     /// Let every equality level take its current value as desired at the next step.

@@ -37,6 +37,7 @@ fn q_of(ctx: &Context<'_>, joint: usize) -> f64 {
 }
 
 /// J = unit rows: row r is e_{joints[r]}ᵀ.
+#[inline]
 fn unit_rows(joints: impl Iterator<Item = usize>, rows: &mut Rows<'_>) {
     rows.jacobian.fill(0.0);
     let n = rows.jacobian.ncols();
@@ -80,6 +81,7 @@ impl Kind for JointPosition {
         self.target.hold_current();
     }
 
+    #[inline]
     fn evaluate(&mut self, ctx: &mut Context<'_>, out: &mut Rows<'_>) {
         self.target.write(q_of(ctx, self.joint), out);
         unit_rows(std::iter::once(self.joint), out);
@@ -175,6 +177,7 @@ impl Kind for JointPositions {
         self.rate = [0.0; MAX_ROWS];
     }
 
+    #[inline]
     fn evaluate(&mut self, ctx: &mut Context<'_>, out: &mut Rows<'_>) {
         let target = self.target.get_or_insert_with(|| {
             let mut d = [0.0; MAX_ROWS];

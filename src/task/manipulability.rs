@@ -88,6 +88,7 @@ impl Kind for Manipulability {
         self.target.hold_current();
     }
 
+    #[inline]
     fn evaluate(&mut self, ctx: &mut Context<'_>, out: &mut Rows<'_>) {
         let w = ctx.shared.manipulability.evaluate(
             ctx.model,

@@ -30,6 +30,12 @@
 //! [`Kind::reserve`], resets it once per step ([`Shared::begin_step`]) and lends it to every
 //! evaluation in [`Context`]. A kind that needs more of the model than the tip — link frames,
 //! point Jacobians at witness points — reads them from [`Context::data`] and caches them there.
+//!
+//! A distance task fits the same mould: σ = the distance, one row J = n̂ᵀ J_p at the witness
+//! point(s), `check` for its link indices, `reserve` for its witness scratch. An obstacle set that
+//! several tasks read lives in [`Shared`] and is swapped between steps through
+//! [`crate::Solver::shared_mut`]; the set-based role, the mode search and the composition take
+//! it as they take the joint limits, as a 1-row task with a value and thresholds.
 
 pub mod joint;
 pub mod manipulability;
@@ -452,6 +458,7 @@ impl ScalarTarget {
 
     /// Write σ, σ̃ = σ_d − σ and σ̇_d of a task whose value is `sigma`, taking `sigma` as σ_d if
     /// none is set.
+    #[inline]
     pub(crate) fn write(&mut self, sigma: f64, out: &mut Rows<'_>) {
         let target = *self.value.get_or_insert(sigma);
         *out.value = sigma;

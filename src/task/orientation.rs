@@ -54,6 +54,7 @@ pub(super) fn orientation_part(
 
 /// Write σ̃ = log(R_d Rᵀ) and ω_d into the first 3 entries (of this task's rows, or of the last
 /// 3 of the pose task's). Allocation-free.
+#[inline]
 pub(super) fn write_rows(
     data: &Data,
     target: &UnitQuaternion<f64>,
@@ -90,6 +91,7 @@ impl Kind for Orientation {
         *self = Self::default();
     }
 
+    #[inline]
     fn evaluate(&mut self, ctx: &mut Context<'_>, out: &mut Rows<'_>) {
         let data = ctx.data;
         let target = *self.target.get_or_insert(data.tip.rotation);

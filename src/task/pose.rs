@@ -55,6 +55,7 @@ impl Kind for Pose {
         *self = Self::default();
     }
 
+    #[inline]
     fn evaluate(&mut self, ctx: &mut Context<'_>, out: &mut Rows<'_>) {
         let data = ctx.data;
         let target = *self.target.get_or_insert(data.tip);

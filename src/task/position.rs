@@ -52,6 +52,7 @@ pub(super) fn position_part(
 
 /// Write σ̃ = p_d − p and v_d into the first 3 entries (of this task's rows, or of the pose
 /// task's). Allocation-free.
+#[inline]
 pub(super) fn write_rows(
     data: &Data,
     target: &Vector3<f64>,
@@ -88,6 +89,7 @@ impl Kind for Position {
         *self = Self::default();
     }
 
+    #[inline]
     fn evaluate(&mut self, ctx: &mut Context<'_>, out: &mut Rows<'_>) {
         let data = ctx.data;
         let target = *self.target.get_or_insert(data.tip.translation.vector);
