@@ -155,7 +155,8 @@ impl Cache {
     }
 
     /// w(q), with ∂w/∂q written into `grad`: from the slot if it was computed this step, else
-    /// computed (into the slot when one was reserved). Allocation-free.
+    /// computed (and kept in the slot when one was reserved). Allocation-free.
+    #[inline]
     pub fn evaluate(
         &mut self,
         model: &Model,
@@ -173,12 +174,14 @@ impl Cache {
             // Not reserved: computed alone, still correct.
             return value_and_gradient(model, data, q, rows, gradient, scratch, grad);
         };
-        if !slot.fresh {
-            slot.value =
-                value_and_gradient(model, data, q, rows, gradient, scratch, &mut slot.grad);
+        if slot.fresh {
+            grad.copy_from_slice(&slot.grad);
+        } else {
+            // The first task this step computes straight into its own rows, then keeps a copy.
+            slot.value = value_and_gradient(model, data, q, rows, gradient, scratch, grad);
+            slot.grad.copy_from_slice(grad);
             slot.fresh = true;
         }
-        grad.copy_from_slice(&slot.grad);
         slot.value
     }
 }
