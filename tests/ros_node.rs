@@ -629,8 +629,8 @@ fn publish_floor_sends_one_zero_command_per_cycle() {
                     received += 1;
                 }
             }
-            let (lateness, cpu) = floor.await.unwrap().unwrap();
-            assert_eq!(lateness.count(), 400, "one deadline per cycle");
+            let (paced, cpu) = floor.await.unwrap().unwrap();
+            assert_eq!(paced.lateness.count(), 400, "one deadline per cycle");
             // The whole test process's CPU (the peer, other tests): at most every core.
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
             assert!(cpu > 0.0 && cpu <= 100.0 * cores, "CPU {cpu} %");

@@ -21,6 +21,7 @@ pub mod args;
 pub mod loopback;
 pub mod msg;
 pub mod node;
+pub mod pacer;
 pub mod params;
 pub mod realtime;
 pub mod stats;

@@ -11,6 +11,7 @@ use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternio
 use ros2_client::{Context, MessageTypeName, QosProfile};
 
 use super::msg::*;
+use super::pacer::Pacer;
 use super::params as srv;
 use super::stats::{self, Histogram};
 use super::{topic_name, RosError};
@@ -647,7 +648,7 @@ pub async fn publish_floor(
     rate_hz: f64,
     seconds: f64,
     from_loop: bool,
-) -> Result<(Histogram, f64), RosError> {
+) -> Result<(stats::Paced, f64), RosError> {
     super::realtime::pin_process(&cfg.node.cpu_affinity)?;
     let mut cfg = cfg.clone();
     cfg.node.name = "setik_publish_floor".into();
@@ -703,20 +704,17 @@ fn control_loop(
     sim_clock: Option<Arc<AtomicU64>>,
 ) {
     let n = controller.solver().model().dof();
-    let mut period = Duration::from_secs_f64(1.0 / rate_hz);
     let mut status_every = (rate_hz / status_rate_hz).round().max(1.0) as u64;
     let start = Instant::now();
     // The CPU over the loop's own window, the one `wall_s` measures (setup excluded).
     let cpu = stats::CpuMeter::start();
     // Deadlines are t0 + k·period; a rate change starts a new series at the next deadline.
-    let mut t0 = start;
+    let mut pacer = Pacer::new(start, rate_hz);
     let mut last_status = Status::WaitingForState;
     let mut last_seq = 0u64;
     let mut q = [0.0f64; MAX_JOINTS];
     let mut cmd = [0.0f64; MAX_JOINTS];
-    let mut k: u64 = 0;
     let mut lateness_max = 0.0f64;
-    let mut overruns = 0u64;
     // Allocated here, before the loop.
     let mut lateness_hist = Histogram::new();
     let mut step_hist = Histogram::new();
@@ -729,15 +727,10 @@ fn control_loop(
         if stop.load(Ordering::SeqCst) {
             break;
         }
-        let deadline = t0 + period * (k as u32);
-        let now = Instant::now();
-        if deadline > now {
-            std::thread::sleep(deadline - now);
-        }
-        let woke = Instant::now();
+        let (deadline, woke) = pacer.wait();
         let lateness = woke.saturating_duration_since(deadline).as_secs_f64() * 1e6;
         lateness_max = lateness_max.max(lateness);
-        if k > 0 {
+        if pacer.tick() > 0 {
             lateness_hist.record(lateness);
         }
         // A changed configuration, validated and built off this thread: swapped in here, at a
@@ -752,9 +745,7 @@ fn control_loop(
             }
             if next_rate != rate_hz {
                 rate_hz = next_rate;
-                t0 = deadline;
-                k = 0;
-                period = Duration::from_secs_f64(1.0 / rate_hz);
+                pacer.set_rate(rate_hz);
                 status_every = (rate_hz / status_rate_hz).round().max(1.0) as u64;
             }
         }
@@ -814,7 +805,7 @@ fn control_loop(
             last_status = status;
             let _ = out.try_send(Out::StatusChanged(status));
         }
-        if k % status_every == 0 {
+        if pacer.tick() % status_every == 0 {
             let desired = controller.desired_pose();
             let o = controller.output();
             let levels = o.value.len().min(MAX_LEVELS);
@@ -832,7 +823,7 @@ fn control_loop(
                 scale: o.scale,
                 step_us: step_done.duration_since(woke).as_secs_f64() * 1e6,
                 lateness_us_max: lateness_max,
-                overruns,
+                overruns: pacer.overruns(),
             };
             report.active[..levels].copy_from_slice(&o.active[..levels]);
             report.in_band[..levels].copy_from_slice(&o.in_band[..levels]);
@@ -841,20 +832,15 @@ fn control_loop(
             let _ = out.try_send(Out::Status(report));
             lateness_max = 0.0;
         }
-        k += 1;
-        // An overrun: skip the deadlines already missed instead of bursting to catch up.
-        let next = t0 + period * (k as u32);
-        if Instant::now() > next + period {
-            overruns += 1;
-            k = (Instant::now().duration_since(t0).as_secs_f64() * rate_hz).ceil() as u64;
-        }
+        // An overrun skips the deadlines already missed instead of bursting to catch up.
+        pacer.advance(Instant::now());
     }
     // Shutdown: one zero command, the timing, then let the publisher finish.
     let _ = out.send(Out::Command([0.0; MAX_JOINTS], Instant::now(), None));
     let _ = out.send(Out::Final(Box::new(LoopStats {
         lateness: lateness_hist,
         step: step_hist,
-        overruns,
+        overruns: pacer.overruns(),
         rate_hz,
         wall_s: start.elapsed().as_secs_f64(),
         cpu_percent: cpu.percent(),

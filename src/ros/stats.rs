@@ -5,6 +5,8 @@
 
 use std::time::Instant;
 
+use super::pacer::Pacer;
+
 /// A histogram of microsecond values, 1 µs buckets up to 100 ms (then an overflow bucket).
 #[derive(Debug, Clone)]
 pub struct Histogram {
@@ -134,34 +136,38 @@ pub fn rss_mb() -> (f64, f64) {
     (kb("VmRSS:"), kb("VmHWM:"))
 }
 
+/// What a paced loop measured: the lateness of its wake-ups and how often it skipped deadlines.
+#[derive(Debug, Clone)]
+pub struct Paced {
+    /// Lateness of each wake-up past its deadline [µs].
+    pub lateness: Histogram,
+    /// Overruns: cycles that ended more than a period past the next deadline.
+    pub overruns: u64,
+}
+
 /// A bare loop sleeping to absolute deadlines at `rate_hz` for `seconds`, with the node's own
-/// sleep method: the reference its loop lateness is compared with.
-pub fn bare_loop(rate_hz: f64, seconds: f64) -> Histogram {
+/// pacer: the reference its loop lateness and overruns are compared with.
+pub fn bare_loop(rate_hz: f64, seconds: f64) -> Paced {
     deadline_loop(rate_hz, seconds, || {})
 }
 
-/// Sleep to absolute deadlines at `rate_hz` for `seconds`, calling `each` after every wake-up;
-/// the lateness of the wake-ups.
-pub fn deadline_loop(rate_hz: f64, seconds: f64, mut each: impl FnMut()) -> Histogram {
-    let mut h = Histogram::new();
-    let period = std::time::Duration::from_secs_f64(1.0 / rate_hz);
-    let t0 = Instant::now();
-    let n = (seconds * rate_hz) as u32;
-    for k in 1..=n {
-        let deadline = t0 + period * k;
-        let now = Instant::now();
-        if deadline > now {
-            std::thread::sleep(deadline - now);
-        }
-        h.record(
-            Instant::now()
-                .saturating_duration_since(deadline)
-                .as_secs_f64()
-                * 1e6,
-        );
+/// Sleep to absolute deadlines at `rate_hz` for `seconds` with the node's [`Pacer`], calling
+/// `each` after every wake-up.
+pub fn deadline_loop(rate_hz: f64, seconds: f64, mut each: impl FnMut()) -> Paced {
+    let mut lateness = Histogram::new();
+    // Tick 0 is the start, as in the node, whose first wake-up is not recorded either.
+    let mut pacer = Pacer::new(Instant::now(), rate_hz);
+    pacer.advance(Instant::now());
+    for _ in 0..(seconds * rate_hz) as u64 {
+        let (deadline, woke) = pacer.wait();
+        lateness.record(woke.saturating_duration_since(deadline).as_secs_f64() * 1e6);
         each();
+        pacer.advance(Instant::now());
     }
-    h
+    Paced {
+        lateness,
+        overruns: pacer.overruns(),
+    }
 }
 
 #[cfg(test)]

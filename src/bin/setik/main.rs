@@ -306,7 +306,7 @@ fn run() -> anyhow::Result<()> {
                 bail!("--rate-hz must be in (0, 100000] and --seconds in (0, 3600]");
             }
             let cfg = load(config.as_ref())?;
-            let (h, cpu) = if publish {
+            let (paced, cpu) = if publish {
                 let network = setik::ros::Network::from_env()?;
                 runtime()?.block_on(async move {
                     let context = setik::ros::context(network)?;
@@ -323,6 +323,7 @@ fn run() -> anyhow::Result<()> {
                 }
                 (setik::ros::stats::bare_loop(rate_hz, seconds), f64::NAN)
             };
+            let h = &paced.lateness;
             if json {
                 let cpu = if cpu.is_nan() {
                     "null".into()
@@ -330,16 +331,18 @@ fn run() -> anyhow::Result<()> {
                     format!("{cpu:.2}")
                 };
                 println!(
-                    "{{\"rate_hz\":{rate_hz},\"lateness\":{},\"cpu_percent\":{cpu}}}",
-                    h.json()
+                    "{{\"rate_hz\":{rate_hz},\"lateness\":{},\"overruns\":{},\"cpu_percent\":{cpu}}}",
+                    h.json(),
+                    paced.overruns
                 );
             } else {
                 println!(
-                    "{} at {rate_hz} Hz for {seconds} s: lateness p50 {:.0} µs p99 {:.0} µs p99.9 {:.0} µs{}",
+                    "{} at {rate_hz} Hz for {seconds} s: lateness p50 {:.0} µs p99 {:.0} µs p99.9 {:.0} µs, {} overruns{}",
                     if publish { "publishing loop" } else { "bare loop" },
                     h.percentile(0.5),
                     h.percentile(0.99),
                     h.percentile(0.999),
+                    paced.overruns,
                     if publish { format!("; CPU {cpu:.1} % of a core") } else { String::new() }
                 );
             }
