@@ -46,6 +46,17 @@ echo "== a real ROS 2 client: rclpy on Fast DDS (tests/peer/rclpy_peer.py) ${NET
 ${NETNS} "${ROS_VENV}/bin/python" tests/peer/rclpy_peer.py 2>&1 | tee -a "$log"
 peer_status=${PIPESTATUS[0]}
 [ "$status" -eq 0 ] && status=$peer_status
+echo "== soak smoke: node + loopback at 1 kHz for 2 minutes against rclpy (launch_scripts/soak.py) ${NETNS:+(inside $NETNS)}"
+# Loose bounds here (alive, RSS bounded, every path done, every parameter change accepted); the
+# hour-long run with the timing goals is in the README.
+if ROS_DOMAIN_ID=97 ${NETNS} "${ROS_VENV}/bin/python" launch_scripts/soak.py --seconds 120 --warmup 30 --out target/soak_smoke.json > target/soak_smoke.log 2>&1; then
+  tail -1 target/soak_smoke.log
+  echo "soak: 1 passed, 0 failed" | tee -a "$log"
+else
+  cat target/soak_smoke.log
+  echo "soak: 0 passed, 1 failed" | tee -a "$log"
+  [ "$status" -eq 0 ] && status=1
+fi
 set -e
 # One closing line for the whole run, summed over every test binary.
 passed=$(grep -Eo '[0-9]+ passed' "$log" | awk '{s+=$1} END {print s+0}')

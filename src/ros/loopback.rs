@@ -14,6 +14,7 @@ use futures::StreamExt;
 use ros2_client::{Context, MessageTypeName, QosProfile};
 
 use super::msg::*;
+use super::stats::Histogram;
 use super::{topic_name, RosError};
 use crate::config::{Config, OutputAdapter, SplitMix64};
 use crate::sim::{Integrator, IntegratorOptions};
@@ -105,6 +106,8 @@ pub async fn run(
 
     // Commands, converted to rad/s in model order.
     let commands: Arc<Mutex<VecDeque<Vec<f64>>>> = Arc::new(Mutex::new(VecDeque::new()));
+    // The arm's view of the node's timing: the gaps between commands as they arrive.
+    let gaps = Arc::new(Mutex::new(Gaps::new(cfg.timing.rate_hz)));
     let cmd_full = cfg
         .node
         .topic_for(&cfg.node.command_topic, "setik_loopback");
@@ -129,11 +132,14 @@ pub async fn run(
                 node.create_subscription::<$ty>(&topic, Some(cmd_qos.clone())),
                 &cmd_full,
             )?;
-            let (commands, joints) = (commands.clone(), joints.clone());
+            let (commands, joints, gaps) = (commands.clone(), joints.clone(), gaps.clone());
             let convert = $convert;
             tokio::spawn(async move {
                 let mut stream = std::pin::pin!(sub.async_stream());
                 while let Some(Ok((m, _))) = stream.next().await {
+                    if let Ok(mut g) = gaps.lock() {
+                        g.arrived(Instant::now());
+                    }
                     if let Some(v) = convert(&m, &joints) {
                         if let Ok(mut q) = commands.lock() {
                             q.push_back(v);
@@ -265,5 +271,61 @@ pub async fn run(
         }
     }
     drop(node);
+    if let Ok(g) = gaps.lock() {
+        g.report();
+    }
     Ok(())
+}
+
+/// Gaps between arriving commands, from the first one on: what a driver sees of the node's
+/// timing (a soak asserts none is longer than 3 periods of the configured rate).
+struct Gaps {
+    last: Option<Instant>,
+    gaps_us: Histogram,
+    limit_us: f64,
+    over_limit: u64,
+}
+
+impl Gaps {
+    fn new(rate_hz: f64) -> Self {
+        Self {
+            last: None,
+            gaps_us: Histogram::new(),
+            limit_us: 3e6 / rate_hz,
+            over_limit: 0,
+        }
+    }
+
+    fn arrived(&mut self, now: Instant) {
+        if let Some(last) = self.last.replace(now) {
+            let gap = now.saturating_duration_since(last).as_secs_f64() * 1e6;
+            self.gaps_us.record(gap);
+            if gap > self.limit_us {
+                self.over_limit += 1;
+            }
+        }
+    }
+
+    /// A line on stderr, and `$SETIK_LOOPBACK_STATS_JSON` if set.
+    fn report(&self) {
+        let h = &self.gaps_us;
+        eprintln!(
+            "setik loopback: {} commands; gaps p50 {:.0} µs p99.9 {:.0} µs max {:.0} µs; {} over {:.0} µs (3 periods)",
+            h.count() + u64::from(self.last.is_some()),
+            h.percentile(0.5),
+            h.percentile(0.999),
+            h.percentile(1.0),
+            self.over_limit,
+            self.limit_us
+        );
+        if let Ok(path) = std::env::var("SETIK_LOOPBACK_STATS_JSON") {
+            let json = format!(
+                "{{\"command_gaps\":{},\"gap_limit_us\":{:.1},\"gaps_over_limit\":{}}}\n",
+                h.json(),
+                self.limit_us,
+                self.over_limit
+            );
+            let _ = std::fs::write(path, json);
+        }
+    }
 }
