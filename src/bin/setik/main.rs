@@ -6,7 +6,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
@@ -16,25 +16,43 @@ mod demo;
 mod plots;
 mod simulate;
 
-/// A counting global allocator: `setik bench` reports heap allocations per solver step with it.
+/// The global allocator: the system's, with a counter that only `setik bench` switches on.
+///
+/// Off (every other command, the node among them) an allocation costs one relaxed load of a
+/// flag that is never written, so its cache line stays shared by every core: no atomic
+/// read-modify-write and no contention between threads. On, each allocation also increments a
+/// shared counter, which is what `setik bench` reports per solver step.
 struct CountingAllocator;
 
+static COUNTING: AtomicBool = AtomicBool::new(false);
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+#[inline]
+fn count() {
+    if COUNTING.load(Ordering::Relaxed) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
 
 // SAFETY: forwards every call unchanged to the system allocator; only counts.
 #[allow(unsafe_code)]
 unsafe impl GlobalAlloc for CountingAllocator {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         // SAFETY: same contract as the caller's.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -43,7 +61,12 @@ unsafe impl GlobalAlloc for CountingAllocator {
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
 
-/// Heap allocations made by this process so far.
+/// Start counting heap allocations (`setik bench` only).
+pub(crate) fn count_allocations() {
+    COUNTING.store(true, Ordering::Relaxed);
+}
+
+/// Heap allocations counted since [`count_allocations`] (0 if it was never called).
 pub(crate) fn allocations() -> u64 {
     ALLOCATIONS.load(Ordering::Relaxed)
 }
@@ -357,6 +380,13 @@ fn run() -> anyhow::Result<()> {
                 bail!("--steps 0: give at least one step");
             }
             let cfg = load(config.as_ref())?;
+            count_allocations();
+            // A zero per step must mean the step allocates nothing, not that nothing counts.
+            let before = allocations();
+            drop(std::hint::black_box(Box::new(0u64)));
+            if allocations() == before {
+                bail!("the allocation counter did not count a Box::new: allocation figures would be wrong");
+            }
             let report = bench::run(&cfg, steps)?;
             if json {
                 println!("{}", serde_json::to_string(&report.to_json())?);
