@@ -691,6 +691,10 @@ pub async fn publish_floor(
     Ok(measured)
 }
 
+/// Why a goal is refused in sim time before the first clock message.
+const NO_CLOCK_YET: &str = "no /clock received yet: with use_sim_time the controller's time \
+starts at the first rosgraph_msgs/Clock on /clock";
+
 #[allow(clippy::too_many_arguments)]
 fn control_loop(
     mut controller: Controller,
@@ -773,7 +777,13 @@ fn control_loop(
             }
         }
         while let Ok(g) = goals.try_recv() {
-            if let Err(reason) = controller.goal(&g.waypoints, g.replace) {
+            // In sim time the controller's clock is /clock: without one, say that, not that
+            // states are missing (they may well be arriving).
+            let outcome = match t {
+                None => Err(NO_CLOCK_YET.to_string()),
+                Some(_) => controller.goal(&g.waypoints, g.replace),
+            };
+            if let Err(reason) = outcome {
                 let _ = out.try_send(Out::Text(format!("goal_rejected reason={reason}")));
             }
         }

@@ -354,9 +354,19 @@ def test_use_sim_time_follows_clock():
         events = peer.reader("/ik_controller/events", M.String)
         cmds = peer.reader("/forward_velocity_controller/commands", M.Float64MultiArray)
         wp = peer.writer("/ik_controller/waypoint", M.PoseStamped)
-        # No clock yet: the node holds still (zero commands).
+        # No clock yet: the node holds still (zero commands), and a goal is refused with the
+        # reason (the clock, not the states, which the loopback is sending).
         tail = drain(cmds, 1.0)
         assert tail and all(v == 0.0 for c in tail for v in c.data), "zero commands before /clock"
+        early = M.PoseStamped(header=M.Header(frame_id=""), pose=M.Pose(
+            position=M.Point(0.2, -0.3, 0.5), orientation=M.Quaternion(0.0, 0.0, 0.0, 1.0)))
+        rej = None
+        for _ in range(3):
+            wp.write(early)
+            rej = take_until(events, lambda s: s.data.startswith("goal_rejected"), 3)
+            if rej:
+                break
+        assert rej is not None and "no /clock received yet" in rej.data, rej and rej.data
         sim = [100.0]
         last = [time.time()]
 
