@@ -22,6 +22,7 @@ pub mod loopback;
 pub mod msg;
 pub mod node;
 pub mod pacer;
+pub mod panic_stop;
 pub mod params;
 pub mod realtime;
 pub mod stats;

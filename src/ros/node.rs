@@ -12,6 +12,7 @@ use ros2_client::{Context, MessageTypeName, QosProfile};
 
 use super::msg::*;
 use super::pacer::Pacer;
+use super::panic_stop::{maybe_panic, Fault};
 use super::params as srv;
 use super::stats::{self, Histogram};
 use super::{topic_name, RosError};
@@ -156,9 +157,16 @@ impl Publishers {
                 let mut to_publish = Histogram::new();
                 let mut state_to_command = Histogram::new();
                 let mut pending_levels = None;
+                let fault = super::panic_stop::injected();
+                let started = Instant::now();
                 while let Ok(out) = queue.recv() {
                     match out {
                         Out::Command(v, computed, state_at) => {
+                            maybe_panic(fault, Fault::Publisher, started.elapsed());
+                            // After a panic elsewhere only the panic stop's zero may follow.
+                            if super::panic_stop::halted() {
+                                continue;
+                            }
                             self.cmd.publish(&v);
                             let done = Instant::now();
                             to_publish.record(
@@ -331,6 +339,29 @@ pub async fn run(
     context: Context,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), RosError> {
+    run_with(cfg, context, shutdown, false).await
+}
+
+/// [`run`] as the `setik run` process: a panic in any thread of the process also stops the arm
+/// (one zero command) and exits with status 101 ([`super::panic_stop`]). A library host keeps
+/// its own panic handling, so only the binary takes over the process's panic hook.
+///
+/// # Errors
+/// As [`run`].
+pub async fn run_process(
+    cfg: Config,
+    context: Context,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), RosError> {
+    run_with(cfg, context, shutdown, true).await
+}
+
+async fn run_with(
+    cfg: Config,
+    context: Context,
+    shutdown: impl std::future::Future<Output = ()>,
+    stop_on_panic: bool,
+) -> Result<(), RosError> {
     let n = cfg.model.dof();
     if n > MAX_JOINTS || cfg.node.command_joints.len() + cfg.node.extra_zero_entries > MAX_JOINTS {
         return Err(RosError::Invalid(format!(
@@ -413,6 +444,13 @@ pub async fn run(
     let (goal_tx, goal_rx) = mpsc::channel::<GoalMsg>();
     let (out_tx, out_rx) = mpsc::sync_channel::<Out>(64);
     let publisher = Publishers::new(&mut node, &cfg, log.clone())?.spawn(out_rx)?;
+    if stop_on_panic {
+        // A writer of its own for the zero command, so that it does not depend on the
+        // publisher thread being alive.
+        let stop = CommandPublisher::new(&mut node, &cfg)?;
+        super::panic_stop::install(move || stop.publish(&[0.0; MAX_JOINTS]), log.clone())?;
+    }
+    let fault = super::panic_stop::injected();
     let (switch_tx, switch_rx) = mpsc::channel::<Box<Prepared>>();
 
     // Parameter services: answered on tokio from the configuration they own; an accepted
@@ -477,10 +515,12 @@ pub async fn run(
         .collect();
     {
         let latest = latest.clone();
+        let started = Instant::now();
         tokio::spawn(async move {
             let mut stream = std::pin::pin!(js_sub.async_stream());
             while let Some(r) = stream.next().await {
                 let Ok((m, _)) = r else { continue };
+                maybe_panic(fault, Fault::Tokio, started.elapsed());
                 let mut q = [f64::NAN; MAX_JOINTS];
                 for (name, pos) in m.name.iter().zip(&m.position) {
                     if let Some(&i) = index.get(name) {
@@ -722,6 +762,7 @@ fn control_loop(
     // Allocated here, before the loop.
     let mut lateness_hist = Histogram::new();
     let mut step_hist = Histogram::new();
+    let fault = super::panic_stop::injected();
     let mut state_at: Option<Instant> = None;
     // Wall-clock arrival of the last state: in sim time the watchdog must still trip when the
     // states stop, even if /clock stops with them (a paused or finished bag).
@@ -732,6 +773,7 @@ fn control_loop(
             break;
         }
         let (deadline, woke) = pacer.wait();
+        maybe_panic(fault, Fault::Control, woke.saturating_duration_since(start));
         let lateness = woke.saturating_duration_since(deadline).as_secs_f64() * 1e6;
         lateness_max = lateness_max.max(lateness);
         if pacer.tick() > 0 {

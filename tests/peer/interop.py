@@ -483,6 +483,38 @@ def test_sigint_publishes_zero_and_exits_0():
     assert all(v == 0.0 for v in tail[-1].data), tail[-1].data
 
 
+def test_a_panic_in_any_thread_sends_a_zero_command_and_exits_non_zero():
+    """Panic safety: SETIK_INJECT_PANIC (a test-only switch) panics one thread of a moving node;
+    the last command a driver receives is zero, the panic is logged, and the exit status is 101."""
+    for where in ("control", "publisher", "tokio"):
+        d = next_domain()
+        node = Setik(d, "run", env={"SETIK_INJECT_PANIC": f"{where}:2.5"})
+        try:
+            peer = Peer(d)
+            js = peer.writer("/joint_states", M.JointState, SENSOR)
+            cmds = peer.reader("/forward_velocity_controller/commands", M.Float64MultiArray)
+            rosout = peer.reader("/rosout", M.Log, ROSOUT)
+            got = []
+            end = time.time() + 20
+            while node.proc.poll() is None and time.time() < end:
+                js.write(joint_state(HOME))
+                got.extend(cmds.take(N=100))
+                time.sleep(0.01)
+            code = node.proc.wait(timeout=10)
+            got.extend(drain(cmds, 0.5))
+            assert code == 101, f"{where}: exit status {code}"
+            # Held at HOME, the twins move the arm: commands were non-zero before the panic.
+            assert any(max(abs(v) for v in c.data) > 1e-3 for c in got), f"{where}: never moving"
+            assert got and all(v == 0.0 for v in got[-1].data), f"{where}: last command {got[-1].data if got else None}"
+            log = node.output()
+            assert "panicked" in log and "injected fault" in log and "zero command sent" in log, log[-2000:]
+            fatal = [m for m in drain(rosout, 0.3) if m.level == 50]
+            assert fatal and "panic in thread" in fatal[0].msg, [(m.level, m.msg) for m in fatal]
+        finally:
+            if node.proc.poll() is None:
+                node.proc.kill()
+
+
 def test_kinova_adapter_deg_per_s_with_13_name_states():
     d = next_domain()
     node = Setik(d, "run", "config/jaco2_kinova_driver.yaml")

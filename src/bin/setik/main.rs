@@ -288,7 +288,7 @@ fn run() -> anyhow::Result<()> {
                     "setik: {} on domain {}, discovery range {:?}",
                     cfg.node.name, network.domain_id, network.range
                 );
-                setik::ros::node::run(cfg, context, setik::ros::shutdown_signal()).await
+                setik::ros::node::run_process(cfg, context, setik::ros::shutdown_signal()).await
             })?;
         }
         Command::Loopback {
