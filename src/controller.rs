@@ -256,6 +256,19 @@ impl Controller {
         self.incoming.is_some()
     }
 
+    /// Drop the hierarchy being blended in and keep the running one, as when it fails to step.
+    /// Returns [`Event::SwitchAborted`] with `why` if a switch was in progress.
+    pub fn abort_switch(&mut self, why: StepError) -> Option<Event> {
+        let (incoming, _) = self.incoming.take()?;
+        self.retired = Some(incoming);
+        Some(Event::SwitchAborted(why))
+    }
+
+    /// The running hierarchy's control rate [Hz] (a switch being blended in brings its own).
+    pub fn running_rate_hz(&self) -> f64 {
+        self.active.rate_hz
+    }
+
     /// The incoming hierarchy becomes the running one; the old one is retired.
     fn promote(&mut self) {
         if let Some((next, _)) = self.incoming.take() {

@@ -18,11 +18,13 @@
 //! so [`params`] replaces them.
 
 pub mod args;
+pub mod fault;
 pub mod loopback;
 pub mod msg;
 pub mod node;
 pub mod pacer;
 pub mod panic_stop;
+pub mod param_state;
 pub mod params;
 pub mod realtime;
 pub mod stats;

@@ -10,9 +10,10 @@ use futures::StreamExt;
 use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternion};
 use ros2_client::{Context, MessageTypeName, QosProfile};
 
+use super::fault::{self, maybe_panic, Fault};
 use super::msg::*;
 use super::pacer::Pacer;
-use super::panic_stop::{maybe_panic, Fault};
+use super::param_state::ParamState;
 use super::params as srv;
 use super::stats::{self, Histogram};
 use super::{topic_name, RosError};
@@ -21,6 +22,7 @@ use crate::config::params::{Phase, Value};
 use crate::config::{Config, OutputAdapter};
 use crate::controller::{Controller, Event, Prepared, Status};
 use crate::trajectory::Waypoint;
+use crate::StepError;
 
 /// Most joints a command carries (a 7-DOF arm plus fingers fits easily).
 pub const MAX_JOINTS: usize = 32;
@@ -62,7 +64,40 @@ enum Out {
     Retired(#[allow(dead_code)] Box<Prepared>),
     /// The command became zero, or stopped being zero (logged on the publisher thread).
     StatusChanged(Status),
+    /// The accepted configuration of this generation is now the running one.
+    Switched(u64),
+    /// The switch to this generation was aborted: the parameters go back to the running one.
+    Aborted(u64),
     Shutdown,
+}
+
+/// The parameter services' configurations and `/parameter_events`: shared by the services (on
+/// tokio) and the publisher thread, which hears from the control thread how each switch ended.
+struct Params {
+    state: Mutex<ParamState>,
+    events: ros2_client::Publisher<ros2_client::parameters::raw::ParameterEvent>,
+    node_fqn: String,
+}
+
+impl Params {
+    /// Publish changed values on `/parameter_events`, as rclcpp does for every change.
+    fn publish_changed(&self, changed: &[(String, Value)]) {
+        let _ = self
+            .events
+            .publish(ros2_client::parameters::raw::ParameterEvent {
+                stamp: ros2_client::builtin_interfaces::Time::now(),
+                node: self.node_fqn.clone(),
+                new_parameters: vec![],
+                changed_parameters: changed
+                    .iter()
+                    .map(|(n, v)| ros2_client::parameters::raw::Parameter {
+                        name: n.clone(),
+                        value: srv::to_raw(v),
+                    })
+                    .collect(),
+                deleted_parameters: vec![],
+            });
+    }
 }
 
 /// What the diagnostics and `~/ee_pose` report, copied out of the controller.
@@ -110,6 +145,8 @@ struct Publishers {
     levels: (Vec<String>, Vec<String>),
     /// SCHED_FIFO priority of the thread (0: normal scheduling).
     thread_priority: u8,
+    /// The parameter services' state, to roll back after an aborted switch (none in the floor).
+    params: Option<Arc<Params>>,
 }
 
 impl Publishers {
@@ -142,7 +179,33 @@ impl Publishers {
             node_name: cfg.node.name.clone(),
             levels: level_lists(cfg),
             thread_priority: cfg.node.thread_priority,
+            params: None,
         })
+    }
+
+    /// The switch to generation `g` was aborted: the parameter services show the running
+    /// configuration again, and the rollback is published on `/parameter_events`, `~/events`
+    /// and `/rosout`.
+    fn roll_back(&self, g: u64) {
+        let Some(p) = &self.params else { return };
+        let Some(rollback) = p.state.lock().ok().and_then(|mut st| st.aborted(g)) else {
+            return;
+        };
+        p.publish_changed(&rollback.changed);
+        let list: Vec<String> = rollback
+            .changed
+            .iter()
+            .map(|(n, v)| format!("{n}={v}"))
+            .collect();
+        let text = format!("parameters_rolled_back {}", list.join(" "));
+        self.log.log(
+            LogLevel::Error,
+            &format!(
+                "hierarchy switch aborted: parameters rolled back to the running ones: {}",
+                list.join(", ")
+            ),
+        );
+        let _ = self.events.publish(StringMsg { data: text });
     }
 
     /// The publisher thread: everything that allocates or may wait on DDS, off the control
@@ -157,12 +220,12 @@ impl Publishers {
                 let mut to_publish = Histogram::new();
                 let mut state_to_command = Histogram::new();
                 let mut pending_levels = None;
-                let fault = super::panic_stop::injected();
+                let injected = fault::injected();
                 let started = Instant::now();
                 while let Ok(out) = queue.recv() {
                     match out {
                         Out::Command(v, computed, state_at) => {
-                            maybe_panic(fault, Fault::Publisher, started.elapsed());
+                            maybe_panic(injected, Fault::PanicPublisher, started.elapsed());
                             // After a panic elsewhere only the panic stop's zero may follow.
                             if super::panic_stop::halted() {
                                 continue;
@@ -201,6 +264,14 @@ impl Publishers {
                             let _ = self.events.publish(StringMsg { data: t });
                         }
                         Out::Levels(l) => pending_levels = Some(*l),
+                        Out::Switched(g) => {
+                            if let Some(p) = &self.params {
+                                if let Ok(mut st) = p.state.lock() {
+                                    st.switched(g);
+                                }
+                            }
+                        }
+                        Out::Aborted(g) => self.roll_back(g),
                         Out::Retired(_) => {}
                         Out::StatusChanged(st) => {
                             let (severity, text) = status_text(&st);
@@ -443,25 +514,30 @@ async fn run_with(
     let stop = Arc::new(AtomicBool::new(false));
     let (goal_tx, goal_rx) = mpsc::channel::<GoalMsg>();
     let (out_tx, out_rx) = mpsc::sync_channel::<Out>(64);
-    let publisher = Publishers::new(&mut node, &cfg, log.clone())?.spawn(out_rx)?;
+    let params = Arc::new(Params {
+        state: Mutex::new(ParamState::new(cfg.clone())),
+        events: param_events,
+        node_fqn: node.fully_qualified_name(),
+    });
+    let mut publishers = Publishers::new(&mut node, &cfg, log.clone())?;
+    publishers.params = Some(params.clone());
+    let publisher = publishers.spawn(out_rx)?;
     if stop_on_panic {
         // A writer of its own for the zero command, so that it does not depend on the
         // publisher thread being alive.
         let stop = CommandPublisher::new(&mut node, &cfg)?;
         super::panic_stop::install(move || stop.publish(&[0.0; MAX_JOINTS]), log.clone())?;
     }
-    let fault = super::panic_stop::injected();
-    let (switch_tx, switch_rx) = mpsc::channel::<Box<Prepared>>();
+    let injected = fault::injected();
+    let (switch_tx, switch_rx) = mpsc::channel::<(u64, Box<Prepared>)>();
 
     // Parameter services: answered on tokio from the configuration they own; an accepted
     // change is validated and its solver built here, and only swapped in by the control thread.
     {
-        let state = Mutex::new(cfg.clone());
-        let (out_tx, log) = (out_tx.clone(), log.clone());
-        let node_fqn = node.fully_qualified_name();
+        let (out_tx, log, params) = (out_tx.clone(), log.clone(), params.clone());
         let handler: srv::Handler = Arc::new(move |service, payload| {
-            let mut running = state.lock().ok()?;
-            match srv::handle(service, payload, || running.parameters()) {
+            let mut state = params.state.lock().ok()?;
+            match srv::handle(service, payload, || state.view().parameters()) {
                 Err(e) => {
                     log.warn(&format!("{}: request not understood: {e}", service.name()));
                     None
@@ -472,28 +548,16 @@ async fn run_with(
                     changes,
                     atomically,
                 }) => {
-                    let (next, results, changed) = set_parameters(&running, changes, atomically);
-                    if let Some(next) = next {
-                        let _ = out_tx.send(Out::Levels(Box::new(level_lists(&next.0))));
-                        let _ = switch_tx.send(next.1);
+                    let (next, results, changed) =
+                        set_parameters(state.view(), changes, atomically);
+                    if let Some((next, prepared)) = next {
+                        let _ = out_tx.send(Out::Levels(Box::new(level_lists(&next))));
+                        let generation = state.accept(next);
+                        let _ = switch_tx.send((generation, prepared));
                         let list: Vec<String> =
                             changed.iter().map(|(n, v)| format!("{n} = {v}")).collect();
                         log.info(&format!("parameters set: {}", list.join(", ")));
-                        let _ =
-                            param_events.publish(ros2_client::parameters::raw::ParameterEvent {
-                                stamp: ros2_client::builtin_interfaces::Time::now(),
-                                node: node_fqn.clone(),
-                                new_parameters: vec![],
-                                changed_parameters: changed
-                                    .iter()
-                                    .map(|(n, v)| ros2_client::parameters::raw::Parameter {
-                                        name: n.clone(),
-                                        value: srv::to_raw(v),
-                                    })
-                                    .collect(),
-                                deleted_parameters: vec![],
-                            });
-                        *running = next.0;
+                        params.publish_changed(&changed);
                     }
                     for r in results.iter().filter(|r| !r.successful) {
                         log.warn(&format!("{}: refused: {}", service.name(), r.reason));
@@ -520,7 +584,7 @@ async fn run_with(
             let mut stream = std::pin::pin!(js_sub.async_stream());
             while let Some(r) = stream.next().await {
                 let Ok((m, _)) = r else { continue };
-                maybe_panic(fault, Fault::Tokio, started.elapsed());
+                maybe_panic(injected, Fault::PanicTokio, started.elapsed());
                 let mut q = [f64::NAN; MAX_JOINTS];
                 for (name, pos) in m.name.iter().zip(&m.position) {
                     if let Some(&i) = index.get(name) {
@@ -742,7 +806,7 @@ fn control_loop(
     status_rate_hz: f64,
     latest: Arc<Mutex<Latest>>,
     goals: Receiver<GoalMsg>,
-    switches: Receiver<Box<Prepared>>,
+    switches: Receiver<(u64, Box<Prepared>)>,
     out: SyncSender<Out>,
     stop: Arc<AtomicBool>,
     sim_clock: Option<Arc<AtomicU64>>,
@@ -762,7 +826,11 @@ fn control_loop(
     // Allocated here, before the loop.
     let mut lateness_hist = Histogram::new();
     let mut step_hist = Histogram::new();
-    let fault = super::panic_stop::injected();
+    let injected = fault::injected();
+    let abort_switches = fault::due(injected, Fault::AbortSwitch, Duration::ZERO);
+    // The generation of the configuration being switched in, and how its switch ended.
+    let mut incoming: Option<u64> = None;
+    let mut outcome: Option<Out> = None;
     let mut state_at: Option<Instant> = None;
     // Wall-clock arrival of the last state: in sim time the watchdog must still trip when the
     // states stop, even if /clock stops with them (a paused or finished bag).
@@ -773,7 +841,11 @@ fn control_loop(
             break;
         }
         let (deadline, woke) = pacer.wait();
-        maybe_panic(fault, Fault::Control, woke.saturating_duration_since(start));
+        maybe_panic(
+            injected,
+            Fault::PanicControl,
+            woke.saturating_duration_since(start),
+        );
         let lateness = woke.saturating_duration_since(deadline).as_secs_f64() * 1e6;
         lateness_max = lateness_max.max(lateness);
         if pacer.tick() > 0 {
@@ -781,15 +853,23 @@ fn control_loop(
         }
         // A changed configuration, validated and built off this thread: swapped in here, at a
         // cycle boundary (the controller blends it in).
-        if let Ok(next) = switches.try_recv() {
+        if let Ok((generation, next)) = switches.try_recv() {
             let next_rate = next.rate_hz();
+            // A hierarchy still being blended in is replaced: its generation is settled with
+            // this one's outcome.
+            incoming = Some(generation);
             match controller.switch(next) {
-                Ok(Some(replaced)) | Err(replaced) => {
+                Ok(Some(replaced)) => {
                     let _ = out.try_send(Out::Retired(replaced));
+                }
+                Err(refused) => {
+                    let _ = out.try_send(Out::Retired(refused));
+                    outcome = incoming.take().map(Out::Aborted);
                 }
                 Ok(None) => {}
             }
-            if next_rate != rate_hz {
+            // The rate comes with the hierarchy: its gains were validated at it.
+            if controller.switching() && next_rate != rate_hz {
                 rate_hz = next_rate;
                 pacer.set_rate(rate_hz);
                 status_every = (rate_hz / status_rate_hz).round().max(1.0) as u64;
@@ -843,11 +923,38 @@ fn control_loop(
                 None
             }
         };
+        // A test's forced abort (SETIK_INJECT_FAULT=abort_switch), as when the incoming
+        // hierarchy fails to step.
+        let forced = if abort_switches && controller.switching() {
+            controller.abort_switch(StepError::NonFiniteOutput)
+        } else {
+            None
+        };
         let step_done = Instant::now();
         step_hist.record(step_done.duration_since(woke).as_secs_f64() * 1e6);
         let _ = out.try_send(Out::Command(cmd, step_done, state_at.take()));
-        if let Some(e) = event {
+        for e in [event, forced].into_iter().flatten() {
+            match e {
+                Event::SwitchDone => outcome = incoming.take().map(Out::Switched),
+                Event::SwitchAborted(_) => {
+                    outcome = incoming.take().map(Out::Aborted);
+                    // The running hierarchy keeps its own rate.
+                    let running = controller.running_rate_hz();
+                    if running != rate_hz {
+                        rate_hz = running;
+                        pacer.set_rate(rate_hz);
+                        status_every = (rate_hz / status_rate_hz).round().max(1.0) as u64;
+                    }
+                }
+                _ => {}
+            }
             let _ = out.try_send(Out::Event(e));
+        }
+        // How a switch ended must reach the parameter services: kept until the queue takes it.
+        if let Some(o) = outcome.take() {
+            if let Err(mpsc::TrySendError::Full(o)) = out.try_send(o) {
+                outcome = Some(o);
+            }
         }
         if let Some(r) = controller.take_retired() {
             let _ = out.try_send(Out::Retired(r));

@@ -16,8 +16,8 @@
 //! SIGKILL cannot be caught: what stops the arm then is the command interface (README, "When
 //! setik dies").
 //!
-//! Tests inject a panic with the hidden variable `SETIK_INJECT_PANIC=<where>:<seconds>`
-//! ([`injected`]), read once at start; `<where>` is `control`, `publisher` or `tokio`.
+//! Tests inject a panic with the test-only variable `SETIK_INJECT_FAULT`
+//! ([`super::fault`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
@@ -84,42 +84,4 @@ pub fn install(zero: impl FnOnce() + Send + 'static, log: Logger) -> Result<(), 
         std::process::exit(PANIC_EXIT);
     }));
     Ok(())
-}
-
-/// Where a test asked for a panic, and after how many seconds of running.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Fault {
-    /// In the control loop.
-    Control,
-    /// In the publisher thread.
-    Publisher,
-    /// In the joint-state subscription's tokio task.
-    Tokio,
-}
-
-/// The fault `SETIK_INJECT_PANIC` asks for (tests only; unset in any real use): `None` when
-/// unset or not understood.
-pub fn injected() -> Option<(Fault, Duration)> {
-    let v = std::env::var("SETIK_INJECT_PANIC").ok()?;
-    let (place, secs) = v.split_once(':')?;
-    let fault = match place {
-        "control" => Fault::Control,
-        "publisher" => Fault::Publisher,
-        "tokio" => Fault::Tokio,
-        _ => return None,
-    };
-    let secs: f64 = secs
-        .parse()
-        .ok()
-        .filter(|s: &f64| s.is_finite() && *s >= 0.0)?;
-    Some((fault, Duration::from_secs_f64(secs)))
-}
-
-/// Panic if `fault` was injected here and its time has come.
-pub fn maybe_panic(injected: Option<(Fault, Duration)>, here: Fault, running: Duration) {
-    if let Some((f, after)) = injected {
-        if f == here && running >= after {
-            panic!("injected fault ({here:?}, SETIK_INJECT_PANIC)");
-        }
-    }
 }

@@ -484,11 +484,11 @@ def test_sigint_publishes_zero_and_exits_0():
 
 
 def test_a_panic_in_any_thread_sends_a_zero_command_and_exits_non_zero():
-    """Panic safety: SETIK_INJECT_PANIC (a test-only switch) panics one thread of a moving node;
+    """Panic safety: SETIK_INJECT_FAULT (a test-only switch) panics one thread of a moving node;
     the last command a driver receives is zero, the panic is logged, and the exit status is 101."""
     for where in ("control", "publisher", "tokio"):
         d = next_domain()
-        node = Setik(d, "run", env={"SETIK_INJECT_PANIC": f"{where}:2.5"})
+        node = Setik(d, "run", env={"SETIK_INJECT_FAULT": f"panic_{where}:2.5"})
         try:
             peer = Peer(d)
             js = peer.writer("/joint_states", M.JointState, SENSOR)

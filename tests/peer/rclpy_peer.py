@@ -25,7 +25,7 @@ from harness import BIN, HOME, JOINTS, ROOT, Domains, Setik, run_tests  # noqa: 
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
-from rcl_interfaces.msg import Log, ParameterType  # noqa: E402
+from rcl_interfaces.msg import Log, ParameterEvent, ParameterType  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
@@ -39,8 +39,8 @@ DOMAINS = Domains(70)
 ROSOUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def setik(domain, *args):
-    return Setik(domain, *args, tag="rclpy")
+def setik(domain, *args, env=None):
+    return Setik(domain, *args, env=env, tag="rclpy")
 
 
 class Client:
@@ -280,6 +280,54 @@ def test_parameters_through_async_parameter_client():
                      "the info record of the damping change on /rosout")
                 warns = [m for m in rosout if m.level == Log.WARN and "refused" in m.msg and "rate_hz" in m.msg]
                 assert warns and all(m.name == "ik_controller" for m in warns), [(m.level, m.msg) for m in rosout]
+            finally:
+                robot.stop()
+    finally:
+        assert node.stop() == 0
+
+
+def test_an_aborted_switch_rolls_the_parameters_back():
+    """SETIK_INJECT_FAULT=abort_switch (test-only) aborts every hierarchy switch at its first
+    cycle, as when the incoming hierarchy fails to step: the accepted change must not stay in
+    the parameters, nor its rate in the loop."""
+    d = DOMAINS.next()
+    node = setik(d, "run", env={"SETIK_INJECT_FAULT": "abort_switch:0"})
+    try:
+        with Client(d) as c:
+            rosout = c.collect(Log, "/rosout", ROSOUT)
+            events = c.collect(String, "/ik_controller/events")
+            param_events = c.collect(ParameterEvent, "/parameter_events")
+            cmds = c.collect(Float64MultiArray, "/forward_velocity_controller/commands")
+            robot = Robot(c)
+            try:
+                p = AsyncParameterClient(c.node, "ik_controller")
+                assert p.wait_for_services(timeout_sec=20), "the parameter services are not there"
+                wait(lambda: len(cmds) > 50, 20, "commands")
+                r = future_result(p.set_parameters_atomically(
+                    [Parameter("rate_hz", value=50.0), Parameter("damping", value=0.02)]), 10, "atomic").result
+                assert r.successful, r.reason  # accepted: the abort comes at run time
+                wait(lambda: any(e.data.startswith("hierarchy_switch_aborted") for e in events), 10,
+                     "hierarchy_switch_aborted on ~/events")
+                back = wait(lambda: [e.data for e in events if e.data.startswith("parameters_rolled_back")], 10,
+                            "parameters_rolled_back on ~/events")
+                assert "rate_hz=100" in back[0] and "damping=0.05" in back[0], back
+                got = future_result(p.get_parameters(["rate_hz", "damping"]), 10, "get").values
+                assert [v.double_value for v in got] == [100.0, 0.05], got
+                # /parameter_events: the change, then its rollback.
+                mine = lambda: [e for e in param_events if e.node == "/ik_controller"]  # noqa: E731
+                wait(lambda: len(mine()) >= 2, 10, "two parameter events")
+                last = {q.name: q.value.double_value for q in mine()[-1].changed_parameters}
+                # Per-task damping follows the solver's where a task sets none: it went back too.
+                assert last["rate_hz"] == 100.0 and last["damping"] == 0.05, last
+                now = future_result(p.get_parameters(list(last)), 10, "get").values
+                assert [v.double_value for v in now] == list(last.values()), (last, now)
+                wait(lambda: any(m.level == Log.ERROR and "rolled back" in m.msg for m in rosout), 5,
+                     "the rollback on /rosout")
+                # The loop runs at the running hierarchy's rate again.
+                n0 = len(cmds)
+                time.sleep(1.0)
+                rate = len(cmds) - n0
+                assert 80 <= rate <= 120, f"{rate} commands in 1 s after the rollback"
             finally:
                 robot.stop()
     finally:
