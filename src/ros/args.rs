@@ -105,11 +105,23 @@ impl RosArgs {
     }
 }
 
-/// Flatten `node: ros__parameters: {a: {b: 1}}` into `a.b = 1` for `node` (or `/**`).
 fn params_file(path: &str, node: &str) -> Result<Vec<(String, ParamValue)>, RosError> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| RosError::Invalid(format!("--params-file {path}: {e}")))?;
-    let doc: serde_json::Value = serde_saphyr::from_str(&text).map_err(|e| {
+    params_text(&text, path, node)
+}
+
+/// Flatten a params file's text, `node: ros__parameters: {a: {b: 1}}`, into `a.b = 1` for
+/// `node` (or `/**`); `path` names it in errors.
+///
+/// # Errors
+/// [`RosError::Invalid`] naming the file and what is wrong with it.
+pub fn params_text(
+    text: &str,
+    path: &str,
+    node: &str,
+) -> Result<Vec<(String, ParamValue)>, RosError> {
+    let doc: serde_json::Value = serde_saphyr::from_str(text).map_err(|e| {
         RosError::Invalid(format!(
             "--params-file {path}: {}",
             e.to_string().lines().next().unwrap_or("")
