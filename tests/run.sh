@@ -30,6 +30,8 @@ echo "== cargo clippy (all targets, -D warnings)"
 cargo clippy --all-targets --locked -- -D warnings
 echo "== cargo build --release"
 cargo build --release --locked --all-targets
+echo "== the ROS 2 package: colcon build, the installed binary, share/setik, the ament index"
+bash tests/colcon_check.sh "${ROS_VENV}/bin/python"
 
 NETNS=""
 if [ -x ../shared/netns-run ]; then NETNS=../shared/netns-run; fi
