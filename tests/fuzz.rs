@@ -124,8 +124,22 @@ impl Mutator {
     }
 }
 
-/// Run `f` on `iterations()` mutants of `seeds` (and the seeds themselves): no panic.
-fn fuzz(target: &str, seeds: &[Vec<u8>], dict: &'static [&'static str], f: impl Fn(&[u8]) -> bool) {
+/// What one harness saw.
+struct Outcome {
+    total: u64,
+    panics: u64,
+    accepted: u64,
+    first_panic: Option<PathBuf>,
+}
+
+/// Run `f` on `n` mutants of `seeds` (and the seeds themselves), catching panics.
+fn run(
+    target: &str,
+    seeds: &[Vec<u8>],
+    dict: &'static [&'static str],
+    n: u64,
+    f: impl Fn(&[u8]) -> bool,
+) -> Outcome {
     let _one = HOOK.lock().unwrap_or_else(|e| e.into_inner());
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
@@ -133,44 +147,74 @@ fn fuzz(target: &str, seeds: &[Vec<u8>], dict: &'static [&'static str], f: impl 
         rng: SplitMix64(0x5e71_f022 ^ target.len() as u64),
         dict,
     };
-    let n = iterations();
-    let (mut panics, mut accepted) = (0u64, 0u64);
-    let mut first = None;
-    for k in 0..n + seeds.len() as u64 {
+    let mut out = Outcome {
+        total: n + seeds.len() as u64,
+        panics: 0,
+        accepted: 0,
+        first_panic: None,
+    };
+    for k in 0..out.total {
         let input = if (k as usize) < seeds.len() {
             seeds[k as usize].clone()
         } else {
             m.mutate(seeds)
         };
         match catch_unwind(AssertUnwindSafe(|| f(&input))) {
-            Ok(true) => accepted += 1,
+            Ok(true) => out.accepted += 1,
             Ok(false) => {}
             Err(_) => {
-                panics += 1;
-                if first.is_none() {
+                out.panics += 1;
+                if out.first_panic.is_none() {
                     let dir = PathBuf::from(ROOT).join("target/fuzz-failures");
                     let _ = std::fs::create_dir_all(&dir);
                     let path = dir.join(format!("{target}-{k}"));
                     let _ = std::fs::write(&path, &input);
-                    first = Some(path);
+                    out.first_panic = Some(path);
                 }
             }
         }
     }
     std::panic::set_hook(hook);
-    let total = n + seeds.len() as u64;
+    out
+}
+
+/// Fuzz one target for `iterations()` inputs: no panic, and some inputs accepted (so that the
+/// seeds reach the parser past its first check).
+fn fuzz(target: &str, seeds: &[Vec<u8>], dict: &'static [&'static str], f: impl Fn(&[u8]) -> bool) {
+    let o = run(target, seeds, dict, iterations(), f);
     println!(
-        "fuzz {target}: {total} inputs, {panics} panics, {accepted} accepted, {} refused with an error",
-        total - accepted - panics
+        "fuzz {target}: {} inputs, {} panics, {} accepted, {} refused with an error",
+        o.total,
+        o.panics,
+        o.accepted,
+        o.total - o.accepted - o.panics
     );
     assert_eq!(
-        panics, 0,
-        "{target}: {panics} panicking inputs, the first saved at {first:?}"
+        o.panics, 0,
+        "{target}: {} panicking inputs, the first saved at {:?}",
+        o.panics, o.first_panic
     );
     assert!(
-        accepted > 0,
+        o.accepted > 0,
         "{target}: no input was accepted: the seeds do not reach the parser"
     );
+}
+
+#[test]
+fn the_harness_catches_and_saves_a_panicking_input() {
+    // A parser with a bug that only mutants reach: a 0xFF byte.
+    let o = run("self_check", &[b"abc".to_vec()], &[], 500, |b| {
+        assert!(!b.contains(&0xff), "bug");
+        true
+    });
+    assert!(
+        o.panics > 0 && o.accepted > 0,
+        "{} panics of {}",
+        o.panics,
+        o.total
+    );
+    let saved = std::fs::read(o.first_panic.expect("saved")).unwrap();
+    assert!(saved.contains(&0xff));
 }
 
 fn text(b: &[u8]) -> String {
