@@ -399,9 +399,9 @@ fn pose(x: f64) -> Pose {
         position: Point { x, y: -0.3, z: 0.5 },
         orientation: Quaternion {
             x: 0.0,
-            y: 0.7071,
+            y: 0.6,
             z: 0.0,
-            w: 0.7071,
+            w: 0.8,
         },
     }
 }
