@@ -86,15 +86,55 @@ pub enum OutputAdapter {
     KinovaJointVelocity,
     /// sensor_msgs/JointState with the velocities [rad/s].
     JointState,
+    /// trajectory_msgs/JointTrajectory for ros2_control's joint_trajectory_controller: each
+    /// message the next point and one at rest a little later, so the arm stops by itself when
+    /// messages stop (README, "When setik dies").
+    JointTrajectory,
 }
 
 impl OutputAdapter {
+    /// Every adapter, with what it is for (the allowed values in errors).
+    pub const ALL: [(OutputAdapter, &'static str); 4] = [
+        (
+            OutputAdapter::Float64MultiArray,
+            "ros2_control forward velocity controller, rad/s",
+        ),
+        (OutputAdapter::KinovaJointVelocity, "kinova driver, deg/s"),
+        (
+            OutputAdapter::JointState,
+            "sensor_msgs/JointState velocities",
+        ),
+        (
+            OutputAdapter::JointTrajectory,
+            "ros2_control joint_trajectory_controller",
+        ),
+    ];
+
+    /// The adapter of a YAML name.
+    ///
+    /// # Errors
+    /// The allowed values, naming the one given.
+    pub fn from_name(name: &str) -> Result<Self, String> {
+        Self::ALL
+            .iter()
+            .find(|(a, _)| a.name() == name)
+            .map(|(a, _)| *a)
+            .ok_or_else(|| {
+                let allowed: Vec<String> = Self::ALL
+                    .iter()
+                    .map(|(a, what)| format!("{} ({what})", a.name()))
+                    .collect();
+                format!("{name:?}: allowed values are {}", allowed.join(", "))
+            })
+    }
+
     /// YAML name.
     pub fn name(self) -> &'static str {
         match self {
             OutputAdapter::Float64MultiArray => "float64_multi_array",
             OutputAdapter::KinovaJointVelocity => "kinova_joint_velocity",
             OutputAdapter::JointState => "joint_state",
+            OutputAdapter::JointTrajectory => "joint_trajectory",
         }
     }
     /// The topic a driver listens on for this adapter.
@@ -103,6 +143,7 @@ impl OutputAdapter {
             OutputAdapter::Float64MultiArray => "/forward_velocity_controller/commands",
             OutputAdapter::KinovaJointVelocity => "/j2s7s300_driver/in/joint_velocity",
             OutputAdapter::JointState => "/ik_controller/joint_velocity",
+            OutputAdapter::JointTrajectory => "/joint_trajectory_controller/joint_trajectory",
         }
     }
 }

@@ -771,7 +771,25 @@ fn apply(
                 raw.node.lock_memory = Some(*b);
             }
         }
-        "joint_states_topic" | "command_topic" | "output" => {
+        // Read-only while running (refused before this): here only at start.
+        "output" => {
+            let Value::String(name) = v else {
+                return Err("must be a string".into());
+            };
+            let next = super::OutputAdapter::from_name(name)?;
+            if next == super::OutputAdapter::KinovaJointVelocity && node.command_joints.len() != 7 {
+                return Err(format!(
+                    "kinova_joint_velocity carries exactly 7 joints; the configuration commands {}",
+                    node.command_joints.len()
+                ));
+            }
+            // The adapter's own topic, unless the file chose another.
+            if node.command_topic == node.output.default_topic() {
+                node.command_topic = next.default_topic().into();
+            }
+            node.output = next;
+        }
+        "joint_states_topic" | "command_topic" => {
             return Err("is fixed by the configuration file's node: section".into())
         }
         other => {

@@ -125,17 +125,9 @@ pub(crate) fn solver_params(model: &Model, s: &RawSolver) -> R<(SolverParams, Ti
 /// The `node:` section.
 pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeConfig> {
     use super::OutputAdapter as O;
-    let output = match n.output.as_deref().unwrap_or("float64_multi_array") {
-        "float64_multi_array" => O::Float64MultiArray,
-        "kinova_joint_velocity" => O::KinovaJointVelocity,
-        "joint_state" => O::JointState,
-        other => {
-            return Err(err(
-                "node.output",
-                format!("{other:?}: allowed values are float64_multi_array (ros2_control, rad/s), kinova_joint_velocity (kinova driver, deg/s), joint_state"),
-            ))
-        }
-    };
+    let output =
+        super::OutputAdapter::from_name(n.output.as_deref().unwrap_or("float64_multi_array"))
+            .map_err(|m| err("node.output", m))?;
     let command_joints = match &n.command_joints {
         None => (0..model.dof()).collect(),
         Some(names) => {

@@ -159,7 +159,50 @@ pub async fn run(
         .enumerate()
         .map(|(i, j)| (j.name.clone(), i))
         .collect();
+    // joint_trajectory_controller's way: each message replaces the trajectory, started when it
+    // arrives; the arm follows its points' velocities and is at rest after the last point.
+    let trajectory: Arc<Mutex<Option<Received>>> = Arc::new(Mutex::new(None));
     match cfg.node.output {
+        OutputAdapter::JointTrajectory => {
+            let topic = create(
+                node.create_topic(
+                    &topic_name(&cmd_full)?,
+                    MessageTypeName::new("trajectory_msgs", "JointTrajectory"),
+                    &reliable,
+                ),
+                &cmd_full,
+            )?;
+            let sub = create(
+                node.create_subscription::<JointTrajectory>(&topic, Some(reliable.clone())),
+                &cmd_full,
+            )?;
+            let (slot, gaps, names) = (trajectory.clone(), gaps.clone(), names.clone());
+            tokio::spawn(async move {
+                let mut stream = std::pin::pin!(sub.async_stream());
+                while let Some(Ok((m, _))) = stream.next().await {
+                    let now = Instant::now();
+                    if let Ok(mut g) = gaps.lock() {
+                        g.arrived(now);
+                    }
+                    let points = m
+                        .points
+                        .iter()
+                        .map(|p| {
+                            let mut v = vec![0.0; n];
+                            for (name, vel) in m.joint_names.iter().zip(&p.velocities) {
+                                if let Some(&i) = names.get(name) {
+                                    v[i] = *vel;
+                                }
+                            }
+                            (p.time_from_start.as_secs_f64(), v)
+                        })
+                        .collect();
+                    if let Ok(mut t) = slot.lock() {
+                        *t = Some((now, points));
+                    }
+                }
+            });
+        }
         OutputAdapter::Float64MultiArray => subscribe!(
             Float64MultiArray,
             "std_msgs",
@@ -220,25 +263,37 @@ pub async fn run(
             _ = ticker.tick() => {}
         }
         // Apply commands.
-        let steps = match options.hold {
-            Hold::LastCommand => {
-                if let Ok(mut q) = commands.lock() {
-                    if let Some(last) = q.drain(..).next_back() {
-                        current = last;
+        let steps = if cfg.node.output == OutputAdapter::JointTrajectory {
+            let v = trajectory
+                .lock()
+                .ok()
+                .and_then(|t| {
+                    t.as_ref()
+                        .map(|(at, points)| velocity_at(points, at.elapsed().as_secs_f64(), n))
+                })
+                .unwrap_or_else(|| vec![0.0; n]);
+            vec![(v, dt)]
+        } else {
+            match options.hold {
+                Hold::LastCommand => {
+                    if let Ok(mut q) = commands.lock() {
+                        if let Some(last) = q.drain(..).next_back() {
+                            current = last;
+                        }
                     }
+                    vec![(current.clone(), dt)]
                 }
-                vec![(current.clone(), dt)]
-            }
-            Hold::PointPerMessage => {
-                // One 10 ms point per message; out of points, the arm stops.
-                let points = (dt / 0.01).round().max(1.0) as usize;
-                let mut v = Vec::with_capacity(points);
-                if let Ok(mut q) = commands.lock() {
-                    for _ in 0..points {
-                        v.push((q.pop_front().unwrap_or_else(|| vec![0.0; n]), 0.01));
+                Hold::PointPerMessage => {
+                    // One 10 ms point per message; out of points, the arm stops.
+                    let points = (dt / 0.01).round().max(1.0) as usize;
+                    let mut v = Vec::with_capacity(points);
+                    if let Ok(mut q) = commands.lock() {
+                        for _ in 0..points {
+                            v.push((q.pop_front().unwrap_or_else(|| vec![0.0; n]), 0.01));
+                        }
                     }
+                    v
                 }
-                v
             }
         };
         for (cmd, h) in steps {
@@ -275,6 +330,26 @@ pub async fn run(
         g.report();
     }
     Ok(())
+}
+
+/// A trajectory as received: when, and its points as (time from start [s], velocities in model
+/// order [rad/s]).
+type Received = (Instant, Vec<(f64, Vec<f64>)>);
+
+/// The velocity of a received trajectory `t` seconds after it arrived: the first point's until
+/// its time, linear between points, and the last point's after it (at rest, as the node sends).
+fn velocity_at(points: &[(f64, Vec<f64>)], t: f64, n: usize) -> Vec<f64> {
+    let Some(k) = points.iter().position(|(at, _)| *at >= t) else {
+        return points
+            .last()
+            .map_or_else(|| vec![0.0; n], |(_, v)| v.clone());
+    };
+    if k == 0 {
+        return points[0].1.clone();
+    }
+    let ((t0, v0), (t1, v1)) = (&points[k - 1], &points[k]);
+    let a = if t1 > t0 { (t - t0) / (t1 - t0) } else { 1.0 };
+    v0.iter().zip(v1).map(|(x, y)| x + a * (y - x)).collect()
 }
 
 /// Gaps between arriving commands, from the first one on: what a driver sees of the node's

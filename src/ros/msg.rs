@@ -163,6 +163,60 @@ pub struct KinovaJointVelocity {
 }
 impl ros2_client::Message for KinovaJointVelocity {}
 
+/// [builtin_interfaces/msg/Duration](https://github.com/ros2/rcl_interfaces/blob/rolling/builtin_interfaces/msg/Duration.msg).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct RosDuration {
+    /// Seconds.
+    pub sec: i32,
+    /// Nanoseconds, 0..1e9.
+    pub nanosec: u32,
+}
+
+impl RosDuration {
+    /// From seconds (≥ 0).
+    pub fn from_secs_f64(s: f64) -> Self {
+        let s = s.max(0.0);
+        let sec = s.floor();
+        Self {
+            sec: sec as i32,
+            nanosec: ((s - sec) * 1e9).round().min(999_999_999.0) as u32,
+        }
+    }
+
+    /// In seconds.
+    pub fn as_secs_f64(&self) -> f64 {
+        f64::from(self.sec) + f64::from(self.nanosec) * 1e-9
+    }
+}
+
+/// [trajectory_msgs/msg/JointTrajectoryPoint](https://github.com/ros2/common_interfaces/blob/rolling/trajectory_msgs/msg/JointTrajectoryPoint.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointTrajectoryPoint {
+    /// [rad]
+    pub positions: Vec<f64>,
+    /// [rad/s]
+    pub velocities: Vec<f64>,
+    /// [rad/s²] (empty: not given)
+    pub accelerations: Vec<f64>,
+    /// (empty)
+    pub effort: Vec<f64>,
+    /// From the trajectory's start (its header stamp; zero: when received).
+    pub time_from_start: RosDuration,
+}
+
+/// [trajectory_msgs/msg/JointTrajectory](https://github.com/ros2/common_interfaces/blob/rolling/trajectory_msgs/msg/JointTrajectory.msg):
+/// what joint_trajectory_controller takes on `~/joint_trajectory`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointTrajectory {
+    /// Stamp zero: start when received.
+    pub header: Header,
+    /// The joints, in the points' order.
+    pub joint_names: Vec<String>,
+    /// The points.
+    pub points: Vec<JointTrajectoryPoint>,
+}
+impl ros2_client::Message for JointTrajectory {}
+
 /// [rosgraph_msgs/msg/Clock](https://github.com/ros2/rcl_interfaces/blob/rolling/rosgraph_msgs/msg/Clock.msg):
 /// what simulators and `ros2 bag play --clock` publish on `/clock`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]

@@ -50,7 +50,7 @@ struct Latest {
 #[allow(clippy::large_enum_variant)]
 enum Out {
     /// The command, when it was computed, and when the state it was computed from arrived.
-    Command([f64; MAX_JOINTS], Instant, Option<Instant>),
+    Command(Command, Instant, Option<Instant>),
     /// At shutdown: the control thread's timing (boxed: sent once).
     Final(Box<LoopStats>),
     Status(StatusReport),
@@ -97,6 +97,26 @@ impl Params {
                     .collect(),
                 deleted_parameters: vec![],
             });
+    }
+}
+
+/// One command: q̇ [rad/s], and for the trajectory output the joint positions it starts from
+/// and the period it covers (model order; the first `dof` entries).
+#[derive(Debug, Clone, Copy)]
+struct Command {
+    qdot: [f64; MAX_JOINTS],
+    q: [f64; MAX_JOINTS],
+    period_s: f64,
+}
+
+impl Command {
+    /// Zero velocity at `q` (NaN: unknown, as before the first state).
+    fn zero(q: [f64; MAX_JOINTS], period_s: f64) -> Self {
+        Self {
+            qdot: [0.0; MAX_JOINTS],
+            q,
+            period_s,
+        }
     }
 }
 
@@ -526,7 +546,7 @@ async fn run_with(
         // A writer of its own for the zero command, so that it does not depend on the
         // publisher thread being alive.
         let stop = CommandPublisher::new(&mut node, &cfg)?;
-        super::panic_stop::install(move || stop.publish(&[0.0; MAX_JOINTS]), log.clone())?;
+        super::panic_stop::install(move || stop.publish_stop(), log.clone())?;
     }
     let injected = fault::injected();
     let (switch_tx, switch_rx) = mpsc::channel::<(u64, Box<Prepared>)>();
@@ -760,7 +780,8 @@ pub async fn publish_floor(
     let log = Logger::new(&node, &cfg.node.log_level);
     let publishers = Publishers::new(&mut node, &cfg, log.clone())?;
     tokio::time::sleep(Duration::from_secs(2)).await;
-    let zero = [0.0; MAX_JOINTS];
+    // Zero velocity; the trajectory output then has no positions to hold: it stops.
+    let zero = Command::zero([f64::NAN; MAX_JOINTS], 1.0 / rate_hz);
     let priority = cfg.node.thread_priority;
     // A thread of its own, named as the node's, not one of tokio's blocking pool: its
     // priority must not outlive the run.
@@ -822,6 +843,7 @@ fn control_loop(
     let mut last_seq = 0u64;
     let mut q = [0.0f64; MAX_JOINTS];
     let mut cmd = [0.0f64; MAX_JOINTS];
+    let mut command = Command::zero([f64::NAN; MAX_JOINTS], 1.0 / rate_hz);
     let mut lateness_max = 0.0f64;
     // Allocated here, before the loop.
     let mut lateness_hist = Histogram::new();
@@ -932,7 +954,10 @@ fn control_loop(
         };
         let step_done = Instant::now();
         step_hist.record(step_done.duration_since(woke).as_secs_f64() * 1e6);
-        let _ = out.try_send(Out::Command(cmd, step_done, state_at.take()));
+        command.qdot = cmd;
+        command.q[..n].copy_from_slice(controller.q_estimate());
+        command.period_s = pacer.period().as_secs_f64();
+        let _ = out.try_send(Out::Command(command, step_done, state_at.take()));
         for e in [event, forced].into_iter().flatten() {
             match e {
                 Event::SwitchDone => outcome = incoming.take().map(Out::Switched),
@@ -995,7 +1020,11 @@ fn control_loop(
         pacer.advance(Instant::now());
     }
     // Shutdown: one zero command, the timing, then let the publisher finish.
-    let _ = out.send(Out::Command([0.0; MAX_JOINTS], Instant::now(), None));
+    let _ = out.send(Out::Command(
+        Command::zero(command.q, command.period_s),
+        Instant::now(),
+        None,
+    ));
     let _ = out.send(Out::Final(Box::new(LoopStats {
         lateness: lateness_hist,
         step: step_hist,
@@ -1235,11 +1264,59 @@ fn diagnostics(
     }
 }
 
+/// The trajectory output of one command, for joint_trajectory_controller: the next point, one
+/// period T ahead at the commanded velocity, and a last point at rest 3T ahead, reached by a
+/// linear deceleration (so at q + 2q̇T). Jazzy's controller refuses a trajectory that ends
+/// moving, and with this one it stops the arm 3T after the last message when messages stop.
+/// The header stamp is zero: each message starts when received. Before the first state (no
+/// positions known) it is a single point at rest, which the controller reaches from where it is.
+fn trajectory_command(c: &Command, joints: &[usize], joint_names: Vec<String>) -> JointTrajectory {
+    let t = c.period_s;
+    let known = joints.iter().all(|&j| c.q[j].is_finite());
+    let point = |positions: Vec<f64>, velocities: Vec<f64>, at: f64| JointTrajectoryPoint {
+        positions,
+        velocities,
+        accelerations: Vec::new(),
+        effort: Vec::new(),
+        time_from_start: RosDuration::from_secs_f64(at),
+    };
+    let at_rest = vec![0.0; joints.len()];
+    let points = if known {
+        vec![
+            point(
+                joints.iter().map(|&j| c.q[j] + c.qdot[j] * t).collect(),
+                joints.iter().map(|&j| c.qdot[j]).collect(),
+                t,
+            ),
+            point(
+                joints
+                    .iter()
+                    .map(|&j| c.q[j] + 2.0 * c.qdot[j] * t)
+                    .collect(),
+                at_rest,
+                3.0 * t,
+            ),
+        ]
+    } else {
+        Vec::new()
+    };
+    JointTrajectory {
+        header: Header::default(),
+        joint_names,
+        points,
+    }
+}
+
 /// The output adapter's publisher.
 enum CommandPublisher {
     Multi(ros2_client::Publisher<Float64MultiArray>, Vec<usize>, usize),
     Kinova(ros2_client::Publisher<KinovaJointVelocity>, Vec<usize>),
     Joint(ros2_client::Publisher<JointState>, Vec<usize>, Vec<String>),
+    Trajectory(
+        ros2_client::Publisher<JointTrajectory>,
+        Vec<usize>,
+        Vec<String>,
+    ),
 }
 
 impl CommandPublisher {
@@ -1247,6 +1324,10 @@ impl CommandPublisher {
         let qos = QosProfile::publisher_default();
         let full = cfg.node.topic(&cfg.node.command_topic);
         let joints = cfg.node.command_joints.clone();
+        let names: Vec<String> = joints
+            .iter()
+            .map(|&j| cfg.model.joints[j].name.clone())
+            .collect();
         let t = |node: &mut ros2_client::Node, pkg: &str, ty: &str| {
             create(
                 node.create_topic(&topic_name(&full)?, MessageTypeName::new(pkg, ty), &qos),
@@ -1271,11 +1352,15 @@ impl CommandPublisher {
             }
             OutputAdapter::JointState => {
                 let topic = t(node, "sensor_msgs", "JointState")?;
-                let names = joints
-                    .iter()
-                    .map(|&j| cfg.model.joints[j].name.clone())
-                    .collect();
                 Self::Joint(
+                    create(node.create_publisher(&topic, Some(qos.clone())), &full)?,
+                    joints,
+                    names,
+                )
+            }
+            OutputAdapter::JointTrajectory => {
+                let topic = t(node, "trajectory_msgs", "JointTrajectory")?;
+                Self::Trajectory(
                     create(node.create_publisher(&topic, Some(qos.clone())), &full)?,
                     joints,
                     names,
@@ -1284,7 +1369,24 @@ impl CommandPublisher {
         })
     }
 
-    fn publish(&self, qdot: &[f64; MAX_JOINTS]) {
+    /// What stops the arm now, without knowing where it is (the panic stop): a zero velocity,
+    /// or for the trajectory output an empty trajectory, on which joint_trajectory_controller
+    /// stops and holds its position.
+    fn publish_stop(&self) {
+        match self {
+            Self::Trajectory(p, _, names) => {
+                let _ = p.publish(JointTrajectory {
+                    header: Header::default(),
+                    joint_names: names.clone(),
+                    points: Vec::new(),
+                });
+            }
+            _ => self.publish(&Command::zero([f64::NAN; MAX_JOINTS], 0.0)),
+        }
+    }
+
+    fn publish(&self, c: &Command) {
+        let qdot = &c.qdot;
         match self {
             Self::Multi(p, joints, extra) => {
                 let mut data: Vec<f64> = joints.iter().map(|&j| qdot[j]).collect();
@@ -1318,6 +1420,9 @@ impl CommandPublisher {
                     velocity: joints.iter().map(|&j| qdot[j]).collect(),
                     effort: Vec::new(),
                 });
+            }
+            Self::Trajectory(p, joints, names) => {
+                let _ = p.publish(trajectory_command(c, joints, names.clone()));
             }
         }
     }

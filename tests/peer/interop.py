@@ -515,6 +515,78 @@ def test_a_panic_in_any_thread_sends_a_zero_command_and_exits_non_zero():
                 node.proc.kill()
 
 
+def test_joint_trajectory_output_ends_at_rest_and_stops_after_sigkill():
+    """output:=joint_trajectory: a peer playing joint_trajectory_controller gets the next point
+    at the commanded velocity and a last point at rest within 5 periods; after a SIGKILL the
+    last trajectory it got ends that soon; the loopback playing the controller then stops."""
+    d = next_domain()
+    node = Setik(d, "run", "--ros-args", "-p", "output:=joint_trajectory")
+    try:
+        peer = Peer(d)
+        js = peer.writer("/joint_states", M.JointState, SENSOR)
+        traj = peer.reader("/joint_trajectory_controller/joint_trajectory", M.JointTrajectory)
+        got = drain(traj, 2.0, lambda: js.write(joint_state(HOME)))
+        moving = [m for m in got if len(m.points) == 2 and max(abs(v) for v in m.points[0].velocities) > 1e-3]
+        assert moving, f"{len(got)} trajectories, none moving (held at HOME, the twins move the arm)"
+        period = 0.01
+        for m in moving:
+            assert list(m.joint_names) == JOINTS, m.joint_names
+            assert (m.header.stamp.sec, m.header.stamp.nanosec) == (0, 0), m.header.stamp
+            first, last = m.points
+            t0 = first.time_from_start.sec + first.time_from_start.nanosec * 1e-9
+            t1 = last.time_from_start.sec + last.time_from_start.nanosec * 1e-9
+            assert abs(t0 - period) < 1e-6 and t1 <= 5 * period + 1e-9, (t0, t1)
+            assert all(v == 0.0 for v in last.velocities), last.velocities
+            # From where the arm is (the node's estimate: the last state, plus its own commands
+            # since): the next point one period of the commanded velocity on, the last two.
+            for q, p, r, v in zip(HOME, first.positions, last.positions, first.velocities):
+                assert abs(r - p - v * period) < 1e-9, (p, r, v)
+                assert abs(p - v * period - q) <= 3 * abs(v) * period + 1e-9, (q, p, v)
+    finally:
+        node.proc.kill()
+        node.proc.wait()
+    # With the loopback playing the controller: the loop closes, and a SIGKILL stops the arm.
+    cfg = os.path.join("/tmp", f"setik_jt_{d}.yaml")
+    text = open(os.path.join(ROOT, "config", "jaco2_default.yaml")).read().replace("../urdf/", os.path.join(ROOT, "urdf") + "/")
+    with open(cfg, "w") as f:
+        f.write(text + "\nnode:\n  output: joint_trajectory\n")
+    d = next_domain()
+    loop = Setik(d, "loopback", cfg)
+    node = Setik(d, "run", cfg)
+    try:
+        peer = Peer(d)
+        ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)
+        events = peer.reader("/ik_controller/events", M.String)
+        wp = peer.writer("/ik_controller/waypoint", M.PoseStamped)
+        states = peer.reader("/joint_states", M.JointState, SENSOR)
+        start = take_until(ee, lambda s: True, 30)
+        assert start is not None, "no ee_pose through the trajectory loop"
+        goal = M.PoseStamped(header=M.Header(frame_id=""), pose=copy.deepcopy(start.pose))
+        goal.pose.position.z += 0.03
+        done = None
+        for _ in range(3):
+            wp.write(goal)
+            done = take_until(events, lambda s: s.data.startswith("path_done"), 8)
+            if done:
+                break
+        assert done is not None and float(setik_common.parse_event(done.data)[1]["final_error_m"]) < 1e-3, done
+        # Moving again, then killed: the arm is at rest within the last trajectory's end.
+        goal.pose.position.z -= 0.06
+        wp.write(goal)
+        time.sleep(0.5)
+        assert any(max(abs(v) for v in s.velocity) > 1e-3 for s in drain(states, 0.2)), "not moving"
+        node.proc.kill()
+        node.proc.wait()
+        time.sleep(0.1)
+        after = drain(states, 0.3)
+        assert after and all(max(abs(v) for v in s.velocity) == 0.0 for s in after), \
+            [max(abs(v) for v in s.velocity) for s in after[:5]]
+    finally:
+        if node.proc.poll() is None:
+            node.proc.kill()
+        assert loop.stop() == 0
+
+
 def test_kinova_adapter_deg_per_s_with_13_name_states():
     d = next_domain()
     node = Setik(d, "run", "config/jaco2_kinova_driver.yaml")
