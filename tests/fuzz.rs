@@ -355,7 +355,7 @@ fn fuzz_urdf() {
 #[test]
 fn fuzz_waypoint_files() {
     fuzz("waypoints", &corpus("waypoints"), YAML, |b| {
-        setik::waypoints::WaypointFile::from_str(&text(b), "fuzz.yaml").is_ok()
+        setik::config::waypoints::WaypointFile::from_str(&text(b), "fuzz.yaml").is_ok()
     });
 }
 
