@@ -103,6 +103,11 @@ pub struct Summary {
     /// The tolerance used: the discretisation bound max_i(q̇_max,i)·dt for joints, and the
     /// same bound times the largest manipulability gradient seen for manipulability.
     pub safety_tolerance: f64,
+    /// Samples at which an active safety task was past its safety threshold forced by an active
+    /// one above it (the solver's [`crate::solver::ForcedPass`]).
+    pub forced_passes: usize,
+    /// "<task> by <task above>" → samples, for the forced passes.
+    pub forced_pass_tasks: BTreeMap<String, usize>,
     /// Samples where the solver refused the state (should be 0).
     pub step_errors: usize,
     /// Any NaN in q or q̇ (should be false).
@@ -259,6 +264,8 @@ pub fn simulate(
     let mut min_safety: Option<f64> = None;
     let mut min_manip: Option<f64> = None;
     let mut violations = 0usize;
+    let mut forced_passes = 0usize;
+    let mut forced_pass_tasks: BTreeMap<String, usize> = BTreeMap::new();
     let mut step_errors = 0usize;
     let mut non_finite = false;
     let vmax = cfg
@@ -296,6 +303,17 @@ pub fn simulate(
         if !ok {
             step_errors += 1;
             out.qdot.fill(0.0);
+        }
+        if let Some(f) = out.forced {
+            forced_passes += 1;
+            let names = &solver.hierarchy().levels;
+            *forced_pass_tasks
+                .entry(format!(
+                    "{} by {}",
+                    names[f.level].name(),
+                    names[f.by].name()
+                ))
+                .or_default() += 1;
         }
         // Record the state the command was computed for, then move the arm.
         let q_act = arm.q();
@@ -431,6 +449,8 @@ pub fn simulate(
         manipulability_safety_threshold: manip_threshold,
         safety_violations: violations,
         safety_tolerance: joint_tolerance,
+        forced_passes,
+        forced_pass_tasks,
         step_errors,
         non_finite,
         duration_s: steps as f64 * dt,

@@ -138,6 +138,8 @@ struct StatusReport {
     step_us: f64,
     lateness_us_max: f64,
     overruns: u64,
+    /// A safety task past its threshold, forced by an active one above it.
+    forced: Option<crate::solver::ForcedPass>,
 }
 
 /// The control thread's timing, handed over at shutdown.
@@ -1008,6 +1010,7 @@ fn control_loop(
                 step_us: step_done.duration_since(woke).as_secs_f64() * 1e6,
                 lateness_us_max: lateness_max,
                 overruns: pacer.overruns(),
+                forced: o.forced,
             };
             report.active[..levels].copy_from_slice(&o.active[..levels]);
             report.in_band[..levels].copy_from_slice(&o.in_band[..levels]);
@@ -1226,6 +1229,21 @@ fn diagnostics(
             kv("step_us", format!("{:.1}", s.step_us)),
             kv("loop_lateness_max_us", format!("{:.1}", s.lateness_us_max)),
             kv("overruns", s.overruns.to_string()),
+            kv(
+                "forced_pass",
+                s.forced.map_or_else(
+                    || "none".to_string(),
+                    |f| {
+                        let name = |k: usize| names.get(k).map_or("?", String::as_str);
+                        format!(
+                            "{} past its safety threshold by {:.3e}, forced by {}",
+                            name(f.level),
+                            f.past,
+                            name(f.by)
+                        )
+                    },
+                ),
+            ),
         ],
     }];
     for (k, name) in names.iter().enumerate().take(s.levels) {

@@ -28,6 +28,19 @@
 //! ẋ_k = σ̇_d,k + K_k σ̃_k (eq. 4); a set-based level, while active, has σ_d = its safety
 //! threshold and σ̇_d = 0 (eq. 10).
 //!
+//! # Safety tasks that hold together
+//! An active set-based level below another inserted level always takes the compensating form
+//! J̃_k# (ẋ_k − J_k q̇), whichever composition is chosen. With NSB's own velocity J_k# ẋ_k it
+//! would not see what the levels above it do along it: with the elbow's joint-limit task
+//! active above it, driving q₄ to its safety threshold, the manipulability task below let w fall
+//! 4 % under its own (w = 0.00480 against 0.005 for 1 s, in a rollout of the default hierarchy;
+//! `tests/set_based.rs` replays it). Compensated, ẇ = ẋ_w wherever J̃_w is well conditioned, so a
+//! lower safety task passes its threshold only where its Jacobian, projected past the tasks
+//! above, is rank-deficient, and then by what those tasks force ([`ForcedPass`]), never by what
+//! a task below it adds. A set-based level with nothing inserted above it (P = I) is the same in
+//! both forms, so a single active safety task, and every case study, is unchanged. Equality and
+//! optimization levels keep the chosen composition (eq. 8 for NSB).
+//!
 //! # Inverses
 //! Every inverse — J_k# for q̇ (NSB), J̃_k# for q̇ (recursive) and J̃_k# in the projector update —
 //! is the damped one of [`dls`], with damping driven by that block's smallest singular value.
@@ -143,6 +156,22 @@ pub struct StepOutput {
     pub min_singular_value: f64,
     /// Tip pose in the base frame.
     pub tip: Isometry3<f64>,
+    /// The highest-priority active set-based level that is past its safety threshold while
+    /// another active set-based level above it forces it there (see the module docs).
+    pub forced: Option<ForcedPass>,
+}
+
+/// A lower-priority safety task past its safety threshold, forced by one above it: with the
+/// compensating composition this happens only where its Jacobian, projected past the levels
+/// above, is rank-deficient (the upper tasks' motion along it cannot be undone below them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForcedPass {
+    /// The level past its threshold.
+    pub level: usize,
+    /// The active set-based level above it whose Jacobian is most aligned with its own.
+    pub by: usize,
+    /// How far past its safety threshold it is [its σ units].
+    pub past: f64,
 }
 
 /// Per-level workspace, sized m×n at setup.
@@ -172,6 +201,9 @@ struct LevelWs {
     /// σ (scalar tasks).
     value: f64,
     band: Band,
+    /// A set-based level: while inserted below another level it compensates what the levels
+    /// above do along it (see [`compose`]).
+    set_based: bool,
 }
 
 /// The solver: a model, a hierarchy, parameters and all the workspace a step needs.
@@ -265,6 +297,7 @@ impl Solver {
                 damping: level.damping().unwrap_or(params.damping),
                 value: 0.0,
                 band: Band::Free,
+                set_based: matches!(level.role(), Role::SetBased(_)),
             });
         }
         let nsb = hierarchy.set_based_count();
@@ -302,6 +335,7 @@ impl Solver {
             scale: 1.0,
             min_singular_value: f64::INFINITY,
             tip: Isometry3::identity(),
+            forced: None,
         }
     }
 
@@ -453,6 +487,7 @@ impl Solver {
         out.scale = scale;
         out.min_singular_value = self.sigma_min;
         out.tip = self.data.tip;
+        out.forced = self.forced_pass();
         for (k, ws) in self.levels.iter().enumerate() {
             let l = &self.hierarchy.levels[k];
             let active = self.inserted[k];
@@ -467,6 +502,49 @@ impl Solver {
             self.was_active[k] = active && matches!(l.role(), Role::SetBased(_));
         }
         Ok(())
+    }
+
+    /// The first inserted set-based level (priority order) past its safety threshold by more
+    /// than 1 % of its activation band, with an inserted set-based level above it: the one
+    /// whose Jacobian row is most aligned with its own forces it. Allocation-free.
+    fn forced_pass(&self) -> Option<ForcedPass> {
+        let row = |k: usize| self.levels[k].jac.as_slice();
+        let cos = |a: &[f64], b: &[f64]| {
+            let (ab, aa, bb) = a
+                .iter()
+                .zip(b)
+                .fold((0.0, 0.0, 0.0), |(ab, aa, bb), (x, y)| {
+                    (ab + x * y, aa + x * x, bb + y * y)
+                });
+            (ab / (aa * bb).sqrt()).abs()
+        };
+        for (k, ws) in self.levels.iter().enumerate() {
+            if !(self.inserted[k] && ws.set_based && ws.m == 1) {
+                continue;
+            }
+            let Role::SetBased(t) = self.hierarchy.levels[k].role() else {
+                continue;
+            };
+            let side = match ws.band {
+                Band::Lower => t.lower(),
+                Band::Upper => t.upper(),
+                Band::Free => None,
+            };
+            let Some(side) = side else { continue };
+            let past = -t.margin_to_safety(ws.value);
+            if past <= 0.01 * (side.activation - side.safety).abs() {
+                continue;
+            }
+            let by = (0..k)
+                .filter(|&j| self.inserted[j] && self.levels[j].set_based && self.levels[j].m == 1)
+                .map(|j| (j, cos(row(j), row(k))))
+                .filter(|(_, c)| c.is_finite())
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((by, _)) = by {
+                return Some(ForcedPass { level: k, by, past });
+            }
+        }
+        None
     }
 
     /// Step 2: values, Jacobians and errors of every level.
@@ -566,7 +644,11 @@ fn compose(
         }
         let update_p = Some(k) != last;
         let f = Fresh {
-            composition,
+            composition: if ws.set_based && !p_is_identity {
+                Composition::Recursive
+            } else {
+                composition
+            },
             update_p,
             p_is_identity,
         };
@@ -625,6 +707,8 @@ where
 /// Per-level settings of one composition pass.
 #[derive(Debug, Clone, Copy)]
 struct Fresh {
+    /// The composition of this level: the solver's, or the compensating (recursive) form for
+    /// an inserted set-based level below another level.
     composition: Composition,
     /// Compute P_k (false for the last inserted level).
     update_p: bool,
