@@ -167,7 +167,9 @@ def soak(args):
         "rate_hz": args.rate_hz,
         "exit_codes": {"node": codes[0], "loopback": codes[1]},
         "rss_mb": {"first": rss[0][1], "after_warmup": warm[0] if warm else None, "end": rss[-1][1],
-                   "max": max(m for _, m in rss), "growth_after_warmup": (warm[-1] - warm[0]) if warm else None},
+                   "max": max(m for _, m in rss), "growth_after_warmup": (warm[-1] - warm[0]) if warm else None,
+                   # Every 5 s: whether it levels off.
+                   "series": [[round(t, 1), round(m, 3)] for t, m in rss]},
         "paths": {"sent": sent, "done": done},
         "parameter_sets": {"accepted": sets_ok, "refused": sets_failed, "reasons": refusals[:5]},
         "command_gaps_us": lb["command_gaps"], "gap_limit_us": lb["gap_limit_us"],
