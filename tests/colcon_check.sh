@@ -4,7 +4,8 @@
 # lib/setik/, the config, URDF and launch files in share/setik/, and the package in the ament
 # index. There are no ros2cli or launch wheels, so the launch file itself is exercised only where
 # ROS 2 is installed. Needs target/release built (tests/run.sh does it first); the colcon build
-# points cargo at that target folder, so it compiles nothing again.
+# points cargo at that target folder, so it rebuilds setik itself (about a minute), not its
+# dependencies.
 #   bash tests/colcon_check.sh [PYTHON_WITH_AMENT_INDEX]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,7 +17,7 @@ venv=target/colcon-venv
 command -v cargo-ament-build >/dev/null || cargo install --quiet --locked cargo-ament-build --version 0.1.11
 
 # colcon must not crawl target/ (venvs, build output): COLCON_IGNORE there. The package's build
-# folder is a link to target/, so cargo ament-build reuses the release build.
+# folder is a link to target/, so cargo ament-build reuses the dependencies built there.
 touch target/COLCON_IGNORE
 ws=target/colcon
 rm -rf "$ws/install"

@@ -79,6 +79,17 @@ def take_until(reader, pred, timeout, every=None):
     return None
 
 
+def write_until(writer, msg, reader, pred, timeout, tries=3):
+    """Write `msg` until `reader` takes a sample for which pred holds (a writer just created
+    may not be matched yet: volatile durability loses what it wrote before)."""
+    for _ in range(tries):
+        writer.write(msg)
+        got = take_until(reader, pred, timeout)
+        if got is not None:
+            return got
+    return None
+
+
 def drain(reader, seconds, every=None):
     """Every sample received during `seconds`."""
     out = []
@@ -360,12 +371,7 @@ def test_use_sim_time_follows_clock():
         assert tail and all(v == 0.0 for c in tail for v in c.data), "zero commands before /clock"
         early = M.PoseStamped(header=M.Header(frame_id=""), pose=M.Pose(
             position=M.Point(0.2, -0.3, 0.5), orientation=M.Quaternion(0.0, 0.0, 0.0, 1.0)))
-        rej = None
-        for _ in range(3):
-            wp.write(early)
-            rej = take_until(events, lambda s: s.data.startswith("goal_rejected"), 3)
-            if rej:
-                break
+        rej = write_until(wp, early, events, lambda s: s.data.startswith("goal_rejected"), 3)
         assert rej is not None and "no /clock received yet" in rej.data, rej and rej.data
         sim = [100.0]
         last = [time.time()]
@@ -563,12 +569,7 @@ def test_joint_trajectory_output_ends_at_rest_and_stops_after_sigkill():
         assert start is not None, "no ee_pose through the trajectory loop"
         goal = M.PoseStamped(header=M.Header(frame_id=""), pose=copy.deepcopy(start.pose))
         goal.pose.position.z += 0.03
-        done = None
-        for _ in range(3):
-            wp.write(goal)
-            done = take_until(events, lambda s: s.data.startswith("path_done"), 8)
-            if done:
-                break
+        done = write_until(wp, goal, events, lambda s: s.data.startswith("path_done"), 8)
         assert done is not None and float(setik_common.parse_event(done.data)[1]["final_error_m"]) < 1e-3, done
         # Moving again, then killed: the arm is at rest within the last trajectory's end.
         goal.pose.position.z -= 0.06
