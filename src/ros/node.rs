@@ -879,9 +879,12 @@ fn control_loop(
         // cycle boundary (the controller blends it in).
         if let Ok((generation, next)) = switches.try_recv() {
             let next_rate = next.rate_hz();
-            // A hierarchy still being blended in is replaced: its generation is settled with
-            // this one's outcome.
-            incoming = Some(generation);
+            // A hierarchy still being blended in is replaced and will never run: settled now, or
+            // changes faster than the blend would pile up in the parameter state.
+            if let Some(replaced) = incoming.replace(generation) {
+                flush_outcome(&out, &mut outcome);
+                outcome = Some(Out::Aborted(replaced));
+            }
             match controller.switch(next) {
                 Ok(Some(replaced)) => {
                     let _ = out.try_send(Out::Retired(replaced));
@@ -977,12 +980,7 @@ fn control_loop(
             }
             let _ = out.try_send(Out::Event(e));
         }
-        // How a switch ended must reach the parameter services: kept until the queue takes it.
-        if let Some(o) = outcome.take() {
-            if let Err(mpsc::TrySendError::Full(o)) = out.try_send(o) {
-                outcome = Some(o);
-            }
-        }
+        flush_outcome(&out, &mut outcome);
         if let Some(r) = controller.take_retired() {
             let _ = out.try_send(Out::Retired(r));
         }
@@ -1037,6 +1035,16 @@ fn control_loop(
         cpu_percent: cpu.percent(),
     })));
     let _ = out.send(Out::Shutdown);
+}
+
+/// How a switch ended must reach the parameter services: what the queue cannot take now waits in
+/// `slot` for the next cycle. Never blocks the control thread.
+fn flush_outcome(out: &SyncSender<Out>, slot: &mut Option<Out>) {
+    if let Some(o) = slot.take() {
+        if let Err(mpsc::TrySendError::Full(o)) = out.try_send(o) {
+            *slot = Some(o);
+        }
+    }
 }
 
 /// The level names and their thresholds as text, for the diagnostics.

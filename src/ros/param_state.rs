@@ -162,6 +162,32 @@ mod tests {
     }
 
     #[test]
+    fn changes_faster_than_the_blend_do_not_pile_up() {
+        // Each change replaces the one being blended in, which the node reports as aborted:
+        // the state keeps the running configuration and the newest change, not every one.
+        let base = crate::config::load_default().unwrap();
+        let mut s = ParamState::new(base.clone());
+        let mut last = None;
+        for k in 0..100 {
+            let g = s.accept(with(&base, "max_linear_speed", 0.02 + 0.0001 * k as f64));
+            if let Some(old) = last.replace(g) {
+                assert_eq!(s.aborted(old), None, "a newer change is on its way");
+            }
+            assert!(
+                s.pending.len() <= 1,
+                "{} pending at change {k}",
+                s.pending.len()
+            );
+        }
+        s.switched(last.unwrap());
+        assert!(s.pending.is_empty());
+        assert_eq!(
+            get(s.view(), "max_linear_speed"),
+            Value::Double(0.02 + 0.0001 * 99.0)
+        );
+    }
+
+    #[test]
     fn an_abort_also_settles_the_changes_it_replaced() {
         let base = crate::config::load_default().unwrap();
         let mut s = ParamState::new(base.clone());
