@@ -118,8 +118,10 @@ pub async fn run(
         Hold::LastCommand if !options.reliable_commands => QosProfile::subscription_default(),
         _ => reliable.clone(),
     };
+    // Subscribe the command topic as `$ty` with `$qos`: each message's arrival is recorded in
+    // `gaps`, then `$on(&message, arrival)` takes it.
     macro_rules! subscribe {
-        ($ty:ty, $pkg:expr, $name:expr, $convert:expr) => {{
+        ($ty:ty, $pkg:expr, $name:expr, $qos:expr, $on:expr) => {{
             let topic = create(
                 node.create_topic(
                     &topic_name(&cmd_full)?,
@@ -129,26 +131,19 @@ pub async fn run(
                 &cmd_full,
             )?;
             let sub = create(
-                node.create_subscription::<$ty>(&topic, Some(cmd_qos.clone())),
+                node.create_subscription::<$ty>(&topic, Some($qos)),
                 &cmd_full,
             )?;
-            let (commands, joints, gaps) = (commands.clone(), joints.clone(), gaps.clone());
-            let convert = $convert;
+            let gaps = gaps.clone();
+            let on = $on;
             tokio::spawn(async move {
                 let mut stream = std::pin::pin!(sub.async_stream());
                 while let Some(Ok((m, _))) = stream.next().await {
+                    let now = Instant::now();
                     if let Ok(mut g) = gaps.lock() {
-                        g.arrived(Instant::now());
+                        g.arrived(now);
                     }
-                    if let Some(v) = convert(&m, &joints) {
-                        if let Ok(mut q) = commands.lock() {
-                            q.push_back(v);
-                            // A real buffer has bounds too (the kinova arm's: 2000 points).
-                            while q.len() > 2000 {
-                                q.pop_front();
-                            }
-                        }
-                    }
+                    on(&m, now);
                 }
             });
         }};
@@ -164,26 +159,13 @@ pub async fn run(
     let trajectory: Arc<Mutex<Option<Received>>> = Arc::new(Mutex::new(None));
     match cfg.node.output {
         OutputAdapter::JointTrajectory => {
-            let topic = create(
-                node.create_topic(
-                    &topic_name(&cmd_full)?,
-                    MessageTypeName::new("trajectory_msgs", "JointTrajectory"),
-                    &reliable,
-                ),
-                &cmd_full,
-            )?;
-            let sub = create(
-                node.create_subscription::<JointTrajectory>(&topic, Some(reliable.clone())),
-                &cmd_full,
-            )?;
-            let (slot, gaps, names) = (trajectory.clone(), gaps.clone(), names.clone());
-            tokio::spawn(async move {
-                let mut stream = std::pin::pin!(sub.async_stream());
-                while let Some(Ok((m, _))) = stream.next().await {
-                    let now = Instant::now();
-                    if let Ok(mut g) = gaps.lock() {
-                        g.arrived(now);
-                    }
+            let (slot, names) = (trajectory.clone(), names.clone());
+            subscribe!(
+                JointTrajectory,
+                "trajectory_msgs",
+                "JointTrajectory",
+                reliable.clone(),
+                move |m: &JointTrajectory, now: Instant| {
                     let points = m
                         .points
                         .iter()
@@ -201,13 +183,14 @@ pub async fn run(
                         *t = Some((now, points));
                     }
                 }
-            });
+            )
         }
         OutputAdapter::Float64MultiArray => subscribe!(
             Float64MultiArray,
             "std_msgs",
             "Float64MultiArray",
-            move |m: &Float64MultiArray, joints: &Vec<usize>| {
+            cmd_qos.clone(),
+            queued(&commands, &joints, move |m: &Float64MultiArray, joints| {
                 (m.data.len() >= joints.len()).then(|| {
                     let mut v = vec![0.0; n];
                     for (k, &j) in joints.iter().enumerate() {
@@ -215,28 +198,34 @@ pub async fn run(
                     }
                     v
                 })
-            }
+            })
         ),
         OutputAdapter::KinovaJointVelocity => subscribe!(
             KinovaJointVelocity,
             "kinova_msgs",
             "JointVelocity",
-            move |m: &KinovaJointVelocity, joints: &Vec<usize>| {
-                let d = [
-                    m.joint1, m.joint2, m.joint3, m.joint4, m.joint5, m.joint6, m.joint7,
-                ];
-                let mut v = vec![0.0; n];
-                for (k, &j) in joints.iter().enumerate() {
-                    v[j] = (d[k] as f64).to_radians();
+            cmd_qos.clone(),
+            queued(
+                &commands,
+                &joints,
+                move |m: &KinovaJointVelocity, joints| {
+                    let d = [
+                        m.joint1, m.joint2, m.joint3, m.joint4, m.joint5, m.joint6, m.joint7,
+                    ];
+                    let mut v = vec![0.0; n];
+                    for (k, &j) in joints.iter().enumerate() {
+                        v[j] = (d[k] as f64).to_radians();
+                    }
+                    Some(v)
                 }
-                Some(v)
-            }
+            )
         ),
         OutputAdapter::JointState => subscribe!(
             JointState,
             "sensor_msgs",
             "JointState",
-            move |m: &JointState, _joints: &Vec<usize>| {
+            cmd_qos.clone(),
+            queued(&commands, &joints, move |m: &JointState, _joints| {
                 let mut v = vec![0.0; n];
                 for (name, vel) in m.name.iter().zip(&m.velocity) {
                     if let Some(&i) = names.get(name) {
@@ -244,7 +233,7 @@ pub async fn run(
                     }
                 }
                 Some(v)
-            }
+            })
         ),
     }
 
@@ -330,6 +319,27 @@ pub async fn run(
         g.report();
     }
     Ok(())
+}
+
+/// A message handler that converts a velocity command to rad/s in model order and queues it
+/// for the arm.
+fn queued<M>(
+    commands: &Arc<Mutex<VecDeque<Vec<f64>>>>,
+    joints: &[usize],
+    convert: impl Fn(&M, &[usize]) -> Option<Vec<f64>>,
+) -> impl Fn(&M, Instant) {
+    let (commands, joints) = (commands.clone(), joints.to_vec());
+    move |m, _| {
+        if let Some(v) = convert(m, &joints) {
+            if let Ok(mut q) = commands.lock() {
+                q.push_back(v);
+                // A real buffer has bounds too (the kinova arm's: 2000 points).
+                while q.len() > 2000 {
+                    q.pop_front();
+                }
+            }
+        }
+    }
 }
 
 /// A trajectory as received: when, and its points as (time from start [s], velocities in model

@@ -835,7 +835,7 @@ fn control_loop(
     sim_clock: Option<Arc<AtomicU64>>,
 ) {
     let n = controller.solver().model().dof();
-    let mut status_every = (rate_hz / status_rate_hz).round().max(1.0) as u64;
+    let mut status_every = status_decimation(rate_hz, status_rate_hz);
     let start = Instant::now();
     // The CPU over the loop's own window, the one `wall_s` measures (setup excluded).
     let cpu = stats::CpuMeter::start();
@@ -844,7 +844,6 @@ fn control_loop(
     let mut last_status = Status::WaitingForState;
     let mut last_seq = 0u64;
     let mut q = [0.0f64; MAX_JOINTS];
-    let mut cmd = [0.0f64; MAX_JOINTS];
     let mut command = Command::zero([f64::NAN; MAX_JOINTS], 1.0 / rate_hz);
     let mut lateness_max = 0.0f64;
     // Allocated here, before the loop.
@@ -898,8 +897,7 @@ fn control_loop(
             // The rate comes with the hierarchy: its gains were validated at it.
             if controller.switching() && next_rate != rate_hz {
                 rate_hz = next_rate;
-                pacer.set_rate(rate_hz);
-                status_every = (rate_hz / status_rate_hz).round().max(1.0) as u64;
+                status_every = retime(&mut pacer, rate_hz, status_rate_hz);
             }
         }
         // The controller's time: wall time since start, or the latest /clock (None until one).
@@ -928,11 +926,11 @@ fn control_loop(
         while let Ok(g) = goals.try_recv() {
             // In sim time the controller's clock is /clock: without one, say that, not that
             // states are missing (they may well be arriving).
-            let outcome = match t {
+            let taken = match t {
                 None => Err(NO_CLOCK_YET.to_string()),
                 Some(_) => controller.goal(&g.waypoints, g.replace),
             };
-            if let Err(reason) = outcome {
+            if let Err(reason) = taken {
                 let _ = out.try_send(Out::Text(format!("goal_rejected reason={reason}")));
             }
         }
@@ -940,13 +938,13 @@ fn control_loop(
             last_state_wall.is_some_and(|a| woke.saturating_duration_since(a) <= wall_timeout);
         let event = match t {
             Some(_) if sim_clock.is_some() && !wall_fresh => {
-                cmd.fill(0.0);
+                command.qdot.fill(0.0);
                 None
             }
-            Some(t) => controller.tick(t, &mut cmd[..n]),
+            Some(t) => controller.tick(t, &mut command.qdot[..n]),
             None => {
                 // No /clock yet: hold still.
-                cmd.fill(0.0);
+                command.qdot.fill(0.0);
                 None
             }
         };
@@ -959,7 +957,6 @@ fn control_loop(
         };
         let step_done = Instant::now();
         step_hist.record(step_done.duration_since(woke).as_secs_f64() * 1e6);
-        command.qdot = cmd;
         command.q[..n].copy_from_slice(controller.q_estimate());
         command.period_s = pacer.period().as_secs_f64();
         let _ = out.try_send(Out::Command(command, step_done, state_at.take()));
@@ -972,8 +969,7 @@ fn control_loop(
                     let running = controller.running_rate_hz();
                     if running != rate_hz {
                         rate_hz = running;
-                        pacer.set_rate(rate_hz);
-                        status_every = (rate_hz / status_rate_hz).round().max(1.0) as u64;
+                        status_every = retime(&mut pacer, rate_hz, status_rate_hz);
                     }
                 }
                 _ => {}
@@ -1035,6 +1031,18 @@ fn control_loop(
         cpu_percent: cpu.percent(),
     })));
     let _ = out.send(Out::Shutdown);
+}
+
+/// Every how many cycles the status is reported, for `status_rate_hz` at `rate_hz`.
+fn status_decimation(rate_hz: f64, status_rate_hz: f64) -> u64 {
+    (rate_hz / status_rate_hz).round().max(1.0) as u64
+}
+
+/// A new control rate from the current deadline on: a new series of deadlines, and the status
+/// decimation that goes with it.
+fn retime(pacer: &mut Pacer, rate_hz: f64, status_rate_hz: f64) -> u64 {
+    pacer.set_rate(rate_hz);
+    status_decimation(rate_hz, status_rate_hz)
 }
 
 /// How a switch ended must reach the parameter services: what the queue cannot take now waits in
