@@ -18,28 +18,16 @@ import sys
 import threading
 import time
 
-import rclpy
-import rclpy.executors
-from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import setik_rclpy  # noqa: E402
 
-ROOT = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+import rclpy  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+
+ROOT = os.path.abspath(os.path.join(HERE, ".."))
 BIN = os.environ.get("SETIK_BIN", os.path.join(ROOT, "target", "release", "setik"))
-
-
-def rss_mb(pid):
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
-
-
-def spin_until_shutdown(node):
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
 
 
 def main():
@@ -54,7 +42,7 @@ def main():
     try:
         client = rclpy.create_node("setik_rss_per_change")
         params = AsyncParameterClient(client, "ik_controller")
-        spin = threading.Thread(target=spin_until_shutdown, args=(client,))
+        spin = threading.Thread(target=setik_rclpy.spin_until_shutdown, args=(client,))
         spin.start()
         if not params.wait_for_services(timeout_sec=30):
             sys.exit("error: the node's parameter services are not there")
@@ -65,12 +53,11 @@ def main():
                 time.sleep(0.1)
             else:
                 done = params.set_parameters([Parameter("damping", value=0.04 if changes % 2 else 0.05)])
-                while not done.done():
-                    time.sleep(0.005)
+                setik_rclpy.wait_future(done, 10)
                 changes += 1
                 time.sleep(0.05)
             if time.monotonic() - t0 >= next_print:
-                print(f"{time.monotonic() - t0:.0f} {changes} {rss_mb(node.pid):.2f}", flush=True)
+                print(f"{time.monotonic() - t0:.0f} {changes} {setik_rclpy.rss_mb(node.pid):.2f}", flush=True)
                 next_print += 20.0
     finally:
         for p in (node, loop):

@@ -48,6 +48,33 @@ def wait_for_message(node, msg_type, topic, timeout_s, what, qos=10):
         node.destroy_subscription(sub)
 
 
+def spin_until_shutdown(node):
+    """rclpy.spin(node) on a thread of its own, until the context is shut down; join that thread
+    after try_shutdown() so that the process does not exit under it."""
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+
+
+def wait_future(future, timeout_s):
+    """The result of an rclpy future being completed by another thread's spin, or None after
+    `timeout_s`."""
+    end = time.monotonic() + timeout_s
+    while not future.done() and time.monotonic() < end:
+        time.sleep(0.005)
+    return future.result() if future.done() else None
+
+
+def rss_mb(pid):
+    """Resident memory of process `pid` [MB], from /proc (Linux)."""
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
 def main(body):
     """Run body() inside rclpy.init()/try_shutdown(); exit 0 on Ctrl-C, 1 with the message on a
     SetikScriptError (no traceback: the message is the whole story)."""

@@ -40,14 +40,6 @@ from std_msgs.msg import String  # noqa: E402
 BIN = os.environ.get("SETIK_BIN", os.path.join(ROOT, "target", "release", "setik"))
 
 
-def rss_mb(pid):
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
-
-
 def config_at(rate_hz, folder):
     text = open(os.path.join(ROOT, "config", "jaco2_default.yaml")).read()
     text = text.replace("../urdf/", os.path.join(ROOT, "urdf") + "/")
@@ -56,20 +48,6 @@ def config_at(rate_hz, folder):
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
     return path
-
-
-def wait_future(future, timeout):
-    end = time.monotonic() + timeout
-    while not future.done() and time.monotonic() < end:
-        time.sleep(0.01)
-    return future.result() if future.done() else None
-
-
-def spin_until_shutdown(node):
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
 
 
 def soak(args):
@@ -95,7 +73,7 @@ def soak(args):
         params = AsyncParameterClient(rclpy_node, "ik_controller")
         # From here on one thread spins (rclpy's global executor): replies and events arrive
         # while this one paces the run.
-        spin = threading.Thread(target=spin_until_shutdown, args=(rclpy_node,))
+        spin = threading.Thread(target=setik_rclpy.spin_until_shutdown, args=(rclpy_node,))
         spin.start()
         if not params.wait_for_services(timeout_sec=30):
             raise setik_rclpy.SetikScriptError("the node's parameter services are not there")
@@ -132,19 +110,19 @@ def soak(args):
                 path_pub.publish(path_msg(k // 2))
                 sent += 1
             damping = 0.05 if k % 2 == 0 else 0.04
-            result = wait_future(params.set_parameters([Parameter("damping", value=damping)]), 5)
+            result = setik_rclpy.wait_future(params.set_parameters([Parameter("damping", value=damping)]), 5)
             if result is not None and result.results[0].successful:
                 sets_ok += 1
             else:
                 sets_failed += 1
                 refusals.append(result.results[0].reason if result else "no reply in 5 s")
-            rss.append((t, rss_mb(node.pid)))
+            rss.append((t, setik_rclpy.rss_mb(node.pid)))
             k += 1
             while time.monotonic() - t0 < 5.0 * k and time.monotonic() - t0 < args.seconds:
                 time.sleep(0.05)
         time.sleep(8.0)  # the last path finishes
         done = sum(1 for e in events if e.startswith("path_done"))
-        rss.append((time.monotonic() - t0, rss_mb(node.pid)))
+        rss.append((time.monotonic() - t0, setik_rclpy.rss_mb(node.pid)))
     finally:
         rclpy.try_shutdown()
         if spin is not None:

@@ -124,6 +124,12 @@ class Robot:
         self.running = False
         self.thread.join(timeout=2)
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
 
 # --- the graph: what `ros2 node list`, `ros2 topic list -t`, `ros2 service list -t` show -------
 
@@ -182,8 +188,7 @@ def test_rclpy_driver_receives_commands_and_diagnostics():
             cmds = c.collect(Float64MultiArray, "/forward_velocity_controller/commands")
             diag = c.collect(DiagnosticArray, "/diagnostics")
             ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
-            robot = Robot(c)
-            try:
+            with Robot(c) as robot:
                 wait(lambda: any(s.status and s.status[0].message == "running" for s in diag), 20,
                      "/diagnostics status running")
                 wait(lambda: len(cmds) > 20, 10, "commands")
@@ -201,8 +206,6 @@ def test_rclpy_driver_receives_commands_and_diagnostics():
                 n = len(cmds)
                 wait(lambda: len(cmds) > n + 5, 5, "commands after the states stopped")
                 assert all(v == 0.0 for m in cmds[-5:] for v in m.data), cmds[-1].data
-            finally:
-                robot.stop()
     finally:
         assert node.stop() == 0
 
@@ -223,8 +226,7 @@ def test_parameters_through_async_parameter_client():
         with Client(d) as c:
             rosout = c.collect(Log, "/rosout", ROSOUT)
             events = c.collect(String, "/ik_controller/events")
-            robot = Robot(c)
-            try:
+            with Robot(c):
                 p = AsyncParameterClient(c.node, "ik_controller")
                 assert p.wait_for_services(timeout_sec=20), "the parameter services are not there"
                 names = future_result(p.list_parameters(), 10, "list_parameters").result.names
@@ -280,8 +282,6 @@ def test_parameters_through_async_parameter_client():
                      "the info record of the damping change on /rosout")
                 warns = [m for m in rosout if m.level == Log.WARN and "refused" in m.msg and "rate_hz" in m.msg]
                 assert warns and all(m.name == "ik_controller" for m in warns), [(m.level, m.msg) for m in rosout]
-            finally:
-                robot.stop()
     finally:
         assert node.stop() == 0
 
@@ -298,8 +298,7 @@ def test_an_aborted_switch_rolls_the_parameters_back():
             events = c.collect(String, "/ik_controller/events")
             param_events = c.collect(ParameterEvent, "/parameter_events")
             cmds = c.collect(Float64MultiArray, "/forward_velocity_controller/commands")
-            robot = Robot(c)
-            try:
+            with Robot(c):
                 p = AsyncParameterClient(c.node, "ik_controller")
                 assert p.wait_for_services(timeout_sec=20), "the parameter services are not there"
                 wait(lambda: len(cmds) > 50, 20, "commands")
@@ -328,8 +327,6 @@ def test_an_aborted_switch_rolls_the_parameters_back():
                 time.sleep(1.0)
                 rate = len(cmds) - n0
                 assert 80 <= rate <= 120, f"{rate} commands in 1 s after the rollback"
-            finally:
-                robot.stop()
     finally:
         assert node.stop() == 0
 
@@ -359,7 +356,12 @@ def test_publish_waypoints_and_print_events_as_a_user():
     out = Lines(printer.stdout)
     try:
         wait(lambda: out.lines, 20, "print_events.py to start")
-        time.sleep(1.0)  # its subscription matches the node's publisher
+        # From Home the joint twin moves the arm towards mid-range in the null space, fast enough
+        # at first to saturate the joint velocities, which slows the pose task: a path sent then
+        # tracks at a few mm RMS. Send it once the arm is at rest, as a user would.
+        with Client(d, "setik_rclpy_watch") as c:
+            states = c.collect(JointState, "/joint_states", qos_profile_sensor_data)
+            wait(lambda: states and max(abs(v) for v in states[-1].velocity) < 0.005, 60, "the arm at rest")
         t0 = time.time()
         sender = script("publish_waypoints.py", "config/case1_square.yaml", domain=d)
         so, se = sender.communicate(timeout=60)
@@ -441,8 +443,7 @@ def test_goal_in_the_wrong_frame_is_rejected_over_rclpy():
         with Client(d) as c:
             events = c.collect(String, "/ik_controller/events")
             ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
-            robot = Robot(c)
-            try:
+            with Robot(c):
                 wait(lambda: ee, 20, "ee_pose")
                 pub = c.node.create_publisher(PoseStamped, "/ik_controller/waypoint", 10)
                 wait(lambda: pub.get_subscription_count() > 0, 10, "the node's ~/waypoint subscription")
@@ -451,8 +452,6 @@ def test_goal_in_the_wrong_frame_is_rejected_over_rclpy():
                 pub.publish(goal)
                 rej = wait(lambda: [e.data for e in events if e.data.startswith("goal_rejected")], 10, "goal_rejected")
                 assert "world" in rej[0] and "j2s7s300_link_base" in rej[0], rej
-            finally:
-                robot.stop()
     finally:
         assert node.stop() == 0
 
