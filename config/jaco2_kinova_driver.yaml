@@ -31,6 +31,8 @@ node:
   max_linear_speed: 0.05             # m/s; the driver's own Cartesian limit is 0.1 m/s by default
   max_angular_speed: 0.3
   thread_priority: 50                # SCHED_FIFO for the loop, as ros2_control's default; warns if refused
+  incoming_command_timeout: 0.1      # [s] servo commands (config/jaco2_default.yaml)
+  max_joint_acceleration: [4.0, 4.0, 4.0, 4.0, 6.0, 6.0, 6.0]   # [rad/s²] as config/jaco2_default.yaml, where the numbers are explained
 
 hierarchy:
   - name: joint_limits

@@ -175,3 +175,14 @@ hierarchy:                           # order = priority, first is highest
     task: pose
     role: equality
     gain: [2.0, 2.0, 2.0, 1.5, 1.5, 1.5]
+
+# Servoing and the command's acceleration limit (config/README.md, node:).
+node:
+  incoming_command_timeout: 0.1      # [s] a twist or jog older than this stops driving (MoveIt Servo's default)
+  # [rad/s²] per joint, chain order. Kinova publishes no joint acceleration limit for the Jaco²
+  # (its datasheet gives speeds only, 36°/s for joints 1-4 and 48°/s for 5-7; kinova-ros's
+  # j2s7s300 MoveIt joint_limits.yaml has has_acceleration_limits: false). These reach the
+  # datasheet speed in 0.16 s (1-4) and 0.14 s (5-7), and brake from it within 0.056 rad and
+  # 0.067 rad (v²/2a + v·dt at 100 Hz): inside the 0.08 rad from a joint-limit task's
+  # activation threshold to the physical limit, which the configuration checks.
+  max_joint_acceleration: [4.0, 4.0, 4.0, 4.0, 6.0, 6.0, 6.0]

@@ -19,6 +19,22 @@
 //!   tip cannot reach ends in [`Event::GoalBlocked`] (a set-based task active and the error
 //!   down by no more than 0.5 mm over `stall_s`; it names that task) or [`Event::GoalTimeout`]
 //!   (`time_tolerance` after the reference arrived), and then `on_failure`: hold, skip or clear.
+//! - **Servoing** ([`crate::servo`]): a twist drives the operational task's reference
+//!   ([`Controller::twist`]); a joint jog puts a joint-velocity task in the operational task's
+//!   place, below the safety tasks ([`Controller::jog`]). A servo command takes over from a
+//!   running path, which is dropped ([`Event::PathDropped`]); a goal takes over from servoing.
+//!   After `incoming_command_timeout` without a command the reference decelerates to rest and
+//!   holds ([`Event::ServoStopped`]).
+//! - **Pause, resume, cancel**: a pause slows the path's clock to a stop within the path's own
+//!   acceleration (and a servo reference to rest) and keeps the queue; a cancel drops the queue
+//!   and the servo command, and the reference comes to rest from where it is.
+//! - **Acceleration limit** (`max_joint_acceleration`): after the velocity saturation, the change
+//!   of the command is scaled (one factor for all joints, keeping its direction) to within
+//!   a_i·dt. It holds on a path replace, a switch, servo start and stop, a pause, and at a
+//!   joint-limit task's activation (the configuration refuses a band its joint cannot brake in).
+//!   While any other set-based task (a distance, manipulability) is active, whose σ has no such
+//!   bound, it yields: that task's command goes out as the solver gives it. A safety stop
+//!   (stale or bad state) is not limited.
 //! - **Live hierarchy switch**: a [`Prepared`] hierarchy (built and validated off the control
 //!   thread) is taken at a tick boundary; for `switch_blend_s` both hierarchies are solved and
 //!   the command moves from the old one's to the new one's along
@@ -31,10 +47,12 @@ use nalgebra::Isometry3;
 use crate::config::Config;
 use crate::error::StepError;
 use crate::hierarchy::Role;
+use crate::servo::{self, JogReference, TwistFrame, TwistReference};
+use crate::task::joint::JointPositions;
 use crate::task::{Target, Task};
 use crate::trajectory::Trajectory;
 use crate::trajectory::{GoalOptions, Limits, OnGoalFailure, Waypoint};
-use crate::{Error, Solver, StepOutput};
+use crate::{Error, Level, Solver, StepOutput};
 
 /// Why the last command was what it was.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,6 +104,30 @@ pub enum Event {
         /// Distance from the tip to the waypoint [m].
         error_m: f64,
     },
+    /// A servo command started driving (`jog`: a joint jog, else a twist).
+    ServoStarted {
+        /// A joint jog.
+        jog: bool,
+    },
+    /// No servo command for `incoming_command_timeout`: the reference decelerates to rest.
+    ServoStopped {
+        /// The timeout [s].
+        timeout_s: f64,
+    },
+    /// A servo command took over from a running path, which is dropped.
+    PathDropped {
+        /// The waypoint that was being approached.
+        index: usize,
+    },
+    /// Paused: the reference decelerates to rest and holds; the queue is kept.
+    Paused,
+    /// Resumed.
+    Resumed,
+    /// Cancelled: the queue and the servo command are dropped.
+    Cancelled {
+        /// Waypoints dropped (those not reached yet).
+        dropped: usize,
+    },
     /// A switched-in hierarchy has fully taken over (the blend is over).
     SwitchDone,
     /// The incoming hierarchy could not be solved at the current state; the running one stays.
@@ -101,6 +143,84 @@ pub enum Event {
     },
 }
 
+/// Why the arm is held rather than driven (for `/diagnostics`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Hold {
+    /// Nothing holds it: tracking a path or a servo command, or at rest with nothing to do.
+    None,
+    /// Zero command: no state yet, a stale or bad state, or a solver error.
+    Status(Status),
+    /// Paused ([`Controller::pause`]).
+    Paused,
+    /// The pending waypoint is blocked by this set-based level ([`Event::GoalBlocked`]).
+    Blocked {
+        /// The level.
+        level: usize,
+    },
+    /// The servo command timed out; the reference is at rest or coming to rest.
+    CommandTimeout,
+}
+
+/// What drives the operational level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Drive {
+    /// The waypoint queue.
+    Path,
+    /// A twist ([`Controller::twist`]).
+    Twist,
+    /// A joint jog ([`Controller::jog`]).
+    Jog,
+}
+
+impl Drive {
+    /// As in `/diagnostics`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Drive::Path => "path",
+            Drive::Twist => "twist",
+            Drive::Jog => "joint_jog",
+        }
+    }
+}
+
+/// A servo command refused (the reason is for `~/events`).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum ServoError {
+    /// Before the first state.
+    #[error("no joint state received yet: the start pose is unknown")]
+    NotStarted,
+    /// While paused.
+    #[error("paused: call ~/resume first")]
+    Paused,
+    /// A NaN or infinite entry.
+    #[error("entry {index} is {value}: every entry must be finite")]
+    NonFinite {
+        /// Entry.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// A jog of the wrong length.
+    #[error("{given} velocities for {joints} joints")]
+    Length {
+        /// Given.
+        given: usize,
+        /// The chain's.
+        joints: usize,
+    },
+    /// The chain has more joints than a joint-velocity task holds.
+    #[error("joint jog needs a joint-velocity task of {joints} rows; at most {max}")]
+    NoJogTask {
+        /// The chain's joints.
+        joints: usize,
+        /// [`crate::task::MAX_ROWS`].
+        max: usize,
+    },
+}
+
+/// Name of the joint-velocity level appended for jogging (last, switched off until a jog).
+pub const JOG_LEVEL: &str = "joint_jog";
+
 /// Node timing and limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerOptions {
@@ -112,6 +232,8 @@ pub struct ControllerOptions {
     pub limits: Limits,
     /// When a waypoint is reached, blocked or timed out.
     pub goal: GoalOptions,
+    /// A servo command older than this stops driving [s].
+    pub command_timeout_s: f64,
 }
 
 impl ControllerOptions {
@@ -122,6 +244,7 @@ impl ControllerOptions {
             predict: cfg.node.predict_state,
             limits: cfg.node.limits,
             goal: cfg.node.goal,
+            command_timeout_s: cfg.node.incoming_command_timeout_s,
         }
     }
 }
@@ -140,6 +263,14 @@ pub struct Prepared {
     upper: Vec<f64>,
     blend_s: f64,
     rate_hz: f64,
+    /// The joint-velocity level for jogging (last), if the chain fits one.
+    jog_level: Option<usize>,
+    velocity_limits: Vec<f64>,
+    /// `max_joint_acceleration`, if any.
+    acceleration: Option<Vec<f64>>,
+    /// Set-based levels (bit k: level k, k < 64) the acceleration limit yields to while they
+    /// are active: all but joint limits.
+    yield_to: u64,
 }
 
 impl Prepared {
@@ -150,7 +281,43 @@ impl Prepared {
     /// [`Error::Invalid`] if the hierarchy has no equality frame task to follow goals, or the
     /// solver cannot be built.
     pub fn new(cfg: &Config) -> Result<Self, Error> {
-        let solver = cfg.solver()?;
+        // The hierarchy, and the joint-velocity level that takes the operational level's place
+        // while jogging: last, so that the configuration's level numbers stay; with the levels
+        // between switched off it is right below the safety tasks (see `Controller::jog`).
+        let n = cfg.model.dof();
+        let mut hierarchy = cfg.hierarchy.clone();
+        let jog_level = (n <= crate::task::MAX_ROWS).then_some(hierarchy.levels.len());
+        if jog_level.is_some() {
+            let gain = cfg
+                .hierarchy
+                .levels
+                .iter()
+                .find(|l| matches!(l.role(), Role::Equality) && !l.task().is_scalar())
+                .map_or(1.0, |l| l.gain()[0]);
+            let level = Level::new(
+                JOG_LEVEL,
+                Task::JointPositions(JointPositions::new((0..n).collect())),
+                Role::Equality,
+                gain,
+            )
+            .map_err(|e| Error::Invalid(e.to_string()))?;
+            hierarchy.levels.push(level);
+        }
+        let mut solver = Solver::new(cfg.model.clone(), hierarchy, cfg.params.clone())?;
+        if let Some(k) = jog_level {
+            let _ = solver.set_enabled(k, false);
+        }
+        let yield_to = solver
+            .hierarchy()
+            .levels
+            .iter()
+            .enumerate()
+            .filter(|(k, l)| {
+                *k < 64
+                    && matches!(l.role(), Role::SetBased(_))
+                    && !matches!(l.task(), Task::JointPosition(_))
+            })
+            .fold(0u64, |m, (k, _)| m | 1 << k);
         let Some(op_level) = solver
             .hierarchy()
             .levels
@@ -175,8 +342,46 @@ impl Prepared {
             upper: cfg.model.joints.iter().map(|j| j.upper).collect(),
             blend_s: cfg.node.switch_blend_s,
             rate_hz: cfg.timing.rate_hz,
+            jog_level,
+            velocity_limits: cfg.params.velocity_limits.clone(),
+            acceleration: cfg.node.max_joint_acceleration.clone(),
+            yield_to,
             solver,
         })
+    }
+
+    /// Switch the equality and optimization levels for `drive`: while jogging only the
+    /// joint-velocity level (the set-based levels always stay); else all but it.
+    fn set_drive(&mut self, drive: Drive) {
+        let Some(jog) = self.jog_level else { return };
+        for k in 0..self.solver.hierarchy().levels.len() {
+            if matches!(self.solver.hierarchy().levels[k].role(), Role::SetBased(_)) {
+                continue;
+            }
+            let _ = self
+                .solver
+                .set_enabled(k, (k == jog) == (drive == Drive::Jog));
+        }
+    }
+
+    /// Set the joint-velocity level's target and feed-forward from the jog reference, then step.
+    fn track_joints(&mut self, r: &JogReference, q: &[f64]) -> Result<(), StepError> {
+        if let Some(k) = self.jog_level {
+            let mut target = [0.0; crate::task::MAX_ROWS];
+            target[..r.q.len()].copy_from_slice(&r.q);
+            let _ = self.solver.set_target(k, Target::Joints(target), &r.qdot);
+        }
+        self.solver.step(q, &mut self.out)
+    }
+
+    /// Bit mask of the active levels (k < 64).
+    fn active_mask(&self) -> u64 {
+        self.out
+            .active
+            .iter()
+            .take(64)
+            .enumerate()
+            .fold(0u64, |m, (k, &a)| if a { m | 1 << k } else { m })
     }
 
     /// The control rate it was configured for [Hz] (the caller's loop runs at it).
@@ -184,14 +389,35 @@ impl Prepared {
         self.rate_hz
     }
 
-    /// Set the operational task's target and feed-forward from a trajectory sample, then step.
-    fn track(&mut self, s: &crate::trajectory::Sample, q: &[f64]) -> Result<(), StepError> {
+    /// Set the operational task's target and feed-forward, then step.
+    fn track(
+        &mut self,
+        pose: &Isometry3<f64>,
+        twist: &[f64; 6],
+        q: &[f64],
+    ) -> Result<(), StepError> {
         // Cannot fail: the pose and twist are finite, and a frame task takes its part of both.
         let _ = self
             .solver
-            .set_target(self.op_level, Target::Pose(s.pose), &s.twist);
+            .set_target(self.op_level, Target::Pose(*pose), twist);
         self.solver.step(q, &mut self.out)
     }
+
+    /// Step for the reference of `drive`.
+    fn follow(&mut self, r: &Reference<'_>, q: &[f64]) -> Result<(), StepError> {
+        match r {
+            Reference::Pose(pose, twist) => self.track(pose, twist, q),
+            Reference::Joints(j) => self.track_joints(j, q),
+        }
+    }
+}
+
+/// What the operational level follows this tick.
+enum Reference<'a> {
+    /// σ_d, σ̇_d of the operational (pose) level.
+    Pose(Isometry3<f64>, [f64; 6]),
+    /// The jog reference, for the joint-velocity level.
+    Joints(&'a JogReference),
 }
 
 /// The per-tick controller.
@@ -226,6 +452,22 @@ pub struct Controller {
     goal: Approach,
     /// The last waypoint was reached: [`Event::PathDone`] at the next tick.
     done_pending: bool,
+    drive: Drive,
+    twist_ref: TwistReference,
+    jog_ref: JogReference,
+    /// A servo command drives (it has not timed out, been cancelled or paused).
+    servo_driving: bool,
+    /// Controller time of the last servo command [s].
+    servo_at: f64,
+    /// The servo command timed out (cleared by the next command).
+    timed_out: bool,
+    paused: bool,
+    /// The path clock's rate: 1 running, ramping to 0 when paused.
+    warp: f64,
+    /// Largest change of a joint's command at the last tick [rad/s].
+    command_change: f64,
+    /// An event of an input or of a tick that had another: sent at the next tick.
+    pending: Option<Event>,
 }
 
 /// How the tip's approach to the pending waypoint goes, once the reference is there.
@@ -240,6 +482,8 @@ struct Approach {
     best_at_s: f64,
     /// A blocked or timed-out event was sent for it.
     failed: bool,
+    /// The level a blocked event named.
+    blocked_by: Option<usize>,
 }
 
 impl Approach {
@@ -280,6 +524,16 @@ impl Controller {
             path_active: false,
             goal: Approach::at(0),
             done_pending: false,
+            drive: Drive::Path,
+            twist_ref: TwistReference::new(Isometry3::identity(), [0.0; 6]),
+            jog_ref: JogReference::new(n),
+            servo_driving: false,
+            servo_at: f64::NEG_INFINITY,
+            timed_out: false,
+            paused: false,
+            warp: 1.0,
+            command_change: 0.0,
+            pending: None,
         })
     }
 
@@ -297,6 +551,7 @@ impl Controller {
             return Err(next);
         }
         self.traj.set_limits(next.options.limits);
+        next.set_drive(self.drive);
         // The live obstacles are the world's, not the hierarchy's: the incoming one sees them
         // too (as many as its slots hold; the node refuses more than the running one holds).
         let live = self.active.solver.obstacles().shapes();
@@ -400,9 +655,49 @@ impl Controller {
         &self.q_est
     }
 
-    /// The current desired pose of the operational task (after the last tick).
+    /// The current desired pose of the operational task (after the last tick; while jogging,
+    /// the tip's).
     pub fn desired_pose(&mut self) -> Isometry3<f64> {
-        self.traj.sample(self.traj_time).pose
+        match self.drive {
+            Drive::Path => self.traj.sample(self.traj_time).pose,
+            Drive::Twist => self.twist_ref.pose,
+            Drive::Jog => self.active.out.tip,
+        }
+    }
+
+    /// The operational level (the pose task the goals and twists drive).
+    pub fn operational_level(&self) -> usize {
+        self.active.op_level
+    }
+
+    /// What drives the operational level.
+    pub fn drive(&self) -> Drive {
+        self.drive
+    }
+
+    /// True while paused.
+    pub fn paused(&self) -> bool {
+        self.paused
+    }
+
+    /// Why the arm is held, if it is.
+    pub fn hold(&self) -> Hold {
+        if self.status != Status::Running {
+            return Hold::Status(self.status);
+        }
+        if self.paused {
+            return Hold::Paused;
+        }
+        match (self.drive, self.goal.blocked_by) {
+            (Drive::Path, Some(level)) if self.path_active => Hold::Blocked { level },
+            (Drive::Twist | Drive::Jog, _) if self.timed_out => Hold::CommandTimeout,
+            _ => Hold::None,
+        }
+    }
+
+    /// The largest change of a joint's command at the last tick [rad/s].
+    pub fn command_change(&self) -> f64 {
+        self.command_change
     }
 
     /// True once a valid state has been seen (the tip pose is then known).
@@ -442,6 +737,18 @@ impl Controller {
         if !self.started {
             return Err("no joint state received yet: the start pose is unknown".into());
         }
+        // A goal takes over from servoing, from where the reference is.
+        if self.drive != Drive::Path {
+            let here = match self.drive {
+                Drive::Twist => self.twist_ref.pose,
+                _ => self.active.out.tip,
+            };
+            self.set_drive(Drive::Path);
+            self.traj.replace(here);
+            self.goal = Approach::at(self.traj.next_index());
+            self.path_active = false;
+            self.warp = if self.paused { 0.0 } else { 1.0 };
+        }
         if !self.path_active || replace {
             // The approach starts at the first waypoint added now.
             self.done_pending = false;
@@ -473,9 +780,199 @@ impl Controller {
         Ok(())
     }
 
+    /// Switch the levels of both hierarchies (running and incoming) for `drive`.
+    fn set_drive(&mut self, drive: Drive) {
+        self.drive = drive;
+        self.active.set_drive(drive);
+        if let Some((next, _)) = &mut self.incoming {
+            next.set_drive(drive);
+        }
+    }
+
+    /// Drop a running path for a servo command: [`Event::PathDropped`] if one was running.
+    /// Returns the reference's pose and twist where it was.
+    fn drop_path(&mut self) -> (Isometry3<f64>, [f64; 6], Option<Event>) {
+        let s = self.traj.sample(self.traj_time);
+        let twist = s.twist.map(|v| v * self.warp);
+        let event = self.path_active.then_some(Event::PathDropped {
+            index: self.goal.index,
+        });
+        self.traj.replace(s.pose);
+        self.goal = Approach::at(self.traj.next_index());
+        self.path_active = false;
+        self.done_pending = false;
+        (s.pose, twist, event)
+    }
+
+    /// Check a servo input before taking it.
+    fn servo_allowed(&self, values: &[f64]) -> Result<(), ServoError> {
+        if !self.started {
+            return Err(ServoError::NotStarted);
+        }
+        if self.paused {
+            return Err(ServoError::Paused);
+        }
+        if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(ServoError::NonFinite { index, value });
+        }
+        Ok(())
+    }
+
+    /// Mark a servo command taken at `t`: [`Event::ServoStarted`] if it was not driving.
+    fn servo_taken(&mut self, t: f64, jog: bool, dropped: Option<Event>) -> Option<Event> {
+        let started = (!self.servo_driving).then_some(Event::ServoStarted { jog });
+        self.servo_driving = true;
+        self.timed_out = false;
+        self.servo_at = t;
+        // The path event first; the start follows at the next tick.
+        match (dropped, started) {
+            (Some(d), s) => {
+                self.pending = s.or(self.pending.take());
+                Some(d)
+            }
+            (None, s) => s,
+        }
+    }
+
+    /// A twist `[v; ω]` [m/s, rad/s] in `frame`, at controller time `t`: the operational task's
+    /// σ̇_d until the next one, or `incoming_command_timeout` (see [`crate::servo`]). It takes
+    /// over from a running path (dropped: [`Event::PathDropped`]) or a jog. Allocation-free.
+    ///
+    /// # Errors
+    /// [`ServoError`] before the first state, while paused, or for a NaN/inf entry; nothing
+    /// changes.
+    pub fn twist(
+        &mut self,
+        twist: [f64; 6],
+        frame: TwistFrame,
+        t: f64,
+    ) -> Result<Option<Event>, ServoError> {
+        self.servo_allowed(&twist)?;
+        let mut dropped = None;
+        match self.drive {
+            Drive::Twist => {}
+            Drive::Path => {
+                let (pose, v, event) = self.drop_path();
+                self.twist_ref = TwistReference::new(pose, v);
+                dropped = event;
+            }
+            Drive::Jog => {
+                self.twist_ref = TwistReference::new(self.active.out.tip, [0.0; 6]);
+                self.servo_driving = false;
+            }
+        }
+        self.set_drive(Drive::Twist);
+        self.twist_ref.command(twist, frame);
+        Ok(self.servo_taken(t, false, dropped))
+    }
+
+    /// A joint jog at controller time `t`: one velocity per model joint [rad/s or m/s], 0 for
+    /// the joints it does not name (they are held). While jogging a joint-velocity task takes
+    /// the operational task's place: the set-based tasks stay above it, the equality and
+    /// optimization levels are switched off. It takes over from a running path (dropped) or a
+    /// twist. Allocation-free.
+    ///
+    /// # Errors
+    /// As [`Controller::twist`], a wrong length, or a chain too long for the jog task.
+    pub fn jog(&mut self, velocities: &[f64], t: f64) -> Result<Option<Event>, ServoError> {
+        let n = self.q_est.len();
+        if velocities.len() != n {
+            return Err(ServoError::Length {
+                given: velocities.len(),
+                joints: n,
+            });
+        }
+        if self.active.jog_level.is_none() {
+            return Err(ServoError::NoJogTask {
+                joints: n,
+                max: crate::task::MAX_ROWS,
+            });
+        }
+        self.servo_allowed(velocities)?;
+        let mut dropped = None;
+        if self.drive != Drive::Jog {
+            if self.drive == Drive::Path {
+                dropped = self.drop_path().2;
+            }
+            // From the command the arm has now: the jog reference does not step it.
+            self.jog_ref.start(&self.q_est, &self.last_cmd);
+            self.servo_driving = false;
+            self.set_drive(Drive::Jog);
+        }
+        self.jog_ref.command(velocities);
+        Ok(self.servo_taken(t, true, dropped))
+    }
+
+    /// Pause: the path's clock slows to a stop within the path's acceleration, a servo
+    /// reference comes to rest, and the arm holds; the queue is kept. Returns false (and does
+    /// nothing) if already paused.
+    pub fn pause(&mut self) -> bool {
+        if self.paused {
+            return false;
+        }
+        self.paused = true;
+        self.servo_driving = false;
+        self.pending = Some(Event::Paused);
+        true
+    }
+
+    /// Resume after [`Controller::pause`]: the path's clock speeds up again (servoing waits for
+    /// the next command). Returns false if not paused.
+    pub fn resume(&mut self) -> bool {
+        if !self.paused {
+            return false;
+        }
+        self.paused = false;
+        self.pending = Some(Event::Resumed);
+        true
+    }
+
+    /// Cancel: drop the queue and the servo command; the reference comes to rest from where
+    /// it is (within the acceleration limits) and holds. A pause stays. Returns the number of
+    /// waypoints dropped.
+    pub fn cancel(&mut self) -> usize {
+        let dropped = if self.path_active {
+            self.traj.next_index().saturating_sub(self.goal.index)
+        } else {
+            0
+        };
+        match self.drive {
+            Drive::Path => {
+                let (pose, v, _) = self.drop_path();
+                self.twist_ref = TwistReference::new(pose, v);
+                self.set_drive(Drive::Twist);
+            }
+            Drive::Twist => self.twist_ref.stop(),
+            Drive::Jog => self.jog_ref.stop(),
+        }
+        self.twist_ref.stop();
+        self.servo_driving = false;
+        self.timed_out = false;
+        self.pending = Some(Event::Cancelled { dropped });
+        dropped
+    }
+
+    /// The pause ramp of the path clock: the time from full rate to rest [s], the longer of the
+    /// path's own speed-to-rest times.
+    fn warp_time(&self) -> f64 {
+        let l = self.active.options.limits;
+        (l.linear_speed / l.linear_acceleration)
+            .max(l.angular_speed / l.angular_acceleration)
+            .max(1e-3)
+    }
+
     /// One control tick at time `t` [s]: writes the joint velocity command into `cmd` (zero
     /// whenever [`Status::is_safe_stop`]), and an event if one happened. Allocation-free.
     pub fn tick(&mut self, t: f64, cmd: &mut [f64]) -> Option<Event> {
+        let event = self.step_tick(t, cmd);
+        // One event per tick: one that waited goes out at the next.
+        match event {
+            Some(e) => Some(e),
+            None => self.pending.take(),
+        }
+    }
+
+    fn step_tick(&mut self, t: f64, cmd: &mut [f64]) -> Option<Event> {
         let dt = self.last_tick.map_or(0.0, |last| (t - last).max(0.0));
         self.last_tick = Some(t);
         cmd.fill(0.0);
@@ -497,7 +994,15 @@ impl Controller {
             _ => Status::Running,
         };
         if self.status != Status::Running {
+            // A safety stop: zero at once, not within the acceleration limit. The servo
+            // references stop where they are, so that nothing runs on when states return.
+            self.command_change = servo::largest_change(cmd, &self.last_cmd);
             self.last_cmd.fill(0.0);
+            self.servo_driving = false;
+            self.twist_ref.twist = [0.0; 6];
+            self.twist_ref.stop();
+            self.jog_ref.qdot.fill(0.0);
+            self.jog_ref.stop();
             // Nothing moves: there is no command to blend, the switch is immediate.
             if self.incoming.is_some() {
                 self.promote();
@@ -511,24 +1016,65 @@ impl Controller {
             let mut data = self.active.solver.data().clone();
             crate::model::forward_kinematics(model, &mut data, &self.q_est);
             self.traj = Trajectory::new(data.tip, options.limits, 1024);
+            self.twist_ref = TwistReference::new(data.tip, [0.0; 6]);
+            self.active.out.tip = data.tip;
             self.started = true;
         }
-        self.traj_time += dt;
-        // The reference waits at the pending waypoint until the tip is there (so its hold, and
-        // the next segment, count from the tip's arrival).
-        if let Some(a) = self.traj.arrival(self.goal.index) {
-            self.traj_time = self.traj_time.min(a.time);
+        // A servo command that is not renewed stops driving.
+        if self.servo_driving && t - self.servo_at > options.command_timeout_s {
+            self.servo_driving = false;
+            self.timed_out = true;
+            self.pending = Some(Event::ServoStopped {
+                timeout_s: options.command_timeout_s,
+            });
         }
-        let s = self.traj.sample(self.traj_time);
-        if let Err(e) = self.active.track(&s, &self.q_est) {
+        let tip = self.active.out.tip;
+        let reference = match self.drive {
+            Drive::Path => {
+                // A pause slows the path's clock to a stop; a resume speeds it up again.
+                let target = if self.paused { 0.0 } else { 1.0 };
+                let step = dt / self.warp_time();
+                self.warp = if self.warp < target {
+                    (self.warp + step).min(target)
+                } else {
+                    (self.warp - step).max(target)
+                };
+                self.traj_time += self.warp * dt;
+                // The reference waits at the pending waypoint until the tip is there (so its
+                // hold, and the next segment, count from the tip's arrival).
+                if let Some(a) = self.traj.arrival(self.goal.index) {
+                    self.traj_time = self.traj_time.min(a.time);
+                }
+                let s = self.traj.sample(self.traj_time);
+                // d/dt σ_d(τ(t)) = σ̇_d(τ)·τ̇.
+                Reference::Pose(s.pose, s.twist.map(|v| v * self.warp))
+            }
+            Drive::Twist => {
+                self.twist_ref
+                    .step(dt, self.servo_driving, &options.limits, &tip);
+                Reference::Pose(self.twist_ref.pose, self.twist_ref.twist)
+            }
+            Drive::Jog => {
+                self.jog_ref.step(
+                    dt,
+                    self.servo_driving,
+                    &self.active.velocity_limits,
+                    self.active.acceleration.as_deref(),
+                    &self.q_est,
+                );
+                Reference::Joints(&self.jog_ref)
+            }
+        };
+        if let Err(e) = self.active.follow(&reference, &self.q_est) {
             self.status = Status::SolverError(e);
+            self.command_change = servo::largest_change(cmd, &self.last_cmd);
             self.last_cmd.fill(0.0);
             return None;
         }
         cmd.copy_from_slice(&self.active.out.qdot);
         let mut event = None;
         if let Some((next, elapsed)) = &mut self.incoming {
-            match next.track(&s, &self.q_est) {
+            match next.follow(&reference, &self.q_est) {
                 Ok(()) => {
                     *elapsed += dt;
                     let alpha = if next.blend_s > 0.0 {
@@ -540,7 +1086,6 @@ impl Controller {
                         *c = (1.0 - alpha) * *c + alpha * v;
                     }
                     if alpha >= 1.0 {
-                        self.promote();
                         event = Some(Event::SwitchDone);
                     }
                 }
@@ -550,10 +1095,30 @@ impl Controller {
                 }
             }
         }
+        let reference_pose = match reference {
+            Reference::Pose(pose, _) => Some(pose),
+            Reference::Joints(_) => None,
+        };
+        // The acceleration limit, unless a set-based task it cannot brake for (not a joint
+        // limit: those bands are validated) is active: that task's command goes out as it is.
+        let safety_acts = self.active.active_mask() & self.active.yield_to != 0;
+        self.command_change = match &self.active.acceleration {
+            Some(a) if !safety_acts => servo::limit_acceleration(cmd, &self.last_cmd, a, dt),
+            _ => servo::largest_change(cmd, &self.last_cmd),
+        };
+        if matches!(event, Some(Event::SwitchDone)) {
+            self.promote();
+        }
         self.last_cmd.copy_from_slice(cmd);
-        // Tracking figures and events.
         let tip = self.active.out.tip.translation.vector;
-        let err = (s.pose.translation.vector - tip).norm();
+        let Some(desired) = reference_pose else {
+            return event;
+        };
+        if self.drive != Drive::Path {
+            return event;
+        }
+        // Tracking figures and events.
+        let err = (desired.translation.vector - tip).norm();
         if self.path_active {
             self.sum_sq += err * err;
             self.max_err = self.max_err.max(err);
@@ -571,6 +1136,10 @@ impl Controller {
                 max_error_m: self.max_err,
                 final_error_m,
             });
+        }
+        // Paused, a waypoint is neither reached late nor blocked: nothing moves on purpose.
+        if self.paused {
+            return None;
         }
         self.approach(dt)
     }
@@ -623,6 +1192,7 @@ impl Controller {
             None => return None,
         };
         g.failed = true;
+        g.blocked_by = blocked_by;
         match goal.on_failure {
             OnGoalFailure::Hold => {}
             OnGoalFailure::Skip => {

@@ -49,6 +49,12 @@ pub enum LevelError {
         /// The index asked for.
         index: usize,
     },
+    /// A set-based level cannot be switched off: safety tasks stay.
+    #[error("level {index} is set-based: safety tasks cannot be switched off")]
+    SetBasedOff {
+        /// The level asked for.
+        index: usize,
+    },
     /// The task refused its target or its rows.
     #[error("level {level:?}: {source}")]
     Task {

@@ -51,6 +51,7 @@ pub mod hierarchy;
 pub mod model;
 pub mod numeric;
 pub mod ros;
+pub mod servo;
 pub mod set_based;
 pub mod sim;
 pub mod simulation;

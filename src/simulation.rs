@@ -119,6 +119,9 @@ pub struct Summary {
     /// Samples at which a body of a distance level was inside an obstacle, across a plane or
     /// inside another body by more than 1 mm (padded bodies).
     pub penetrations: usize,
+    /// The largest change of a joint's command in one step [rad/s], after the acceleration
+    /// limit (`node.max_joint_acceleration`) where the configuration has one.
+    pub max_command_change_rad_s: f64,
     /// Samples where the solver refused the state (should be 0).
     pub step_errors: usize,
     /// Any NaN in q or q̇ (should be false).
@@ -317,6 +320,14 @@ pub fn simulate(
 
     let mut out = solver.output();
     let mut last_report = 0.0;
+    let yields: Vec<bool> = levels
+        .iter()
+        .map(|l| {
+            matches!(l.role(), Role::SetBased(_)) && !matches!(l.task(), Task::JointPosition(_))
+        })
+        .collect();
+    let mut prev_cmd = vec![0.0; cfg.model.dof()];
+    let mut max_change = 0.0f64;
     for step in 0..=steps {
         let t = step as f64 * dt;
         let s = traj.sample(t);
@@ -328,6 +339,15 @@ pub fn simulate(
             step_errors += 1;
             out.qdot.fill(0.0);
         }
+        // The node's acceleration limit, and where it yields (as `Controller::tick`).
+        let safety_acts = (0..nl).any(|k| out.active[k] && yields[k]);
+        max_change = max_change.max(match (&cfg.node.max_joint_acceleration, safety_acts) {
+            (Some(a), false) if ok => {
+                crate::servo::limit_acceleration(&mut out.qdot, &prev_cmd, a, dt)
+            }
+            _ => crate::servo::largest_change(&out.qdot, &prev_cmd),
+        });
+        prev_cmd.copy_from_slice(&out.qdot);
         if let Some(f) = out.forced {
             forced_passes += 1;
             let names = &solver.hierarchy().levels;
@@ -491,6 +511,7 @@ pub fn simulate(
             .map(|((k, _), d)| (level_names[*k].clone(), *d))
             .collect(),
         penetrations,
+        max_command_change_rad_s: max_change,
         step_errors,
         non_finite,
         duration_s: steps as f64 * dt,

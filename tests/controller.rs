@@ -71,7 +71,13 @@ fn switch_and_watch(cfg: &Config, next: &Config) -> (f64, f64, Vec<Event>) {
 
 #[test]
 fn a_switch_under_motion_is_blended_without_a_jump() {
-    let cfg = setik::config::load_default().unwrap();
+    // The blend itself, without the acceleration limit that would also smooth the jump
+    // (tests/servo.rs tests that one).
+    let cfg = common::changed(
+        &setik::config::load_default().unwrap(),
+        "max_joint_acceleration",
+        Value::DoubleArray(vec![]),
+    );
     // A different optimization level: the joint optimization twin pulls ten times harder, and
     // the operational gain changes. Its command differs from the running one at once.
     let changes = [

@@ -464,3 +464,53 @@ fn controller_ticks_and_a_switch_do_not_allocate() {
         "{n} allocations in 300 controller ticks with a switch"
     );
 }
+
+/// Servoing: twists in both frames, a timeout and its deceleration, a jog, pause, resume and
+/// cancel, all at the command rate, allocate nothing (the jog reference is sized at setup).
+#[test]
+fn servo_commands_and_their_ticks_do_not_allocate() {
+    use setik::servo::TwistFrame;
+    let cfg = setik::config::load_default().unwrap();
+    let (mut c, mut q, mut cmd) = common::started_controller(&cfg);
+    let mut jog = [0.0; 7];
+    jog[0] = 0.1;
+    jog[3] = -0.2;
+    let (n, moved) = allocations_during(|| {
+        for k in 1..400 {
+            let t = k as f64 * 0.01;
+            for (qi, v) in q.iter_mut().zip(&cmd) {
+                *qi += v * 0.01;
+            }
+            let _ = c.measurement(&q, t);
+            match k {
+                1..=80 => {
+                    let _ = c.twist([0.0, 0.03, 0.0, 0.0, 0.0, 0.1], TwistFrame::Base, t);
+                }
+                100..=150 => {
+                    let _ = c.twist([0.02, 0.0, 0.0, 0.0, 0.0, 0.0], TwistFrame::Tip, t);
+                }
+                200..=260 => {
+                    let _ = c.jog(&jog, t);
+                }
+                300 => {
+                    c.pause();
+                }
+                320 => {
+                    let _ = c.twist([0.0; 6], TwistFrame::Base, t);
+                    c.resume();
+                }
+                350 => {
+                    c.cancel();
+                }
+                _ => {}
+            }
+            c.tick(t, &mut cmd);
+        }
+        q[3]
+    });
+    assert!(
+        moved < setik::simulation::JACO2_HOME[3] - 0.05,
+        "the jog moved joint 4"
+    );
+    assert_eq!(n, 0, "{n} allocations in 400 ticks of servoing");
+}

@@ -690,7 +690,10 @@ fn real_time_settings_pin_the_node_and_run_its_loop_under_sched_fifo() {
     let cpu = *allowed_cpus().last().unwrap();
     let run = |name: &str, node: &str| {
         let path = dir.join(name);
-        std::fs::write(&path, format!("{base}\nnode:\n{node}")).unwrap();
+        // Into the default's own node: section.
+        assert!(base.contains("\nnode:\n"));
+        let text = base.replacen("\nnode:\n", &format!("\nnode:\n{node}"), 1);
+        std::fs::write(&path, text).unwrap();
         let net = network();
         std::process::Command::new(env!("CARGO_BIN_EXE_setik"))
             .arg("run")

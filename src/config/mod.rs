@@ -186,6 +186,13 @@ pub struct NodeConfig {
     pub loopback_rate_hz: f64,
     /// A live hierarchy switch blends the old and the new command over this time [s].
     pub switch_blend_s: f64,
+    /// A twist or jog command older than this stops driving: the reference decelerates to rest
+    /// within the acceleration limits and holds [s] (MoveIt Servo's `incoming_command_timeout`).
+    pub incoming_command_timeout_s: f64,
+    /// Largest change of each joint's command per second, model order [rad/s² or m/s²]; `None`:
+    /// no limit (the paper's case studies). Validated against every joint-limit band
+    /// ([`validate::braking`]).
+    pub max_joint_acceleration: Option<Vec<f64>>,
     /// Least severe message logged (stderr and /rosout): debug, info, warn, error or fatal
     /// (`--ros-args --log-level`).
     pub log_level: String,
@@ -328,6 +335,7 @@ pub(crate) fn from_raw(
     let collision = collision::collision(&raw, &model)?;
     let hierarchy = validate::hierarchy(&raw, &model, &collision, timing.rate_hz)?;
     let node = validate::node(&raw.node, &model)?;
+    validate::braking(&node, &hierarchy, &model, timing.rate_hz)?;
     Ok(Config {
         node,
         collision,

@@ -6,7 +6,8 @@
 //! produce a hierarchy a file could not, and a refused change leaves nothing half-applied.
 //!
 //! - Solver and node: `rate_hz`, `composition`, `damping`, `singular_value_threshold`,
-//!   `max_in_band`, `state_timeout_ms`, `switch_blend_s`, the waypoint speed and acceleration
+//!   `max_in_band`, `state_timeout_ms`, `switch_blend_s`, `incoming_command_timeout`,
+//!   `max_joint_acceleration` (one per joint; empty for none), the waypoint speed and acceleration
 //!   bounds `max_linear_speed`, …, and `velocity_limits.<joint>` (at most the URDF's limit).
 //! - `hierarchy`: a configuration file whose `solver:` and `hierarchy:` replace the running ones.
 //!   While running, its chain must be the running one (same base, tip and joints).
@@ -299,6 +300,18 @@ impl Config {
                 Value::Double(self.node.switch_blend_s),
                 "a live hierarchy change blends the old and new commands over this time [s]",
                 Some(Range::Double(0.0, 10.0)),
+            ),
+            param(
+                "incoming_command_timeout",
+                Value::Double(self.node.incoming_command_timeout_s),
+                "a twist or joint jog older than this stops driving: the reference decelerates to rest and holds [s]",
+                Some(Range::Double(0.001, 60.0)),
+            ),
+            param(
+                "max_joint_acceleration",
+                Value::DoubleArray(self.node.max_joint_acceleration.clone().unwrap_or_default()),
+                "largest change of each joint's command per second, chain order [rad/s²]; empty: no limit",
+                Some(Range::Double(1e-3, 1e4)),
             ),
             param(
                 "goal_position_tolerance",
@@ -708,11 +721,15 @@ impl Config {
 /// YAML's `node:` section may change live (the trajectory bounds, the blend time) is `next`'s.
 fn keep_wiring(next: &mut super::NodeConfig, running: &super::NodeConfig, phase: Phase) {
     let (limits, blend, goal) = (next.limits, next.switch_blend_s, next.goal);
+    let timeout = next.incoming_command_timeout_s;
+    let acceleration = next.max_joint_acceleration.take();
     let real_time = (next.thread_priority, next.lock_memory);
     *next = running.clone();
     next.limits = limits;
     next.switch_blend_s = blend;
     next.goal = goal;
+    next.incoming_command_timeout_s = timeout;
+    next.max_joint_acceleration = acceleration;
     // The real-time settings act once, as the threads are made: from the command line at
     // start, never while running.
     if phase == Phase::Start {
@@ -790,6 +807,12 @@ fn apply(
         "max_in_band" => raw.solver.max_in_band = num as usize,
         "state_timeout_ms" => raw.solver.state_timeout_ms = num,
         "switch_blend_s" => raw.node.switch_blend_s = Some(num),
+        "incoming_command_timeout" => raw.node.incoming_command_timeout = Some(num),
+        "max_joint_acceleration" => {
+            if let Value::DoubleArray(a) = v {
+                raw.node.max_joint_acceleration = (!a.is_empty()).then(|| a.clone());
+            }
+        }
         "goal_position_tolerance" => raw.node.goal_position_tolerance = Some(num),
         "goal_orientation_tolerance" => raw.node.goal_orientation_tolerance = Some(num),
         "goal_stall_s" => raw.node.goal_stall_s = Some(num),

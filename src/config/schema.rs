@@ -84,6 +84,11 @@ pub(crate) struct RawNode {
     pub(crate) on_goal_failure: Option<String>,
     /// Blend time of a live hierarchy switch [s].
     pub(crate) switch_blend_s: Option<f64>,
+    /// A servo command older than this stops driving [s] (default 0.1).
+    pub(crate) incoming_command_timeout: Option<f64>,
+    /// Largest change of each joint's command per second [rad/s² or m/s²], model order (absent:
+    /// no limit).
+    pub(crate) max_joint_acceleration: Option<Vec<f64>>,
     /// SCHED_FIFO priority of the control and publisher threads (0: normal scheduling).
     pub(crate) thread_priority: Option<i64>,
     /// CPUs the node's threads may run on (empty: any).

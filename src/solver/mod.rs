@@ -154,6 +154,10 @@ pub struct StepOutput {
     /// Smallest singular value of any level's projected Jacobian J̃_k in the accepted mode; exact
     /// below the damping threshold ε, reported as ε when every level is above it.
     pub min_singular_value: f64,
+    /// Per level: σ_min of the Jacobian it inverted in the accepted mode (its own in NSB, the
+    /// projected one in the recursive composition), as `min_singular_value`; NaN when it was
+    /// not inserted.
+    pub level_min_singular_value: Vec<f64>,
     /// Tip pose in the base frame.
     pub tip: Isometry3<f64>,
     /// The highest-priority active set-based level that is past its safety threshold while
@@ -198,6 +202,9 @@ struct LevelWs {
     scale: f64,
     /// This level's damping: its own, or the solver's.
     damping: Damping,
+    /// σ_min of the Jacobian this level inverted in the last composed candidate (as
+    /// [`StepOutput::min_singular_value`]).
+    sigma_min: f64,
     /// σ (scalar tasks).
     value: f64,
     band: Band,
@@ -234,6 +241,9 @@ pub struct Solver {
     mode_lists: Vec<Vec<u16>>,
     /// Smallest σ_min seen while composing the current candidate.
     sigma_min: f64,
+    /// Equality and optimization levels switched on ([`Solver::set_enabled`]); a level switched
+    /// off is neither evaluated nor inserted.
+    enabled: Vec<bool>,
 }
 
 impl Solver {
@@ -299,6 +309,7 @@ impl Solver {
                 own_damping: (dls::LAMBDA2_FLOOR, f64::INFINITY),
                 scale: 0.0,
                 damping: level.damping().unwrap_or(params.damping),
+                sigma_min: f64::NAN,
                 value: 0.0,
                 band: Band::Free,
                 set_based: matches!(level.role(), Role::SetBased(_)),
@@ -319,6 +330,7 @@ impl Solver {
             was_active: vec![false; nl],
             mode_lists,
             sigma_min: f64::INFINITY,
+            enabled: vec![true; nl],
             model,
             hierarchy,
             params,
@@ -339,6 +351,7 @@ impl Solver {
             modes_tried: 0,
             scale: 1.0,
             min_singular_value: f64::INFINITY,
+            level_min_singular_value: vec![f64::NAN; nl],
             tip: Isometry3::identity(),
             forced: None,
         }
@@ -397,6 +410,31 @@ impl Solver {
             return Err(LevelError::NoLevel { index: level });
         };
         l.set_target(target, feedforward)
+    }
+
+    /// Switch an equality or optimization level on or off. Off, it is neither evaluated nor
+    /// inserted (as an idle level: it adds nothing and takes nothing from the levels below), its
+    /// error reads 0 and its value NaN. The controller uses it to put a joint-velocity task in
+    /// the operational task's place while jogging. Set-based levels cannot be switched off:
+    /// safety stays. Allocation-free.
+    ///
+    /// # Errors
+    /// [`LevelError::NoLevel`] for no level `level`; [`LevelError::SetBasedOff`] for a
+    /// set-based one.
+    pub fn set_enabled(&mut self, level: usize, on: bool) -> Result<(), LevelError> {
+        let Some(l) = self.hierarchy.levels.get(level) else {
+            return Err(LevelError::NoLevel { index: level });
+        };
+        if matches!(l.role(), Role::SetBased(_)) {
+            return Err(LevelError::SetBasedOff { index: level });
+        }
+        self.enabled[level] = on;
+        Ok(())
+    }
+
+    /// Whether level `level` is switched on ([`Solver::set_enabled`]).
+    pub fn enabled(&self, level: usize) -> bool {
+        self.enabled.get(level).copied().unwrap_or(false)
     }
 
     /// Let every equality level take its current value as desired at the next step.
@@ -512,6 +550,7 @@ impl Solver {
                 norm(&ws.err[..ws.m])
             };
             out.error[k] = if active { norm(&ws.err[..ws.m]) } else { 0.0 };
+            out.level_min_singular_value[k] = if active { ws.sigma_min } else { f64::NAN };
             self.was_active[k] = active && matches!(l.role(), Role::SetBased(_));
         }
         Ok(())
@@ -564,8 +603,21 @@ impl Solver {
     fn evaluate_levels(&mut self, q: &[f64]) {
         self.shared.begin_step();
         let nsb = self.params.composition == Composition::Nsb;
-        for (level, ws) in self.hierarchy.levels.iter_mut().zip(self.levels.iter_mut()) {
+        for ((level, ws), &on) in self
+            .hierarchy
+            .levels
+            .iter_mut()
+            .zip(self.levels.iter_mut())
+            .zip(&self.enabled)
+        {
             let m = ws.m;
+            if !on {
+                ws.err = [0.0; MAX_ROWS];
+                ws.xdot = [0.0; MAX_ROWS];
+                ws.value = f64::NAN;
+                ws.idle = true;
+                continue;
+            }
             let mut ctx = Context {
                 model: &self.model,
                 data: &self.data,
@@ -671,6 +723,7 @@ fn compose(
             p_is_identity,
         };
         let s = dispatch_rows!(ws.m, level_update(ws, f, p, qdot));
+        ws.sigma_min = s;
         p_is_identity &= !update_p;
         *sigma_min = sigma_min.min(s);
     }

@@ -1,0 +1,373 @@
+//! Live driving: the references a twist or a joint jog integrates, and the acceleration limit of
+//! the joint command. Pure and allocation-free per tick; the [`crate::controller::Controller`]
+//! owns them.
+//!
+//! **Twist** (`~/delta_twist_cmds`): the commanded twist is the operational task's σ̇_d, the
+//! feed-forward of eq. (4). The reference pose σ_d is integrated from it, so the closed-loop term
+//! K(σ_d − σ) holds the drift that the feed-forward alone would leave. The twist that drives the
+//! reference moves towards the commanded one within the Cartesian acceleration limits and is
+//! clamped to the speed limits, so a command that starts, stops or times out never steps σ̇_d.
+//!
+//! **Joint jog** (`~/delta_joint_cmds`): a joint-velocity task takes the operational task's
+//! place; its σ_d is a joint reference integrated from the jog velocities within
+//! `max_joint_acceleration`, and its σ̇_d those velocities. Joints not named in a jog are held.
+//!
+//! **Lead.** When a safety task holds the arm, the tip stops while the reference would go on.
+//! Both references are kept within a lead of where the arm is ([`MAX_LEAD_M`], [`MAX_LEAD_RAD`],
+//! [`MAX_JOG_LEAD_RAD`]): along a blocked direction the arm waits at the safety threshold, and
+//! when the block clears, or the command ends, it does not jump to catch up a reference that ran
+//! away. In free motion the feed-forward keeps the error far below the lead, which never acts.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+/// Largest distance of the twist reference from the tip [m].
+pub const MAX_LEAD_M: f64 = 0.01;
+/// Largest angle of the twist reference from the tip's orientation [rad].
+pub const MAX_LEAD_RAD: f64 = 0.05;
+/// Largest distance of a jogged joint's reference from the joint [rad or m].
+pub const MAX_JOG_LEAD_RAD: f64 = 0.05;
+
+/// The frame a twist is given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TwistFrame {
+    /// The chain's base link (also an empty frame_id): v and ω in the base frame.
+    Base,
+    /// The tip link: v and ω along the tip's axes, turning with it.
+    Tip,
+}
+
+/// What bounds a twist reference: the node's `max_linear_speed` / `max_angular_speed` and
+/// `max_linear_acceleration` / `max_angular_acceleration` (those of waypoint trajectories).
+pub use crate::trajectory::Limits as TwistLimits;
+
+/// Move `current` towards `target` by at most `max_step` in norm (the direction of the change is
+/// kept). Returns true when it got there.
+pub fn ramp(current: &mut [f64], target: &[f64], max_step: f64) -> bool {
+    let d2: f64 = current
+        .iter()
+        .zip(target)
+        .map(|(c, t)| (t - c) * (t - c))
+        .sum();
+    let d = d2.sqrt();
+    let s = if d > max_step { max_step / d } else { 1.0 };
+    for (c, t) in current.iter_mut().zip(target) {
+        *c += s * (t - *c);
+    }
+    s >= 1.0
+}
+
+/// Scale `v` so that its norm is at most `max`.
+fn clamp_norm(v: &mut [f64], max: f64) {
+    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if n > max {
+        let s = max / n;
+        v.iter_mut().for_each(|x| *x *= s);
+    }
+}
+
+/// The acceleration limit of the command: `cmd` becomes `prev + s·(cmd − prev)` with the largest
+/// s ∈ [0, 1] that keeps every joint's change within `a_max[i]·dt`. One scale for all joints
+/// keeps the direction of the change, as the velocity saturation keeps the direction of q̇. It
+/// comes after that saturation, and a convex combination of two saturated commands is within
+/// the velocity limits too. Returns the largest change of a joint after the limit [rad/s].
+pub fn limit_acceleration(cmd: &mut [f64], prev: &[f64], a_max: &[f64], dt: f64) -> f64 {
+    let mut s: f64 = 1.0;
+    for ((c, p), a) in cmd.iter().zip(prev).zip(a_max) {
+        let change = (c - p).abs();
+        let allowed = a * dt;
+        if change > allowed {
+            s = s.min(allowed / change);
+        }
+    }
+    let mut largest = 0.0f64;
+    for (c, p) in cmd.iter_mut().zip(prev) {
+        *c = p + s * (*c - p);
+        largest = largest.max((*c - p).abs());
+    }
+    largest
+}
+
+/// The largest change of a joint between two commands [rad/s].
+pub fn largest_change(cmd: &[f64], prev: &[f64]) -> f64 {
+    cmd.iter()
+        .zip(prev)
+        .map(|(c, p)| (c - p).abs())
+        .fold(0.0, f64::max)
+}
+
+/// The reference a twist drives: σ_d and σ̇_d of the operational task.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TwistReference {
+    /// σ_d, in the base frame.
+    pub pose: Isometry3<f64>,
+    /// σ̇_d = `[v; ω]` in the base frame, as it ramps towards the command.
+    pub twist: [f64; 6],
+    /// The last command, in its frame.
+    command: [f64; 6],
+    frame: TwistFrame,
+}
+
+impl TwistReference {
+    /// At rest at `pose`, or moving on from a path's sample with `twist` (so that a twist that
+    /// takes over from a path does not step σ̇_d).
+    pub fn new(pose: Isometry3<f64>, twist: [f64; 6]) -> Self {
+        Self {
+            pose,
+            twist,
+            command: [0.0; 6],
+            frame: TwistFrame::Base,
+        }
+    }
+
+    /// A new command (finite, checked by the caller).
+    pub fn command(&mut self, twist: [f64; 6], frame: TwistFrame) {
+        self.command = twist;
+        self.frame = frame;
+    }
+
+    /// Drop the command: the reference decelerates to rest at the next steps.
+    pub fn stop(&mut self) {
+        self.command = [0.0; 6];
+    }
+
+    /// True when σ̇_d is zero and no command drives it.
+    pub fn at_rest(&self) -> bool {
+        self.twist.iter().all(|v| *v == 0.0) && self.command.iter().all(|v| *v == 0.0)
+    }
+
+    /// Advance by `dt` towards the command (`driving` false: towards rest), within `limits`,
+    /// and keep σ_d within the lead of `tip`.
+    pub fn step(&mut self, dt: f64, driving: bool, limits: &TwistLimits, tip: &Isometry3<f64>) {
+        let mut target = [0.0; 6];
+        if driving {
+            target = self.command;
+            if self.frame == TwistFrame::Tip {
+                // Along the tip's axes as they are now (the reference's: it is the tip's within
+                // the tracking error, and does not carry the measurement's noise).
+                let r = self.pose.rotation;
+                let v = r * Vector3::new(target[0], target[1], target[2]);
+                let w = r * Vector3::new(target[3], target[4], target[5]);
+                target = [v.x, v.y, v.z, w.x, w.y, w.z];
+            }
+            clamp_norm(&mut target[..3], limits.linear_speed);
+            clamp_norm(&mut target[3..], limits.angular_speed);
+        }
+        let (lin, ang) = self.twist.split_at_mut(3);
+        ramp(lin, &target[..3], limits.linear_acceleration * dt);
+        ramp(ang, &target[3..], limits.angular_acceleration * dt);
+        let v = Vector3::new(self.twist[0], self.twist[1], self.twist[2]);
+        let w = Vector3::new(self.twist[3], self.twist[4], self.twist[5]);
+        let p = self.pose.translation.vector + v * dt;
+        let r = UnitQuaternion::from_scaled_axis(w * dt) * self.pose.rotation;
+        self.pose = leash(Isometry3::from_parts(Translation3::from(p), r), tip);
+    }
+}
+
+/// `pose` brought back within [`MAX_LEAD_M`] and [`MAX_LEAD_RAD`] of `tip`.
+fn leash(pose: Isometry3<f64>, tip: &Isometry3<f64>) -> Isometry3<f64> {
+    let lead = pose.translation.vector - tip.translation.vector;
+    let n = lead.norm();
+    let p = if n > MAX_LEAD_M {
+        tip.translation.vector + lead * (MAX_LEAD_M / n)
+    } else {
+        pose.translation.vector
+    };
+    let angle = tip.rotation.angle_to(&pose.rotation);
+    let r = if angle > MAX_LEAD_RAD {
+        tip.rotation.slerp(&pose.rotation, MAX_LEAD_RAD / angle)
+    } else {
+        pose.rotation
+    };
+    Isometry3::from_parts(Translation3::from(p), r)
+}
+
+/// The reference a joint jog drives: σ_d and σ̇_d of the joint-velocity task. Sized at setup.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JogReference {
+    /// σ_d: the joint reference.
+    pub q: Vec<f64>,
+    /// σ̇_d: the joint velocities, as they ramp towards the command.
+    pub qdot: Vec<f64>,
+    /// The last command (0 for joints it does not name).
+    command: Vec<f64>,
+    /// A zero vector, the target when nothing drives.
+    rest: Vec<f64>,
+}
+
+impl JogReference {
+    /// For `n` joints (allocates: at setup).
+    pub fn new(n: usize) -> Self {
+        Self {
+            q: vec![0.0; n],
+            qdot: vec![0.0; n],
+            command: vec![0.0; n],
+            rest: vec![0.0; n],
+        }
+    }
+
+    /// Start at `q` moving at `qdot` (the command the arm has now: no step).
+    pub fn start(&mut self, q: &[f64], qdot: &[f64]) {
+        self.q.copy_from_slice(q);
+        self.qdot.copy_from_slice(qdot);
+        self.command.fill(0.0);
+    }
+
+    /// A new command: one velocity per model joint (0 for joints not named).
+    pub fn command(&mut self, velocities: &[f64]) {
+        self.command.copy_from_slice(velocities);
+    }
+
+    /// Drop the command: the reference decelerates to rest.
+    pub fn stop(&mut self) {
+        self.command.fill(0.0);
+    }
+
+    /// True when σ̇_d is zero and no command drives it.
+    pub fn at_rest(&self) -> bool {
+        self.qdot.iter().all(|v| *v == 0.0) && self.command.iter().all(|v| *v == 0.0)
+    }
+
+    /// Advance by `dt` towards the command (`driving` false: towards rest), each joint within
+    /// `v_max` and the change within `a_max` (direction-preserving, as the command's limit), and
+    /// keep σ_d within [`MAX_JOG_LEAD_RAD`] of `q`.
+    pub fn step(
+        &mut self,
+        dt: f64,
+        driving: bool,
+        v_max: &[f64],
+        a_max: Option<&[f64]>,
+        q: &[f64],
+    ) {
+        // `command` is reused as the clamped target: it is the command again at the next one.
+        let target = if driving {
+            for (c, v) in self.command.iter_mut().zip(v_max) {
+                *c = c.clamp(-v, *v);
+            }
+            &self.command
+        } else {
+            &self.rest
+        };
+        match a_max {
+            Some(a) => {
+                let mut s: f64 = 1.0;
+                for ((c, t), a) in self.qdot.iter().zip(target).zip(a) {
+                    let change = (t - c).abs();
+                    if change > a * dt {
+                        s = s.min(a * dt / change);
+                    }
+                }
+                for (c, t) in self.qdot.iter_mut().zip(target) {
+                    *c += s * (t - *c);
+                }
+            }
+            None => self.qdot.copy_from_slice(target),
+        }
+        for ((r, v), q) in self.q.iter_mut().zip(&self.qdot).zip(q) {
+            *r = (*r + v * dt).clamp(q - MAX_JOG_LEAD_RAD, q + MAX_JOG_LEAD_RAD);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const L: TwistLimits = TwistLimits {
+        linear_speed: 0.1,
+        angular_speed: 0.5,
+        linear_acceleration: 0.2,
+        angular_acceleration: 1.0,
+    };
+
+    #[test]
+    fn the_acceleration_limit_keeps_the_direction_of_the_change() {
+        let prev = [0.1, -0.2, 0.0];
+        let mut cmd = [0.5, -0.2, -0.4];
+        let largest = limit_acceleration(&mut cmd, &prev, &[1.0, 1.0, 2.0], 0.01);
+        // Joint 0 wants 0.4 of change, allowed 0.01: s = 0.025; joint 2 then changes 0.01 (≤ 0.02).
+        assert!((cmd[0] - 0.11).abs() < 1e-12);
+        assert!((cmd[1] + 0.2).abs() < 1e-12);
+        assert!((cmd[2] + 0.01).abs() < 1e-12);
+        assert!((largest - 0.01).abs() < 1e-12);
+        // Within the limit: unchanged.
+        let mut small = [0.105, -0.2, 0.0];
+        limit_acceleration(&mut small, &prev, &[1.0, 1.0, 2.0], 0.01);
+        assert_eq!(small, [0.105, -0.2, 0.0]);
+    }
+
+    #[test]
+    fn a_twist_ramps_within_the_acceleration_limit_and_stops_the_same_way() {
+        let mut r = TwistReference::new(Isometry3::identity(), [0.0; 6]);
+        r.command([0.0, 0.05, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base);
+        let dt = 0.01;
+        let mut last = 0.0;
+        for k in 0..200 {
+            let tip = r.pose;
+            r.step(dt, k < 100, &L, &tip);
+            let v = r.twist[1];
+            assert!((v - last).abs() <= L.linear_acceleration * dt + 1e-12);
+            last = v;
+        }
+        assert!(r.twist.iter().all(|v| *v == 0.0));
+        // 1 s at 5 cm/s with 0.25 s ramps either side: 5 cm.
+        let y = r.pose.translation.vector.y;
+        assert!((y - 0.05).abs() < 1e-3, "moved {y}");
+    }
+
+    #[test]
+    fn a_twist_beyond_the_speed_limit_is_clamped_and_the_lead_is_kept() {
+        let mut r = TwistReference::new(Isometry3::identity(), [0.0; 6]);
+        r.command([1.0, 0.0, 0.0, 0.0, 0.0, 3.0], TwistFrame::Base);
+        let tip = Isometry3::identity();
+        for _ in 0..300 {
+            r.step(0.01, true, &L, &tip);
+        }
+        assert!((r.twist[0] - L.linear_speed).abs() < 1e-12);
+        assert!((r.twist[5] - L.angular_speed).abs() < 1e-12);
+        // The tip never moved: the reference waits within the lead.
+        assert!((r.pose.translation.vector.norm() - MAX_LEAD_M).abs() < 1e-12);
+        assert!((r.pose.rotation.angle() - MAX_LEAD_RAD).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_tip_frame_twist_moves_along_the_tip_axes() {
+        let start = Isometry3::from_parts(
+            Translation3::new(0.3, 0.0, 0.5),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        );
+        let mut r = TwistReference::new(start, [0.0; 6]);
+        r.command([0.05, 0.0, 0.0, 0.0, 0.0, 0.0], TwistFrame::Tip);
+        for _ in 0..100 {
+            let tip = r.pose;
+            r.step(0.01, true, &L, &tip);
+        }
+        // The tip's x is the base's y.
+        let d = r.pose.translation.vector - start.translation.vector;
+        assert!(d.y > 0.03 && d.x.abs() < 1e-9 && d.z.abs() < 1e-9, "{d}");
+    }
+
+    #[test]
+    fn a_jog_holds_the_joints_it_does_not_name_and_ramps_the_others() {
+        let mut j = JogReference::new(3);
+        j.start(&[0.0, 1.0, 2.0], &[0.0; 3]);
+        j.command(&[0.0, 0.4, 0.0]);
+        let v = [0.6; 3];
+        let a = [2.0; 3];
+        let mut q = [0.0, 1.0, 2.0];
+        for _ in 0..50 {
+            j.step(0.01, true, &v, Some(&a), &q);
+            q.copy_from_slice(&j.q);
+        }
+        assert_eq!(j.q[0], 0.0);
+        assert_eq!(j.q[2], 2.0);
+        // 0.2 s ramp to 0.4 rad/s, then 0.3 s at it: 0.04 + 0.12 (0.042 in 10 ms steps).
+        assert!((j.q[1] - 1.162).abs() < 1e-9, "{}", j.q[1]);
+        for _ in 0..50 {
+            j.step(0.01, false, &v, Some(&a), &q);
+            q.copy_from_slice(&j.q);
+        }
+        assert!(j.qdot.iter().all(|v| *v == 0.0));
+        j.stop();
+        assert!(j.at_rest());
+    }
+}

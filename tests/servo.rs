@@ -1,0 +1,395 @@
+//! Live driving on the embedded Jaco² default, through the pure controller at 100 Hz on a
+//! kinematic arm: twists in the base and the tip frame, a joint jog into a joint limit, the
+//! command timeout and deceleration, pause/resume/cancel, the rules between paths and servoing,
+//! and the acceleration limit (on servo start/stop, a path replace and a joint-limit
+//! activation), with the configuration's braking check.
+
+mod common;
+
+use nalgebra::{Isometry3, Vector3};
+use setik::config::params::{Phase, Value};
+use setik::config::Config;
+use setik::controller::{Controller, Drive, Event, Hold, ServoError};
+use setik::servo::TwistFrame;
+use setik::trajectory::Waypoint;
+
+const DT: f64 = 0.01;
+
+struct Arm {
+    c: Controller,
+    q: Vec<f64>,
+    cmd: Vec<f64>,
+    t: f64,
+    events: Vec<(f64, Event)>,
+    /// Largest |Δq̇| of a joint over a tick, divided by that joint's acceleration limit·dt.
+    worst_step_ratio: f64,
+    accel: Vec<f64>,
+}
+
+impl Arm {
+    fn new(cfg: &Config) -> Self {
+        let mut c = Controller::new(cfg).unwrap();
+        let q = setik::simulation::JACO2_HOME.to_vec();
+        let mut cmd = vec![0.0; q.len()];
+        c.measurement(&q, 0.0).unwrap();
+        c.tick(0.0, &mut cmd);
+        let accel = cfg
+            .node
+            .max_joint_acceleration
+            .clone()
+            .unwrap_or(vec![f64::INFINITY; q.len()]);
+        Self {
+            c,
+            q,
+            cmd,
+            t: 0.0,
+            events: vec![],
+            worst_step_ratio: 0.0,
+            accel,
+        }
+    }
+
+    fn tip(&self) -> Isometry3<f64> {
+        self.c.output().tip
+    }
+
+    /// One tick; `input` runs first, with the controller and the time.
+    fn tick(&mut self) {
+        for (q, v) in self.q.iter_mut().zip(&self.cmd) {
+            *q += v * DT;
+        }
+        self.t += DT;
+        self.c.measurement(&self.q, self.t).unwrap();
+        let prev = self.cmd.clone();
+        if let Some(e) = self.c.tick(self.t, &mut self.cmd) {
+            self.events.push((self.t, e));
+        }
+        for ((c, p), a) in self.cmd.iter().zip(&prev).zip(&self.accel) {
+            self.worst_step_ratio = self.worst_step_ratio.max((c - p).abs() / (a * DT));
+        }
+    }
+
+    fn run(&mut self, seconds: f64) {
+        for _ in 0..(seconds / DT).round() as usize {
+            self.tick();
+        }
+    }
+
+    /// Send `twist` every tick for `seconds`.
+    fn twist_for(&mut self, twist: [f64; 6], frame: TwistFrame, seconds: f64) {
+        for _ in 0..(seconds / DT).round() as usize {
+            if let Some(e) = self.c.twist(twist, frame, self.t).unwrap() {
+                self.events.push((self.t, e));
+            }
+            self.tick();
+        }
+    }
+
+    /// Tip speed over the next tick [m/s, rad/s].
+    fn tip_speed(&mut self) -> (f64, f64) {
+        let a = self.tip();
+        self.tick();
+        let b = self.tip();
+        (
+            (b.translation.vector - a.translation.vector).norm() / DT,
+            a.rotation.angle_to(&b.rotation) / DT,
+        )
+    }
+
+    /// Queue a waypoint at the tip + `offset`; returns where the tip is.
+    fn go(&mut self, offset: [f64; 3]) -> Vector3<f64> {
+        let p = self.tip().translation.vector;
+        self.c
+            .goal(&[waypoint(p + Vector3::from(offset))], false)
+            .unwrap();
+        p
+    }
+
+    fn has(&self, f: impl Fn(&Event) -> bool) -> bool {
+        self.events.iter().any(|(_, e)| f(e))
+    }
+}
+
+/// Twist 5 cm/s along `axis` of `frame` for 2 s; the tip's displacement, measured once it is at
+/// rest, and the time the tip took to come to rest after the last twist.
+fn twist_run(frame: TwistFrame) -> (Arm, Vector3<f64>, Isometry3<f64>, f64) {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    arm.run(0.5);
+    let start = arm.tip();
+    arm.twist_for([0.0, 0.05, 0.0, 0.0, 0.0, 0.0], frame, 2.0);
+    let stopped = arm.t;
+    let mut rest_at = f64::NAN;
+    for _ in 0..300 {
+        let (v, w) = arm.tip_speed();
+        if v < 1e-3 && w < 0.01 {
+            rest_at = arm.t - stopped;
+            break;
+        }
+    }
+    arm.run(0.5);
+    let d = arm.tip().translation.vector - start.translation.vector;
+    eprintln!(
+        "{frame:?} twist: moved {d:?}, at rest {rest_at:.2} s after the last twist, worst command step {:.2} of a·dt",
+        arm.worst_step_ratio
+    );
+    (arm, d, start, rest_at)
+}
+
+#[test]
+fn a_base_frame_twist_moves_the_tip_10_cm_along_y_and_stops_within_timeout_and_deceleration() {
+    let (arm, d, _, rest_after) = twist_run(TwistFrame::Base);
+    assert!((d.y - 0.10).abs() < 0.01, "moved {d}");
+    assert!(d.x.abs() < 0.01 && d.z.abs() < 0.01, "drift {d}");
+    // Timeout 0.1 s, then 0.05 m/s at the default 0.1 m/s² (twice max_linear_speed): 0.5 s.
+    assert!(
+        rest_after <= 0.1 + 0.5 + 1e-9,
+        "at rest {rest_after} s after the last twist"
+    );
+    assert!(
+        arm.worst_step_ratio <= 1.0 + 1e-9,
+        "{}",
+        arm.worst_step_ratio
+    );
+    assert!(arm.has(|e| matches!(e, Event::ServoStarted { jog: false })));
+    assert!(arm.has(|e| matches!(e, Event::ServoStopped { .. })));
+    assert_eq!(arm.c.hold(), Hold::CommandTimeout);
+    assert_eq!(arm.c.drive(), Drive::Twist);
+}
+
+#[test]
+fn a_tip_frame_twist_moves_the_tip_along_its_own_y() {
+    let (_, d, start, rest_after) = twist_run(TwistFrame::Tip);
+    let y = start.rotation * Vector3::y();
+    let along = d.dot(&y);
+    let across = (d - y * along).norm();
+    assert!(
+        (along - 0.10).abs() < 0.01,
+        "moved {along} along the tip's y"
+    );
+    assert!(across < 0.01, "drift {across}");
+    assert!(
+        rest_after <= 0.6 + 1e-9,
+        "at rest {rest_after} s after the last twist"
+    );
+}
+
+#[test]
+fn a_jog_of_joint_4_into_its_lower_limit_stops_at_the_safety_threshold_and_joint_1_goes_on() {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    let lower = cfg.model.joints[3].lower;
+    let safety = lower + 0.05;
+    let q1 = arm.q[0];
+    let mut jog = vec![0.0; 7];
+    jog[0] = 0.2;
+    jog[3] = -0.3;
+    for _ in 0..300 {
+        let t = arm.t;
+        if let Some(e) = arm.c.jog(&jog, t).unwrap() {
+            arm.events.push((t, e));
+        }
+        arm.tick();
+        // Never more than one step's motion past the safety threshold.
+        assert!(
+            arm.q[3] >= safety - 0.3 * DT - 1e-6,
+            "q4 {} at {}",
+            arm.q[3],
+            arm.t
+        );
+    }
+    eprintln!(
+        "jog: q4 {:.4} (safety threshold {safety:.4}), q1 moved {:.4}",
+        arm.q[3],
+        arm.q[0] - q1
+    );
+    assert!((arm.q[3] - safety).abs() < 5e-3, "q4 = {}", arm.q[3]);
+    // Joint 1 went on: 3 s at 0.2 rad/s, less a 0.05 s ramp.
+    assert!(
+        (arm.q[0] - q1 - 0.6).abs() < 0.02,
+        "q1 moved {}",
+        arm.q[0] - q1
+    );
+    assert!(arm.has(|e| matches!(e, Event::ServoStarted { jog: true })));
+    assert_eq!(arm.c.drive(), Drive::Jog);
+    assert!(arm.worst_step_ratio <= 1.0 + 1e-9);
+    // After the timeout the jog decelerates and the joints hold.
+    arm.run(1.0);
+    let held = arm.q.clone();
+    arm.run(1.0);
+    let moved = arm
+        .q
+        .iter()
+        .zip(&held)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(moved < 1e-3, "moved {moved} rad while holding");
+}
+
+fn waypoint(p: Vector3<f64>) -> Waypoint {
+    Waypoint {
+        position: p,
+        orientation: None,
+        hold_s: 0.0,
+    }
+}
+
+#[test]
+fn a_twist_takes_over_from_a_path_and_a_goal_from_a_twist() {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    arm.go([0.0, 0.1, 0.0]);
+    arm.run(0.5);
+    arm.twist_for([0.0, 0.0, 0.03, 0.0, 0.0, 0.0], TwistFrame::Base, 0.5);
+    assert!(arm.has(|e| matches!(e, Event::PathDropped { index: 0 })));
+    assert!(!arm.c.has_path());
+    // A goal takes over from servoing, from where the reference is.
+    let here = arm.tip().translation.vector;
+    arm.c
+        .goal(&[waypoint(here + Vector3::new(0.0, 0.0, -0.03))], false)
+        .unwrap();
+    assert_eq!(arm.c.drive(), Drive::Path);
+    arm.run(3.0);
+    assert!(arm.has(|e| matches!(e, Event::PathDone { .. })));
+    assert!(arm.worst_step_ratio <= 1.0 + 1e-9);
+}
+
+#[test]
+fn pause_holds_the_path_and_keeps_it_resume_finishes_it_cancel_drops_it() {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    let p = arm.go([0.0, 0.1, 0.0]);
+    arm.run(1.0);
+    assert!(arm.c.pause());
+    assert!(!arm.c.pause(), "a second pause is answered, not taken");
+    // The path's clock stops within its own deceleration (v/a = 0.5 s), then the tip rests.
+    arm.run(1.0);
+    let (v, _) = arm.tip_speed();
+    assert!(v < 1e-3, "tip at {v} m/s while paused");
+    assert_eq!(arm.c.hold(), Hold::Paused);
+    assert!(arm.c.has_path());
+    assert_eq!(
+        arm.c.twist([0.0; 6], TwistFrame::Base, arm.t),
+        Err(ServoError::Paused)
+    );
+    arm.run(2.0);
+    assert!(!arm.has(|e| matches!(e, Event::PathDone { .. })));
+    assert!(arm.c.resume());
+    arm.run(4.0);
+    assert!(arm.has(|e| matches!(e, Event::Paused)));
+    assert!(arm.has(|e| matches!(e, Event::Resumed)));
+    assert!(arm.has(|e| matches!(e, Event::PathDone { .. })));
+    assert!((arm.tip().translation.vector - p - Vector3::new(0.0, 0.1, 0.0)).norm() < 0.002);
+
+    // Cancel mid-path: no path_done, the tip comes to rest short of the waypoint.
+    let p = arm.go([0.0, -0.1, 0.0]);
+    arm.run(1.0);
+    arm.events.clear();
+    assert_eq!(arm.c.cancel(), 1);
+    arm.run(2.0);
+    let (v, _) = arm.tip_speed();
+    assert!(v < 1e-3, "tip at {v} m/s after cancel");
+    assert!(arm.has(|e| matches!(e, Event::Cancelled { dropped: 1 })));
+    assert!(!arm.has(|e| matches!(e, Event::PathDone { .. })));
+    assert!(!arm.c.has_path());
+    let short = (arm.tip().translation.vector - p).norm();
+    assert!(short > 0.02 && short < 0.09, "stopped {short} m along");
+    assert!(arm.worst_step_ratio <= 1.0 + 1e-9);
+}
+
+#[test]
+fn bad_servo_commands_are_refused_and_change_nothing() {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    arm.go([0.0, 0.05, 0.0]);
+    arm.run(0.2);
+    let mut twist = [0.0; 6];
+    twist[4] = f64::NAN;
+    let e = arm.c.twist(twist, TwistFrame::Base, arm.t).unwrap_err();
+    assert!(matches!(e, ServoError::NonFinite { index: 4, .. }), "{e}");
+    assert!(e.to_string().contains("entry 4 is NaN"), "{e}");
+    assert!(matches!(
+        arm.c.jog(&[0.0; 6], arm.t),
+        Err(ServoError::Length {
+            given: 6,
+            joints: 7
+        })
+    ));
+    // The path went on.
+    assert_eq!(arm.c.drive(), Drive::Path);
+    arm.run(3.0);
+    assert!(arm.has(|e| matches!(e, Event::PathDone { .. })));
+}
+
+#[test]
+fn the_acceleration_limit_holds_on_a_path_replace_and_a_joint_limit_activation() {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    let p = arm.go([0.0, 0.15, 0.0]);
+    arm.run(1.5);
+    // Replace it with the opposite direction while moving.
+    arm.c
+        .goal(&[waypoint(p + Vector3::new(0.0, -0.05, 0.0))], true)
+        .unwrap();
+    arm.run(4.0);
+    assert!(
+        arm.worst_step_ratio <= 1.0 + 1e-9,
+        "{}",
+        arm.worst_step_ratio
+    );
+
+    // A jog at the velocity limit into joint 4's lower limit: the limit holds, and the joint
+    // stays inside its physical limit (the configuration's braking check).
+    let lower = cfg.model.joints[3].lower;
+    let mut jog = vec![0.0; 7];
+    jog[3] = -cfg.model.joints[3].velocity_limit;
+    let mut min_q4 = f64::INFINITY;
+    for _ in 0..300 {
+        let t = arm.t;
+        arm.c.jog(&jog, t).unwrap();
+        arm.tick();
+        min_q4 = min_q4.min(arm.q[3]);
+    }
+    assert!(
+        arm.worst_step_ratio <= 1.0 + 1e-9,
+        "{}",
+        arm.worst_step_ratio
+    );
+    assert!(
+        min_q4 > lower,
+        "q4 reached {min_q4}, physical limit {lower}"
+    );
+}
+
+#[test]
+fn an_acceleration_limit_the_joint_limit_band_cannot_brake_in_is_refused_with_the_numbers() {
+    let cfg = setik::config::load_default().unwrap();
+    let e = cfg
+        .with_parameters(
+            &[(
+                "max_joint_acceleration".to_string(),
+                Value::DoubleArray(vec![1.0]),
+            )],
+            Phase::Running,
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("j2s7s300_joint_2") && e.contains("1 rad/s²") && e.contains("0.08"),
+        "{e}"
+    );
+    let e = cfg
+        .with_parameters(
+            &[(
+                "max_joint_acceleration".to_string(),
+                Value::DoubleArray(vec![4.0, 4.0]),
+            )],
+            Phase::Running,
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("2 values for 7 joints"), "{e}");
+    // Off: no limit, and the command may step.
+    let free = common::changed(&cfg, "max_joint_acceleration", Value::DoubleArray(vec![]));
+    assert!(free.node.max_joint_acceleration.is_none());
+}
