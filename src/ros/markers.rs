@@ -18,19 +18,8 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::msg::{Header, Point, Pose, RosDuration};
+use super::msg::{Header, Point, Pose, RosDuration, Vector3Msg};
 use crate::collision::{Capsule, Cuboid, Obstacle, Update};
-
-/// [geometry_msgs/msg/Vector3](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/Vector3.msg).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct Vector3Msg {
-    /// x
-    pub x: f64,
-    /// y
-    pub y: f64,
-    /// z
-    pub z: f64,
-}
 
 /// [std_msgs/msg/ColorRGBA](https://github.com/ros2/common_interfaces/blob/rolling/std_msgs/msg/ColorRGBA.msg).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]

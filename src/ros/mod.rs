@@ -19,6 +19,7 @@
 
 pub mod args;
 pub mod fault;
+pub mod inputs;
 pub mod loopback;
 pub mod markers;
 pub mod msg;

@@ -288,3 +288,67 @@ pub struct DiagnosticArray {
     pub status: Vec<DiagnosticStatus>,
 }
 impl ros2_client::Message for DiagnosticArray {}
+
+/// [geometry_msgs/msg/Vector3](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/Vector3.msg)
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3Msg {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+}
+
+/// [geometry_msgs/msg/Twist](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/Twist.msg)
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Twist {
+    /// [m/s]
+    pub linear: Vector3Msg,
+    /// [rad/s]
+    pub angular: Vector3Msg,
+}
+
+/// [geometry_msgs/msg/TwistStamped](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/TwistStamped.msg)
+/// (MoveIt Servo's `delta_twist_cmds`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TwistStamped {
+    /// The frame the twist is given in.
+    pub header: Header,
+    /// The twist.
+    pub twist: Twist,
+}
+impl ros2_client::Message for TwistStamped {}
+
+/// [control_msgs/msg/JointJog](https://github.com/ros-controls/control_msgs/blob/master/control_msgs/msg/JointJog.msg)
+/// (MoveIt Servo's `delta_joint_cmds`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointJog {
+    /// Header.
+    pub header: Header,
+    /// Joints jogged.
+    pub joint_names: Vec<String>,
+    /// Position increments (MoveIt Servo ignores them for velocity jogging, and so does setik).
+    pub displacements: Vec<f64>,
+    /// Velocities [rad/s or m/s], one per name.
+    pub velocities: Vec<f64>,
+    /// Duration [s] (unused, as in MoveIt Servo).
+    pub duration: f64,
+}
+impl ros2_client::Message for JointJog {}
+
+/// std_srvs/srv/Trigger request: no field but the placeholder every empty IDL struct gets.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TriggerRequest {
+    /// rosidl's placeholder member of an empty request.
+    pub structure_needs_at_least_one_member: u8,
+}
+
+/// std_srvs/srv/Trigger response.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TriggerResponse {
+    /// Whether the call did what it asked.
+    pub success: bool,
+    /// What happened.
+    pub message: String,
+}

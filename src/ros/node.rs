@@ -8,6 +8,8 @@ use std::time::{Duration, Instant};
 
 use futures::StreamExt;
 use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternion};
+
+use super::inputs::{self, Input};
 use ros2_client::{Context, MessageTypeName, QosProfile};
 
 use super::fault::{self, maybe_panic, Fault};
@@ -22,10 +24,9 @@ use super::{LogLevel, Logger};
 use crate::collision::{Obstacle, ObstacleSet, ObstacleTable};
 use crate::config::params::{Phase, Value};
 use crate::config::{Config, OutputAdapter};
-use crate::controller::{Controller, Event, Prepared, Status};
+use crate::controller::{Controller, Drive, Event, Hold, Prepared, Status};
 use crate::task::distance::Closest;
 use crate::task::Task;
-use crate::trajectory::Waypoint;
 use crate::StepError;
 
 /// Most joints a command carries (a 7-DOF arm plus fingers fits easily).
@@ -61,6 +62,8 @@ enum Out {
     Event(Event),
     /// A text event from a subscription (goal rejected); allocated off the control thread.
     Text(String),
+    /// A servo command the controller refused.
+    ServoRefused(crate::controller::ServoError),
     /// The level names and thresholds of a hierarchy being switched in (for the diagnostics,
     /// once it has taken over).
     Levels(Box<LevelInfo>),
@@ -155,6 +158,16 @@ struct StatusReport {
     q: [f64; MAX_JOINTS],
     /// Each distance level's closest pair.
     closest: [Option<Closest>; MAX_LEVELS],
+    drive: Drive,
+    hold: Hold,
+    /// The accepted mode, the modes composed, and the set-based levels in band.
+    mode: u16,
+    modes_tried: usize,
+    in_band_count: usize,
+    /// σ_min of the operational level's Jacobian as inverted (NaN while it is off: jogging).
+    operational_sigma_min: f64,
+    /// The largest change of a joint's command in one cycle since the last report [rad/s].
+    command_change_max: f64,
 }
 
 /// The control thread's timing, handed over at shutdown.
@@ -307,6 +320,11 @@ impl Publishers {
                             self.log.warn(&t);
                             let _ = self.events.publish(StringMsg { data: t });
                         }
+                        Out::ServoRefused(e) => {
+                            let t = format!("servo_rejected reason={e}");
+                            self.log.warn(&t);
+                            let _ = self.events.publish(StringMsg { data: t });
+                        }
                         Out::Levels(l) => pending_levels = Some(*l),
                         Out::Switched(g) => {
                             if let Some(p) = &self.params {
@@ -374,41 +392,24 @@ impl Publishers {
     }
 }
 
-/// A goal for the control thread.
-#[derive(Debug)]
-struct GoalMsg {
-    waypoints: Vec<Waypoint>,
-    replace: bool,
+pub use super::inputs::goal_pose;
+
+/// The node's std_srvs/Trigger services.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Trigger {
+    Pause,
+    Resume,
+    Cancel,
 }
 
-/// Validate a goal pose: frame, finite numbers, a non-zero quaternion (normalised).
-///
-/// # Errors
-/// The reason, naming the field and the value.
-pub fn goal_pose(frame_id: &str, pose: &Pose, base: &str) -> Result<Waypoint, String> {
-    let frame = frame_id.trim_start_matches('/');
-    if !(frame.is_empty() || frame == base) {
-        return Err(format!(
-            "frame_id {frame_id:?} is not the chain's base link {base:?} (or empty)"
-        ));
+impl Trigger {
+    fn name(self) -> &'static str {
+        match self {
+            Trigger::Pause => "pause",
+            Trigger::Resume => "resume",
+            Trigger::Cancel => "cancel",
+        }
     }
-    let p = pose.position;
-    let o = pose.orientation;
-    let position = crate::config::waypoints::position(&[p.x, p.y, p.z])
-        .map_err(|m| format!("position {m}"))?;
-    let q = [o.x, o.y, o.z, o.w];
-    if let Some(v) = q.iter().find(|v| !v.is_finite()) {
-        return Err(format!("orientation {q:?} has the non-finite entry {v}"));
-    }
-    let quat = NQuaternion::new(o.w, o.x, o.y, o.z);
-    if quat.norm() < 1e-6 {
-        return Err(format!("orientation {q:?} is the zero quaternion"));
-    }
-    Ok(Waypoint {
-        position,
-        orientation: Some(UnitQuaternion::from_quaternion(quat)),
-        hold_s: 0.0,
-    })
 }
 
 /// The pose of a message as an isometry (for clients such as the demo).
@@ -443,6 +444,17 @@ pub fn event_text(e: &Event, level_names: &[String]) -> String {
         Event::GoalTimeout { index, error_m } => {
             format!("goal_timeout index={index} error_m={error_m:.6}")
         }
+        Event::ServoStarted { jog: true } => "servo_started mode=joint_jog".to_string(),
+        Event::ServoStarted { jog: false } => "servo_started mode=twist".to_string(),
+        Event::ServoStopped { timeout_s } => format!(
+            "servo_stopped reason=no command for incoming_command_timeout={timeout_s}s; decelerating to rest"
+        ),
+        Event::PathDropped { index } => {
+            format!("path_dropped index={index} reason=a servo command took over")
+        }
+        Event::Paused => "paused".to_string(),
+        Event::Resumed => "resumed".to_string(),
+        Event::Cancelled { dropped } => format!("cancelled dropped={dropped}"),
         Event::SwitchDone => "hierarchy_switched".to_string(),
         Event::SwitchAborted(e) => format!("hierarchy_switch_aborted reason={e}"),
         Event::PathDone {
@@ -493,10 +505,12 @@ async fn run_with(
             "at most {MAX_JOINTS} joints per command"
         )));
     }
-    if cfg.hierarchy.levels.len() > MAX_LEVELS {
+    // The controller appends its joint-velocity level for jogging.
+    if cfg.hierarchy.levels.len() + 1 > MAX_LEVELS {
         return Err(RosError::Invalid(format!(
-            "{} levels: the node reports at most {MAX_LEVELS}",
-            cfg.hierarchy.levels.len()
+            "{} levels: the node reports at most {} (and adds one for jogging)",
+            cfg.hierarchy.levels.len(),
+            MAX_LEVELS - 1
         )));
     }
     // Pinned first, so that the threads created from here on inherit it.
@@ -555,6 +569,30 @@ async fn run_with(
         node.create_subscription::<PoseArray>(&path_topic, Some(reliable.clone())),
         "path subscription",
     )?;
+    // Servo commands: MoveIt Servo's topics, under the node. Its publishers (and joysticks) are
+    // reliable or best effort; a best-effort subscription matches both.
+    let twist_topic = topic(
+        &mut node,
+        "~/delta_twist_cmds",
+        "geometry_msgs",
+        "TwistStamped",
+        &sensor,
+    )?;
+    let twist_sub = create(
+        node.create_subscription::<TwistStamped>(&twist_topic, Some(sensor.clone())),
+        "delta_twist_cmds subscription",
+    )?;
+    let jog_topic = topic(
+        &mut node,
+        "~/delta_joint_cmds",
+        "control_msgs",
+        "JointJog",
+        &sensor,
+    )?;
+    let jog_sub = create(
+        node.create_subscription::<JointJog>(&jog_topic, Some(sensor.clone())),
+        "delta_joint_cmds subscription",
+    )?;
 
     let log = Logger::new(&node, &cfg.node.log_level);
     if cfg.node.lock_memory {
@@ -582,7 +620,7 @@ async fn run_with(
         at: None,
     }));
     let stop = Arc::new(AtomicBool::new(false));
-    let (goal_tx, goal_rx) = mpsc::channel::<GoalMsg>();
+    let (goal_tx, goal_rx) = mpsc::channel::<Input>();
     let (out_tx, out_rx) = mpsc::sync_channel::<Out>(64);
     let params = Arc::new(Params {
         state: Mutex::new(ParamState::new(cfg.clone())),
@@ -650,7 +688,7 @@ async fn run_with(
         .map(|(i, j)| (j.name.clone(), i))
         .collect();
     {
-        let latest = latest.clone();
+        let (latest, index) = (latest.clone(), index.clone());
         let started = Instant::now();
         tokio::spawn(async move {
             let mut stream = std::pin::pin!(js_sub.async_stream());
@@ -673,29 +711,123 @@ async fn run_with(
             }
         });
     }
-    // Goals → validated waypoints; rejections reported on ~/events, the queue unchanged.
+    // Goals and servo commands → validated inputs; refusals reported on ~/events, the queue
+    // unchanged.
     let base = cfg.model.base.clone();
+    let refuse = |out_tx: &SyncSender<Out>| {
+        let out_tx = out_tx.clone();
+        move |text: String| {
+            let _ = out_tx.try_send(Out::Text(text));
+        }
+    };
     {
-        let (goal_tx, out_tx, base) = (goal_tx.clone(), out_tx.clone(), base.clone());
-        tokio::spawn(async move {
-            let mut stream = std::pin::pin!(wp_sub.async_stream());
-            while let Some(r) = stream.next().await {
-                let Ok((m, _)) = r else { continue };
-                match goal_pose(&m.header.frame_id, &m.pose, &base) {
-                    Ok(w) => {
-                        let _ = goal_tx.send(GoalMsg {
-                            waypoints: vec![w],
-                            replace: false,
-                        });
+        let base = base.clone();
+        inputs::spawn_reader(
+            wp_sub,
+            "~/waypoint",
+            "goal_rejected",
+            goal_tx.clone(),
+            refuse(&out_tx),
+            move |m: &PoseStamped| {
+                Ok(Input::Goal {
+                    waypoints: vec![goal_pose(&m.header.frame_id, &m.pose, &base)?],
+                    replace: false,
+                })
+            },
+        );
+    }
+    {
+        let base = base.clone();
+        inputs::spawn_reader(
+            path_sub,
+            "~/path",
+            "goal_rejected",
+            goal_tx.clone(),
+            refuse(&out_tx),
+            move |m: &PoseArray| {
+                let waypoints = m
+                    .poses
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| {
+                        goal_pose(&m.header.frame_id, p, &base)
+                            .map_err(|e| format!("poses[{i}]: {e}"))
+                    })
+                    .collect::<Result<Vec<_>, String>>()?;
+                Ok(Input::Goal {
+                    waypoints,
+                    replace: true,
+                })
+            },
+        );
+    }
+    {
+        let (base, tip) = (base.clone(), cfg.model.tip.clone());
+        inputs::spawn_reader(
+            twist_sub,
+            "~/delta_twist_cmds",
+            "servo_rejected",
+            goal_tx.clone(),
+            refuse(&out_tx),
+            move |m: &TwistStamped| inputs::twist_command(m, &base, &tip),
+        );
+    }
+    {
+        let index = index.clone();
+        inputs::spawn_reader(
+            jog_sub,
+            "~/delta_joint_cmds",
+            "servo_rejected",
+            goal_tx.clone(),
+            refuse(&out_tx),
+            move |m: &JointJog| inputs::jog_command(m, &index),
+        );
+    }
+    // ~/pause, ~/resume, ~/cancel (std_srvs/Trigger), answered here; the control thread acts.
+    // Only these services pause and resume, so the answer to a pause while paused is known
+    // here (success, "already paused"), without waiting on the control thread.
+    {
+        let paused = Arc::new(AtomicBool::new(false));
+        for service in [Trigger::Pause, Trigger::Resume, Trigger::Cancel] {
+            let (goal_tx, paused) = (goal_tx.clone(), paused.clone());
+            let handler: srv::RawHandler = Arc::new(move |payload: &[u8]| {
+                let (format, _) = srv::decode::<TriggerRequest>(payload).ok()?;
+                let (input, message) = match service {
+                    Trigger::Pause if paused.swap(true, Ordering::SeqCst) => {
+                        (None, "already paused")
                     }
-                    Err(reason) => {
-                        let _ = out_tx.try_send(Out::Text(format!(
-                            "goal_rejected topic=~/waypoint reason={reason}"
-                        )));
+                    Trigger::Pause => (
+                        Some(Input::Pause),
+                        "pausing: the reference decelerates to rest and holds; the queue is kept",
+                    ),
+                    Trigger::Resume if !paused.swap(false, Ordering::SeqCst) => {
+                        (None, "not paused")
                     }
-                }
-            }
-        });
+                    Trigger::Resume => (Some(Input::Resume), "resumed"),
+                    Trigger::Cancel if paused.load(Ordering::SeqCst) => (
+                        Some(Input::Cancel),
+                        "cancelled: the queue and the servo command are dropped; still paused (call ~/resume)",
+                    ),
+                    Trigger::Cancel => (
+                        Some(Input::Cancel),
+                        "cancelled: the queue and the servo command are dropped; holding",
+                    ),
+                };
+                let sent = input.is_none_or(|i| goal_tx.send(i).is_ok());
+                Some(srv::encode(
+                    format,
+                    &TriggerResponse {
+                        success: sent,
+                        message: if sent {
+                            message.to_string()
+                        } else {
+                            "the control thread has stopped".to_string()
+                        },
+                    },
+                ))
+            });
+            srv::spawn_raw_server(&mut node, service.name(), ("std_srvs", "Trigger"), handler)?;
+        }
     }
     // Live obstacles: parsed and applied here, all or nothing; the control thread only swaps
     // the prepared set in. A refused message leaves the previous set, and says why.
@@ -739,38 +871,6 @@ async fn run_with(
             }
         });
     }
-    {
-        let (goal_tx, out_tx) = (goal_tx, out_tx.clone());
-        tokio::spawn(async move {
-            let mut stream = std::pin::pin!(path_sub.async_stream());
-            while let Some(r) = stream.next().await {
-                let Ok((m, _)) = r else { continue };
-                let parsed: Result<Vec<Waypoint>, String> = m
-                    .poses
-                    .iter()
-                    .enumerate()
-                    .map(|(i, p)| {
-                        goal_pose(&m.header.frame_id, p, &base)
-                            .map_err(|e| format!("poses[{i}]: {e}"))
-                    })
-                    .collect();
-                match parsed {
-                    Ok(waypoints) => {
-                        let _ = goal_tx.send(GoalMsg {
-                            waypoints,
-                            replace: true,
-                        });
-                    }
-                    Err(reason) => {
-                        let _ = out_tx.try_send(Out::Text(format!(
-                            "goal_rejected topic=~/path reason={reason}"
-                        )));
-                    }
-                }
-            }
-        });
-    }
-
     // Sim time: /clock (rosgraph_msgs/Clock) → an atomic f64 of seconds; NaN until the first.
     // ros2-client's own use_sim_time subscribes builtin_interfaces/Time, which no simulator
     // or `ros2 bag play --clock` publishes, so it never matches: this is the working one.
@@ -921,7 +1021,7 @@ fn control_loop(
     mut rate_hz: f64,
     status_rate_hz: f64,
     latest: Arc<Mutex<Latest>>,
-    goals: Receiver<GoalMsg>,
+    goals: Receiver<Input>,
     obstacles: Receiver<Box<ObstacleSet>>,
     switches: Receiver<(u64, Box<Prepared>)>,
     out: SyncSender<Out>,
@@ -952,6 +1052,8 @@ fn control_loop(
     // Wall-clock arrival of the last state: in sim time the watchdog must still trip when the
     // states stop, even if /clock stops with them (a paused or finished bag).
     let mut last_state_wall: Option<Instant> = None;
+    let mut refused: Option<(crate::controller::ServoError, Instant)> = None;
+    let mut command_change_max = 0.0f64;
     loop {
         let wall_timeout = Duration::from_secs_f64(controller.options().state_timeout_s);
         if stop.load(Ordering::SeqCst) {
@@ -1029,15 +1131,57 @@ fn control_loop(
                 }
             }
         }
-        while let Ok(g) = goals.try_recv() {
+        while let Ok(input) = goals.try_recv() {
             // In sim time the controller's clock is /clock: without one, say that, not that
             // states are missing (they may well be arriving).
-            let taken = match t {
-                None => Err(NO_CLOCK_YET.to_string()),
-                Some(_) => controller.goal(&g.waypoints, g.replace),
+            let Some(now) = t else {
+                if matches!(input, Input::Goal { .. }) {
+                    let _ = out.try_send(Out::Text(format!("goal_rejected reason={NO_CLOCK_YET}")));
+                }
+                continue;
             };
-            if let Err(reason) = taken {
-                let _ = out.try_send(Out::Text(format!("goal_rejected reason={reason}")));
+            let servo = match input {
+                Input::Goal { waypoints, replace } => {
+                    if let Err(reason) = controller.goal(&waypoints, replace) {
+                        let _ = out.try_send(Out::Text(format!("goal_rejected reason={reason}")));
+                    }
+                    continue;
+                }
+                Input::Twist { twist, frame } => controller.twist(twist, frame, now),
+                Input::Jog { velocities } => controller.jog(&velocities[..n], now),
+                // Their events come from the next tick (a second pause has none: the service
+                // answered it).
+                Input::Pause => {
+                    controller.pause();
+                    Ok(None)
+                }
+                Input::Resume => {
+                    controller.resume();
+                    Ok(None)
+                }
+                Input::Cancel => {
+                    controller.cancel();
+                    Ok(None)
+                }
+            };
+            match servo {
+                Ok(Some(e)) => {
+                    let _ = out.try_send(Out::Event(e));
+                }
+                Ok(None) => {}
+                // Refused servo commands come at the command rate: said once per reason and
+                // second (a Copy value: the text is made on the publisher thread).
+                Err(e) => {
+                    let repeat = refused.is_some_and(
+                        |(last, at): (crate::controller::ServoError, Instant)| {
+                            last == e && woke.saturating_duration_since(at) < Duration::from_secs(1)
+                        },
+                    );
+                    if !repeat {
+                        refused = Some((e, woke));
+                        let _ = out.try_send(Out::ServoRefused(e));
+                    }
+                }
             }
         }
         let wall_fresh =
@@ -1061,6 +1205,7 @@ fn control_loop(
         } else {
             None
         };
+        command_change_max = command_change_max.max(controller.command_change());
         let step_done = Instant::now();
         step_hist.record(step_done.duration_since(woke).as_secs_f64() * 1e6);
         command.q[..n].copy_from_slice(controller.q_estimate());
@@ -1113,7 +1258,19 @@ fn control_loop(
                 forced: o.forced,
                 q: [f64::NAN; MAX_JOINTS],
                 closest: [None; MAX_LEVELS],
+                drive: controller.drive(),
+                hold: controller.hold(),
+                mode: o.mode,
+                modes_tried: o.modes_tried,
+                in_band_count: o.in_band_count,
+                operational_sigma_min: o
+                    .level_min_singular_value
+                    .get(controller.operational_level())
+                    .copied()
+                    .unwrap_or(f64::NAN),
+                command_change_max,
             };
+            command_change_max = 0.0;
             report.q[..n].copy_from_slice(controller.q_estimate());
             for (c, l) in report
                 .closest
@@ -1189,11 +1346,19 @@ type LiveObstacles = Arc<Mutex<Vec<(String, i32, Obstacle)>>>;
 
 fn level_lists(cfg: &Config) -> LevelInfo {
     let levels = &cfg.hierarchy.levels;
+    // The controller's joint-velocity level for jogging comes last.
+    let jog = (cfg.model.dof() <= crate::task::MAX_ROWS).then_some(crate::controller::JOG_LEVEL);
     LevelInfo {
-        names: levels.iter().map(|l| l.name().to_string()).collect(),
+        names: levels
+            .iter()
+            .map(|l| l.name())
+            .chain(jog)
+            .map(str::to_string)
+            .collect(),
         thresholds: levels
             .iter()
             .map(|l| l.thresholds().map(|t| t.to_string()).unwrap_or_default())
+            .chain(jog.map(|_| String::new()))
             .collect(),
         scene: Scene::new(cfg),
         dof: cfg.model.dof(),
@@ -1392,6 +1557,19 @@ fn diagnostics(
                     "ok".into()
                 },
             ),
+            kv("drive", s.drive.name().to_string()),
+            kv("hold", hold_text(&s.hold, names)),
+            kv("mode", format!("{:#b}", s.mode)),
+            kv("modes_tried", s.modes_tried.to_string()),
+            kv("in_band", s.in_band_count.to_string()),
+            kv(
+                "operational_sigma_min",
+                format!("{:.6}", s.operational_sigma_min),
+            ),
+            kv(
+                "command_change_max_rad_s",
+                format!("{:.6}", s.command_change_max),
+            ),
             kv("manipulability", format!("{:.6}", s.manipulability)),
             kv("velocity_scale", format!("{:.4}", s.scale)),
             kv("tracking_error_m", format!("{:.6}", (d - p).norm())),
@@ -1467,6 +1645,21 @@ fn diagnostics(
             frame_id: String::new(),
         },
         status,
+    }
+}
+
+/// Why the arm is held, for `/diagnostics`: none, paused, blocked by <task>, command timeout,
+/// or the zero command's reason (stale state, …).
+fn hold_text(h: &Hold, names: &[String]) -> String {
+    match h {
+        Hold::None => "none".into(),
+        Hold::Paused => "paused".into(),
+        Hold::Blocked { level } => format!(
+            "blocked by {}",
+            names.get(*level).map_or("?", String::as_str)
+        ),
+        Hold::CommandTimeout => "command timeout".into(),
+        Hold::Status(st) => status_text(st).1,
     }
 }
 

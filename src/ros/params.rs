@@ -1,4 +1,5 @@
-//! The six rcl_interfaces parameter services, answering both request formats.
+//! The six rcl_interfaces parameter services, and any other raw service of the node (its
+//! std_srvs/Trigger ones), answering both request formats.
 //!
 //! ROS 2 RMWs disagree on where a request's id goes (`../shared/reference/ROS2_INTEROP.md`):
 //! rmw_fastrtps puts it in the DDS sample identity and sends the bare request, rmw_cyclonedds
@@ -397,40 +398,64 @@ pub fn encode_set(
 /// A request handler: the service, the request payload → the reply payload (None: no reply).
 pub type Handler = std::sync::Arc<dyn Fn(Service, &[u8]) -> Option<Vec<u8>> + Send + Sync>;
 
+/// A handler of one raw service: the request payload → the reply payload (None: no reply).
+pub type RawHandler = std::sync::Arc<dyn Fn(&[u8]) -> Option<Vec<u8>> + Send + Sync>;
+
 /// Create the six services on `node` (`<node>/list_parameters`, …) and answer them on tokio
 /// with `handler`.
 ///
 /// # Errors
 /// [`RosError::Create`] if a server cannot be created.
 pub fn spawn_servers(node: &mut ros2_client::Node, handler: Handler) -> Result<(), RosError> {
+    for service in Service::ALL {
+        let handler = handler.clone();
+        spawn_raw_server(
+            node,
+            service.name(),
+            ("rcl_interfaces", service.type_name()),
+            std::sync::Arc::new(move |payload: &[u8]| handler(service, payload)),
+        )?;
+    }
+    Ok(())
+}
+
+/// Create the service `<node>/<name>` of type `(package, type)` as a server of raw payloads
+/// (see the module documentation: both request formats), answered on tokio by `handler`, which
+/// tells the format with [`decode`] and writes the reply with [`encode`].
+///
+/// # Errors
+/// [`RosError::Create`] if the server cannot be created.
+pub fn spawn_raw_server(
+    node: &mut ros2_client::Node,
+    name: &str,
+    (package, type_name): (&str, &str),
+    handler: RawHandler,
+) -> Result<(), RosError> {
     // rmw's services default: reliable, volatile, keep last 10.
     let qos = ros2_client::QosProfile::publisher_default()
         .history(ros2_client::qos::History::KeepLast { depth: 10 });
     let fqn = node.fully_qualified_name();
-    for service in Service::ALL {
-        let name = ros2_client::Name::new(&fqn, service.name())
-            .map_err(|e| RosError::Create(format!("service {fqn}/{}: {e:?}", service.name())))?;
-        let server = node
-            .create_server::<RawPayload, RawPayload>(
-                ros2_client::ServiceMapping::Enhanced,
-                &name,
-                &ros2_client::ServiceTypeName::new("rcl_interfaces", service.type_name()),
-                qos.clone(),
-                qos.clone(),
-            )
-            .map_err(|e| RosError::Create(format!("service {fqn}/{}: {e:?}", service.name())))?;
-        let handler = handler.clone();
-        tokio::spawn(async move {
-            loop {
-                let Ok((id, request)) = server.async_receive_request().await else {
-                    continue;
-                };
-                if let Some(reply) = handler(service, &request.0) {
-                    let _ = server.async_send_response(id, RawPayload(reply)).await;
-                }
+    let full = ros2_client::Name::new(&fqn, name)
+        .map_err(|e| RosError::Create(format!("service {fqn}/{name}: {e:?}")))?;
+    let server = node
+        .create_server::<RawPayload, RawPayload>(
+            ros2_client::ServiceMapping::Enhanced,
+            &full,
+            &ros2_client::ServiceTypeName::new(package, type_name),
+            qos.clone(),
+            qos,
+        )
+        .map_err(|e| RosError::Create(format!("service {fqn}/{name}: {e:?}")))?;
+    tokio::spawn(async move {
+        loop {
+            let Ok((id, request)) = server.async_receive_request().await else {
+                continue;
+            };
+            if let Some(reply) = handler(&request.0) {
+                let _ = server.async_send_response(id, RawPayload(reply)).await;
             }
-        });
-    }
+        }
+    });
     Ok(())
 }
 
