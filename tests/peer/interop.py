@@ -1297,5 +1297,267 @@ def test_markers():
         assert node.stop() == 0
 
 
+# --- servoing ---------------------------------------------------------------------------
+
+
+class NodeAndLoopback:
+    """`setik loopback` and `setik run` (the default) on a fresh domain, with a peer and the
+    readers every servo test uses; on exit both are stopped, and must exit 0 (unless the test
+    already failed: its own error is the one to see)."""
+
+    def __enter__(self):
+        self.d = next_domain()
+        self.loop = Setik(self.d, "loopback")
+        self.node = Setik(self.d, "run")
+        self.peer = Peer(self.d)
+        self.ee = self.peer.reader("/ik_controller/ee_pose", M.PoseStamped)
+        self.events = self.peer.reader("/ik_controller/events", M.String)
+        self.diag = self.peer.reader("/diagnostics", M.DiagnosticArray)
+        return self
+
+    def start(self):
+        """The first ~/ee_pose (the node is up and has states)."""
+        s = take_until(self.ee, lambda s: True, 30)
+        assert s is not None, "no ~/ee_pose"
+        return s
+
+    def goal_from(self, start, dx=0.0, dy=0.0, dz=0.0):
+        """A ~/waypoint at `start` moved by (dx, dy, dz), sent until the tip starts moving."""
+        wp = self.peer.writer("/ik_controller/waypoint", M.PoseStamped)
+        goal = M.PoseStamped(header=M.Header(frame_id=BASE), pose=copy.deepcopy(start.pose))
+        goal.pose.position.x += dx
+        goal.pose.position.y += dy
+        goal.pose.position.z += dz
+        p0 = xyz(start.pose.position)
+        moving = write_until(wp, goal, self.ee, lambda s: dist(xyz(s.pose.position), p0) > 0.002, 3)
+        assert moving is not None, "the path did not start"
+        return goal
+
+    def __exit__(self, exc_type, *exc):
+        codes = (self.node.stop(), self.loop.stop())
+        if exc_type is None:
+            assert codes == (0, 0), f"exit codes node, loopback: {codes}"
+
+
+TIP = "j2s7s300_end_effector"
+# The default's max_joint_acceleration [rad/s²] and rate: the most a command entry may change
+# from one 10 ms command to the next.
+MAX_STEP = [4.0 * 0.01] * 4 + [6.0 * 0.01] * 3
+
+
+def twist_msg(v, w=(0.0, 0.0, 0.0), frame=BASE):
+    return M.TwistStamped(header=M.Header(frame_id=frame),
+                          twist=M.Twist(linear=M.Vector3(*v), angular=M.Vector3(*w)))
+
+
+def pose_of(sample):
+    p, o = sample.pose.position, sample.pose.orientation
+    return (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)
+
+
+def rotate(q, v):
+    """v rotated by the unit quaternion q = (x, y, z, w)."""
+    x, y, z, w = q
+    # t = 2 q_v × v; v' = v + w t + q_v × t
+    t = (2 * (y * v[2] - z * v[1]), 2 * (z * v[0] - x * v[2]), 2 * (x * v[1] - y * v[0]))
+    return (v[0] + w * t[0] + y * t[2] - z * t[1],
+            v[1] + w * t[1] + z * t[0] - x * t[2],
+            v[2] + w * t[2] + x * t[1] - y * t[0])
+
+
+def controller_kvs(diag):
+    """The controller entry of the newest /diagnostics (the reader's history holds older ones)."""
+    s = drain(diag, 0.3)[-1]
+    return kvs(next(x for x in s.status if x.name.endswith(": controller")))
+
+
+def trigger(client, service):
+    """Call a std_srvs/Trigger service of the node."""
+    return client.call(service, structure_needs_at_least_one_member=0)
+
+
+def servo_steps(cmds, limits=MAX_STEP):
+    """The largest step of a command entry between consecutive commands, as a fraction of what
+    the acceleration limit allows."""
+    d = [c.data for c in cmds]
+    return max((max(abs(a - b) / m for a, b, m in zip(u, v, limits)) for u, v in zip(d, d[1:])), default=0.0)
+
+
+def test_twist_in_base_and_tip_frames_moves_the_tip_10_cm_and_stops_without_a_jump():
+    """5 cm/s along +y for 2 s, at 100 Hz: 10 cm +- 1 cm, < 1 cm drift in x and z; the tip at
+    rest (< 1 mm/s, < 0.01 rad/s) within timeout + deceleration (0.1 + 0.5 s) after the last
+    twist, and no command step beyond the acceleration limit. Then the same in the tip frame."""
+    with NodeAndLoopback() as r:
+        cmds = r.peer.reader("/forward_velocity_controller/commands", M.Float64MultiArray, qos=SENSOR)
+        twist = r.peer.writer("/ik_controller/delta_twist_cmds", M.TwistStamped)
+        r.start()
+        end = time.time() + 10
+        while time.time() < end and not twist.get_matched_subscriptions():
+            time.sleep(0.05)
+        for frame in (BASE, TIP):
+            drain(r.ee, 0.5)
+            (p0, q0) = pose_of(drain(r.ee, 0.3)[-1])
+            cmds.take(N=1000)
+            t0 = time.time()
+            k = 0
+            while time.time() < t0 + 2.0:
+                twist.write(twist_msg((0.0, 0.05, 0.0), frame=frame))
+                k += 1
+                time.sleep(max(0.0, t0 + k * 0.01 - time.time()))
+            last = time.time()
+            # At rest: two ee_pose samples 0.1 s apart (10 Hz) within 0.1 mm and 1 mrad.
+            rest_at = None
+            prev = None
+            while time.time() < last + 3.0:
+                for s in r.ee.take(N=100):
+                    if prev is not None:
+                        (a, qa), (b, qb) = pose_of(prev), pose_of(s)
+                        angle = 2 * math.acos(min(1.0, abs(sum(x * y for x, y in zip(qa, qb)))))
+                        if dist(a, b) / 0.1 < 1e-3 and angle / 0.1 < 0.01 and rest_at is None:
+                            rest_at = time.time() - last
+                    prev = s
+                time.sleep(0.01)
+            (p1, _) = pose_of(drain(r.ee, 0.3)[-1])
+            move = [b - a for a, b in zip(p0, p1)]
+            axis = (0.0, 1.0, 0.0) if frame == BASE else rotate(q0, (0.0, 1.0, 0.0))
+            along = sum(m * a for m, a in zip(move, axis))
+            across = math.sqrt(max(0.0, sum(m * m for m in move) - along * along))
+            steps = servo_steps(cmds.take(N=1000))
+            print(f"    twist in {frame}: moved {along * 100:.2f} cm along y, {across * 1000:.1f} mm across; "
+                  f"at rest {rest_at:.2f} s after the last twist; largest command step {steps:.2f} of a*dt")
+            assert abs(along - 0.10) < 0.01, (frame, move)
+            assert across < 0.01, (frame, move)
+            # ~/ee_pose comes at 10 Hz: allow one sample period and a little on top of 0.6 s.
+            assert rest_at is not None and rest_at <= 0.6 + 0.15, (frame, rest_at)
+            assert steps <= 1.0 + 1e-6, (frame, steps)
+        got = [e.data for e in drain(r.events, 0.3)]
+        assert sum(e.startswith("servo_started mode=twist") for e in got) == 2, got
+        assert sum(e.startswith("servo_stopped") for e in got) == 2, got
+
+
+def test_bad_servo_commands_are_refused_with_the_reason_and_the_path_goes_on():
+    with NodeAndLoopback() as r:
+        twist = r.peer.writer("/ik_controller/delta_twist_cmds", M.TwistStamped)
+        jog = r.peer.writer("/ik_controller/delta_joint_cmds", M.JointJog)
+        r.goal_from(r.start(), dy=0.05)
+        bad = [
+            (twist, twist_msg((float("nan"), 0.0, 0.0)), "twist.linear.x is NaN"),
+            (twist, twist_msg((0.0, 0.0, float("inf"))), "twist.linear.z is inf"),
+            (twist, twist_msg((0.01, 0.0, 0.0), frame="world"), 'frame_id "world" is neither the base link'),
+            (jog, M.JointJog(joint_names=["j2s7s300_joint_9"], velocities=[0.1]), 'unknown joint "j2s7s300_joint_9"'),
+            (jog, M.JointJog(joint_names=JOINTS[:2], velocities=[0.1]), "2 joint_names and 1 velocities"),
+        ]
+        for writer, msg, reason in bad:
+            got = write_until(writer, msg, r.events, lambda s: s.data.startswith("servo_rejected"), 3)
+            assert got is not None, f"no servo_rejected for {reason}"
+            assert reason in got.data, (reason, got.data)
+            print(f"    {got.data}")
+        # Nothing queued was lost: the path finishes.
+        assert take_until(r.events, lambda s: s.data.startswith("path_done"), 10) is not None, "the path was lost"
+
+
+def test_joint_jog_of_joint_4_stops_at_its_safety_threshold_and_joint_1_goes_on():
+    with NodeAndLoopback() as r:
+        states = r.peer.reader("/joint_states", M.JointState, qos=SENSOR)
+        jog = r.peer.writer("/ik_controller/delta_joint_cmds", M.JointJog)
+        first = take_until(states, lambda s: True, 30)
+        assert first is not None, "no /joint_states"
+        q0 = list(first.position[:7])
+        msg = M.JointJog(joint_names=[JOINTS[0], JOINTS[3]], velocities=[0.2, -0.3])
+        end = time.time() + 10
+        while time.time() < end and not jog.get_matched_subscriptions():
+            time.sleep(0.05)
+        t0 = time.time()
+        min_q4 = 10.0
+        k = 0
+        seen = []
+        while time.time() < t0 + 3.0:
+            jog.write(msg)
+            for s in states.take(N=100):
+                min_q4 = min(min_q4, s.position[3])
+            seen.extend(e.data for e in r.events.take(N=100))
+            k += 1
+            time.sleep(max(0.0, t0 + k * 0.01 - time.time()))
+        ctrl = controller_kvs(r.diag)
+        q = drain(states, 0.5)[-1].position[:7]
+        safety = 0.5236 + 0.05
+        print(f"    jog: q4 {q[3]:.4f} (safety threshold {safety:.4f}, lowest {min_q4:.4f}); "
+              f"q1 moved {q[0] - q0[0]:.3f} rad; drive {ctrl['drive']}")
+        assert abs(q[3] - safety) < 5e-3, q[3]
+        assert min_q4 > safety - 0.01, min_q4
+        assert 0.5 < q[0] - q0[0] < 0.65, q[0] - q0[0]
+        assert ctrl["drive"] == "joint_jog", ctrl
+        assert any(e.startswith("servo_started mode=joint_jog") for e in seen), seen
+        # The other joints were held.
+        assert all(abs(q[i] - q0[i]) < 0.02 for i in (1, 2, 4, 5, 6)), [q[i] - q0[i] for i in range(7)]
+        assert take_until(r.events, lambda s: s.data.startswith("servo_stopped"), 3) is not None, \
+            "no servo_stopped after the last jog"
+
+
+def test_pause_resume_cancel_over_both_request_formats():
+    with NodeAndLoopback() as r:
+        cyclone, fast = ParamClient(r.d, cyclone=True), ParamClient(r.d, cyclone=False)
+        start = r.start()
+        p0 = xyz(start.pose.position)
+        goal = r.goal_from(start, dy=0.10)
+        reply = trigger(cyclone, "pause")
+        assert reply.success and "pausing" in reply.message, (reply.success, reply.message)
+        reply = trigger(fast, "pause")
+        assert reply.success and reply.message == "already paused", (reply.success, reply.message)
+        time.sleep(1.0)
+        a = xyz(drain(r.ee, 0.3)[-1].pose.position)
+        time.sleep(1.0)
+        b = xyz(drain(r.ee, 0.3)[-1].pose.position)
+        hold = controller_kvs(r.diag)["hold"]
+        print(f"    paused at {dist(a, p0) * 100:.1f} cm; moved {dist(a, b) * 1000:.2f} mm in 1 s; hold: {hold}")
+        assert dist(a, b) < 1e-3, dist(a, b)
+        assert hold == "paused", hold
+        assert dist(a, p0) < 0.09, "paused before the waypoint"
+        reply = trigger(fast, "resume")
+        assert reply.success and reply.message == "resumed", reply.message
+        assert take_until(r.events, lambda s: s.data.startswith("path_done"), 10) is not None, "no path_done after resume"
+        reply = trigger(cyclone, "resume")
+        assert reply.success and reply.message == "not paused", reply.message
+        # Cancel mid-path: dropped, held, no path_done.
+        here = drain(r.ee, 0.3)[-1]
+        r.goal_from(here, dy=-0.10)
+        reply = trigger(cyclone, "cancel")
+        assert reply.success and "cancelled" in reply.message, reply.message
+        got = take_until(r.events, lambda s: s.data.startswith("cancelled"), 3)
+        assert got is not None and got.data == "cancelled dropped=1", got and got.data
+        time.sleep(1.0)
+        late = [e.data for e in drain(r.events, 1.0)]
+        assert not any(e.startswith("path_done") for e in late), late
+        a = xyz(drain(r.ee, 0.3)[-1].pose.position)
+        time.sleep(0.5)
+        b = xyz(drain(r.ee, 0.3)[-1].pose.position)
+        assert dist(a, b) < 1e-3, dist(a, b)
+        assert goal is not None
+
+
+def test_a_waypoint_beyond_the_elbow_limit_is_blocked_by_the_elbow_task():
+    """25 cm straight down from Home the elbow meets its safety threshold: no waypoint_reached,
+    and goal_blocked names joint_limits/j2s7s300_joint_4 within goal_stall_s + 1 s of the
+    reference's arrival (0.25/0.05 + 0.5 s); /diagnostics says what holds the arm."""
+    with NodeAndLoopback() as r:
+        r.goal_from(r.start(), dz=-0.25)
+        t0 = time.time()
+        got = []
+        blocked = None
+        while time.time() < t0 + 12 and blocked is None:
+            for e in r.events.take(N=100):
+                got.append(e.data)
+                if e.data.startswith("goal_blocked"):
+                    blocked = (time.time() - t0, e.data)
+            time.sleep(0.02)
+        assert blocked is not None, got
+        _, f = setik_common.parse_event(blocked[1])
+        print(f"    {blocked[1]} after {blocked[0]:.1f} s")
+        assert f["task"] == "joint_limits/j2s7s300_joint_4", blocked
+        assert blocked[0] <= 5.5 + 1.0 + 1.0 + 0.5, blocked
+        assert not any(e.startswith("waypoint_reached") for e in got), got
+        hold = controller_kvs(r.diag)["hold"]
+        assert hold == "blocked by joint_limits/j2s7s300_joint_4", hold
+
 if __name__ == "__main__":
     sys.exit(run_tests(globals()))

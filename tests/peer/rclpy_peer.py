@@ -24,13 +24,14 @@ from harness import BIN, HOME, JOINTS, ROOT, Domains, Setik, run_tests  # noqa: 
 
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
+from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
 from rcl_interfaces.msg import Log, ParameterEvent, ParameterType  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
 
 PYTHON = sys.executable
 SCRIPTS = os.path.join(ROOT, "launch_scripts")
@@ -144,6 +145,8 @@ def test_node_topics_and_services_in_the_rclpy_graph():
                 "/joint_states": "sensor_msgs/msg/JointState",
                 "/ik_controller/waypoint": "geometry_msgs/msg/PoseStamped",
                 "/ik_controller/path": "geometry_msgs/msg/PoseArray",
+                "/ik_controller/delta_twist_cmds": "geometry_msgs/msg/TwistStamped",
+                "/ik_controller/delta_joint_cmds": "control_msgs/msg/JointJog",
                 "/ik_controller/ee_pose": "geometry_msgs/msg/PoseStamped",
                 "/ik_controller/events": "std_msgs/msg/String",
                 "/forward_velocity_controller/commands": "std_msgs/msg/Float64MultiArray",
@@ -162,6 +165,7 @@ def test_node_topics_and_services_in_the_rclpy_graph():
                 ("set_parameters_atomically", "SetParametersAtomically"),
                 ("list_parameters", "ListParameters"), ("describe_parameters", "DescribeParameters"),
                 ("get_parameter_types", "GetParameterTypes"))}
+            want_services.update({f"/ik_controller/{s}": "std_srvs/srv/Trigger" for s in ("pause", "resume", "cancel")})
 
             def services_seen():
                 have = dict(c.node.get_service_names_and_types())
@@ -173,6 +177,7 @@ def test_node_topics_and_services_in_the_rclpy_graph():
             subs = dict(c.node.get_subscriber_names_and_types_by_node("ik_controller", "/"))
             assert "/forward_velocity_controller/commands" in pubs and "/ik_controller/ee_pose" in pubs, pubs
             assert "/joint_states" in subs and "/ik_controller/path" in subs, subs
+            assert "/ik_controller/delta_twist_cmds" in subs and "/ik_controller/delta_joint_cmds" in subs, subs
             print(f"    graph: {len(have)} topics, ik_controller publishes {len(pubs)} and subscribes {len(subs)}")
     finally:
         assert node.stop() == 0
@@ -454,6 +459,134 @@ def test_goal_in_the_wrong_frame_is_rejected_over_rclpy():
                 assert "world" in rej[0] and "j2s7s300_link_base" in rej[0], rej
     finally:
         assert node.stop() == 0
+
+
+# --- servoing and goal outcomes, as an rclpy teleop script and a user's `ros2 service call` ----
+
+BASE = "j2s7s300_link_base"
+
+
+def position(m):
+    p = m.pose.position
+    return (p.x, p.y, p.z)
+
+
+def distance(a, b):
+    return sum((x - y) ** 2 for x, y in zip(a, b)) ** 0.5
+
+
+def call(c, client, timeout=10):
+    wait(lambda: client.wait_for_service(timeout_sec=0.1), timeout, f"service {client.srv_name}")
+    return future_result(client.call_async(Trigger.Request()), timeout, f"{client.srv_name} reply")
+
+
+def test_twist_pause_resume_cancel_over_rclpy():
+    """A 5 cm/s twist along +y for 2 s from rclpy at 100 Hz moves the tip 10 cm +- 1 cm with
+    < 1 cm of drift, and it is at rest 0.6 s after the last twist; then ~/pause, ~/resume and
+    ~/cancel through rclpy's service client on a running path."""
+    d = DOMAINS.next()
+    loop = setik(d, "loopback")
+    node = setik(d, "run")
+    try:
+        with Client(d) as c:
+            events = c.collect(String, "/ik_controller/events")
+            ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
+            diag = c.collect(DiagnosticArray, "/diagnostics")
+            wait(lambda: ee, 30, "ee_pose")
+            twist = c.node.create_publisher(TwistStamped, "/ik_controller/delta_twist_cmds", 10)
+            wait(lambda: twist.get_subscription_count() > 0, 10, "the node's ~/delta_twist_cmds subscription")
+            time.sleep(0.5)
+            p0 = position(ee[-1])
+            m = TwistStamped()
+            m.header.frame_id = BASE
+            m.twist.linear.y = 0.05
+            t0 = time.time()
+            k = 0
+            while time.time() < t0 + 2.0:
+                m.header.stamp = c.node.get_clock().now().to_msg()
+                twist.publish(m)
+                k += 1
+                time.sleep(max(0.0, t0 + k * 0.01 - time.time()))
+            time.sleep(0.6 + 0.15)
+            a = position(ee[-1])
+            time.sleep(0.5)
+            b = position(ee[-1])
+            move = [y - x for x, y in zip(p0, b)]
+            print(f"    twist over rclpy: moved {move[1] * 100:.2f} cm along y, drift x {move[0] * 1000:.1f} mm "
+                  f"z {move[2] * 1000:.1f} mm; {distance(a, b) * 1000:.3f} mm in 0.5 s once stopped")
+            assert abs(move[1] - 0.10) < 0.01 and abs(move[0]) < 0.01 and abs(move[2]) < 0.01, move
+            assert distance(a, b) < 0.5e-3, distance(a, b)
+            assert any(e.data.startswith("servo_started mode=twist") for e in events), [e.data for e in events]
+            assert any(e.data.startswith("servo_stopped") for e in events), [e.data for e in events]
+
+            wp = c.node.create_publisher(PoseStamped, "/ik_controller/waypoint", 10)
+            wait(lambda: wp.get_subscription_count() > 0, 10, "the node's ~/waypoint subscription")
+            goal = copy.deepcopy(ee[-1])
+            goal.pose.position.y -= 0.10
+            wp.publish(goal)
+            here = position(ee[-1])
+            wait(lambda: distance(position(ee[-1]), here) > 0.01, 5, "the path to start")
+            pause = c.node.create_client(Trigger, "/ik_controller/pause")
+            resume = c.node.create_client(Trigger, "/ik_controller/resume")
+            cancel = c.node.create_client(Trigger, "/ik_controller/cancel")
+            r = call(c, pause)
+            assert r.success and r.message.startswith("pausing"), (r.success, r.message)
+            r = call(c, pause)
+            assert r.success and r.message == "already paused", r.message
+            time.sleep(1.0)
+            a = position(ee[-1])
+            time.sleep(1.0)
+            b = position(ee[-1])
+            assert distance(a, b) < 1e-3, distance(a, b)
+            hold = [v.value for s in diag[-3:] for st in s.status if st.name.endswith(": controller")
+                    for v in st.values if v.key == "hold"]
+            assert hold and hold[-1] == "paused", hold
+            r = call(c, resume)
+            assert r.success and r.message == "resumed", r.message
+            wait(lambda: any(e.data.startswith("path_done") for e in events), 10, "path_done after ~/resume")
+            goal.pose.position.y += 0.10
+            n = len(events)
+            wp.publish(goal)
+            here = position(ee[-1])
+            wait(lambda: distance(position(ee[-1]), here) > 0.01, 5, "the second path to start")
+            r = call(c, cancel)
+            assert r.success and r.message.startswith("cancelled"), r.message
+            wait(lambda: any(e.data == "cancelled dropped=1" for e in events[n:]), 5, "cancelled dropped=1")
+            time.sleep(2.0)
+            assert not any(e.data.startswith("path_done") for e in events[n:]), [e.data for e in events[n:]]
+            print(f"    pause/resume/cancel over rclpy: {[e.data.split(' ')[0] for e in events[n - 4:]]}")
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
+
+
+def test_goal_blocked_names_the_elbow_task_over_rclpy():
+    """A waypoint 25 cm below Home, beyond the elbow's safety threshold: no waypoint_reached, and
+    goal_blocked names joint_limits/j2s7s300_joint_4 within goal_stall_s + 1 s of the reference's
+    arrival (5.5 s after it starts)."""
+    d = DOMAINS.next()
+    loop = setik(d, "loopback")
+    node = setik(d, "run")
+    try:
+        with Client(d) as c:
+            events = c.collect(String, "/ik_controller/events")
+            ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
+            wait(lambda: ee, 30, "ee_pose")
+            wp = c.node.create_publisher(PoseStamped, "/ik_controller/waypoint", 10)
+            wait(lambda: wp.get_subscription_count() > 0, 10, "the node's ~/waypoint subscription")
+            goal = copy.deepcopy(ee[-1])
+            goal.pose.position.z -= 0.25
+            t0 = time.time()
+            wp.publish(goal)
+            blocked = wait(lambda: [e.data for e in events if e.data.startswith("goal_blocked")], 12, "goal_blocked")
+            after = time.time() - t0
+            print(f"    {blocked[0]} after {after:.1f} s")
+            assert "task=joint_limits/j2s7s300_joint_4" in blocked[0], blocked
+            assert after <= 5.5 + 1.0 + 1.0 + 0.5, after
+            assert not any(e.data.startswith("waypoint_reached") for e in events), [e.data for e in events]
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
 
 
 if __name__ == "__main__":

@@ -268,15 +268,25 @@ def _struct(name, typename, fields):
     return _dc(cls)
 
 
+# The node's std_srvs/Trigger services: rosidl gives an empty request its placeholder member.
+TRIGGER = ("Trigger", [("structure_needs_at_least_one_member", uint8)], [("success", bool), ("message", str)])
+SERVICES = {
+    **{name: ("rcl_interfaces",) + spec for name, spec in PARAMETER_SERVICES.items()},
+    "pause": ("std_srvs",) + TRIGGER,
+    "resume": ("std_srvs",) + TRIGGER,
+    "cancel": ("std_srvs",) + TRIGGER,
+}
+
+
 def service_types(service, cyclone):
-    """(Request, Response) IDL structs of a parameter service, bare (Fast DDS: the id is in the
-    sample identity) or with the Cyclone header first."""
-    srv, req, resp = PARAMETER_SERVICES[service]
+    """(Request, Response) IDL structs of one of the node's services, bare (Fast DDS: the id is
+    in the sample identity) or with the Cyclone header first."""
+    pkg, srv, req, resp = SERVICES[service]
     head = CYCLONE_HEADER if cyclone else []
     suffix = "Cyclone" if cyclone else ""
     return (
-        _struct(f"{srv}Request{suffix}", f"rcl_interfaces::srv::dds_::{srv}_Request_", head + req),
-        _struct(f"{srv}Response{suffix}", f"rcl_interfaces::srv::dds_::{srv}_Response_", head + resp),
+        _struct(f"{srv}Request{suffix}", f"{pkg}::srv::dds_::{srv}_Request_", head + req),
+        _struct(f"{srv}Response{suffix}", f"{pkg}::srv::dds_::{srv}_Response_", head + resp),
     )
 
 
@@ -341,3 +351,26 @@ class Marker(IdlStruct, typename="visualization_msgs::msg::dds_::Marker_"):
 @dataclass
 class MarkerArray(IdlStruct, typename="visualization_msgs::msg::dds_::MarkerArray_"):
     markers: sequence[Marker] = field(default_factory=list)
+
+
+# Servo commands: geometry_msgs/TwistStamped, and control_msgs/JointJog (no control_msgs wheel
+# exists for rclpy, so this IDL, from control_msgs' JointJog.msg, is the only peer of it).
+@dataclass
+class Twist(IdlStruct, typename="geometry_msgs::msg::dds_::Twist_"):
+    linear: Vector3 = field(default_factory=Vector3)
+    angular: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+class TwistStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TwistStamped_"):
+    header: Header = field(default_factory=Header)
+    twist: Twist = field(default_factory=Twist)
+
+
+@dataclass
+class JointJog(IdlStruct, typename="control_msgs::msg::dds_::JointJog_"):
+    header: Header = field(default_factory=Header)
+    joint_names: sequence[str] = field(default_factory=list)
+    displacements: sequence[float64] = field(default_factory=list)
+    velocities: sequence[float64] = field(default_factory=list)
+    duration: float64 = 0.0
