@@ -21,7 +21,11 @@ for rate in 100 1000; do
   cfg="$out/node_${rate}.yaml"
   sed -e "s#urdf: ../urdf/j2s7s300.urdf#urdf: $PWD/urdf/j2s7s300.urdf#" \
       -e "s#rate_hz: 100 .*#rate_hz: $rate#" config/jaco2_default.yaml > "$cfg"
-  if [ -n "${NODE_YAML:-}" ]; then printf '\nnode:\n%b\n' "$NODE_YAML" >> "$cfg"; fi
+  if [ -n "${NODE_YAML:-}" ]; then
+    # Into the default's node: section (a YAML mapping may not repeat the key).
+    python3 -c 'import sys; sys.path.insert(0, "launch_scripts"); import setik_common as c
+p = sys.argv[1]; t = open(p).read(); open(p, "w").write(c.with_node_keys(t, sys.argv[2]))' "$cfg" "$(printf '%b' "$NODE_YAML")"
+  fi
   $bin loopback "$cfg" ${LOOPBACK_ARGS:-} > "$out/loop_$rate.log" 2>&1 &
   lb=$!
   # A failing run (set -e) must not leave the loopback or the node behind.

@@ -80,3 +80,12 @@ def parse_event(text):
         _, _, reason = text.partition("reason=")
         fields["reason"] = reason
     return kind, fields
+
+
+def with_node_keys(text, keys):
+    """A configuration's text with `keys` (indented YAML lines, e.g. "  output: joint_trajectory\n")
+    added to its `node:` section, made if it has none (a YAML mapping may not repeat `node:`)."""
+    keys = keys if keys.endswith("\n") else keys + "\n"
+    if "\nnode:\n" in text:
+        return text.replace("\nnode:\n", "\nnode:\n" + keys, 1)
+    return text.rstrip("\n") + "\nnode:\n" + keys

@@ -29,6 +29,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.abspath(os.path.join(HERE, ".."))
 sys.path.insert(0, HERE)
+import setik_common  # noqa: E402
 import setik_rclpy  # noqa: E402
 
 import rclpy  # noqa: E402
@@ -57,8 +58,9 @@ def soak(args):
                SETIK_LOOPBACK_STATS_JSON=os.path.join(folder, "loopback.json"))
     log = lambda name: open(os.path.join(folder, name), "w")  # noqa: E731
     if args.realtime:
-        with open(cfg, "a") as f:
-            f.write("node:\n  thread_priority: 50\n")
+        text = open(cfg).read()
+        with open(cfg, "w") as f:
+            f.write(setik_common.with_node_keys(text, "  thread_priority: 50\n"))
     loop = subprocess.Popen([BIN, "loopback", cfg], env=env, stdout=log("loopback.log"), stderr=subprocess.STDOUT)
     node = subprocess.Popen([BIN, "run", cfg], env=env, stdout=log("node.log"), stderr=subprocess.STDOUT)
     procs = [loop, node]

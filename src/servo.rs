@@ -56,9 +56,14 @@ pub fn ramp(current: &mut [f64], target: &[f64], max_step: f64) -> bool {
     s >= 1.0
 }
 
-/// Scale `v` so that its norm is at most `max`.
+/// Scale `v` so that its norm is at most `max` (its direction kept even where the squares of
+/// huge finite entries would overflow).
 fn clamp_norm(v: &mut [f64], max: f64) {
-    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let m = v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    if m == 0.0 {
+        return;
+    }
+    let n = m * v.iter().map(|x| (x / m) * (x / m)).sum::<f64>().sqrt();
     if n > max {
         let s = max / n;
         v.iter_mut().for_each(|x| *x *= s);
@@ -327,6 +332,16 @@ mod tests {
         // The tip never moved: the reference waits within the lead.
         assert!((r.pose.translation.vector.norm() - MAX_LEAD_M).abs() < 1e-12);
         assert!((r.pose.rotation.angle() - MAX_LEAD_RAD).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_huge_finite_twist_is_clamped_along_its_direction() {
+        let mut v = [1e300, 1e300, 0.0];
+        clamp_norm(&mut v, 0.1);
+        assert!(
+            (v[0] - 0.1 / 2f64.sqrt()).abs() < 1e-15 && v[0] == v[1],
+            "{v:?}"
+        );
     }
 
     #[test]

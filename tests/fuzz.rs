@@ -476,6 +476,58 @@ fn fuzz_subscribed_messages() {
             })
         },
     );
+    use setik::ros::msg::{JointJog, Twist, TwistStamped, Vector3Msg};
+    let tip = "j2s7s300_end_effector";
+    let ts = |f: &str, v: f64| TwistStamped {
+        header: header(f),
+        twist: Twist {
+            linear: Vector3Msg {
+                x: v,
+                y: 0.0,
+                z: 0.0,
+            },
+            angular: Vector3Msg {
+                x: 0.0,
+                y: 0.0,
+                z: v,
+            },
+        },
+    };
+    fuzz(
+        "twist_stamped",
+        &[
+            cdr(&ts("", 0.05)),
+            cdr(&ts(tip, -0.1)),
+            cdr(&ts("world", 0.0)),
+        ],
+        &[],
+        |b| {
+            decode::<TwistStamped>(b)
+                .is_some_and(|m| setik::ros::inputs::twist_command(&m, base, tip).is_ok())
+        },
+    );
+    let index: std::collections::HashMap<String, usize> = model
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| (j.name.clone(), i))
+        .collect();
+    let jj = |n: usize| JointJog {
+        header: header(""),
+        joint_names: (1..=n).map(|i| format!("j2s7s300_joint_{i}")).collect(),
+        displacements: vec![],
+        velocities: vec![0.1; n],
+        duration: 0.0,
+    };
+    fuzz(
+        "joint_jog",
+        &[cdr(&jj(1)), cdr(&jj(7)), cdr(&jj(0))],
+        &[],
+        |b| {
+            decode::<JointJog>(b)
+                .is_some_and(|m| setik::ros::inputs::jog_command(&m, &index).is_ok())
+        },
+    );
     let clock = |s: i32| Clock {
         clock: Time {
             sec: s,
@@ -541,5 +593,92 @@ fn fuzz_parameter_service_requests_in_both_formats() {
             }
         }
         any
+    });
+}
+
+/// Servo commands of any value, in any order, into the controller on a kinematic arm: every
+/// command stays finite and within the velocity limits, and nothing panics. Each 9 bytes of an
+/// input are one command (a byte for the kind, eight for a value, NaN and inf included), one
+/// tick after it.
+#[test]
+fn fuzz_servo_commands_into_the_controller() {
+    use setik::servo::TwistFrame;
+    let cfg = setik::config::load_default().unwrap();
+    let limits = cfg.params.velocity_limits.clone();
+    let script = |ops: &[(u8, f64)]| -> Vec<u8> {
+        ops.iter()
+            .flat_map(|(k, v)| std::iter::once(*k).chain(v.to_le_bytes()))
+            .collect()
+    };
+    let seeds = [
+        script(&[
+            (0, 0.05),
+            (0, 0.05),
+            (1, -0.02),
+            (2, 0.3),
+            (2, -0.3),
+            (3, 0.0),
+        ]),
+        script(&[(2, 1e300), (0, f64::NAN), (5, 0.0), (4, 0.0), (6, 0.1)]),
+        script(&[
+            (6, 0.05),
+            (3, 0.0),
+            (0, 0.1),
+            (4, 0.0),
+            (5, 0.0),
+            (1, f64::INFINITY),
+        ]),
+    ];
+    fuzz("servo_commands", &seeds, &[], |b| {
+        let mut c = setik::controller::Controller::new(&cfg).unwrap();
+        let mut q = setik::simulation::JACO2_HOME.to_vec();
+        let mut cmd = vec![0.0; 7];
+        c.measurement(&q, 0.0).unwrap();
+        c.tick(0.0, &mut cmd);
+        let mut t = 0.0;
+        for chunk in b.chunks(9).take(200) {
+            let v = chunk
+                .get(1..9)
+                .map_or(0.0, |x| f64::from_le_bytes(x.try_into().unwrap()));
+            let axis = chunk[0] as usize / 8 % 6;
+            let mut twist = [0.0; 6];
+            twist[axis] = v;
+            let mut jog = [0.0; 7];
+            jog[axis] = v;
+            match chunk[0] % 8 {
+                0 => drop(c.twist(twist, TwistFrame::Base, t)),
+                1 => drop(c.twist(twist, TwistFrame::Tip, t)),
+                2 => drop(c.jog(&jog, t)),
+                3 => drop(c.pause()),
+                4 => drop(c.resume()),
+                5 => drop(c.cancel()),
+                _ => {
+                    let tip = c.output().tip.translation.vector;
+                    let dx = if v.is_finite() {
+                        v.clamp(-0.2, 0.2)
+                    } else {
+                        0.0
+                    };
+                    let w = setik::trajectory::Waypoint {
+                        position: tip + nalgebra::Vector3::new(dx, 0.0, 0.0),
+                        orientation: None,
+                        hold_s: 0.0,
+                    };
+                    drop(c.goal(&[w], chunk[0] & 1 == 0));
+                }
+            }
+            for _ in 0..3 {
+                for (qi, v) in q.iter_mut().zip(&cmd) {
+                    *qi += v * 0.01;
+                }
+                t += 0.01;
+                c.measurement(&q, t).unwrap();
+                c.tick(t, &mut cmd);
+                for (v, l) in cmd.iter().zip(&limits) {
+                    assert!(v.is_finite() && v.abs() <= l + 1e-9, "command {cmd:?}");
+                }
+            }
+        }
+        true
     });
 }

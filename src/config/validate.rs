@@ -250,8 +250,10 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
             0.1,
             "incoming_command_timeout",
         )?,
+        // `[]`: none, as the parameter takes it.
         max_joint_acceleration: match &n.max_joint_acceleration {
             None => None,
+            Some(a) if a.is_empty() => None,
             Some(a) => Some(joint_accelerations(a, model)?),
         },
         log_level: "info".to_string(),

@@ -2,15 +2,17 @@
 //! from slices around calls into the pure core ([`crate::controller::Controller`],
 //! [`crate::sim::Integrator`]).
 //!
-//! Threads of `setik run`:
+//! Threads of `setik run` ([`node`] wires them):
 //! - tokio tasks read the subscriptions: joint states go into a latest-value slot (a mutex held
-//!   for a copy of n floats; the control thread only `try_lock`s it, so it never waits), goals
-//!   into a channel;
+//!   for a copy of n floats; the control thread only `try_lock`s it, so it never waits); goals,
+//!   servo commands and pause/resume/cancel, parsed and validated by one generic reader
+//!   ([`inputs`]), into a channel;
 //! - the **control thread** sleeps to absolute deadlines (tokio's timer works in 1 ms steps),
 //!   runs one [`Controller::tick`](crate::controller::Controller::tick) and hands the command, a
 //!   fixed-size value, to a bounded channel: nothing in it allocates per cycle;
-//! - the **publisher thread** turns that into the adapter's message and publishes it (messages
-//!   own `Vec`s, so publishing allocates: that is why it is not the control thread).
+//! - the **publisher thread** ([`publishers`]) turns that into the adapter's message and
+//!   publishes it (messages own `Vec`s, so publishing allocates: that is why it is not the
+//!   control thread), with the diagnostics, events and markers.
 //!
 //! ros2-client gaps worked around here: `Context::new()` always uses domain 0 and ignores
 //! `ROS_DOMAIN_ID`, `ROS_LOCALHOST_ONLY` and `ROS_AUTOMATIC_DISCOVERY_RANGE`, so [`context`]
@@ -28,6 +30,7 @@ pub mod pacer;
 pub mod panic_stop;
 pub mod param_state;
 pub mod params;
+pub mod publishers;
 pub mod realtime;
 pub mod stats;
 

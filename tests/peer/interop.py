@@ -557,7 +557,7 @@ def test_joint_trajectory_output_ends_at_rest_and_stops_after_sigkill():
     cfg = os.path.join("/tmp", f"setik_jt_{d}.yaml")
     text = open(os.path.join(ROOT, "config", "jaco2_default.yaml")).read().replace("../urdf/", os.path.join(ROOT, "urdf") + "/")
     with open(cfg, "w") as f:
-        f.write(text + "\nnode:\n  output: joint_trajectory\n")
+        f.write(setik_common.with_node_keys(text, "  output: joint_trajectory\n"))
     d = next_domain()
     loop = Setik(d, "loopback", cfg)
     node = Setik(d, "run", cfg)
@@ -712,7 +712,12 @@ def test_hierarchy_switch_under_motion_without_a_jump():
     assert "twin_gain: 0.5" in text
     instant = os.path.join("/tmp", f"setik_instant_{d}.yaml")
     with open(instant, "w") as f:
-        f.write(text.replace("twin_gain: 0.5", "twin_gain: 4.0") + "\nnode:\n  switch_blend_s: 0.0\n")
+        # Without the acceleration limit too, which would also smooth the jump.
+        accel = "  max_joint_acceleration: [4.0, 4.0, 4.0, 4.0, 6.0, 6.0, 6.0]"
+        assert accel in text
+        f.write(setik_common.with_node_keys(
+            text.replace("twin_gain: 0.5", "twin_gain: 4.0").replace(accel, "  max_joint_acceleration: []"),
+            "  switch_blend_s: 0.0\n"))
     broken = os.path.join("/tmp", f"setik_broken_{d}.yaml")
     with open(broken, "w") as f:
         f.write(text.replace("role: equality", "role: mandatory"))
