@@ -57,6 +57,15 @@ class Setik:
         return self.proc.returncode
 
 
+def rotate(q, v):
+    """v rotated by the unit quaternion q = (x, y, z, w): v + w t + q_v × t, t = 2 q_v × v."""
+    x, y, z, w = q
+    t = (2 * (y * v[2] - z * v[1]), 2 * (z * v[0] - x * v[2]), 2 * (x * v[1] - y * v[0]))
+    return (v[0] + w * t[0] + y * t[2] - z * t[1],
+            v[1] + w * t[1] + z * t[0] - x * t[2],
+            v[2] + w * t[2] + x * t[1] - y * t[0])
+
+
 def run_tests(namespace):
     """Run every test_* function of `namespace` (a module's globals()), report each, and return
     the exit status: 0 when all pass."""

@@ -30,7 +30,7 @@ sys.path.insert(0, os.path.join(ROOT, "launch_scripts"))
 
 import ros2_types as M  # noqa: E402
 import setik_common  # noqa: E402
-from harness import FINGERS, HOME, JOINTS, ROOT, Domains, Setik, run_tests  # noqa: E402
+from harness import FINGERS, HOME, JOINTS, ROOT, Domains, Setik, rotate, run_tests  # noqa: E402
 
 # ROS 2 defaults: reliable, volatile, keep-last 10; XCDR1 as the ROS 2 RMWs use.
 RELIABLE = Qos(
@@ -1358,16 +1358,6 @@ def twist_msg(v, w=(0.0, 0.0, 0.0), frame=BASE):
 def pose_of(sample):
     p, o = sample.pose.position, sample.pose.orientation
     return (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)
-
-
-def rotate(q, v):
-    """v rotated by the unit quaternion q = (x, y, z, w)."""
-    x, y, z, w = q
-    # t = 2 q_v × v; v' = v + w t + q_v × t
-    t = (2 * (y * v[2] - z * v[1]), 2 * (z * v[0] - x * v[2]), 2 * (x * v[1] - y * v[0]))
-    return (v[0] + w * t[0] + y * t[2] - z * t[1],
-            v[1] + w * t[1] + z * t[0] - x * t[2],
-            v[2] + w * t[2] + x * t[1] - y * t[0])
 
 
 def controller_kvs(diag):

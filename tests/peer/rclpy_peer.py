@@ -20,7 +20,7 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
-from harness import BIN, HOME, JOINTS, ROOT, Domains, Setik, run_tests  # noqa: E402
+from harness import BIN, HOME, JOINTS, ROOT, Domains, Setik, rotate, run_tests  # noqa: E402
 
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
@@ -495,27 +495,32 @@ def test_twist_pause_resume_cancel_over_rclpy():
             wait(lambda: ee, 30, "ee_pose")
             twist = c.node.create_publisher(TwistStamped, "/ik_controller/delta_twist_cmds", 10)
             wait(lambda: twist.get_subscription_count() > 0, 10, "the node's ~/delta_twist_cmds subscription")
-            time.sleep(0.5)
-            p0 = position(ee[-1])
-            m = TwistStamped()
-            m.header.frame_id = BASE
-            m.twist.linear.y = 0.05
-            t0 = time.time()
-            k = 0
-            while time.time() < t0 + 2.0:
-                m.header.stamp = c.node.get_clock().now().to_msg()
-                twist.publish(m)
-                k += 1
-                time.sleep(max(0.0, t0 + k * 0.01 - time.time()))
-            time.sleep(0.6 + 0.15)
-            a = position(ee[-1])
-            time.sleep(0.5)
-            b = position(ee[-1])
-            move = [y - x for x, y in zip(p0, b)]
-            print(f"    twist over rclpy: moved {move[1] * 100:.2f} cm along y, drift x {move[0] * 1000:.1f} mm "
-                  f"z {move[2] * 1000:.1f} mm; {distance(a, b) * 1000:.3f} mm in 0.5 s once stopped")
-            assert abs(move[1] - 0.10) < 0.01 and abs(move[0]) < 0.01 and abs(move[2]) < 0.01, move
-            assert distance(a, b) < 0.5e-3, distance(a, b)
+            for frame in (BASE, "j2s7s300_end_effector"):
+                time.sleep(0.5)
+                p0 = position(ee[-1])
+                o = ee[-1].pose.orientation
+                axis = rotate((o.x, o.y, o.z, o.w), (0.0, 1.0, 0.0)) if frame != BASE else (0.0, 1.0, 0.0)
+                m = TwistStamped()
+                m.header.frame_id = frame
+                m.twist.linear.y = 0.05
+                t0 = time.time()
+                k = 0
+                while time.time() < t0 + 2.0:
+                    m.header.stamp = c.node.get_clock().now().to_msg()
+                    twist.publish(m)
+                    k += 1
+                    time.sleep(max(0.0, t0 + k * 0.01 - time.time()))
+                time.sleep(0.6 + 0.15)
+                a = position(ee[-1])
+                time.sleep(0.5)
+                b = position(ee[-1])
+                move = [y - x for x, y in zip(p0, b)]
+                along = sum(u * v for u, v in zip(move, axis))
+                across = max(0.0, sum(u * u for u in move) - along * along) ** 0.5
+                print(f"    twist over rclpy in {frame}: moved {along * 100:.2f} cm along its y, {across * 1000:.1f} mm "
+                      f"across; {distance(a, b) * 1000:.3f} mm in 0.5 s once stopped")
+                assert abs(along - 0.10) < 0.01 and across < 0.01, (frame, move)
+                assert distance(a, b) < 0.5e-3, (frame, distance(a, b))
             assert any(e.data.startswith("servo_started mode=twist") for e in events), [e.data for e in events]
             assert any(e.data.startswith("servo_stopped") for e in events), [e.data for e in events]
 
