@@ -1000,6 +1000,7 @@ impl Controller {
             self.last_cmd.fill(0.0);
             self.servo_driving = false;
             self.twist_ref.twist = [0.0; 6];
+            self.twist_ref.feedforward = [0.0; 6];
             self.twist_ref.stop();
             self.jog_ref.qdot.fill(0.0);
             self.jog_ref.stop();
@@ -1052,7 +1053,7 @@ impl Controller {
             Drive::Twist => {
                 self.twist_ref
                     .step(dt, self.servo_driving, &options.limits, &tip);
-                Reference::Pose(self.twist_ref.pose, self.twist_ref.twist)
+                Reference::Pose(self.twist_ref.pose, self.twist_ref.feedforward)
             }
             Drive::Jog => {
                 self.jog_ref.step(

@@ -13,10 +13,14 @@
 //! `max_joint_acceleration`, and its σ̇_d those velocities. Joints not named in a jog are held.
 //!
 //! **Lead.** When a safety task holds the arm, the tip stops while the reference would go on.
-//! Both references are kept within a lead of where the arm is ([`MAX_LEAD_M`], [`MAX_LEAD_RAD`],
-//! [`MAX_JOG_LEAD_RAD`]): along a blocked direction the arm waits at the safety threshold, and
-//! when the block clears, or the command ends, it does not jump to catch up a reference that ran
-//! away. In free motion the feed-forward keeps the error far below the lead, which never acts.
+//! A reference step that would take it farther than the lead from where the arm is
+//! ([`MAX_LEAD_M`], [`MAX_LEAD_RAD`], [`MAX_JOG_LEAD_RAD`]) loses its part along the lead, and
+//! so does the feed-forward: along a blocked direction the arm waits at the safety threshold
+//! while the rest of the command goes on, and when the block clears it does not jump to a
+//! reference that ran away. The reference is never dragged towards the arm: a tip pushed off it
+//! (by an obstacle, or the spurious motion a null-space projection gives the lower task) is
+//! pulled back by the closed-loop term, not followed. In free motion the feed-forward keeps the
+//! error far below the lead, which never acts.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
@@ -105,8 +109,10 @@ pub fn largest_change(cmd: &[f64], prev: &[f64]) -> f64 {
 pub struct TwistReference {
     /// σ_d, in the base frame.
     pub pose: Isometry3<f64>,
-    /// σ̇_d = `[v; ω]` in the base frame, as it ramps towards the command.
+    /// `[v; ω]` in the base frame, as it ramps towards the command.
     pub twist: [f64; 6],
+    /// σ̇_d: what of `twist` moved σ_d at the last step (its part along a full lead removed).
+    pub feedforward: [f64; 6],
     /// The last command, in its frame.
     command: [f64; 6],
     frame: TwistFrame,
@@ -119,6 +125,7 @@ impl TwistReference {
         Self {
             pose,
             twist,
+            feedforward: twist,
             command: [0.0; 6],
             frame: TwistFrame::Base,
         }
@@ -140,8 +147,8 @@ impl TwistReference {
         self.twist.iter().all(|v| *v == 0.0) && self.command.iter().all(|v| *v == 0.0)
     }
 
-    /// Advance by `dt` towards the command (`driving` false: towards rest), within `limits`,
-    /// and keep σ_d within the lead of `tip`.
+    /// Advance by `dt` towards the command (`driving` false: towards rest), within `limits`;
+    /// the step keeps σ_d within the lead of `tip` (see the module docs).
     pub fn step(&mut self, dt: f64, driving: bool, limits: &TwistLimits, tip: &Isometry3<f64>) {
         let mut target = [0.0; 6];
         if driving {
@@ -160,30 +167,41 @@ impl TwistReference {
         let (lin, ang) = self.twist.split_at_mut(3);
         ramp(lin, &target[..3], limits.linear_acceleration * dt);
         ramp(ang, &target[3..], limits.angular_acceleration * dt);
-        let v = Vector3::new(self.twist[0], self.twist[1], self.twist[2]);
-        let w = Vector3::new(self.twist[3], self.twist[4], self.twist[5]);
+        let lead = self.pose.translation.vector - tip.translation.vector;
+        let v = within_lead(
+            Vector3::new(self.twist[0], self.twist[1], self.twist[2]),
+            lead,
+            dt,
+            MAX_LEAD_M,
+        );
+        let turn = (self.pose.rotation * tip.rotation.inverse()).scaled_axis();
+        let w = within_lead(
+            Vector3::new(self.twist[3], self.twist[4], self.twist[5]),
+            turn,
+            dt,
+            MAX_LEAD_RAD,
+        );
+        self.feedforward = [v.x, v.y, v.z, w.x, w.y, w.z];
         let p = self.pose.translation.vector + v * dt;
         let r = UnitQuaternion::from_scaled_axis(w * dt) * self.pose.rotation;
-        self.pose = leash(Isometry3::from_parts(Translation3::from(p), r), tip);
+        self.pose = Isometry3::from_parts(Translation3::from(p), r);
     }
 }
 
-/// `pose` brought back within [`MAX_LEAD_M`] and [`MAX_LEAD_RAD`] of `tip`.
-fn leash(pose: Isometry3<f64>, tip: &Isometry3<f64>) -> Isometry3<f64> {
-    let lead = pose.translation.vector - tip.translation.vector;
+/// The rate `v` without its part along `lead` (the reference's offset from the arm) where a
+/// step of `dt` would take the lead past `max`: the reference slides along the lead's sphere
+/// instead of going farther out.
+fn within_lead(v: Vector3<f64>, lead: Vector3<f64>, dt: f64, max: f64) -> Vector3<f64> {
+    if (lead + v * dt).norm() <= max {
+        return v;
+    }
     let n = lead.norm();
-    let p = if n > MAX_LEAD_M {
-        tip.translation.vector + lead * (MAX_LEAD_M / n)
-    } else {
-        pose.translation.vector
-    };
-    let angle = tip.rotation.angle_to(&pose.rotation);
-    let r = if angle > MAX_LEAD_RAD {
-        tip.rotation.slerp(&pose.rotation, MAX_LEAD_RAD / angle)
-    } else {
-        pose.rotation
-    };
-    Isometry3::from_parts(Translation3::from(p), r)
+    if n < 1e-12 {
+        // Farther than the lead in one step from the arm itself: only the lead's worth.
+        return v * (max / (v.norm() * dt));
+    }
+    let u = lead / n;
+    v - u * v.dot(&u).max(0.0)
 }
 
 /// The reference a joint jog drives: σ_d and σ̇_d of the joint-velocity task. Sized at setup.
@@ -234,7 +252,7 @@ impl JogReference {
 
     /// Advance by `dt` towards the command (`driving` false: towards rest), each joint within
     /// `v_max` and the change within `a_max` (direction-preserving, as the command's limit), and
-    /// keep σ_d within [`MAX_JOG_LEAD_RAD`] of `q`.
+    /// keep σ_d within [`MAX_JOG_LEAD_RAD`] of `q` (see the module docs).
     pub fn step(
         &mut self,
         dt: f64,
@@ -267,8 +285,15 @@ impl JogReference {
             }
             None => self.qdot.copy_from_slice(target),
         }
-        for ((r, v), q) in self.q.iter_mut().zip(&self.qdot).zip(q) {
-            *r = (*r + v * dt).clamp(q - MAX_JOG_LEAD_RAD, q + MAX_JOG_LEAD_RAD);
+        // A joint whose reference is a full lead from it, and would go farther, waits (its
+        // feed-forward too); one pushed off its reference is pulled back, not followed.
+        for ((r, v), q) in self.q.iter_mut().zip(self.qdot.iter_mut()).zip(q) {
+            let next = *r + *v * dt;
+            if (next - q).abs() > MAX_JOG_LEAD_RAD && (next - q).abs() > (*r - q).abs() {
+                *v = 0.0;
+            } else {
+                *r = next;
+            }
         }
     }
 }
@@ -329,9 +354,27 @@ mod tests {
         }
         assert!((r.twist[0] - L.linear_speed).abs() < 1e-12);
         assert!((r.twist[5] - L.angular_speed).abs() < 1e-12);
-        // The tip never moved: the reference waits within the lead.
-        assert!((r.pose.translation.vector.norm() - MAX_LEAD_M).abs() < 1e-12);
-        assert!((r.pose.rotation.angle() - MAX_LEAD_RAD).abs() < 1e-9);
+        // The tip never moved: the reference waits within the lead, and its feed-forward along
+        // it is gone.
+        let lead = r.pose.translation.vector.norm();
+        assert!(
+            lead <= MAX_LEAD_M + 1e-12 && lead > MAX_LEAD_M - 0.1 * 0.01,
+            "{lead}"
+        );
+        let angle = r.pose.rotation.angle();
+        assert!(
+            angle <= MAX_LEAD_RAD + 1e-9 && angle > MAX_LEAD_RAD - 0.5 * 0.01,
+            "{angle}"
+        );
+        assert!(r.feedforward[0].abs() < 1e-12 && r.feedforward[5].abs() < 1e-12);
+        // A component across the lead goes on.
+        r.command([1.0, 0.05, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base);
+        r.step(0.01, true, &L, &tip);
+        assert!(
+            r.feedforward[1] > 0.0 && r.feedforward[0].abs() < 1e-12,
+            "{:?}",
+            r.feedforward
+        );
     }
 
     #[test]

@@ -393,3 +393,54 @@ fn an_acceleration_limit_the_joint_limit_band_cannot_brake_in_is_refused_with_th
     let free = common::changed(&cfg, "max_joint_acceleration", Value::DoubleArray(vec![]));
     assert!(free.node.max_joint_acceleration.is_none());
 }
+
+/// Drive a twist out towards the edge of the workspace for `seconds`; (smallest w, seconds the
+/// manipulability task was active, the tip's sag along −z over the last second [m/s]).
+fn twist_out_to_the_boundary(seconds: f64) -> (f64, f64, f64) {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    let k = cfg
+        .hierarchy
+        .levels
+        .iter()
+        .position(|l| l.name() == "manipulability")
+        .unwrap();
+    let p = arm.tip().translation.vector;
+    let out = Vector3::new(p.x, p.y, 0.0).normalize() * 0.06;
+    let (mut min_w, mut active, mut z) = (f64::INFINITY, 0, vec![]);
+    for _ in 0..(seconds / DT) as usize {
+        let t = arm.t;
+        arm.c
+            .twist([out.x, out.y, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base, t)
+            .unwrap();
+        arm.tick();
+        min_w = min_w.min(arm.c.output().value[k]);
+        active += usize::from(arm.c.output().active[k]);
+        z.push(arm.tip().translation.vector.z);
+    }
+    let sag = z[z.len() - 101] - z[z.len() - 1];
+    (min_w, active as f64 * DT, sag)
+}
+
+/// A twist out towards the edge of the workspace: the manipulability task activates and holds
+/// w at its safety threshold (no pass, no global halt of the command).
+#[test]
+fn a_twist_into_a_singularity_is_held_by_the_manipulability_task() {
+    let (min_w, active_s, sag) = twist_out_to_the_boundary(14.0);
+    eprintln!("singularity: w min {min_w:.5} (safety 0.005), manipulability active {active_s:.2} s, tip sag {sag:.3} m/s");
+    assert!(
+        active_s > 1.0,
+        "the twist should reach the manipulability task"
+    );
+    assert!(min_w > 0.005 - 2e-4, "w fell to {min_w}");
+}
+
+/// Found, not fixed: held at the boundary with NSB, the pose task's damped inverse pushes into
+/// the singular (radial) direction, and what of it passes the manipulability task's projector
+/// moves the tip sideways: it sags at 9 cm/s, and 4 cm more in the 3 s after the twist stops.
+#[test]
+#[ignore = "BUG: NSB at the workspace boundary: the operational task leaks through the manipulability projector, the tip sags 9 cm/s"]
+fn held_at_the_workspace_boundary_the_tip_does_not_sag() {
+    let (_, _, sag) = twist_out_to_the_boundary(14.0);
+    assert!(sag.abs() < 0.005, "the tip sags {sag} m/s");
+}
