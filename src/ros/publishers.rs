@@ -126,7 +126,12 @@ impl Publishers {
                 let mut pending_levels = None;
                 let injected = fault::injected();
                 let started = Instant::now();
+                let mut trimmed = Instant::now();
                 while let Ok(out) = queue.recv() {
+                    if trimmed.elapsed() >= super::realtime::RELEASE_FREE_MEMORY_EVERY {
+                        trimmed = Instant::now();
+                        super::realtime::release_free_memory();
+                    }
                     match out {
                         Out::Command(v, computed, state_at) => {
                             maybe_panic(injected, Fault::PanicPublisher, started.elapsed());

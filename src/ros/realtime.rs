@@ -115,3 +115,28 @@ pub fn lock_memory() -> Result<(), String> {
         format!("lock_memory: mlockall refused ({e}); memory stays pageable (raise memlock in /etc/security/limits.conf)")
     })
 }
+
+/// How often the publisher thread hands the allocator's free pages back to the OS.
+pub const RELEASE_FREE_MEMORY_EVERY: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// Hand the allocator's free pages back to the OS (glibc's `malloc_trim(0)`), off the control
+/// thread. Why: over a soak at 1 kHz the node's live heap is flat (5.4–6.0 MB over 15 min,
+/// heaptrack) while its RSS rose 1.5 MB an hour: the publisher and DDS threads allocate and
+/// free messages every cycle in glibc's per-thread arenas, which keep the freed pages. The
+/// control thread does not allocate, so it never waits on the arena locks this takes.
+/// Elsewhere than glibc it does nothing. The crate's one FFI call, hence its one `unsafe` block
+/// outside the benchmark's counting allocator.
+#[allow(unsafe_code)]
+pub fn release_free_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn malloc_trim(pad: usize) -> std::os::raw::c_int;
+        }
+        // SAFETY: malloc_trim has no preconditions: it takes each arena's lock itself and only
+        // returns pages no allocation uses.
+        unsafe {
+            malloc_trim(0);
+        }
+    }
+}
