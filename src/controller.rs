@@ -25,13 +25,15 @@
 //!   running path, which is dropped ([`Event::PathDropped`]); a goal takes over from servoing.
 //!   After `incoming_command_timeout` without a command the reference decelerates to rest and
 //!   holds ([`Event::ServoStopped`]).
-//! - **Pause, resume, cancel**: a pause slows the path's clock to a stop within the path's own
-//!   acceleration (and a servo reference to rest) and keeps the queue; a cancel drops the queue
+//! - **Pause, resume, cancel**: a pause slows the path's clock to a stop within 1.5 times the
+//!   path's own acceleration bound (and a servo reference to rest) and keeps the queue; a cancel drops the queue
 //!   and the servo command, and the reference comes to rest from where it is.
 //! - **Acceleration limit** (`max_joint_acceleration`): after the velocity saturation, the change
 //!   of the command is scaled (one factor for all joints, keeping its direction) to within
 //!   a_i·dt. It holds on a path replace, a switch, servo start and stop, a pause, and at a
-//!   joint-limit task's activation (the configuration refuses a band its joint cannot brake in).
+//!   joint-limit task's activation (the configuration refuses a band its joint cannot brake in;
+//!   a joint whose joint-limit task is active is limited on its own, so it brakes at its full
+//!   a_i and not slower for another joint's sake).
 //!   While any other set-based task (a distance, manipulability) is active, whose σ has no such
 //!   bound, it yields: that task's command goes out as the solver gives it. A safety stop
 //!   (stale or bad state) is not limited.
@@ -271,6 +273,9 @@ pub struct Prepared {
     /// Set-based levels (bit k: level k, k < 64) the acceleration limit yields to while they
     /// are active: all but joint limits.
     yield_to: u64,
+    /// The joint-limit levels and their joints: while one is active its joint brakes on its
+    /// own ([`servo::limit_acceleration`]).
+    joint_limits: Vec<(usize, usize)>,
 }
 
 impl Prepared {
@@ -318,6 +323,16 @@ impl Prepared {
                     && !matches!(l.task(), Task::JointPosition(_))
             })
             .fold(0u64, |m, (k, _)| m | 1 << k);
+        let joint_limits = solver
+            .hierarchy()
+            .levels
+            .iter()
+            .enumerate()
+            .filter_map(|(k, l)| match (l.role(), l.task()) {
+                (Role::SetBased(_), Task::JointPosition(t)) => Some((k, t.joint())),
+                _ => None,
+            })
+            .collect();
         let Some(op_level) = solver
             .hierarchy()
             .levels
@@ -346,6 +361,7 @@ impl Prepared {
             velocity_limits: cfg.params.velocity_limits.clone(),
             acceleration: cfg.node.max_joint_acceleration.clone(),
             yield_to,
+            joint_limits,
             solver,
         })
     }
@@ -372,6 +388,14 @@ impl Prepared {
             let _ = self.solver.set_target(k, Target::Joints(target), &r.qdot);
         }
         self.solver.step(q, &mut self.out)
+    }
+
+    /// The joints whose joint-limit level is active (bit i: joint i).
+    fn braking_joints(&self) -> u64 {
+        self.joint_limits
+            .iter()
+            .filter(|(k, j)| self.out.active[*k] && *j < 64)
+            .fold(0u64, |m, (_, j)| m | 1 << j)
     }
 
     /// Bit mask of the active levels (k < 64).
@@ -466,8 +490,33 @@ pub struct Controller {
     warp: f64,
     /// Largest change of a joint's command at the last tick [rad/s].
     command_change: f64,
-    /// An event of an input or of a tick that had another: sent at the next tick.
-    pending: Option<Event>,
+    /// Events of inputs, or of a tick that had another: sent one per tick, oldest first.
+    pending: Pending,
+}
+
+/// A few events waiting for their tick, without allocating (inputs between two ticks rarely
+/// make more than two; a fifth drops the oldest).
+#[derive(Debug, Default)]
+struct Pending {
+    slots: [Option<Event>; 4],
+}
+
+impl Pending {
+    fn push(&mut self, e: Event) {
+        if self.slots[3].is_some() {
+            self.slots.rotate_left(1);
+            self.slots[3] = None;
+        }
+        if let Some(free) = self.slots.iter_mut().find(|s| s.is_none()) {
+            *free = Some(e);
+        }
+    }
+
+    fn pop(&mut self) -> Option<Event> {
+        let e = self.slots[0].take();
+        self.slots.rotate_left(1);
+        e
+    }
 }
 
 /// How the tip's approach to the pending waypoint goes, once the reference is there.
@@ -533,7 +582,7 @@ impl Controller {
             paused: false,
             warp: 1.0,
             command_change: 0.0,
-            pending: None,
+            pending: Pending::default(),
         })
     }
 
@@ -744,6 +793,11 @@ impl Controller {
                 _ => self.active.out.tip,
             };
             self.set_drive(Drive::Path);
+            // The servo command is over: no timeout of it later, and the next one starts anew.
+            self.servo_driving = false;
+            self.timed_out = false;
+            self.twist_ref.stop();
+            self.jog_ref.stop();
             self.traj.replace(here);
             self.goal = Approach::at(self.traj.next_index());
             self.path_active = false;
@@ -794,14 +848,31 @@ impl Controller {
     fn drop_path(&mut self) -> (Isometry3<f64>, [f64; 6], Option<Event>) {
         let s = self.traj.sample(self.traj_time);
         let twist = s.twist.map(|v| v * self.warp);
-        let event = self.path_active.then_some(Event::PathDropped {
-            index: self.goal.index,
-        });
+        // A path whose last waypoint was just reached is done, not dropped.
+        let event = if self.done_pending {
+            Some(self.path_done())
+        } else {
+            self.path_active.then_some(Event::PathDropped {
+                index: self.goal.index,
+            })
+        };
         self.traj.replace(s.pose);
         self.goal = Approach::at(self.traj.next_index());
         self.path_active = false;
         self.done_pending = false;
         (s.pose, twist, event)
+    }
+
+    /// The path is over: [`Event::PathDone`] with its figures.
+    fn path_done(&mut self) -> Event {
+        self.done_pending = false;
+        self.path_active = false;
+        let tip = self.active.out.tip.translation.vector;
+        Event::PathDone {
+            rms_error_m: (self.sum_sq / self.samples.max(1) as f64).sqrt(),
+            max_error_m: self.max_err,
+            final_error_m: (self.traj.final_pose().translation.vector - tip).norm(),
+        }
     }
 
     /// Check a servo input before taking it.
@@ -827,7 +898,9 @@ impl Controller {
         // The path event first; the start follows at the next tick.
         match (dropped, started) {
             (Some(d), s) => {
-                self.pending = s.or(self.pending.take());
+                if let Some(s) = s {
+                    self.pending.push(s);
+                }
                 Some(d)
             }
             (None, s) => s,
@@ -912,7 +985,7 @@ impl Controller {
         }
         self.paused = true;
         self.servo_driving = false;
-        self.pending = Some(Event::Paused);
+        self.pending.push(Event::Paused);
         true
     }
 
@@ -923,7 +996,7 @@ impl Controller {
             return false;
         }
         self.paused = false;
-        self.pending = Some(Event::Resumed);
+        self.pending.push(Event::Resumed);
         true
     }
 
@@ -931,6 +1004,10 @@ impl Controller {
     /// it is (within the acceleration limits) and holds. A pause stays. Returns the number of
     /// waypoints dropped.
     pub fn cancel(&mut self) -> usize {
+        if self.done_pending {
+            let done = self.path_done();
+            self.pending.push(done);
+        }
         let dropped = if self.path_active {
             self.traj.next_index().saturating_sub(self.goal.index)
         } else {
@@ -948,15 +1025,17 @@ impl Controller {
         self.twist_ref.stop();
         self.servo_driving = false;
         self.timed_out = false;
-        self.pending = Some(Event::Cancelled { dropped });
+        self.pending.push(Event::Cancelled { dropped });
         dropped
     }
 
-    /// The pause ramp of the path clock: the time from full rate to rest [s], the longer of the
-    /// path's own speed-to-rest times.
+    /// The pause ramp of the path clock: the time from full rate to rest [s], twice the longer
+    /// of the path's own speed-to-rest times. The reference's acceleration while the clock
+    /// slows is σ̈·τ̇² + σ̇·τ̈: the path's own (at most a) and the slowing's (at most v/T = a/2),
+    /// so at most 1.5 times the path's bound.
     fn warp_time(&self) -> f64 {
         let l = self.active.options.limits;
-        (l.linear_speed / l.linear_acceleration)
+        2.0 * (l.linear_speed / l.linear_acceleration)
             .max(l.angular_speed / l.angular_acceleration)
             .max(1e-3)
     }
@@ -968,7 +1047,7 @@ impl Controller {
         // One event per tick: one that waited goes out at the next.
         match event {
             Some(e) => Some(e),
-            None => self.pending.take(),
+            None => self.pending.pop(),
         }
     }
 
@@ -1025,7 +1104,7 @@ impl Controller {
         if self.servo_driving && t - self.servo_at > options.command_timeout_s {
             self.servo_driving = false;
             self.timed_out = true;
-            self.pending = Some(Event::ServoStopped {
+            self.pending.push(Event::ServoStopped {
                 timeout_s: options.command_timeout_s,
             });
         }
@@ -1104,7 +1183,9 @@ impl Controller {
         // limit: those bands are validated) is active: that task's command goes out as it is.
         let safety_acts = self.active.active_mask() & self.active.yield_to != 0;
         self.command_change = match &self.active.acceleration {
-            Some(a) if !safety_acts => servo::limit_acceleration(cmd, &self.last_cmd, a, dt),
+            Some(a) if !safety_acts => {
+                servo::limit_acceleration(cmd, &self.last_cmd, a, dt, self.active.braking_joints())
+            }
             _ => servo::largest_change(cmd, &self.last_cmd),
         };
         if matches!(event, Some(Event::SwitchDone)) {
@@ -1129,14 +1210,7 @@ impl Controller {
             return event;
         }
         if self.done_pending {
-            self.done_pending = false;
-            self.path_active = false;
-            let final_error_m = (self.traj.final_pose().translation.vector - tip).norm();
-            return Some(Event::PathDone {
-                rms_error_m: (self.sum_sq / self.samples.max(1) as f64).sqrt(),
-                max_error_m: self.max_err,
-                final_error_m,
-            });
+            return Some(self.path_done());
         }
         // Paused, a waypoint is neither reached late nor blocked: nothing moves on purpose.
         if self.paused {

@@ -78,19 +78,35 @@ fn clamp_norm(v: &mut [f64], max: f64) {
 /// s ∈ [0, 1] that keeps every joint's change within `a_max[i]·dt`. One scale for all joints
 /// keeps the direction of the change, as the velocity saturation keeps the direction of q̇. It
 /// comes after that saturation, and a convex combination of two saturated commands is within
-/// the velocity limits too. Returns the largest change of a joint after the limit [rad/s].
-pub fn limit_acceleration(cmd: &mut [f64], prev: &[f64], a_max: &[f64], dt: f64) -> f64 {
+/// the velocity limits too.
+///
+/// Joints in `braking` (bit i: joint i; those whose joint-limit task is active) are left out of
+/// the shared scale and limited one by one: each brakes at its own a_i, as the configuration's
+/// braking check assumes (v²/2a_i), and not slower because another joint's change is larger.
+/// Returns the largest change of a joint after the limit [rad/s].
+pub fn limit_acceleration(
+    cmd: &mut [f64],
+    prev: &[f64],
+    a_max: &[f64],
+    dt: f64,
+    braking: u64,
+) -> f64 {
+    let own = |i: usize| i < 64 && braking & (1 << i) != 0;
     let mut s: f64 = 1.0;
-    for ((c, p), a) in cmd.iter().zip(prev).zip(a_max) {
+    for (i, ((c, p), a)) in cmd.iter().zip(prev).zip(a_max).enumerate() {
         let change = (c - p).abs();
         let allowed = a * dt;
-        if change > allowed {
+        if !own(i) && change > allowed {
             s = s.min(allowed / change);
         }
     }
     let mut largest = 0.0f64;
-    for (c, p) in cmd.iter_mut().zip(prev) {
-        *c = p + s * (*c - p);
+    for (i, ((c, p), a)) in cmd.iter_mut().zip(prev).zip(a_max).enumerate() {
+        *c = if own(i) {
+            p + (*c - p).clamp(-a * dt, a * dt)
+        } else {
+            p + s * (*c - p)
+        };
         largest = largest.max((*c - p).abs());
     }
     largest
@@ -190,7 +206,9 @@ impl TwistReference {
 
 /// The rate `v` without its part along `lead` (the reference's offset from the arm) where a
 /// step of `dt` would take the lead past `max`: the reference slides along the lead's sphere
-/// instead of going farther out.
+/// instead of going farther out, and a sideways step that would still lengthen the lead (by its
+/// square) is brought back onto the sphere of radius max(|lead|, `max`), so the lead never
+/// creeps.
 fn within_lead(v: Vector3<f64>, lead: Vector3<f64>, dt: f64, max: f64) -> Vector3<f64> {
     if (lead + v * dt).norm() <= max {
         return v;
@@ -201,7 +219,14 @@ fn within_lead(v: Vector3<f64>, lead: Vector3<f64>, dt: f64, max: f64) -> Vector
         return v * (max / (v.norm() * dt));
     }
     let u = lead / n;
-    v - u * v.dot(&u).max(0.0)
+    let sideways = v - u * v.dot(&u).max(0.0);
+    let reach = n.max(max);
+    let next = lead + sideways * dt;
+    let m = next.norm();
+    if m <= reach {
+        return sideways;
+    }
+    (next * (reach / m) - lead) / dt
 }
 
 /// The reference a joint jog drives: σ_d and σ̇_d of the joint-velocity task. Sized at setup.
@@ -288,6 +313,12 @@ impl JogReference {
         // A joint whose reference is a full lead from it, and would go farther, waits (its
         // feed-forward too); one pushed off its reference is pulled back, not followed.
         for ((r, v), q) in self.q.iter_mut().zip(self.qdot.iter_mut()).zip(q) {
+            // The reference is within a lead of the joint, so more than π between them is a
+            // driver that wraps a continuous joint: follow the wrap, not a turn back.
+            let gap = *r - q;
+            if gap.abs() > std::f64::consts::PI {
+                *r -= (gap / std::f64::consts::TAU).round() * std::f64::consts::TAU;
+            }
             let next = *r + *v * dt;
             if (next - q).abs() > MAX_JOG_LEAD_RAD && (next - q).abs() > (*r - q).abs() {
                 *v = 0.0;
@@ -313,7 +344,7 @@ mod tests {
     fn the_acceleration_limit_keeps_the_direction_of_the_change() {
         let prev = [0.1, -0.2, 0.0];
         let mut cmd = [0.5, -0.2, -0.4];
-        let largest = limit_acceleration(&mut cmd, &prev, &[1.0, 1.0, 2.0], 0.01);
+        let largest = limit_acceleration(&mut cmd, &prev, &[1.0, 1.0, 2.0], 0.01, 0);
         // Joint 0 wants 0.4 of change, allowed 0.01: s = 0.025; joint 2 then changes 0.01 (≤ 0.02).
         assert!((cmd[0] - 0.11).abs() < 1e-12);
         assert!((cmd[1] + 0.2).abs() < 1e-12);
@@ -321,7 +352,15 @@ mod tests {
         assert!((largest - 0.01).abs() < 1e-12);
         // Within the limit: unchanged.
         let mut small = [0.105, -0.2, 0.0];
-        limit_acceleration(&mut small, &prev, &[1.0, 1.0, 2.0], 0.01);
+        limit_acceleration(&mut small, &prev, &[1.0, 1.0, 2.0], 0.01, 0);
+        // Joint 0 braking on its own: it changes by its a·dt, the others keep their whole change
+        // (joint 2 within its limit).
+        let mut braking = [0.5, -0.2, -0.015];
+        limit_acceleration(&mut braking, &prev, &[1.0, 1.0, 2.0], 0.01, 0b1);
+        assert!(
+            (braking[0] - 0.11).abs() < 1e-12 && (braking[2] + 0.015).abs() < 1e-12,
+            "{braking:?}"
+        );
         assert_eq!(small, [0.105, -0.2, 0.0]);
     }
 
@@ -375,6 +414,34 @@ mod tests {
             "{:?}",
             r.feedforward
         );
+    }
+
+    #[test]
+    fn a_sideways_twist_against_a_full_lead_does_not_creep() {
+        let mut r = TwistReference::new(Isometry3::identity(), [0.0; 6]);
+        let tip = Isometry3::identity();
+        r.command([0.1, 0.0, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base);
+        for _ in 0..100 {
+            r.step(0.01, true, &L, &tip);
+        }
+        r.command([0.0, 0.1, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base);
+        for _ in 0..6000 {
+            r.step(0.01, true, &L, &tip);
+        }
+        let lead = r.pose.translation.vector.norm();
+        assert!(lead <= MAX_LEAD_M + 1e-12, "the lead crept to {lead}");
+    }
+
+    #[test]
+    fn a_jog_follows_a_driver_that_wraps_a_continuous_joint() {
+        let mut j = JogReference::new(1);
+        let near_pi = 3.1;
+        j.start(&[near_pi], &[0.0]);
+        j.command(&[0.3]);
+        // The joint went past π and the driver reports it wrapped.
+        let wrapped = near_pi + 0.003 - std::f64::consts::TAU;
+        j.step(0.01, true, &[0.6], None, &[wrapped]);
+        assert!((j.q[0] - wrapped).abs() < 0.01, "{}", j.q[0]);
     }
 
     #[test]

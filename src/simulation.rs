@@ -326,6 +326,14 @@ pub fn simulate(
             matches!(l.role(), Role::SetBased(_)) && !matches!(l.task(), Task::JointPosition(_))
         })
         .collect();
+    // The joint of each joint-limit level: while active it brakes on its own.
+    let limit_joint: Vec<Option<usize>> = levels
+        .iter()
+        .map(|l| match (l.role(), l.task()) {
+            (Role::SetBased(_), Task::JointPosition(t)) if t.joint() < 64 => Some(t.joint()),
+            _ => None,
+        })
+        .collect();
     let mut prev_cmd = vec![0.0; cfg.model.dof()];
     let mut max_change = 0.0f64;
     for step in 0..=steps {
@@ -343,7 +351,11 @@ pub fn simulate(
         let safety_acts = (0..nl).any(|k| out.active[k] && yields[k]);
         max_change = max_change.max(match (&cfg.node.max_joint_acceleration, safety_acts) {
             (Some(a), false) if ok => {
-                crate::servo::limit_acceleration(&mut out.qdot, &prev_cmd, a, dt)
+                let braking = (0..nl)
+                    .filter(|&k| out.active[k])
+                    .filter_map(|k| limit_joint[k])
+                    .fold(0u64, |m, j| m | 1 << j);
+                crate::servo::limit_acceleration(&mut out.qdot, &prev_cmd, a, dt, braking)
             }
             _ => crate::servo::largest_change(&out.qdot, &prev_cmd),
         });

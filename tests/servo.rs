@@ -444,3 +444,68 @@ fn held_at_the_workspace_boundary_the_tip_does_not_sag() {
     let (_, _, sag) = twist_out_to_the_boundary(14.0);
     assert!(sag.abs() < 0.005, "the tip sags {sag} m/s");
 }
+
+/// A goal ends the servo command: no `servo_stopped` for it later, and the next twist starts
+/// anew (`servo_started`). Inputs between two ticks all get their event (pause and cancel).
+#[test]
+fn a_goal_ends_the_servo_command_and_every_input_between_two_ticks_has_its_event() {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    let t = arm.t;
+    assert_eq!(
+        arm.c
+            .twist([0.0, 0.02, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base, t),
+        Ok(Some(Event::ServoStarted { jog: false }))
+    );
+    arm.tick();
+    arm.go([0.0, 0.0, 0.02]);
+    arm.run(1.0);
+    assert!(
+        !arm.has(|e| matches!(e, Event::ServoStopped { .. })),
+        "{:?}",
+        arm.events
+    );
+    let t = arm.t;
+    let started = arm
+        .c
+        .twist([0.0, 0.02, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base, t)
+        .unwrap();
+    assert!(
+        matches!(
+            started,
+            Some(Event::PathDropped { .. }) | Some(Event::ServoStarted { .. })
+        ),
+        "{started:?}"
+    );
+    arm.events.clear();
+    arm.c.pause();
+    arm.c.cancel();
+    arm.run(0.1);
+    assert!(arm.has(|e| matches!(e, Event::Paused)), "{:?}", arm.events);
+    assert!(
+        arm.has(|e| matches!(e, Event::Cancelled { .. })),
+        "{:?}",
+        arm.events
+    );
+}
+
+/// A twist right after the last waypoint was reached finds the path done, not dropped.
+#[test]
+fn a_twist_just_after_the_last_waypoint_finds_the_path_done() {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    arm.go([0.0, 0.03, 0.0]);
+    while !arm.has(|e| matches!(e, Event::WaypointReached { .. })) {
+        arm.tick();
+        assert!(arm.t < 10.0, "the waypoint was not reached");
+    }
+    let t = arm.t;
+    let e = arm
+        .c
+        .twist([0.0, 0.0, 0.01, 0.0, 0.0, 0.0], TwistFrame::Base, t)
+        .unwrap();
+    assert!(matches!(e, Some(Event::PathDone { .. })), "{e:?}");
+    arm.run(0.1);
+    assert!(!arm.has(|e| matches!(e, Event::PathDropped { .. })));
+    assert!(arm.has(|e| matches!(e, Event::ServoStarted { jog: false })));
+}

@@ -318,7 +318,16 @@ pub(crate) fn braking(
         let j = t.joint();
         let v = model.joints[j].velocity_limit;
         if !v.is_finite() {
-            continue;
+            return Err(err(
+                "node.max_joint_acceleration",
+                format!(
+                    "{} has no velocity limit, so its braking distance into level {:?} is unbounded; \
+                     give robot.velocity_limits.{}",
+                    model.joints[j].name,
+                    l.name(),
+                    model.joints[j].name
+                ),
+            ));
         }
         let needed = v * v / (2.0 * a[j]) + v * dt;
         let sides = [

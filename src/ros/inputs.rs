@@ -4,7 +4,7 @@
 //! `~/events` with the reason, and nothing queued changes.
 
 use std::collections::HashMap;
-use std::sync::mpsc::Sender;
+use std::sync::mpsc::{SyncSender, TrySendError};
 
 use futures::StreamExt;
 use nalgebra::{Quaternion as NQuaternion, UnitQuaternion};
@@ -150,13 +150,13 @@ pub fn jog_command(m: &JointJog, index: &HashMap<String, usize>) -> Result<Input
 }
 
 /// Read `sub` on tokio: each message parsed by `parse` into an [`Input`] for the control
-/// thread, or refused through `refuse` (to `~/events`) as `<refusal> topic=<topic>
+/// thread (a bounded queue: its slots are allocated once), or refused through `refuse` (to `~/events`) as `<refusal> topic=<topic>
 /// reason=<why>`. One reader for every input topic.
 pub(crate) fn spawn_reader<M>(
     sub: ros2_client::Subscription<M>,
     topic: &'static str,
     refusal: &'static str,
-    inputs: Sender<Input>,
+    inputs: SyncSender<Input>,
     refuse: impl Fn(String) + Send + 'static,
     parse: impl Fn(&M) -> Result<Input, String> + Send + 'static,
 ) where
@@ -168,7 +168,13 @@ pub(crate) fn spawn_reader<M>(
             let Ok((m, _)) = r else { continue };
             match parse(&m) {
                 Ok(input) => {
-                    let _ = inputs.send(input);
+                    // Bounded, so that the control thread never frees a channel block: a
+                    // reader that outruns it loses messages, and says so.
+                    if let Err(TrySendError::Full(_)) = inputs.try_send(input) {
+                        refuse(format!(
+                            "{refusal} topic={topic} reason=the control thread's input queue is full; this message is dropped"
+                        ));
+                    }
                 }
                 Err(reason) => refuse(format!("{refusal} topic={topic} reason={reason}")),
             }

@@ -37,6 +37,10 @@ pub const MAX_JOINTS: usize = 32;
 /// control thread without allocating).
 pub const MAX_LEVELS: usize = 32;
 
+/// Slots of the control thread's input queue (goals, servo commands, pause/resume/cancel):
+/// more than a second of servo commands at 100 Hz.
+pub const INPUT_QUEUE: usize = 256;
+
 /// The node's name.
 pub const NODE_NAME: &str = "ik_controller";
 
@@ -411,7 +415,9 @@ async fn run_with(
         at: None,
     }));
     let stop = Arc::new(AtomicBool::new(false));
-    let (goal_tx, goal_rx) = mpsc::channel::<Input>();
+    // Bounded: the slots are allocated here, so the control thread never frees a block of an
+    // unbounded channel as it receives.
+    let (goal_tx, goal_rx) = mpsc::sync_channel::<Input>(INPUT_QUEUE);
     let (out_tx, out_rx) = mpsc::sync_channel::<Out>(64);
     let params = Arc::new(Params {
         state: Mutex::new(ParamState::new(cfg.clone())),
@@ -604,16 +610,31 @@ async fn run_with(
                         "cancelled: the queue and the servo command are dropped; holding",
                     ),
                 };
-                let sent = input.is_none_or(|i| goal_tx.send(i).is_ok());
+                let refused = match input {
+                    None => None,
+                    Some(i) => match goal_tx.try_send(i) {
+                        Ok(()) => None,
+                        Err(mpsc::TrySendError::Full(_)) => {
+                            Some("the control thread's input queue is full: call again")
+                        }
+                        Err(mpsc::TrySendError::Disconnected(_)) => {
+                            Some("the control thread has stopped")
+                        }
+                    },
+                };
+                if refused.is_some() {
+                    // Not taken: the state the answer to the next call depends on stays.
+                    match service {
+                        Trigger::Pause => paused.store(false, Ordering::SeqCst),
+                        Trigger::Resume => paused.store(true, Ordering::SeqCst),
+                        Trigger::Cancel => {}
+                    }
+                }
                 Some(srv::encode(
                     format,
                     &TriggerResponse {
-                        success: sent,
-                        message: if sent {
-                            message.to_string()
-                        } else {
-                            "the control thread has stopped".to_string()
-                        },
+                        success: refused.is_none(),
+                        message: refused.unwrap_or(message).to_string(),
                     },
                 ))
             });
