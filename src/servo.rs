@@ -45,8 +45,8 @@ pub enum TwistFrame {
 pub use crate::trajectory::Limits as TwistLimits;
 
 /// Move `current` towards `target` by at most `max_step` in norm (the direction of the change is
-/// kept). Returns true when it got there.
-pub fn ramp(current: &mut [f64], target: &[f64], max_step: f64) -> bool {
+/// kept).
+pub fn ramp(current: &mut [f64], target: &[f64], max_step: f64) {
     let d2: f64 = current
         .iter()
         .zip(target)
@@ -57,7 +57,6 @@ pub fn ramp(current: &mut [f64], target: &[f64], max_step: f64) -> bool {
     for (c, t) in current.iter_mut().zip(target) {
         *c += s * (t - *c);
     }
-    s >= 1.0
 }
 
 /// Scale `v` so that its norm is at most `max` (its direction kept even where the squares of
@@ -156,11 +155,6 @@ impl TwistReference {
     /// Drop the command: the reference decelerates to rest at the next steps.
     pub fn stop(&mut self) {
         self.command = [0.0; 6];
-    }
-
-    /// True when σ̇_d is zero and no command drives it.
-    pub fn at_rest(&self) -> bool {
-        self.twist.iter().all(|v| *v == 0.0) && self.command.iter().all(|v| *v == 0.0)
     }
 
     /// Advance by `dt` towards the command (`driving` false: towards rest), within `limits`;
