@@ -8,6 +8,13 @@ setik node has to get right on a real ROS 2 client (rclpy Jazzy, rmw_fastrtps_cp
 - Discovery: a publisher used right after it is created loses what it sends until the node's
   subscription has matched it (durability is volatile). `wait_for_subscribers()` waits for the
   match, with a timeout and an error that says what to check.
+- Discovery is not symmetric: this side counts the node's subscription as matched as soon as it
+  has the node's announcement, while the node may not yet have this new publisher's. A sample
+  sent in that gap is dropped by the node's reader (a writer it does not know), and the reliable
+  writer repeats it only at its next heartbeat: 3 s later with Fast DDS's default. Measured over
+  rclpy → setik: a path sent right at the match reached the node 3 s late in 3 of 4 runs, and on
+  time in 5 of 5 with the settle. `wait_for_subscribers()` settles DISCOVERY_SETTLE_S
+  after the match.
 """
 
 import sys
@@ -21,8 +28,14 @@ class SetikScriptError(RuntimeError):
     """A script could not do its job; the message says what was missing and what to check."""
 
 
+# Time for the node to discover a publisher that has already matched its subscription [s] (see
+# the module docs).
+DISCOVERY_SETTLE_S = 0.5
+
+
 def wait_for_subscribers(node, publisher, timeout_s, what):
-    """Spin `node` until `publisher` has a matched subscription, else raise SetikScriptError."""
+    """Spin `node` until `publisher` has a matched subscription, then DISCOVERY_SETTLE_S more,
+    else raise SetikScriptError."""
     end = time.monotonic() + timeout_s
     while publisher.get_subscription_count() == 0:
         if time.monotonic() > end or not rclpy.ok():
@@ -30,6 +43,9 @@ def wait_for_subscribers(node, publisher, timeout_s, what):
                 f"no subscriber on {publisher.topic_name} after {timeout_s:g} s: is {what} running, "
                 "on the same ROS_DOMAIN_ID and discovery range?"
             )
+        rclpy.spin_once(node, timeout_sec=0.05)
+    settled = time.monotonic() + DISCOVERY_SETTLE_S
+    while time.monotonic() < settled and rclpy.ok():
         rclpy.spin_once(node, timeout_sec=0.05)
 
 

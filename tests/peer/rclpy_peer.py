@@ -22,6 +22,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 from harness import BIN, HOME, JOINTS, ROOT, Domains, Setik, rotate, run_tests  # noqa: E402
 
+sys.path.insert(0, os.path.join(ROOT, "launch_scripts"))
+import setik_rclpy  # noqa: E402
+
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
@@ -376,7 +379,10 @@ def test_publish_waypoints_and_print_events_as_a_user():
         reached = [x for x in out.lines if x.startswith("waypoint_reached")]
         assert len(reached) >= 3, out.lines  # the last waypoint is path_done
         rms = float(re.search(r"rms_error_m=([0-9.e-]+)", done[0]).group(1))
-        assert rms < 1e-3, done
+        # 0.08–0.44 mm in quiet runs; 1.07 mm once on a busy VM. Over DDS the tip lags by the
+        # speed times the joint-state latency (5 cm/s × 20 ms = 1 mm); a lost or late waypoint
+        # would be centimetres.
+        assert rms < 2e-3, done
         print(f"    case-1 square through publish_waypoints.py: path_done after {time.time() - t0:.1f} s, "
               f"RMS {rms * 1e3:.2f} mm")
         # The same file, one ~/waypoint each.
@@ -451,7 +457,7 @@ def test_goal_in_the_wrong_frame_is_rejected_over_rclpy():
             with Robot(c):
                 wait(lambda: ee, 20, "ee_pose")
                 pub = c.node.create_publisher(PoseStamped, "/ik_controller/waypoint", 10)
-                wait(lambda: pub.get_subscription_count() > 0, 10, "the node's ~/waypoint subscription")
+                wait_matched(pub, "the node's ~/waypoint subscription")
                 goal = copy.deepcopy(ee[-1])
                 goal.header.frame_id = "world"
                 pub.publish(goal)
@@ -464,6 +470,14 @@ def test_goal_in_the_wrong_frame_is_rejected_over_rclpy():
 # --- servoing and goal outcomes, as an rclpy teleop script and a user's `ros2 service call` ----
 
 BASE = "j2s7s300_link_base"
+
+
+def wait_matched(pub, what):
+    """Wait for `pub` to match the node's subscription, then let the node discover `pub` too, as
+    the project's scripts do (setik_rclpy.wait_for_subscribers): a sample sent before that is
+    dropped by the node and repeated only at Fast DDS's next heartbeat, 3 s later."""
+    wait(lambda: pub.get_subscription_count() > 0, 10, what)
+    time.sleep(setik_rclpy.DISCOVERY_SETTLE_S)
 
 
 def position(m):
@@ -494,7 +508,7 @@ def test_twist_pause_resume_cancel_over_rclpy():
             diag = c.collect(DiagnosticArray, "/diagnostics")
             wait(lambda: ee, 30, "ee_pose")
             twist = c.node.create_publisher(TwistStamped, "/ik_controller/delta_twist_cmds", 10)
-            wait(lambda: twist.get_subscription_count() > 0, 10, "the node's ~/delta_twist_cmds subscription")
+            wait_matched(twist, "the node's ~/delta_twist_cmds subscription")
             for frame in (BASE, "j2s7s300_end_effector"):
                 time.sleep(0.5)
                 p0 = position(ee[-1])
@@ -525,7 +539,7 @@ def test_twist_pause_resume_cancel_over_rclpy():
             assert any(e.data.startswith("servo_stopped") for e in events), [e.data for e in events]
 
             wp = c.node.create_publisher(PoseStamped, "/ik_controller/waypoint", 10)
-            wait(lambda: wp.get_subscription_count() > 0, 10, "the node's ~/waypoint subscription")
+            wait_matched(wp, "the node's ~/waypoint subscription")
             goal = copy.deepcopy(ee[-1])
             goal.pose.position.y -= 0.10
             wp.publish(goal)
@@ -578,7 +592,7 @@ def test_goal_blocked_names_the_elbow_task_over_rclpy():
             ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
             wait(lambda: ee, 30, "ee_pose")
             wp = c.node.create_publisher(PoseStamped, "/ik_controller/waypoint", 10)
-            wait(lambda: wp.get_subscription_count() > 0, 10, "the node's ~/waypoint subscription")
+            wait_matched(wp, "the node's ~/waypoint subscription")
             goal = copy.deepcopy(ee[-1])
             goal.pose.position.z -= 0.25
             t0 = time.time()
