@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 use setik::config::params::{Phase, Value};
 use setik::config::Config;
 use setik::controller::{Controller, Event};
-use setik::trajectory::Waypoint;
+use setik::trajectory::{GoalOptions, Waypoint};
 
 const DT: f64 = 0.01;
 
@@ -16,6 +16,8 @@ struct Arm {
     q: Vec<f64>,
     cmd: Vec<f64>,
     t: f64,
+    /// The tip at every tick (time, position).
+    trace: Vec<(f64, Vector3<f64>)>,
 }
 
 impl Arm {
@@ -25,7 +27,13 @@ impl Arm {
         let mut cmd = vec![0.0; q.len()];
         c.measurement(&q, 0.0).unwrap();
         c.tick(0.0, &mut cmd);
-        Self { c, q, cmd, t: 0.0 }
+        Self {
+            c,
+            q,
+            cmd,
+            t: 0.0,
+            trace: vec![],
+        }
     }
 
     fn tip(&self) -> Vector3<f64> {
@@ -63,6 +71,7 @@ impl Arm {
             if let Some(e) = self.c.tick(self.t, &mut self.cmd) {
                 events.push((self.t, e, self.tip()));
             }
+            self.trace.push((self.t, self.tip()));
         }
         events
     }
@@ -114,7 +123,7 @@ fn waypoints_are_reached_by_the_tip_within_the_tolerance() {
 
 /// Straight down from Home the elbow meets its safety threshold: the tip cannot get there. No
 /// waypoint_reached while it is farther than the tolerance; goal_blocked names the elbow's
-/// joint-limit task within goal_stall_s + 1 s of the reference's arrival; with `hold` the
+/// joint-limit task once the tip has stopped approaching for goal_stall_s; with `hold` the
 /// controller keeps the pose and sends it once.
 #[test]
 fn a_waypoint_beyond_the_elbow_limit_is_blocked_by_the_elbow_task() {
@@ -146,8 +155,30 @@ fn a_waypoint_beyond_the_elbow_limit_is_blocked_by_the_elbow_task() {
     let (t, index, task, error_m, distance) = blocked[0];
     assert_eq!(index, 0);
     assert_eq!(task, "joint_limits/j2s7s300_joint_4", "{blocked:?}");
+    // Stalled: over the stall_s before the event the tip came no more than 0.5 mm closer.
+    let err_at = |at: f64| {
+        let (_, p) = arm.trace.iter().find(|(tt, _)| *tt >= at - 1e-9).unwrap();
+        (p - target).norm()
+    };
+    let stall = cfg.node.goal.stall_s;
+    let window = arm
+        .trace
+        .iter()
+        .filter(|(tt, _)| *tt >= t - stall && *tt <= t);
+    let closest = window
+        .map(|(_, p)| (p - target).norm())
+        .fold(f64::INFINITY, f64::min);
     assert!(
-        t <= arrival + cfg.node.goal.stall_s + 1.0,
+        err_at(t - stall) - closest < GoalOptions::STALL_PROGRESS_M,
+        "blocked at {t} s while still approaching: {} m then {closest} m",
+        err_at(t - stall)
+    );
+    // Promptly: after the arrival the reachable part of the error decays as e^(−Kt) (eq. 4, K = 2
+    // for the position), so from 1 cm it makes less than 0.5 mm of progress per second within
+    // ln(10 mm / 0.25 mm)/K = 1.8 s; the event follows stall_s later.
+    let settle = (0.01_f64 / 0.00025).ln() / 2.0;
+    assert!(
+        t <= arrival + settle + stall,
         "blocked at {t} s; the reference arrived at {arrival} s"
     );
     assert!(error_m > 0.01 && (error_m - distance).abs() < 1e-9);

@@ -81,6 +81,7 @@ fn tip_of(model: &Model, q: &[f64]) -> Isometry3<f64> {
 fn params(model: &Model, composition: Composition, damping_max: f64) -> SolverParams {
     SolverParams {
         composition,
+        compensate_under_safety: false,
         damping: Damping {
             max: damping_max,
             threshold: 0.05,

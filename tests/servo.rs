@@ -394,11 +394,23 @@ fn an_acceleration_limit_the_joint_limit_band_cannot_brake_in_is_refused_with_th
     assert!(free.node.max_joint_acceleration.is_none());
 }
 
-/// Drive a twist out towards the edge of the workspace for `seconds`; (smallest w, seconds the
-/// manipulability task was active, the tip's sag along −z over the last second [m/s]).
-fn twist_out_to_the_boundary(seconds: f64) -> (f64, f64, f64) {
-    let cfg = setik::config::load_default().unwrap();
-    let mut arm = Arm::new(&cfg);
+/// What a twist out towards the edge of the workspace did: the smallest w, the seconds the
+/// manipulability task was active, the tip's largest speed while the twist ran, and how far the
+/// tip went in the 3 s after the last twist, and in the last second of those.
+struct AtTheBoundary {
+    min_w: f64,
+    active_s: f64,
+    max_speed: f64,
+    after_stop: f64,
+    last_second: f64,
+}
+
+/// The twist's speed [m/s].
+const OUTWARD: f64 = 0.06;
+
+/// Drive a twist out towards the edge of the workspace for `seconds`, then stop sending it.
+fn twist_out_to_the_boundary(cfg: &Config, seconds: f64) -> AtTheBoundary {
+    let mut arm = Arm::new(cfg);
     let k = cfg
         .hierarchy
         .levels
@@ -406,43 +418,87 @@ fn twist_out_to_the_boundary(seconds: f64) -> (f64, f64, f64) {
         .position(|l| l.name() == "manipulability")
         .unwrap();
     let p = arm.tip().translation.vector;
-    let out = Vector3::new(p.x, p.y, 0.0).normalize() * 0.06;
-    let (mut min_w, mut active, mut z) = (f64::INFINITY, 0, vec![]);
-    for _ in 0..(seconds / DT) as usize {
+    let out = Vector3::new(p.x, p.y, 0.0).normalize() * OUTWARD;
+    let (mut min_w, mut active, mut max_speed) = (f64::INFINITY, 0, 0.0_f64);
+    let mut tips = vec![p];
+    for i in 0..((seconds + 3.0) / DT).round() as usize {
         let t = arm.t;
-        arm.c
-            .twist([out.x, out.y, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base, t)
-            .unwrap();
+        let pushing = i < (seconds / DT).round() as usize;
+        if pushing {
+            arm.c
+                .twist([out.x, out.y, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base, t)
+                .unwrap();
+        }
         arm.tick();
         min_w = min_w.min(arm.c.output().value[k]);
         active += usize::from(arm.c.output().active[k]);
-        z.push(arm.tip().translation.vector.z);
+        let tip = arm.tip().translation.vector;
+        if pushing {
+            max_speed = max_speed.max((tip - tips[tips.len() - 1]).norm() / DT);
+        }
+        tips.push(tip);
     }
-    let sag = z[z.len() - 101] - z[z.len() - 1];
-    (min_w, active as f64 * DT, sag)
+    let n = tips.len() - 1;
+    let stop = n - (3.0 / DT).round() as usize;
+    AtTheBoundary {
+        min_w,
+        active_s: active as f64 * DT,
+        max_speed,
+        after_stop: (tips[n] - tips[stop]).norm(),
+        last_second: (tips[n] - tips[n - (1.0 / DT).round() as usize]).norm(),
+    }
 }
 
 /// A twist out towards the edge of the workspace: the manipulability task activates and holds
 /// w at its safety threshold (no pass, no global halt of the command).
 #[test]
 fn a_twist_into_a_singularity_is_held_by_the_manipulability_task() {
-    let (min_w, active_s, sag) = twist_out_to_the_boundary(14.0);
-    eprintln!("singularity: w min {min_w:.5} (safety 0.005), manipulability active {active_s:.2} s, tip sag {sag:.3} m/s");
+    let cfg = setik::config::load_default().unwrap();
+    let b = twist_out_to_the_boundary(&cfg, 14.0);
+    eprintln!(
+        "singularity: w min {:.5} (safety 0.005), manipulability active {:.2} s",
+        b.min_w, b.active_s
+    );
     assert!(
-        active_s > 1.0,
+        b.active_s > 1.0,
         "the twist should reach the manipulability task"
     );
-    assert!(min_w > 0.005 - 2e-4, "w fell to {min_w}");
+    assert!(b.min_w > 0.005 - 2e-4, "w fell to {}", b.min_w);
 }
 
-/// Found, not fixed: held at the boundary with NSB, the pose task's damped inverse pushes into
-/// the singular (radial) direction, and what of it passes the manipulability task's projector
-/// moves the tip sideways: it sags at 9 cm/s, and 4 cm more in the 3 s after the twist stops.
+/// Held at the boundary by the manipulability task, the tip goes no faster than the twist asks
+/// (it slides along the boundary by the twist's part tangential to it) and stops when the twist
+/// stops. With the paper's eq. (8) for the pose task it does not: the pose task's own velocity,
+/// damped at the singularity, is large along the direction that changes w; the manipulability
+/// task's projector takes that direction out only approximately (its gradient is not the pose
+/// Jacobian's singular vector), and what passes moves the tip sideways, faster than the twist
+/// and on after it stops. Compensated (`compensate_under_safety`, the Jaco² default), the pose
+/// task solves for what it can still do past the manipulability task.
 #[test]
-#[ignore = "BUG: NSB at the workspace boundary: the operational task leaks through the manipulability projector, the tip sags 9 cm/s"]
-fn held_at_the_workspace_boundary_the_tip_does_not_sag() {
-    let (_, _, sag) = twist_out_to_the_boundary(14.0);
-    assert!(sag.abs() < 0.005, "the tip sags {sag} m/s");
+fn held_at_the_workspace_boundary_the_tip_follows_the_twist_and_stops_with_it() {
+    let cfg = setik::config::load_default().unwrap();
+    assert!(cfg.params.compensate_under_safety);
+    let paper = common::changed(&cfg, "compensate_under_safety", Value::Bool(false));
+    assert!(!paper.params.compensate_under_safety);
+    let held = twist_out_to_the_boundary(&cfg, 14.0);
+    let nsb = twist_out_to_the_boundary(&paper, 14.0);
+    eprintln!(
+        "at the boundary, {OUTWARD} m/s twist: compensated max {:.4} m/s, {:.4} m in the 3 s after, {:.4} m in the last 1 s; \
+         eq. (8) max {:.4} m/s, {:.4} m after",
+        held.max_speed, held.after_stop, held.last_second, nsb.max_speed, nsb.after_stop
+    );
+    assert!(held.active_s > 1.0 && nsb.active_s > 1.0);
+    assert!(held.max_speed <= OUTWARD, "{} m/s", held.max_speed);
+    assert!(
+        held.after_stop < 0.01,
+        "{} m after the stop",
+        held.after_stop
+    );
+    assert!(held.last_second < 0.001, "{} m", held.last_second);
+    assert!(held.min_w > 0.005 - 2e-4, "w fell to {}", held.min_w);
+    // The mechanism, with the paper's composition.
+    assert!(nsb.max_speed > 1.3 * OUTWARD, "{} m/s", nsb.max_speed);
+    assert!(nsb.after_stop > 0.02, "{} m", nsb.after_stop);
 }
 
 /// A goal ends the servo command: no `servo_stopped` for it later, and the next twist starts

@@ -5,7 +5,8 @@
 //! that copy whole, with the same checks and messages as loading a file. So a parameter can never
 //! produce a hierarchy a file could not, and a refused change leaves nothing half-applied.
 //!
-//! - Solver and node: `rate_hz`, `composition`, `damping`, `singular_value_threshold`,
+//! - Solver and node: `rate_hz`, `composition`, `compensate_under_safety`, `damping`,
+//!   `singular_value_threshold`,
 //!   `max_in_band`, `state_timeout_ms`, `switch_blend_s`, `incoming_command_timeout`,
 //!   `max_joint_acceleration` (one per joint; empty for none), the waypoint speed and acceleration
 //!   bounds `max_linear_speed`, …, and `velocity_limits.<joint>` (at most the URDF's limit).
@@ -270,6 +271,12 @@ impl Config {
                     None,
                 ),
                 "one of: nsb, recursive",
+            ),
+            param(
+                "compensate_under_safety",
+                Value::Bool(s.compensate_under_safety),
+                "an equality task under an active safety task compensates what it does along it (NSB); false: the paper's eq. 8",
+                None,
             ),
             param(
                 "damping",
@@ -800,6 +807,11 @@ fn apply(
         "composition" => {
             if let Value::String(s) = v {
                 raw.solver.composition = s.clone();
+            }
+        }
+        "compensate_under_safety" => {
+            if let Value::Bool(b) = v {
+                raw.solver.compensate_under_safety = *b;
             }
         }
         "damping" => raw.solver.damping = num,

@@ -119,6 +119,9 @@ pub(crate) struct RawSolver {
     pub(crate) rate_hz: f64,
     #[serde(default = "default_composition")]
     pub(crate) composition: String,
+    /// Equality levels under an active set-based level compensate (SolverParams).
+    #[serde(default)]
+    pub(crate) compensate_under_safety: bool,
     /// λ_max of the damped inverse.
     #[serde(default = "default_damping")]
     pub(crate) damping: f64,
@@ -137,6 +140,7 @@ impl Default for RawSolver {
         Self {
             rate_hz: default_rate_hz(),
             composition: default_composition(),
+            compensate_under_safety: false,
             damping: default_damping(),
             singular_value_threshold: default_sv_threshold(),
             max_in_band: default_max_in_band(),

@@ -108,6 +108,7 @@ pub(crate) fn solver_params(model: &Model, s: &RawSolver) -> R<(SolverParams, Ti
     Ok((
         SolverParams {
             composition,
+            compensate_under_safety: s.compensate_under_safety,
             damping: Damping {
                 max: s.damping,
                 threshold: s.singular_value_threshold,

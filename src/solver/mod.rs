@@ -39,7 +39,22 @@
 //! above, is rank-deficient, and then by what those tasks force ([`ForcedPass`]), never by what
 //! a task below it adds. A set-based level with nothing inserted above it (P = I) is the same in
 //! both forms, so a single active safety task, and every case study, is unchanged. Equality and
-//! optimization levels keep the chosen composition (eq. 8 for NSB).
+//! optimization levels keep the chosen composition (eq. 8 for NSB), unless:
+//!
+//! # The operational task under a safety task
+//! With [`SolverParams::compensate_under_safety`] (the Jaco² configurations set it), an equality
+//! level below an inserted set-based level takes the compensating form too. NSB's own velocity
+//! J_k# ẋ_k knows nothing of the task above it. At the workspace boundary J_pose is near
+//! singular, so its damped inverse puts a large velocity along the direction that changes w;
+//! the manipulability task's projector takes that direction out only approximately (∇w is not
+//! J_pose's singular vector), and what passes moves the tip sideways: 9 cm/s under a 6 cm/s
+//! twist, and 4 cm in the 3 s after the twist stopped (`tests/servo.rs`). Under a joint-limit
+//! task, eq. (8) drops the held joint's share of the pose task's velocity without making it up
+//! with the others. Compensated, the pose task solves for what it can still do past the safety
+//! tasks: at the boundary the tip goes no faster than the twist (5.2 cm/s) and stops with it
+//! (4 mm). The paper's findings are NSB's (a joint-limit task costs tracking because eq. (8) does
+//! not compensate), so the case-study configurations keep the option off. Optimization levels
+//! (twins) always keep the chosen composition.
 //!
 //! # Inverses
 //! Every inverse — J_k# for q̇ (NSB), J̃_k# for q̇ (recursive) and J̃_k# in the projector update —
@@ -106,6 +121,10 @@ impl Composition {
 pub struct SolverParams {
     /// Composition form.
     pub composition: Composition,
+    /// An equality level below an inserted set-based level takes the compensating form
+    /// J̃#(ẋ − J q̇) in NSB too (see the module docs, "The operational task under a safety task").
+    /// Off: the paper's eq. (8) for every equality level.
+    pub compensate_under_safety: bool,
     /// Damped inverse parameters.
     pub damping: Damping,
     /// At most this many in-band set-based tasks take part in the mode search (≤ 2^this modes).
@@ -120,6 +139,7 @@ impl SolverParams {
     pub fn defaults_for(model: &Model) -> Self {
         Self {
             composition: Composition::Nsb,
+            compensate_under_safety: false,
             damping: Damping {
                 max: 0.05,
                 threshold: 0.05,
@@ -211,6 +231,9 @@ struct LevelWs {
     /// A set-based level: while inserted below another level it compensates what the levels
     /// above do along it (see [`compose`]).
     set_based: bool,
+    /// An equality level: below an inserted set-based level it may compensate too
+    /// ([`SolverParams::compensate_under_safety`]).
+    equality: bool,
     /// An equality or optimization level whose rows are all zero this step (a one-sided twin
     /// beyond its range): it would add nothing and take nothing from the levels below, so it
     /// is left out, at no cost.
@@ -313,6 +336,7 @@ impl Solver {
                 value: 0.0,
                 band: Band::Free,
                 set_based: matches!(level.role(), Role::SetBased(_)),
+                equality: matches!(level.role(), Role::Equality),
                 idle: false,
             });
         }
@@ -496,7 +520,7 @@ impl Solver {
             compose(
                 &mut self.levels,
                 &self.inserted,
-                self.params.composition,
+                &self.params,
                 &mut self.p,
                 &mut self.qdot,
                 &mut self.sigma_min,
@@ -696,7 +720,7 @@ fn acceptable(
 fn compose(
     levels: &mut [LevelWs],
     inserted: &[bool],
-    composition: Composition,
+    params: &SolverParams,
     p: &mut DMatrix<f64>,
     qdot: &mut DVector<f64>,
     sigma_min: &mut f64,
@@ -708,16 +732,20 @@ fn compose(
     let last = inserted.iter().rposition(|&b| b);
     // Until the first projector update P = I, so J̃_k = J_k.
     let mut p_is_identity = true;
+    let mut set_based_above = false;
     for (k, ws) in levels.iter_mut().enumerate() {
         if !inserted[k] {
             continue;
         }
         let update_p = Some(k) != last;
+        let compensate = (ws.set_based && !p_is_identity)
+            || (ws.equality && set_based_above && params.compensate_under_safety);
+        set_based_above |= ws.set_based;
         let f = Fresh {
-            composition: if ws.set_based && !p_is_identity {
+            composition: if compensate {
                 Composition::Recursive
             } else {
-                composition
+                params.composition
             },
             update_p,
             p_is_identity,

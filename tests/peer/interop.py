@@ -1532,8 +1532,9 @@ def test_pause_resume_cancel_over_both_request_formats():
 
 def test_a_waypoint_beyond_the_elbow_limit_is_blocked_by_the_elbow_task():
     """25 cm straight down from Home the elbow meets its safety threshold: no waypoint_reached,
-    and goal_blocked names joint_limits/j2s7s300_joint_4 within goal_stall_s + 1 s of the
-    reference's arrival (0.25/0.05 + 0.5 s); /diagnostics says what holds the arm."""
+    and goal_blocked names joint_limits/j2s7s300_joint_4 once the tip has stopped approaching for
+    goal_stall_s: within 1.8 s (tests/goal_outcomes.rs) + goal_stall_s of the reference's arrival
+    (0.25/0.05 + 0.5 s), + 1 s for the wire; /diagnostics says what holds the arm."""
     with NodeAndLoopback() as r:
         r.goal_from(r.start(), dz=-0.25)
         t0 = time.time()
@@ -1549,7 +1550,7 @@ def test_a_waypoint_beyond_the_elbow_limit_is_blocked_by_the_elbow_task():
         _, f = setik_common.parse_event(blocked[1])
         print(f"    {blocked[1]} after {blocked[0]:.1f} s")
         assert f["task"] == "joint_limits/j2s7s300_joint_4", blocked
-        assert blocked[0] <= 5.5 + 1.0 + 1.0 + 0.5, blocked
+        assert blocked[0] <= 5.5 + 1.8 + 1.0 + 1.0, blocked
         assert not any(e.startswith("waypoint_reached") for e in got), got
         hold = controller_kvs(r.diag)["hold"]
         assert hold == "blocked by joint_limits/j2s7s300_joint_4", hold

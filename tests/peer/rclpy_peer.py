@@ -581,8 +581,9 @@ def test_twist_pause_resume_cancel_over_rclpy():
 
 def test_goal_blocked_names_the_elbow_task_over_rclpy():
     """A waypoint 25 cm below Home, beyond the elbow's safety threshold: no waypoint_reached, and
-    goal_blocked names joint_limits/j2s7s300_joint_4 within goal_stall_s + 1 s of the reference's
-    arrival (5.5 s after it starts)."""
+    goal_blocked names joint_limits/j2s7s300_joint_4 once the tip has stopped approaching for
+    goal_stall_s: within 1.8 s (tests/goal_outcomes.rs) + goal_stall_s of the reference's arrival
+    (5.5 s after it starts), + 1 s for the wire."""
     d = DOMAINS.next()
     loop = setik(d, "loopback")
     node = setik(d, "run")
@@ -601,7 +602,7 @@ def test_goal_blocked_names_the_elbow_task_over_rclpy():
             after = time.time() - t0
             print(f"    {blocked[0]} after {after:.1f} s")
             assert "task=joint_limits/j2s7s300_joint_4" in blocked[0], blocked
-            assert after <= 5.5 + 1.0 + 1.0 + 0.5, after
+            assert after <= 5.5 + 1.8 + 1.0 + 1.0, after
             assert not any(e.data.startswith("waypoint_reached") for e in events), [e.data for e in events]
     finally:
         assert node.stop() == 0
