@@ -1285,3 +1285,33 @@ impl Controller {
         Some(event)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{Event, Pending};
+
+    /// Events come out oldest first; a fifth between two ticks drops the oldest, never a newer
+    /// one, and the queue keeps working after it emptied.
+    #[test]
+    fn the_pending_queue_is_first_in_first_out_and_drops_the_oldest_when_full() {
+        let mut q = Pending::default();
+        assert_eq!(q.pop(), None);
+        for dropped in 0..5 {
+            q.push(Event::Cancelled { dropped });
+        }
+        let out: Vec<Event> = std::iter::from_fn(|| q.pop()).collect();
+        assert_eq!(
+            out,
+            (1..5)
+                .map(|dropped| Event::Cancelled { dropped })
+                .collect::<Vec<_>>()
+        );
+        q.push(Event::Paused);
+        q.push(Event::Resumed);
+        assert_eq!(q.pop(), Some(Event::Paused));
+        q.push(Event::Cancelled { dropped: 7 });
+        assert_eq!(q.pop(), Some(Event::Resumed));
+        assert_eq!(q.pop(), Some(Event::Cancelled { dropped: 7 }));
+        assert_eq!(q.pop(), None);
+    }
+}

@@ -397,9 +397,14 @@ impl Config {
         let p = &self.params;
         let _ = writeln!(
             s,
-            "solver: rate {} Hz, composition {}, damping λ_max {} below σ_min {}, max_in_band {} (≤ {} modes), state timeout {} ms",
+            "solver: rate {} Hz, composition {}{}, damping λ_max {} below σ_min {}, max_in_band {} (≤ {} modes), state timeout {} ms",
             self.timing.rate_hz,
             p.composition.name(),
+            if p.compensate_under_safety && p.composition == crate::solver::Composition::Nsb {
+                " (compensating under active safety tasks)"
+            } else {
+                ""
+            },
             p.damping.max,
             p.damping.threshold,
             p.max_in_band,
