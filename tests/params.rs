@@ -105,6 +105,17 @@ fn accepted_changes_are_in_the_new_configuration_only() {
         "the running configuration is untouched"
     );
 
+    // The paper's eq. (8) for the operational task, back and forth (the Jaco² default compensates).
+    assert_eq!(value(&cfg, "compensate_under_safety"), Value::Bool(true));
+    let paper = set(&cfg, "compensate_under_safety", Value::Bool(false)).unwrap();
+    assert!(!paper.params.compensate_under_safety && cfg.params.compensate_under_safety);
+    assert!(
+        set(&paper, "compensate_under_safety", Value::Bool(true))
+            .unwrap()
+            .params
+            .compensate_under_safety
+    );
+
     let next = set(&cfg, "tasks.joint_limits.gain", Value::Double(3.0)).unwrap();
     for l in next
         .hierarchy
@@ -182,6 +193,12 @@ fn refusals_name_the_parameter_the_value_and_what_is_allowed() {
     );
     refused(&cfg, "damping", Value::Double(f64::NAN), &["finite"]);
     refused(&cfg, "max_in_band", Value::Integer(9), &["[0, 8]"]);
+    refused(
+        &cfg,
+        "compensate_under_safety",
+        Value::String("yes".into()),
+        &["bool", "string"],
+    );
     refused(
         &cfg,
         "composition",
