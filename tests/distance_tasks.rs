@@ -512,20 +512,15 @@ fn obstacle_on_the_path_default_hierarchy_recursive_holds_clearance() {
     obstacle_on_the_path_default("recursive");
 }
 
-/// With `composition: recursive` the default hierarchy does not track, with or without the
-/// obstacle. Without the joint-limit twin it does (`obstacle_on_the_path_recursive`: joint
-/// limits, obstacle, pose), so the twin is the cause: 3 rows below the 6-D pose, which leaves
-/// them a 1-D null space, in the compensating form J̃#(ẋ − J q̇). Its command reaches about
-/// eleven times the velocity limits, and the uniform saturation scales the whole command, pose
-/// task included, down to 0.09. On the free path (no obstacle, no set-based task active) the
-/// tip lags up to 17 cm (NSB: 2.7 cm, with the manipulability task active once); with the ball
-/// it ends 28 cm from the waypoint (NSB: 1.7 mm). Likely mechanism (not isolated here): where
-/// J̃'s non-zero singular value is near ε = 0.05 it is undamped, a gain up to 1/ε = 20 on the
-/// twin's error of up to 0.5 × 1.5 rad/s.
+/// With `composition: recursive` the default hierarchy tracks, with and without the obstacle.
+/// It did not while the twins took the compensating form J̃#(ẋ − J q̇) too: the joint-limit
+/// twin's 3 rows below the 6-D pose have a 1-D null space, and J̃'s other singular values are
+/// what the damped projector leaves of the pose rows, near ε = 0.05 and so hardly damped. Its
+/// command reached about eleven times the velocity limits, the uniform saturation scaled the
+/// whole command down to 0.09, and the tip lagged up to 17 cm on the free path (NSB: 2.7 cm)
+/// and ended 28 cm from the waypoint with the ball (NSB: 1.7 mm). The twins now take the NSB
+/// form in both compositions (`src/solver/mod.rs`).
 #[test]
-#[ignore = "BUG: recursive composition + the default's joint-limit twin: q̇ saturates (scale 0.09), \
-            the pose lags 0.17 m on a free 25 cm path (NSB 0.027 m) and ends 0.28 m off with \
-            the ball (NSB 0.0017 m)"]
 fn obstacle_on_the_path_default_hierarchy_recursive_tracks() {
     // The free path first: no obstacle task, nothing in the way (NSB for comparison).
     let free = |composition: &str| {
@@ -545,7 +540,7 @@ fn obstacle_on_the_path_default_hierarchy_recursive_tracks() {
     let (summary, scale) = free("recursive");
     let (s, _) = obstacle_on_the_path_default("recursive");
     assert!(
-        summary.max_tracking_error_m <= 0.05,
+        summary.max_tracking_error_m <= 0.02 && scale > 0.5,
         "free path: max tracking error {} m (velocity scale down to {scale:.3})",
         summary.max_tracking_error_m
     );

@@ -25,6 +25,14 @@
 //! - [`Composition::Recursive`] (Siciliano–Slotine): q̇ ← q̇ + J̃_k# (ẋ_k − J_k q̇), which also
 //!   compensates what the upper levels already do along the lower task.
 //!
+//! Optimization levels (the twins) take the NSB form P_{k−1} J_k# ẋ_k in both: the gradient
+//! projection of Liégeois, q̇_0 projected into the null space above (the paper's §II). In the
+//! compensating form a twin below the 6-D pose task has a 1-D null space to act in, and J̃_k's
+//! other singular values are what the damped projector leaves of the pose rows, near ε and so
+//! hardly damped: on the default hierarchy the joint-limit twin's command reached eleven times
+//! the velocity limits, the uniform saturation scaled the pose task down to 0.09, and the tip
+//! lagged 17 cm on a free 25 cm path (`tests/distance_tasks.rs`; now 7.6 mm, as NSB).
+//!
 //! ẋ_k = σ̇_d,k + K_k σ̃_k (eq. 4); a set-based level, while active, has σ_d = its safety
 //! threshold and σ̇_d = 0 (eq. 10).
 //!
@@ -38,8 +46,8 @@
 //! lower safety task passes its threshold only where its Jacobian, projected past the tasks
 //! above, is rank-deficient, and then by what those tasks force ([`ForcedPass`]), never by what
 //! a task below it adds. A set-based level with nothing inserted above it (P = I) is the same in
-//! both forms, so a single active safety task, and every case study, is unchanged. Equality and
-//! optimization levels keep the chosen composition (eq. 8 for NSB), unless:
+//! both forms, so a single active safety task, and every case study, is unchanged. Equality
+//! levels keep the chosen composition (eq. 8 for NSB), unless:
 //!
 //! # The operational task under a safety task
 //! With [`SolverParams::compensate_under_safety`] (the Jaco² configurations set it), an equality
@@ -53,8 +61,7 @@
 //! with the others. Compensated, the pose task solves for what it can still do past the safety
 //! tasks: at the boundary the tip goes no faster than the twist (5.2 cm/s) and stops with it
 //! (4 mm). The paper's findings are NSB's (a joint-limit task costs tracking because eq. (8) does
-//! not compensate), so the case-study configurations keep the option off. Optimization levels
-//! (twins) always keep the chosen composition.
+//! not compensate), so the case-study configurations keep the option off.
 //!
 //! # Inverses
 //! Every inverse — J_k# for q̇ (NSB), J̃_k# for q̇ (recursive) and J̃_k# in the projector update —
@@ -234,6 +241,8 @@ struct LevelWs {
     /// An equality level: below an inserted set-based level it may compensate too
     /// ([`SolverParams::compensate_under_safety`]).
     equality: bool,
+    /// An optimization level: projected in the NSB form in either composition.
+    optimization: bool,
     /// An equality or optimization level whose rows are all zero this step (a one-sided twin
     /// beyond its range): it would add nothing and take nothing from the levels below, so it
     /// is left out, at no cost.
@@ -337,6 +346,7 @@ impl Solver {
                 band: Band::Free,
                 set_based: matches!(level.role(), Role::SetBased(_)),
                 equality: matches!(level.role(), Role::Equality),
+                optimization: matches!(level.role(), Role::Optimization { .. }),
                 idle: false,
             });
         }
@@ -678,7 +688,7 @@ impl Solver {
             } else {
                 !ws.idle
             };
-            if nsb && needed {
+            if (nsb || ws.optimization) && needed {
                 dispatch_rows!(ws.m, own_velocity(ws));
             }
         }
@@ -744,6 +754,8 @@ fn compose(
         let f = Fresh {
             composition: if compensate {
                 Composition::Recursive
+            } else if ws.optimization {
+                Composition::Nsb
             } else {
                 params.composition
             },
