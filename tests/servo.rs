@@ -421,9 +421,10 @@ fn twist_out_to_the_boundary(cfg: &Config, seconds: f64) -> AtTheBoundary {
     let out = Vector3::new(p.x, p.y, 0.0).normalize() * OUTWARD;
     let (mut min_w, mut active, mut max_speed) = (f64::INFINITY, 0, 0.0_f64);
     let mut tips = vec![p];
+    let push_ticks = (seconds / DT).round() as usize;
     for i in 0..((seconds + 3.0) / DT).round() as usize {
         let t = arm.t;
-        let pushing = i < (seconds / DT).round() as usize;
+        let pushing = i < push_ticks;
         if pushing {
             arm.c
                 .twist([out.x, out.y, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base, t)

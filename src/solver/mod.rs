@@ -235,18 +235,49 @@ struct LevelWs {
     /// σ (scalar tasks).
     value: f64,
     band: Band,
-    /// A set-based level: while inserted below another level it compensates what the levels
-    /// above do along it (see [`compose`]).
-    set_based: bool,
-    /// An equality level: below an inserted set-based level it may compensate too
-    /// ([`SolverParams::compensate_under_safety`]).
-    equality: bool,
-    /// An optimization level: projected in the NSB form in either composition.
-    optimization: bool,
+    /// The level's role, without its data: it decides the level's form in [`compose`].
+    kind: Kind,
     /// An equality or optimization level whose rows are all zero this step (a one-sided twin
     /// beyond its range): it would add nothing and take nothing from the levels below, so it
     /// is left out, at no cost.
     idle: bool,
+}
+
+/// A level's [`Role`] as the composition sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Equality,
+    SetBased,
+    Optimization,
+}
+
+impl Kind {
+    fn of(role: &Role) -> Self {
+        match role {
+            Role::Equality => Kind::Equality,
+            Role::SetBased(_) => Kind::SetBased,
+            Role::Optimization { .. } => Kind::Optimization,
+        }
+    }
+
+    /// The form this level is composed in (see the module docs): a set-based level below
+    /// another inserted level, and with `compensate_under_safety` an equality level below an
+    /// inserted set-based level, compensate; an optimization level is always projected (NSB).
+    fn form(
+        self,
+        p_is_identity: bool,
+        set_based_above: bool,
+        params: &SolverParams,
+    ) -> Composition {
+        match self {
+            Kind::SetBased if !p_is_identity => Composition::Recursive,
+            Kind::Equality if set_based_above && params.compensate_under_safety => {
+                Composition::Recursive
+            }
+            Kind::Optimization => Composition::Nsb,
+            _ => params.composition,
+        }
+    }
 }
 
 /// The solver: a model, a hierarchy, parameters and all the workspace a step needs.
@@ -344,9 +375,7 @@ impl Solver {
                 sigma_min: f64::NAN,
                 value: 0.0,
                 band: Band::Free,
-                set_based: matches!(level.role(), Role::SetBased(_)),
-                equality: matches!(level.role(), Role::Equality),
-                optimization: matches!(level.role(), Role::Optimization { .. }),
+                kind: Kind::of(level.role()),
                 idle: false,
             });
         }
@@ -605,7 +634,7 @@ impl Solver {
             (ab / (aa * bb).sqrt()).abs()
         };
         for (k, ws) in self.levels.iter().enumerate() {
-            if !(self.inserted[k] && ws.set_based && ws.m == 1) {
+            if !(self.inserted[k] && ws.kind == Kind::SetBased && ws.m == 1) {
                 continue;
             }
             let Role::SetBased(t) = self.hierarchy.levels[k].role() else {
@@ -622,7 +651,11 @@ impl Solver {
                 continue;
             }
             let by = (0..k)
-                .filter(|&j| self.inserted[j] && self.levels[j].set_based && self.levels[j].m == 1)
+                .filter(|&j| {
+                    self.inserted[j]
+                        && self.levels[j].kind == Kind::SetBased
+                        && self.levels[j].m == 1
+                })
                 .map(|j| (j, cos(row(j), row(k))))
                 .filter(|(_, c)| c.is_finite())
                 .max_by(|a, b| a.1.total_cmp(&b.1));
@@ -688,7 +721,7 @@ impl Solver {
             } else {
                 !ws.idle
             };
-            if (nsb || ws.optimization) && needed {
+            if (nsb || ws.kind == Kind::Optimization) && needed {
                 dispatch_rows!(ws.m, own_velocity(ws));
             }
         }
@@ -748,23 +781,15 @@ fn compose(
             continue;
         }
         let update_p = Some(k) != last;
-        let compensate = (ws.set_based && !p_is_identity)
-            || (ws.equality && set_based_above && params.compensate_under_safety);
-        set_based_above |= ws.set_based;
         let f = Fresh {
-            composition: if compensate {
-                Composition::Recursive
-            } else if ws.optimization {
-                Composition::Nsb
-            } else {
-                params.composition
-            },
+            composition: ws.kind.form(p_is_identity, set_based_above, params),
             update_p,
             p_is_identity,
         };
         let s = dispatch_rows!(ws.m, level_update(ws, f, p, qdot));
         ws.sigma_min = s;
         p_is_identity &= !update_p;
+        set_based_above |= ws.kind == Kind::SetBased;
         *sigma_min = sigma_min.min(s);
     }
 }
@@ -818,8 +843,8 @@ where
 /// Per-level settings of one composition pass.
 #[derive(Debug, Clone, Copy)]
 struct Fresh {
-    /// The composition of this level: the solver's, or the compensating (recursive) form for
-    /// an inserted set-based level below another level.
+    /// The form of this level ([`Kind::form`]): the solver's composition, the compensating
+    /// (recursive) one, or for a twin NSB's.
     composition: Composition,
     /// Compute P_k (false for the last inserted level).
     update_p: bool,
