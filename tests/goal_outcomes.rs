@@ -173,10 +173,18 @@ fn a_waypoint_beyond_the_elbow_limit_is_blocked_by_the_elbow_task() {
         "blocked at {t} s while still approaching: {} m then {closest} m",
         err_at(t - stall)
     );
-    // Promptly: after the arrival the reachable part of the error decays as e^(−Kt) (eq. 4, K = 2
-    // for the position), so from 1 cm it makes less than 0.5 mm of progress per second within
-    // ln(10 mm / 0.25 mm)/K = 1.8 s; the event follows stall_s later.
-    let settle = (0.01_f64 / 0.00025).ln() / 2.0;
+    // Promptly: after the arrival the reachable part e of the error decays as e^(−Kt) (eq. 4),
+    // so its progress K·e per second falls below STALL_PROGRESS_M per stall_s once
+    // e < STALL_PROGRESS_M/(K·stall_s): from 1 cm, within ln(1 cm / that)/K (1.8 s for K = 2);
+    // the event follows stall_s later.
+    let pose = cfg
+        .hierarchy
+        .levels
+        .iter()
+        .find(|l| l.name() == "ee_pose")
+        .unwrap();
+    let k = pose.gain()[0];
+    let settle = (0.01 / (GoalOptions::STALL_PROGRESS_M / (k * stall))).ln() / k;
     assert!(
         t <= arrival + settle + stall,
         "blocked at {t} s; the reference arrived at {arrival} s"
