@@ -300,6 +300,23 @@ impl Hierarchy {
         self.levels.iter().position(|l| l.name == name)
     }
 
+    /// The joint whose limits level `k` keeps: a set-based level of one joint's position.
+    pub fn limited_joint(&self, k: usize) -> Option<usize> {
+        let l = self.levels.get(k)?;
+        matches!(l.role, Role::SetBased(_))
+            .then(|| l.task.joint())
+            .flatten()
+    }
+
+    /// The set-based levels (the safety tasks every command must respect), priority order.
+    pub fn safety_levels(&self) -> impl Iterator<Item = usize> + '_ {
+        self.levels
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| matches!(l.role, Role::SetBased(_)))
+            .map(|(k, _)| k)
+    }
+
     /// Number of set-based levels.
     pub fn set_based_count(&self) -> usize {
         self.levels

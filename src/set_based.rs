@@ -253,6 +253,16 @@ impl Thresholds {
         (sigma - self.physical_min).min(self.physical_max - sigma)
     }
 
+    /// The narrower side's band |σ_a − σ_s| (ε of the paper): the unit in which the command's
+    /// limits and the reports measure small passes.
+    pub fn band_width(&self) -> f64 {
+        [self.lower, self.upper]
+            .into_iter()
+            .flatten()
+            .map(|s| (s.activation - s.safety).abs())
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// How far σ is inside the safety thresholds (negative when past one).
     pub fn margin_to_safety(&self, sigma: f64) -> f64 {
         let lo = self.lower.map_or(f64::INFINITY, |l| sigma - l.safety);

@@ -10,8 +10,9 @@
 //! 3. The set-based levels in their activation band are collected in priority order; the mode
 //!    search ([`modes`]) composes the hierarchy for each candidate mode and accepts the first
 //!    whose q̇ pushes no left-out in-band task outward (eqs. 10–12).
-//! 4. q̇ is scaled by one factor so that every |q̇_i| ≤ q̇_max,i: the direction, hence the
-//!    priorities, are kept.
+//! 4. q̇ is saturated so that every |q̇_i| ≤ q̇_max,i, the levels below the safety tasks
+//!    scaled first by one factor ([`saturate`]): each level keeps its direction, hence the
+//!    priorities are kept.
 //!
 //! # Composition
 //! Both forms walk the levels from the top and keep a projector P (n×n, initially I), the
@@ -176,7 +177,9 @@ pub struct StepOutput {
     pub in_band_count: usize,
     /// How many modes were composed before one was accepted.
     pub modes_tried: usize,
-    /// The uniform velocity scale applied (1 = no saturation).
+    /// The velocity saturation's scale of the levels below the safety tasks ([`saturate`]): 1
+    /// no saturation; when the safety tasks alone reach a velocity limit, the factor that
+    /// scales them (and nothing below moves).
     pub scale: f64,
     /// Smallest singular value of any level's projected Jacobian J̃_k in the accepted mode; exact
     /// below the damping threshold ε, reported as ε when every level is above it.
@@ -205,6 +208,19 @@ pub struct ForcedPass {
     pub past: f64,
 }
 
+/// A set-based level at the last step ([`Solver::safety_rows`]).
+#[derive(Debug, Clone, Copy)]
+pub struct SafetyRow<'a> {
+    /// The level.
+    pub level: usize,
+    /// σ.
+    pub value: f64,
+    /// Its thresholds.
+    pub thresholds: &'a crate::set_based::Thresholds,
+    /// J = ∂σ/∂q (n entries).
+    pub jacobian: &'a [f64],
+}
+
 /// Per-level workspace, sized m×n at setup.
 #[derive(Debug, Clone)]
 struct LevelWs {
@@ -223,6 +239,11 @@ struct LevelWs {
     xdot: [f64; MAX_ROWS],
     /// NSB: this level's own velocity q̇_k = J_k# ẋ_k (n).
     own: DVector<f64>,
+    /// A set-based level's J at the previous step (1×n), for its curvature over a step
+    /// ([`curvature_drift`]); NaN until there is one.
+    prev_jac: DVector<f64>,
+    /// J_k − J_{k−1} of a set-based level (0 at its first step).
+    djac: DVector<f64>,
     /// NSB: (λ², σ_min) of J_k itself, reused when J̃_k = J_k (P = I above it).
     own_damping: (f64, f64),
     /// tr(J_k J_kᵀ) this step: the scale of the exact path's truncation.
@@ -294,6 +315,11 @@ pub struct Solver {
     p: DMatrix<f64>,
     /// Candidate q̇.
     qdot: DVector<f64>,
+    /// The q̇ of the last step (for [`curvature_drift`]).
+    last_qdot: DVector<f64>,
+    /// The part of the candidate q̇ down to the lowest inserted set-based level: what the
+    /// saturation keeps whole ([`saturate`]).
+    qdot_safety: DVector<f64>,
     /// Levels in band, priority order (capacity = number of set-based levels).
     band_list: Vec<usize>,
     /// Level is inserted in the candidate being composed.
@@ -369,6 +395,8 @@ impl Solver {
                 rate: [0.0; MAX_ROWS],
                 xdot: [0.0; MAX_ROWS],
                 own: DVector::zeros(n),
+                prev_jac: DVector::from_element(n, f64::NAN),
+                djac: DVector::zeros(n),
                 own_damping: (dls::LAMBDA2_FLOOR, f64::INFINITY),
                 scale: 0.0,
                 damping: level.damping().unwrap_or(params.damping),
@@ -388,6 +416,8 @@ impl Solver {
             levels,
             p: DMatrix::identity(n, n),
             qdot: DVector::zeros(n),
+            last_qdot: DVector::zeros(n),
+            qdot_safety: DVector::zeros(n),
             band_list: Vec::with_capacity(nsb),
             inserted: vec![false; nl],
             was_active: vec![false; nl],
@@ -451,6 +481,24 @@ impl Solver {
         &self.shared.obstacles
     }
 
+    /// Every scalar set-based level's σ, thresholds and Jacobian row at the last step, whether
+    /// in its band or not: what the command's limits must keep inside the safety thresholds
+    /// (the braking envelope of [`crate::controller`]). A level whose σ is not finite (a live
+    /// obstacle task with no obstacle) is left out. Allocation-free.
+    pub fn safety_rows(&self) -> impl Iterator<Item = SafetyRow<'_>> + '_ {
+        self.levels.iter().enumerate().filter_map(|(k, ws)| {
+            let Role::SetBased(t) = self.hierarchy.levels[k].role() else {
+                return None;
+            };
+            (ws.m == 1 && ws.value.is_finite()).then(|| SafetyRow {
+                level: k,
+                value: ws.value,
+                thresholds: t,
+                jacobian: ws.jac.as_slice(),
+            })
+        })
+    }
+
     /// Index of the level named `name`.
     pub fn level_index(&self, name: &str) -> Option<usize> {
         self.hierarchy.index_of(name)
@@ -512,8 +560,11 @@ impl Solver {
     /// Forget which set-based levels were active (for a restart from a new state).
     pub fn reset(&mut self) {
         self.was_active.fill(false);
+        self.last_qdot.fill(0.0);
         for ws in &mut self.levels {
             ws.band = Band::Free;
+            ws.prev_jac.fill(f64::NAN);
+            ws.djac.fill(0.0);
         }
     }
 
@@ -542,6 +593,7 @@ impl Solver {
 
         let mut tried = 0;
         let mut accepted = 0u16;
+        let mut scale = 1.0;
         // Disjoint field borrows: the mode list is read while the workspace is written.
         let modes = &self.mode_lists[k_search];
         for &mode in modes {
@@ -562,9 +614,17 @@ impl Solver {
                 &self.params,
                 &mut self.p,
                 &mut self.qdot,
+                &mut self.qdot_safety,
                 &mut self.sigma_min,
             );
             accepted = mode;
+            // Rule 3 on the command as it will go out: saturated (the levels below the safety
+            // tasks scaled first, which can turn a left-out task's σ̇ round).
+            scale = saturate(
+                &mut self.qdot,
+                &self.qdot_safety,
+                &self.params.velocity_limits,
+            );
             if acceptable(
                 &self.levels,
                 &self.hierarchy,
@@ -577,17 +637,9 @@ impl Solver {
             }
         }
 
-        // Uniform saturation: one scale keeps the direction of q̇.
-        let mut scale: f64 = 1.0;
-        for (v, lim) in self.qdot.iter().zip(&self.params.velocity_limits) {
-            let a = v.abs();
-            if a > *lim {
-                scale = scale.min(lim / a);
-            }
-        }
         let mut finite = true;
         for (o, v) in out.qdot.iter_mut().zip(self.qdot.iter()) {
-            *o = v * scale;
+            *o = *v;
             finite &= o.is_finite();
         }
         if !finite {
@@ -595,6 +647,7 @@ impl Solver {
             return Err(StepError::NonFiniteOutput);
         }
 
+        self.last_qdot.copy_from_slice(&out.qdot);
         out.mode = accepted;
         out.modes_tried = tried;
         out.in_band_count = self.band_list.len();
@@ -705,7 +758,16 @@ impl Solver {
                 // Eq. (10): σ_d = the safety threshold of the band reached, σ̇_d = 0. Out of
                 // its band the level is not inserted; its error is reported as 0.
                 ws.err[0] = t.desired(ws.band).map_or(0.0, |sd| sd - ws.value);
-                ws.rate[0] = 0.0;
+                for ((d, p), j) in ws
+                    .djac
+                    .iter_mut()
+                    .zip(ws.prev_jac.iter_mut())
+                    .zip(ws.jac.iter())
+                {
+                    *d = if p.is_finite() { j - *p } else { 0.0 };
+                    *p = *j;
+                }
+                ws.rate[0] = curvature_drift(ws, &self.last_qdot, level.gain()[0] * t.band_width());
                 true
             } else {
                 false
@@ -725,6 +787,37 @@ impl Solver {
                 dispatch_rows!(ws.m, own_velocity(ws));
             }
         }
+    }
+}
+
+/// The feed-forward that holds an active set-based level at σ_s over a whole step, not only at
+/// its start (its σ̇_d in eq. 10, which is 0 in continuous time).
+///
+/// A velocity command u held for a period moves σ by J u dt + ½ uᵀ∇²σ u dt². Along a curved σ
+/// (a distance to the table while the hand slides along it, manipulability) the second term is
+/// a drift eq. (10) alone answers only through its gain: with K = 2 and the Jaco²'s joints at
+/// their velocity limits, the table task was held 1.8 mm past its safety threshold (issue 17).
+/// With J̇ ≈ (J_k − J_{k−1})/dt and u ≈ q̇_{k−1}, the drift rate is ½ (J_k − J_{k−1}) q̇_{k−1};
+/// its part towards the band's threshold is cancelled. Zero for a linear σ (a joint), at the
+/// first step and on the side away from the threshold; bounded by `bound` (K times the band,
+/// eq. 10's own velocity one band away), so that a jump of q cannot throw the task.
+fn curvature_drift(ws: &LevelWs, last_qdot: &DVector<f64>, bound: f64) -> f64 {
+    if ws.band == Band::Free {
+        return 0.0;
+    }
+    let drift: f64 = 0.5 * ws.djac.dot(last_qdot);
+    if !drift.is_finite() {
+        return 0.0;
+    }
+    let towards = match ws.band {
+        Band::Lower => drift < 0.0,
+        Band::Upper => drift > 0.0,
+        Band::Free => false,
+    };
+    if towards {
+        (-drift).clamp(-bound, bound)
+    } else {
+        0.0
     }
 }
 
@@ -766,10 +859,12 @@ fn compose(
     params: &SolverParams,
     p: &mut DMatrix<f64>,
     qdot: &mut DVector<f64>,
+    qdot_safety: &mut DVector<f64>,
     sigma_min: &mut f64,
 ) {
     p.fill_with_identity();
     qdot.fill(0.0);
+    qdot_safety.fill(0.0);
     *sigma_min = f64::INFINITY;
     // The projector after the last inserted level is never used: skip computing it.
     let last = inserted.iter().rposition(|&b| b);
@@ -790,8 +885,56 @@ fn compose(
         ws.sigma_min = s;
         p_is_identity &= !update_p;
         set_based_above |= ws.kind == Kind::SetBased;
+        if ws.kind == Kind::SetBased {
+            qdot_safety.copy_from(qdot);
+        }
         *sigma_min = sigma_min.min(s);
     }
+}
+
+/// Bring every |q̇_i| within its limit, the safety tasks first (step 4 of the module docs).
+/// q̇ = q̇_s + r, with q̇_s the part down to the lowest inserted set-based level and r what the
+/// levels below add in its null space. The largest α ≤ 1 with |q̇_s + α r| within the limits
+/// scales r alone, so the tasks below slow down and the safety tasks keep their whole eq. (10)
+/// velocity; only if q̇_s alone exceeds a limit is all of it scaled by one factor. Either way
+/// each level's contribution keeps its direction, so the priorities are kept (the simplest form
+/// of the saturation in the null space of Flacco, De Luca and Khatib, 2012, with two groups).
+/// With no set-based level inserted q̇_s = 0 and this is the uniform scale α q̇.
+///
+/// Why not one uniform scale: a task whose σ is curved (a distance, manipulability), held at
+/// σ_s while the pose task asks for 10 times the velocity limits, drifts past σ_s by the
+/// curvature of each step, and a uniform scale of 0.13 took that share of its eq. (10)
+/// correction too: the table was held 0.25 mm past its safety threshold (issue 17).
+///
+/// Returns the scale of the part below the safety tasks (1: no saturation), or, when the safety
+/// tasks alone reach a limit, the factor that scales them (nothing below them moves then).
+fn saturate(qdot: &mut DVector<f64>, qdot_safety: &DVector<f64>, limits: &[f64]) -> f64 {
+    let mut safe_scale: f64 = 1.0;
+    for (v, lim) in qdot_safety.iter().zip(limits) {
+        if v.abs() > *lim {
+            safe_scale = safe_scale.min(lim / v.abs());
+        }
+    }
+    if safe_scale < 1.0 {
+        for (q, s) in qdot.iter_mut().zip(qdot_safety.iter()) {
+            *q = s * safe_scale;
+        }
+        return safe_scale;
+    }
+    let mut alpha: f64 = 1.0;
+    for ((q, s), lim) in qdot.iter().zip(qdot_safety.iter()).zip(limits) {
+        let r = q - s;
+        if (s + r).abs() > *lim && r != 0.0 {
+            let bound = if r > 0.0 { lim - s } else { -lim - s };
+            alpha = alpha.min((bound / r).max(0.0));
+        }
+    }
+    if alpha < 1.0 {
+        for (q, s) in qdot.iter_mut().zip(qdot_safety.iter()) {
+            *q = s + alpha * (*q - s);
+        }
+    }
+    alpha
 }
 
 /// A = B Bᵀ for an M×n column-major block.

@@ -57,6 +57,10 @@ impl Kind for JointPosition {
         1
     }
 
+    fn joint(&self) -> Option<usize> {
+        Some(self.joint)
+    }
+
     fn describe(&self, model: &Model) -> String {
         let name = model
             .joints

@@ -245,6 +245,12 @@ pub trait Kind {
         Ok(())
     }
 
+    /// The joint whose position σ is, for a task of one joint (so that, set-based, it is that
+    /// joint's limit task). Default: none.
+    fn joint(&self) -> Option<usize> {
+        None
+    }
+
     /// Reserve this task's part of `shared` (setup time; may allocate). Default: nothing.
     fn reserve(&self, _model: &Model, _shared: &mut Shared) {}
 
@@ -373,6 +379,11 @@ impl Task {
     /// What does not fit.
     pub fn check(&self, model: &Model) -> Result<(), TaskError> {
         each_kind!(self, t => t.check(model))
+    }
+
+    /// See [`Kind::joint`].
+    pub fn joint(&self) -> Option<usize> {
+        each_kind!(self, t => Kind::joint(t))
     }
 
     /// See [`Kind::reserve`].
