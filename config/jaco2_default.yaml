@@ -162,6 +162,6 @@ node:
   # (its datasheet gives speeds only, 36°/s for joints 1-4 and 48°/s for 5-7; kinova-ros's
   # j2s7s300 MoveIt joint_limits.yaml has has_acceleration_limits: false). These reach the
   # datasheet speed in 0.16 s (1-4) and 0.14 s (5-7), and brake from it within 0.056 rad and
-  # 0.067 rad (v²/2a + v·dt at 100 Hz): inside the 0.08 rad from a joint-limit task's
-  # activation threshold to the physical limit, which the configuration checks.
+  # 0.067 rad (v²/2a + v·dt at 100 Hz): more than the 0.03 rad joint-limit band, so the braking
+  # envelope (src/controller/limits.rs) starts braking a fast joint before its band.
   max_joint_acceleration: [4.0, 4.0, 4.0, 4.0, 6.0, 6.0, 6.0]

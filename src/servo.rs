@@ -81,7 +81,7 @@ fn clamp_norm(v: &mut [f64], max: f64) {
 ///
 /// Joints in `braking` (bit i: joint i; those whose joint-limit task is active) are left out of
 /// the shared scale and limited one by one: each brakes at its own a_i, as the configuration's
-/// braking check assumes (v²/2a_i), and not slower because another joint's change is larger.
+/// braking envelope allows for (v²/2a_i), and not slower because another joint's change is larger.
 /// Returns the largest change of a joint after the limit [rad/s].
 pub fn limit_acceleration(
     cmd: &mut [f64],

@@ -10,10 +10,11 @@ use nalgebra::Isometry3;
 
 use crate::config::waypoints::WaypointFile;
 use crate::config::Config;
+use crate::controller::{Controller, Event, Status};
 use crate::hierarchy::Role;
 use crate::sim::{Integrator, IntegratorOptions};
 use crate::task::{Target, Task};
-use crate::trajectory::Trajectory;
+use crate::trajectory::{OnGoalFailure, Trajectory};
 use crate::{Error, Solver};
 
 /// The Jaco² "Home" configuration (JACO2.md), the default start when a waypoint file for the
@@ -29,6 +30,9 @@ pub struct SimOptions {
     pub settle_s: f64,
     /// Actuator lag and feedback delay.
     pub integrator: IntegratorOptions,
+    /// What the controller does when a waypoint is blocked or times out, in place of the
+    /// configuration's `on_goal_failure` (`skip`: follow the whole path whatever it meets).
+    pub on_goal_failure: Option<OnGoalFailure>,
 }
 
 impl Default for SimOptions {
@@ -37,6 +41,7 @@ impl Default for SimOptions {
             duration_s: None,
             settle_s: 1.0,
             integrator: IntegratorOptions::default(),
+            on_goal_failure: None,
         }
     }
 }
@@ -56,6 +61,8 @@ pub struct SimRecord {
     pub thresholds: BTreeMap<String, LevelThresholds>,
     /// Summary of the run.
     pub summary: Summary,
+    /// The controller's events, with their time [s].
+    pub events: Vec<(f64, Event)>,
     /// Control period [s].
     pub dt: f64,
 }
@@ -103,15 +110,20 @@ pub struct Summary {
     /// The manipulability set-based task's safety threshold, if any.
     pub manipulability_safety_threshold: Option<f64>,
     /// Samples at which a set-based task was past its safety threshold by more than
-    /// `safety_tolerance`.
+    /// [`SAFETY_TOLERANCE_OF_BAND`] of its band, unforced.
     pub safety_violations: usize,
-    /// The tolerance used: the discretisation bound max_i(q̇_max,i)·dt for joints, and the
-    /// same bound times the largest manipulability gradient seen for manipulability.
+    /// Set-based level name → its largest unforced pass of its safety threshold [σ units], for
+    /// the levels that had one.
+    pub safety_passes: BTreeMap<String, f64>,
+    /// The largest tolerance used ([`SAFETY_TOLERANCE_OF_BAND`] of a level's band).
     pub safety_tolerance: f64,
-    /// Samples at which an active safety task was past its safety threshold forced by an active
-    /// one above it (the solver's [`crate::solver::ForcedPass`]).
+    /// Samples at which a safety task was past its safety threshold forced by an active one
+    /// above it (the solver's [`crate::solver::ForcedPass`]).
     pub forced_passes: usize,
-    /// "<task> by <task above>" → samples, for the forced passes.
+    /// Samples at which a safety task was past its safety threshold because braking could not
+    /// keep it ([`crate::controller::BrakingPass`]).
+    pub braking_passes: usize,
+    /// "<task> by <task above>" or "<task> by braking" → samples, for the forced passes.
     pub forced_pass_tasks: BTreeMap<String, usize>,
     /// Distance level name → the smallest true (not soft) distance of its pairs over the run
     /// [m], on the padded bodies.
@@ -122,23 +134,23 @@ pub struct Summary {
     /// The largest change of a joint's command in one step [rad/s], after the acceleration
     /// limit (`node.max_joint_acceleration`) where the configuration has one.
     pub max_command_change_rad_s: f64,
-    /// Samples where the solver refused the state (should be 0).
+    /// Ticks at which the braking envelope slowed the acceleration-limited command.
+    pub envelope_ticks: usize,
+    /// Ticks at which the acceleration limit yielded (the brake could not keep a threshold and
+    /// the solver's command kept it better).
+    pub yield_ticks: usize,
+    /// Ticks at which the solver's velocity saturation scaled q̇ down.
+    pub saturated_ticks: usize,
+    /// Ticks where the solver refused the state (should be 0).
     pub step_errors: usize,
     /// Any NaN in q or q̇ (should be false).
     pub non_finite: bool,
+    /// The controller's events, `"<t> <event>"` as on `~/events`.
+    pub events: Vec<String>,
     /// Simulated time [s].
     pub duration_s: f64,
     /// Control steps.
     pub steps: usize,
-}
-
-/// Which level the trajectory drives: the first equality level with a frame task.
-fn operational_level(solver: &Solver) -> Option<usize> {
-    solver
-        .hierarchy()
-        .levels
-        .iter()
-        .position(|l| matches!(l.role(), Role::Equality) && !l.task().is_scalar())
 }
 
 /// The start configuration: the file's `initial_q`, the Jaco² Home for a j2s7s300 chain, else
@@ -182,7 +194,12 @@ pub fn default_configuration(model: &crate::Model) -> Vec<f64> {
         .collect()
 }
 
-/// Run a closed-loop simulation. `progress` is called with the fraction done (for a terminal bar).
+/// Run a closed-loop simulation: the node's own [`Controller`] (the reference waiting at each
+/// waypoint for the tip, the goal outcomes, the command's acceleration limit and braking
+/// envelope) on the kinematic [`Integrator`], at the configuration's rate. The waypoints are
+/// sent as one `~/path` after the first tick; the run ends `settle_s` after the path does
+/// (done, or held after a failure), unless `duration_s` is given. `progress` is called with the
+/// fraction done (for a terminal bar).
 ///
 /// # Errors
 /// [`Error::Invalid`] if the waypoint frame is not the chain's base, `initial_q` does not fit,
@@ -199,13 +216,14 @@ pub fn simulate(
             wp.frame, cfg.model.base
         )));
     }
-    let mut solver = cfg.solver()?;
-    let Some(op) = operational_level(&solver) else {
-        return Err(Error::Invalid(
-            "the hierarchy has no equality position/orientation/pose level to follow the waypoints"
-                .into(),
-        ));
-    };
+    // The waypoint file's trajectory bounds are the path's, as a node's would be its own.
+    let mut cfg = cfg.clone();
+    cfg.node.limits = wp.limits;
+    if let Some(f) = options.on_goal_failure {
+        cfg.node.goal.on_failure = f;
+    }
+    let cfg = &cfg;
+    let mut controller = Controller::new(cfg)?;
     let dt = 1.0 / cfg.timing.rate_hz;
     let q0 = initial_q(cfg, wp)?;
     let mut arm = Integrator::new(
@@ -215,348 +233,492 @@ pub fn simulate(
         options.integrator,
     )
     .map_err(|m| Error::Invalid(format!("initial_q: {m}")))?;
-
-    // Start the path at the initial tip pose (no jump).
-    let mut data = cfg.model.data();
-    crate::model::forward_kinematics(&cfg.model, &mut data, &q0);
-    let mut traj = Trajectory::through(data.tip, wp.limits, &wp.waypoints);
-    let duration = match options.duration_s {
-        Some(d) if d.is_finite() && d > 0.0 => d,
-        Some(d) => return Err(Error::Invalid(format!("duration {d} s: must be > 0"))),
-        None => traj.end_time() + options.settle_s.max(0.0),
-    };
-    let steps = (duration / dt).ceil() as usize;
-
-    let levels = &solver.hierarchy().levels;
-    let nl = levels.len();
-    let level_names: Vec<String> = levels.iter().map(|l| l.name().to_string()).collect();
-    let joint_names = cfg.model.joint_names();
-    let mut header = vec!["t".to_string()];
-    header.extend(joint_names.iter().map(|j| format!("q.{j}")));
-    header.extend(joint_names.iter().map(|j| format!("qdot.{j}")));
-    for name in &level_names {
-        header.push(format!("sigma.{name}"));
-        header.push(format!("sigma_d.{name}"));
-        header.push(format!("active.{name}"));
-    }
-    // Distance levels (set-based ones: a twin measures the same), probed at the actual q.
-    let mut probes: Vec<(usize, crate::task::Distance)> = (0..nl)
-        .filter(|&k| matches!(levels[k].role(), Role::SetBased(_)))
-        .filter_map(|k| match levels[k].task() {
-            Task::Distance(d) => Some((k, d.clone())),
-            _ => None,
-        })
-        .collect();
-    for (k, _) in &probes {
-        header.push(format!("distance.{}", level_names[*k]));
-    }
-    let mut min_distance = vec![f64::INFINITY; probes.len()];
-    let mut penetrations = 0usize;
-    for h in [
-        "mode",
-        "in_band",
-        "modes_tried",
-        "scale",
-        "manipulability",
-        "tracking_error_m",
-        "orientation_error_rad",
-        "desired.x",
-        "desired.y",
-        "desired.z",
-        "desired.qx",
-        "desired.qy",
-        "desired.qz",
-        "desired.qw",
-        "actual.x",
-        "actual.y",
-        "actual.z",
-        "actual.qx",
-        "actual.qy",
-        "actual.qz",
-        "actual.qw",
-    ] {
-        header.push(h.to_string());
-    }
-    let stride = header.len();
-    let mut rows = Vec::with_capacity(stride * (steps + 1));
-
-    let set_based: Vec<usize> = (0..nl)
-        .filter(|&k| matches!(levels[k].role(), Role::SetBased(_)))
-        .collect();
-    let mut activations = vec![0usize; nl];
-    let mut active_time = vec![0.0f64; nl];
-    let mut was_active = vec![false; nl];
-    let (mut sum_sq, mut max_err, mut sum_sq_rot) = (0.0f64, 0.0f64, 0.0f64);
-    let mut min_phys: Option<f64> = None;
-    let mut min_safety: Option<f64> = None;
-    let mut min_manip: Option<f64> = None;
-    let mut violations = 0usize;
-    let mut forced_passes = 0usize;
-    let mut forced_pass_tasks: BTreeMap<String, usize> = BTreeMap::new();
-    let mut step_errors = 0usize;
-    let mut non_finite = false;
-    let vmax = cfg
-        .params
-        .velocity_limits
-        .iter()
-        .cloned()
-        .filter(|v| v.is_finite())
-        .fold(0.0, f64::max);
-    let joint_tolerance = vmax * dt + 1e-9;
-    let manip_levels: Vec<usize> = (0..nl)
-        .filter(|&k| matches!(levels[k].task(), Task::Manipulability(_)))
-        .collect();
-    let manip_threshold = set_based
-        .iter()
-        .find(|&&k| matches!(levels[k].task(), Task::Manipulability(_)))
-        .and_then(|&k| {
-            levels[k]
-                .thresholds()
-                .and_then(|t| t.lower())
-                .map(|s| s.safety)
-        });
-    let mut max_manip_rate = 0.0f64;
-    let mut prev_manip = f64::NAN;
-
-    let mut out = solver.output();
+    let horizon = Horizon::new(cfg, wp, &q0, options)?;
+    let mut rec = Recorder::new(cfg, controller.solver(), horizon.max_steps);
+    let mut cmd = vec![0.0; cfg.model.dof()];
     let mut last_report = 0.0;
-    let yields: Vec<bool> = levels
-        .iter()
-        .map(|l| {
-            matches!(l.role(), Role::SetBased(_)) && !matches!(l.task(), Task::JointPosition(_))
-        })
-        .collect();
-    // The joint of each joint-limit level: while active it brakes on its own.
-    let limit_joint: Vec<Option<usize>> = levels
-        .iter()
-        .map(|l| match (l.role(), l.task()) {
-            (Role::SetBased(_), Task::JointPosition(t)) if t.joint() < 64 => Some(t.joint()),
-            _ => None,
-        })
-        .collect();
-    let mut prev_cmd = vec![0.0; cfg.model.dof()];
-    let mut max_change = 0.0f64;
-    for step in 0..=steps {
+    let mut step = 0usize;
+    loop {
         let t = step as f64 * dt;
-        let s = traj.sample(t);
-        // A frame task takes its part of the pose and of the twist.
-        solver.set_target(op, Target::Pose(s.pose), &s.twist)?;
-        let q_meas = arm.measured().to_vec();
-        let ok = solver.step(&q_meas, &mut out).is_ok();
-        if !ok {
-            step_errors += 1;
-            out.qdot.fill(0.0);
+        controller
+            .measurement(arm.measured(), t)
+            .map_err(|e| Error::Invalid(format!("the simulated state at t = {t} s: {e}")))?;
+        let event = controller.tick(t, &mut cmd);
+        if step == 0 {
+            // After the first tick the controller knows the start pose, as a node does.
+            controller
+                .goal(&wp.waypoints, true)
+                .map_err(|e| Error::Invalid(format!("the path: {e}")))?;
         }
-        // The node's acceleration limit, and where it yields (as `Controller::tick`).
-        let safety_acts = (0..nl).any(|k| out.active[k] && yields[k]);
-        max_change = max_change.max(match (&cfg.node.max_joint_acceleration, safety_acts) {
-            (Some(a), false) if ok => {
-                let braking = (0..nl)
-                    .filter(|&k| out.active[k])
-                    .filter_map(|k| limit_joint[k])
-                    .fold(0u64, |m, j| m | 1 << j);
-                crate::servo::limit_acceleration(&mut out.qdot, &prev_cmd, a, dt, braking)
-            }
-            _ => crate::servo::largest_change(&out.qdot, &prev_cmd),
-        });
-        prev_cmd.copy_from_slice(&out.qdot);
-        if let Some(f) = out.forced {
-            forced_passes += 1;
-            let names = &solver.hierarchy().levels;
-            *forced_pass_tasks
-                .entry(format!(
-                    "{} by {}",
-                    names[f.level].name(),
-                    names[f.by].name()
-                ))
-                .or_default() += 1;
+        rec.sample(t, &mut controller, &arm, &cmd, event);
+        if horizon.over(step, t, rec.path_ended_at) {
+            break;
         }
-        // Record the state the command was computed for, then move the arm.
-        let q_act = arm.q();
-        crate::model::forward_kinematics(&cfg.model, &mut data, q_act);
-        let tip: Isometry3<f64> = data.tip;
-        let err = (s.pose.translation.vector - tip.translation.vector).norm();
-        let rot_err = s.pose.rotation.angle_to(&tip.rotation);
-        sum_sq += err * err;
-        sum_sq_rot += rot_err * rot_err;
-        max_err = max_err.max(err);
-
-        rows.push(t);
-        rows.extend_from_slice(q_act);
-        rows.extend_from_slice(arm.qdot());
-        let levels = &solver.hierarchy().levels;
-        for k in 0..nl {
-            let l = &levels[k];
-            let sigma = out.value[k];
-            let sigma_d = match (&l.role(), l.target()) {
-                (Role::SetBased(th), _) => {
-                    if out.active[k] {
-                        th.desired(th.band(sigma)).unwrap_or(f64::NAN)
-                    } else {
-                        f64::NAN
-                    }
-                }
-                (_, Some(Target::Scalar(v))) => v,
-                _ => 0.0,
-            };
-            rows.push(sigma);
-            rows.push(sigma_d);
-            rows.push(if out.active[k] { 1.0 } else { 0.0 });
-            if let Role::SetBased(th) = &l.role() {
-                if out.active[k] && !was_active[k] {
-                    activations[k] += 1;
-                }
-                if out.active[k] {
-                    active_time[k] += dt;
-                }
-                was_active[k] = out.active[k];
-                let actual_sigma = match l.task() {
-                    Task::JointPosition(t) => q_act[t.joint()],
-                    _ => sigma,
-                };
-                if let Task::JointPosition(_) = l.task() {
-                    let phys = th.margin_to_physical(actual_sigma);
-                    if phys.is_finite() {
-                        min_phys = Some(min_phys.map_or(phys, |m| m.min(phys)));
-                    }
-                    let safe = th.margin_to_safety(actual_sigma);
-                    min_safety = Some(min_safety.map_or(safe, |m| m.min(safe)));
-                    if safe < -joint_tolerance {
-                        violations += 1;
-                    }
-                }
-            }
-        }
-        let mut penetrating = false;
-        for ((_, probe), min) in probes.iter_mut().zip(&mut min_distance) {
-            let d = probe
-                .exact_min(&data, &[])
-                .map_or(f64::INFINITY, |c| c.distance);
-            *min = min.min(d);
-            penetrating |= d < -PENETRATION_TOLERANCE_M;
-            rows.push(d);
-        }
-        penetrations += usize::from(penetrating);
-        let manip = manip_levels.first().map_or(f64::NAN, |&k| out.value[k]);
-        if manip.is_finite() {
-            min_manip = Some(min_manip.map_or(manip, |m| m.min(manip)));
-            if prev_manip.is_finite() {
-                max_manip_rate = max_manip_rate.max((manip - prev_manip).abs());
-            }
-            prev_manip = manip;
-        }
-        rows.push(out.mode as f64);
-        rows.push(out.in_band_count as f64);
-        rows.push(out.modes_tried as f64);
-        rows.push(out.scale);
-        rows.push(manip);
-        rows.push(err);
-        rows.push(rot_err);
-        for pose in [&s.pose, &tip] {
-            let p = pose.translation.vector;
-            let r = pose.rotation;
-            rows.extend_from_slice(&[p.x, p.y, p.z, r.i, r.j, r.k, r.w]);
-        }
-        if !out.qdot.iter().all(|v| v.is_finite()) || !q_act.iter().all(|v| v.is_finite()) {
-            non_finite = true;
-        }
-        arm.step(&out.qdot, dt);
-        let frac = step as f64 / steps.max(1) as f64;
+        arm.step(&cmd, dt);
+        step += 1;
+        let frac = horizon.fraction(step, rec.path_ended_at);
         if frac - last_report >= 0.01 {
             progress(frac);
             last_report = frac;
         }
     }
     progress(1.0);
+    let last = wp.waypoints.last().map(|w| w.position);
+    Ok(rec.finish(cfg, controller.solver(), &arm, last))
+}
 
-    // Manipulability: the per-step change bounds how far one step can overshoot.
-    let manip_tolerance = max_manip_rate + 1e-9;
-    if let (Some(th), Some(k)) = (manip_threshold, manip_levels.first()) {
-        let col = header
-            .iter()
-            .position(|h| *h == format!("sigma.{}", level_names[*k]))
-            .unwrap_or(0);
-        violations += rows
-            .chunks_exact(stride)
-            .filter(|r| r[col] < th - manip_tolerance)
-            .count();
+/// When a run ends.
+struct Horizon {
+    /// A fixed number of steps (`duration_s`), if given.
+    fixed: Option<usize>,
+    /// Time after the path's end [s].
+    settle_s: f64,
+    /// The most steps a run may take: the path's nominal duration, every waypoint's
+    /// `goal_time_tolerance`, and the settling.
+    max_steps: usize,
+    dt: f64,
+}
+
+impl Horizon {
+    fn new(
+        cfg: &Config,
+        wp: &WaypointFile,
+        q0: &[f64],
+        options: SimOptions,
+    ) -> Result<Self, Error> {
+        let dt = 1.0 / cfg.timing.rate_hz;
+        let settle_s = options.settle_s.max(0.0);
+        let fixed = match options.duration_s {
+            Some(d) if d.is_finite() && d > 0.0 => Some((d / dt).ceil() as usize),
+            Some(d) => return Err(Error::Invalid(format!("duration {d} s: must be > 0"))),
+            None => None,
+        };
+        let mut data = cfg.model.data();
+        crate::model::forward_kinematics(&cfg.model, &mut data, q0);
+        let nominal = Trajectory::through(data.tip, wp.limits, &wp.waypoints).end_time();
+        let waits =
+            wp.waypoints.len() as f64 * (cfg.node.goal.time_tolerance + cfg.node.goal.stall_s);
+        let max_steps = fixed.unwrap_or(((nominal + waits + settle_s + 1.0) / dt).ceil() as usize);
+        Ok(Self {
+            fixed,
+            settle_s,
+            max_steps,
+            dt,
+        })
     }
 
-    let samples = (steps + 1) as f64;
-    let final_tip = {
-        crate::model::forward_kinematics(&cfg.model, &mut data, arm.q());
-        data.tip.translation.vector
-    };
-    let levels = &solver.hierarchy().levels;
-    let summary = Summary {
-        rms_tracking_error_m: (sum_sq / samples).sqrt(),
-        max_tracking_error_m: max_err,
-        rms_orientation_error_rad: (sum_sq_rot / samples).sqrt(),
-        final_position_error_m: (traj.final_pose().translation.vector - final_tip).norm(),
-        activations: set_based
+    /// True once the run is over at `step` (time `t`), the path having ended at `ended`.
+    fn over(&self, step: usize, t: f64, ended: Option<f64>) -> bool {
+        match (self.fixed, ended) {
+            (Some(n), _) => step >= n,
+            (None, Some(e)) => t >= e + self.settle_s - 0.5 * self.dt || step >= self.max_steps,
+            (None, None) => step >= self.max_steps,
+        }
+    }
+
+    fn fraction(&self, step: usize, ended: Option<f64>) -> f64 {
+        let total = match (self.fixed, ended) {
+            (None, Some(e)) => ((e + self.settle_s) / self.dt).min(self.max_steps as f64),
+            _ => self.max_steps as f64,
+        };
+        (step as f64 / total.max(1.0)).min(1.0)
+    }
+}
+
+/// Columns after the per-joint, per-level and distance ones.
+const TAIL_COLUMNS: [&str; 21] = [
+    "mode",
+    "in_band",
+    "modes_tried",
+    "scale",
+    "manipulability",
+    "tracking_error_m",
+    "orientation_error_rad",
+    "desired.x",
+    "desired.y",
+    "desired.z",
+    "desired.qx",
+    "desired.qy",
+    "desired.qz",
+    "desired.qw",
+    "actual.x",
+    "actual.y",
+    "actual.z",
+    "actual.qx",
+    "actual.qy",
+    "actual.qz",
+    "actual.qw",
+];
+
+/// The fraction of a set-based level's band by which σ may be past its safety threshold before
+/// a sample counts as a pass ([`Summary::safety_violations`]).
+pub const SAFETY_TOLERANCE_OF_BAND: f64 = 0.01;
+
+/// What a run keeps: the samples and the running figures of the summary.
+struct Recorder {
+    header: Vec<String>,
+    rows: Vec<f64>,
+    level_names: Vec<String>,
+    /// The set-based levels, their joint (for a joint-limit level), and their tolerance.
+    set_based: Vec<(usize, Option<usize>, f64)>,
+    /// Distance levels, probed at the actual q.
+    probes: Vec<(usize, crate::task::Distance)>,
+    min_distance: Vec<f64>,
+    manip_level: Option<usize>,
+    data: crate::model::Data,
+    activations: Vec<usize>,
+    active_time: Vec<f64>,
+    was_active: Vec<bool>,
+    sum_sq: f64,
+    max_err: f64,
+    sum_sq_rot: f64,
+    samples: usize,
+    min_phys: Option<f64>,
+    min_safety: Option<f64>,
+    min_manip: Option<f64>,
+    violations: usize,
+    passes: BTreeMap<String, f64>,
+    forced_passes: usize,
+    forced_pass_tasks: BTreeMap<String, usize>,
+    braking_passes: usize,
+    penetrations: usize,
+    max_change: f64,
+    envelope_ticks: usize,
+    yield_ticks: usize,
+    saturated_ticks: usize,
+    step_errors: usize,
+    non_finite: bool,
+    events: Vec<(f64, Event)>,
+    /// When the path ended: done, or held after a blocked or timed-out waypoint.
+    path_ended_at: Option<f64>,
+    dt: f64,
+}
+
+impl Recorder {
+    fn new(cfg: &Config, solver: &Solver, max_steps: usize) -> Self {
+        let h = solver.hierarchy();
+        let levels = &h.levels;
+        let level_names: Vec<String> = levels.iter().map(|l| l.name().to_string()).collect();
+        let mut header = vec!["t".to_string()];
+        let joint_names = cfg.model.joint_names();
+        header.extend(joint_names.iter().map(|j| format!("q.{j}")));
+        header.extend(joint_names.iter().map(|j| format!("qdot.{j}")));
+        for name in &level_names {
+            header.push(format!("sigma.{name}"));
+            header.push(format!("sigma_d.{name}"));
+            header.push(format!("active.{name}"));
+        }
+        let set_based: Vec<(usize, Option<usize>, f64)> = h
+            .safety_levels()
+            .map(|k| {
+                let band = levels[k].thresholds().map_or(0.0, |t| t.band_width());
+                (k, h.limited_joint(k), SAFETY_TOLERANCE_OF_BAND * band)
+            })
+            .collect();
+        // Distance levels (set-based ones: a twin measures the same), probed at the actual q.
+        let probes: Vec<(usize, crate::task::Distance)> = set_based
             .iter()
-            .map(|&k| (level_names[k].clone(), activations[k]))
-            .collect(),
-        active_time_s: set_based
-            .iter()
-            .map(|&k| (level_names[k].clone(), active_time[k]))
-            .collect(),
-        joints_reaching_limits: set_based
-            .iter()
-            .filter(|&&k| activations[k] > 0)
-            .filter_map(|&k| match levels[k].task() {
-                Task::JointPosition(t) => Some(joint_names[t.joint()].clone()),
+            .filter_map(|&(k, _, _)| match levels[k].task() {
+                Task::Distance(d) => Some((k, d.clone())),
                 _ => None,
             })
-            .collect(),
-        min_margin_to_physical_limit_rad: min_phys,
-        min_margin_to_safety_threshold_rad: min_safety,
-        min_manipulability: min_manip,
-        manipulability_safety_threshold: manip_threshold,
-        safety_violations: violations,
-        safety_tolerance: joint_tolerance,
-        forced_passes,
-        forced_pass_tasks,
-        min_distance_m: probes
+            .collect();
+        for (k, _) in &probes {
+            header.push(format!("distance.{}", level_names[*k]));
+        }
+        header.extend(TAIL_COLUMNS.iter().map(|h| h.to_string()));
+        let nl = levels.len();
+        Self {
+            rows: Vec::with_capacity(header.len() * (max_steps + 1)),
+            header,
+            min_distance: vec![f64::INFINITY; probes.len()],
+            probes,
+            // The first manipulability level, set-based or not (a passive one measures too).
+            manip_level: levels
+                .iter()
+                .position(|l| matches!(l.task(), Task::Manipulability(_))),
+            set_based,
+            level_names,
+            data: cfg.model.data(),
+            activations: vec![0; nl],
+            active_time: vec![0.0; nl],
+            was_active: vec![false; nl],
+            sum_sq: 0.0,
+            max_err: 0.0,
+            sum_sq_rot: 0.0,
+            samples: 0,
+            min_phys: None,
+            min_safety: None,
+            min_manip: None,
+            violations: 0,
+            passes: BTreeMap::new(),
+            forced_passes: 0,
+            forced_pass_tasks: BTreeMap::new(),
+            braking_passes: 0,
+            penetrations: 0,
+            max_change: 0.0,
+            envelope_ticks: 0,
+            yield_ticks: 0,
+            saturated_ticks: 0,
+            step_errors: 0,
+            non_finite: false,
+            events: Vec::new(),
+            path_ended_at: None,
+            dt: 1.0 / cfg.timing.rate_hz,
+        }
+    }
+
+    /// One tick's sample: the state the command was computed for, the command, the event.
+    fn sample(
+        &mut self,
+        t: f64,
+        c: &mut Controller,
+        arm: &Integrator,
+        cmd: &[f64],
+        event: Option<Event>,
+    ) {
+        if let Some(e) = event {
+            let ended = match &e {
+                Event::PathDone { .. } => true,
+                Event::GoalBlocked { .. } | Event::GoalTimeout { .. } => {
+                    c.options().goal.on_failure != OnGoalFailure::Skip || !c.has_path()
+                }
+                _ => false,
+            };
+            if ended && self.path_ended_at.is_none() {
+                self.path_ended_at = Some(t);
+            }
+            self.events.push((t, e));
+        }
+        if matches!(c.status(), Status::SolverError(_)) {
+            self.step_errors += 1;
+        }
+        self.max_change = self.max_change.max(c.command_change());
+        self.envelope_ticks += usize::from(c.envelope() < 1.0);
+        self.yield_ticks += usize::from(c.yielded());
+        let desired = c.desired_pose();
+        let q_act = arm.q();
+        crate::model::forward_kinematics(c.solver().model(), &mut self.data, q_act);
+        let tip: Isometry3<f64> = self.data.tip;
+        let err = (desired.translation.vector - tip.translation.vector).norm();
+        let rot_err = desired.rotation.angle_to(&tip.rotation);
+        self.sum_sq += err * err;
+        self.sum_sq_rot += rot_err * rot_err;
+        self.max_err = self.max_err.max(err);
+        self.samples += 1;
+        self.rows.push(t);
+        self.rows.extend_from_slice(q_act);
+        self.rows.extend_from_slice(arm.qdot());
+        self.levels(c, q_act);
+        self.distances();
+        let out = c.output();
+        self.saturated_ticks += usize::from(out.scale < 1.0);
+        let manip = self.manip_level.map_or(f64::NAN, |k| out.value[k]);
+        if manip.is_finite() {
+            self.min_manip = Some(self.min_manip.map_or(manip, |m| m.min(manip)));
+        }
+        self.rows.extend_from_slice(&[
+            out.mode as f64,
+            out.in_band_count as f64,
+            out.modes_tried as f64,
+            out.scale,
+            manip,
+            err,
+            rot_err,
+        ]);
+        for pose in [&desired, &tip] {
+            let p = pose.translation.vector;
+            let r = pose.rotation;
+            self.rows
+                .extend_from_slice(&[p.x, p.y, p.z, r.i, r.j, r.k, r.w]);
+        }
+        if !cmd.iter().all(|v| v.is_finite()) || !q_act.iter().all(|v| v.is_finite()) {
+            self.non_finite = true;
+        }
+    }
+
+    /// Per level σ, σ_d and active; the set-based levels' activations and passes.
+    fn levels(&mut self, c: &Controller, q_act: &[f64]) {
+        let out = c.output();
+        let levels = &c.solver().hierarchy().levels;
+        for (k, l) in levels.iter().enumerate() {
+            let sigma = out.value[k];
+            let sigma_d = match (&l.role(), l.target()) {
+                (Role::SetBased(th), _) if out.active[k] => {
+                    th.desired(th.band(sigma)).unwrap_or(f64::NAN)
+                }
+                (Role::SetBased(_), _) => f64::NAN,
+                (_, Some(Target::Scalar(v))) => v,
+                _ => 0.0,
+            };
+            self.rows
+                .extend_from_slice(&[sigma, sigma_d, if out.active[k] { 1.0 } else { 0.0 }]);
+        }
+        for &(k, joint, tolerance) in &self.set_based {
+            let Some(th) = levels[k].thresholds() else {
+                continue;
+            };
+            if out.active[k] && !self.was_active[k] {
+                self.activations[k] += 1;
+            }
+            if out.active[k] {
+                self.active_time[k] += self.dt;
+            }
+            self.was_active[k] = out.active[k];
+            // A joint's σ at the arm's actual q; any other at the state the controller saw.
+            let sigma = joint.map_or(out.value[k], |j| q_act[j]);
+            let margin = th.margin_to_safety(sigma);
+            if joint.is_some() {
+                let phys = th.margin_to_physical(sigma);
+                if phys.is_finite() {
+                    self.min_phys = Some(self.min_phys.map_or(phys, |m| m.min(phys)));
+                }
+                self.min_safety = Some(self.min_safety.map_or(margin, |m| m.min(margin)));
+            }
+            if margin >= -tolerance {
+                continue;
+            }
+            if let Some(f) = out.forced.filter(|f| f.level == k) {
+                self.forced_passes += 1;
+                *self
+                    .forced_pass_tasks
+                    .entry(format!(
+                        "{} by {}",
+                        self.level_names[f.level], self.level_names[f.by]
+                    ))
+                    .or_default() += 1;
+            } else if c.braking_pass().is_some_and(|b| b.level == k) {
+                self.braking_passes += 1;
+                *self
+                    .forced_pass_tasks
+                    .entry(format!("{} by braking", self.level_names[k]))
+                    .or_default() += 1;
+            } else {
+                self.violations += 1;
+                let worst = self.passes.entry(self.level_names[k].clone()).or_default();
+                *worst = worst.max(-margin);
+            }
+        }
+    }
+
+    /// The true distances of the distance levels at the actual q (the kinematics in `data`).
+    fn distances(&mut self) {
+        let mut penetrating = false;
+        for ((_, probe), min) in self.probes.iter_mut().zip(&mut self.min_distance) {
+            let d = probe
+                .exact_min(&self.data, &[])
+                .map_or(f64::INFINITY, |c| c.distance);
+            *min = min.min(d);
+            penetrating |= d < -PENETRATION_TOLERANCE_M;
+            self.rows.push(d);
+        }
+        self.penetrations += usize::from(penetrating);
+    }
+
+    fn finish(
+        mut self,
+        cfg: &Config,
+        solver: &Solver,
+        arm: &Integrator,
+        last_waypoint: Option<nalgebra::Vector3<f64>>,
+    ) -> SimRecord {
+        let dt = self.dt;
+        let h = solver.hierarchy();
+        let levels = &h.levels;
+        let joint_names = cfg.model.joint_names();
+        let samples = self.samples.max(1) as f64;
+        crate::model::forward_kinematics(&cfg.model, &mut self.data, arm.q());
+        let final_tip = self.data.tip.translation.vector;
+        let last_waypoint = last_waypoint.unwrap_or(final_tip);
+        let summary = Summary {
+            rms_tracking_error_m: (self.sum_sq / samples).sqrt(),
+            max_tracking_error_m: self.max_err,
+            rms_orientation_error_rad: (self.sum_sq_rot / samples).sqrt(),
+            final_position_error_m: (last_waypoint - final_tip).norm(),
+            activations: self
+                .set_based
+                .iter()
+                .map(|&(k, _, _)| (self.level_names[k].clone(), self.activations[k]))
+                .collect(),
+            active_time_s: self
+                .set_based
+                .iter()
+                .map(|&(k, _, _)| (self.level_names[k].clone(), self.active_time[k]))
+                .collect(),
+            joints_reaching_limits: self
+                .set_based
+                .iter()
+                .filter(|&&(k, _, _)| self.activations[k] > 0)
+                .filter_map(|&(_, j, _)| j.map(|j| joint_names[j].clone()))
+                .collect(),
+            min_margin_to_physical_limit_rad: self.min_phys,
+            min_margin_to_safety_threshold_rad: self.min_safety,
+            min_manipulability: self.min_manip,
+            manipulability_safety_threshold: self.manip_level.and_then(|k| {
+                levels[k]
+                    .thresholds()
+                    .and_then(|t| t.lower())
+                    .map(|s| s.safety)
+            }),
+            safety_violations: self.violations,
+            safety_passes: self.passes,
+            safety_tolerance: self
+                .set_based
+                .iter()
+                .map(|&(_, _, tol)| tol)
+                .fold(0.0, f64::max),
+            forced_passes: self.forced_passes,
+            braking_passes: self.braking_passes,
+            forced_pass_tasks: self.forced_pass_tasks,
+            min_distance_m: self
+                .probes
+                .iter()
+                .zip(&self.min_distance)
+                .map(|((k, _), d)| (self.level_names[*k].clone(), *d))
+                .collect(),
+            penetrations: self.penetrations,
+            max_command_change_rad_s: self.max_change,
+            envelope_ticks: self.envelope_ticks,
+            yield_ticks: self.yield_ticks,
+            saturated_ticks: self.saturated_ticks,
+            step_errors: self.step_errors,
+            non_finite: self.non_finite,
+            events: self
+                .events
+                .iter()
+                .map(|(t, e)| format!("{t:.3} {}", e.text(&self.level_names)))
+                .collect(),
+            duration_s: (self.samples.max(1) - 1) as f64 * dt,
+            steps: self.samples,
+        };
+        let thresholds = self
+            .set_based
             .iter()
-            .zip(&min_distance)
-            .map(|((k, _), d)| (level_names[*k].clone(), *d))
-            .collect(),
-        penetrations,
-        max_command_change_rad_s: max_change,
-        step_errors,
-        non_finite,
-        duration_s: steps as f64 * dt,
-        steps: steps + 1,
-    };
-    let thresholds = set_based
-        .iter()
-        .filter_map(|&k| {
-            let th = levels[k].thresholds()?;
-            let sides = [th.lower(), th.upper()];
-            Some((
-                level_names[k].clone(),
-                LevelThresholds {
-                    task: levels[k].task().type_name().to_string(),
-                    joint: match levels[k].task() {
-                        Task::JointPosition(t) => Some(joint_names[t.joint()].clone()),
-                        _ => None,
+            .filter_map(|&(k, joint, _)| {
+                let th = levels[k].thresholds()?;
+                let sides = [th.lower(), th.upper()];
+                Some((
+                    self.level_names[k].clone(),
+                    LevelThresholds {
+                        task: levels[k].task().type_name().to_string(),
+                        joint: joint.map(|j| joint_names[j].clone()),
+                        safety: sides.iter().flatten().map(|s| s.safety).collect(),
+                        activation: sides.iter().flatten().map(|s| s.activation).collect(),
                     },
-                    safety: sides.iter().flatten().map(|s| s.safety).collect(),
-                    activation: sides.iter().flatten().map(|s| s.activation).collect(),
-                },
-            ))
-        })
-        .collect();
-    Ok(SimRecord {
-        thresholds,
-        header,
-        data: rows,
-        joints: joint_names,
-        levels: level_names,
-        summary,
-        dt,
-    })
+                ))
+            })
+            .collect();
+        SimRecord {
+            thresholds,
+            header: self.header,
+            data: self.rows,
+            joints: joint_names,
+            levels: self.level_names,
+            events: self.events,
+            summary,
+            dt,
+        }
+    }
 }
 
 impl SimRecord {

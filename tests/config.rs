@@ -250,8 +250,8 @@ fn typo_key_in_solver_section() {
     assert_mentions(&msg, &file, &["dampnig", &format!(":{line}:")]);
 }
 
-/// FAILS with the current src (see the report): the message is "data did not match any variant
-/// of untagged enum RawGain", which names neither the bad value nor what a gain may be.
+/// Before the fix (see the report) the message was "data did not match any variant
+/// of untagged enum RawGain", which named neither the bad value nor what a gain may be.
 #[test]
 fn wrong_type_for_a_gain() {
     let yaml = good_with(

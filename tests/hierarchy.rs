@@ -708,7 +708,7 @@ fn dependent_level_does_not_disturb_higher() {
     );
 }
 
-/// (c) on the exact path with the recursive composition. FAILS with the current src (see the
+/// (c) on the exact path with the recursive composition. This failed before the fix (see the
 /// report): J̃ = J P of a dependent level is not 0 but λ_floor²/s² · J (the floored projector's
 /// residual), and its floored inverse J̃ᵀ(J̃J̃ᵀ + λ_floor² I)⁻¹ scales that back by 1/λ_floor², so
 /// the lower level's correction J̃#(ẋ − J q̇) is O(1) and overrides the higher level (a duplicated
@@ -815,8 +815,8 @@ fn model_jacobian(model: &Model, q: &[f64]) -> nalgebra::Matrix6xX<f64> {
 }
 
 /// The exact path with NSB: once the levels above use up the 7 DOF (Pose + one joint task), every
-/// further level is dependent, P = 0 in exact arithmetic, and those levels add nothing. FAILS with
-/// the current src (see the report): the floored projector keeps λ_floor²/σ² (≈ 1e-10) of the
+/// further level is dependent, P = 0 in exact arithmetic, and those levels add nothing. This
+/// failed before the fix (see the report): the floored projector keeps λ_floor²/σ² (≈ 1e-10) of the
 /// upper rows, each dependent block J̃ = J P is that residual, and the update
 /// P −= J̃ᵀ(J̃J̃ᵀ + λ_floor² I)⁻¹J̃ divides by λ_floor² = 1e-12, so every dependent level amplifies
 /// the residual and P stops annihilating J_1: J_1 q̇ drifts by 1e-9 … 1e-2 (relative) after
@@ -1349,8 +1349,8 @@ proptest! {
 /// A set-based manipulability level must keep w ≥ σ_s (up to the bound of
 /// `Excursions::w_bound`) when the pose target pulls the arm towards a singularity. The default
 /// hierarchy (σ_s = 0.005, σ_a = 0.006, ε = 0.05), on three waypoint sequences of the kind
-/// `default_hierarchy_respects_limits` draws (found by a seeded search over 400 of them). FAILS
-/// with the current src (see the report): near σ_s, ‖∂w/∂q‖ ≈ 0.035 is below the damping
+/// `default_hierarchy_respects_limits` draws (found by a seeded search over 400 of them). It
+/// failed before the fix (see the report): near σ_s, ‖∂w/∂q‖ ≈ 0.035 is below the damping
 /// threshold ε = 0.05, so the manipulability level's inverse and projector are damped
 /// (λ² = (1 − (0.035/0.05)²)·λ_max² ≈ 0.5 λ_max²) although the 1-row task is nowhere near
 /// singular. With no joint limit active, the manipulability level is the top inserted one, yet

@@ -40,7 +40,13 @@ fn manipulability_holds_below_an_active_joint_limit() {
         &common::repo().join("tests/fixtures/combined_activation_waypoints.yaml"),
     )
     .unwrap();
-    let rec = simulate(&cfg, &wp, SimOptions::default(), |_| {}).unwrap();
+    // The path as a whole, whatever a waypoint meets (the case was found on a path sampled in
+    // time, before the reference waited at each waypoint for the tip).
+    let options = SimOptions {
+        on_goal_failure: Some(setik::trajectory::OnGoalFailure::Skip),
+        ..SimOptions::default()
+    };
+    let rec = simulate(&cfg, &wp, options, |_| {}).unwrap();
     let s = &rec.summary;
     let jl4 = rec.column("active.joint_limits/j2s7s300_joint_4").unwrap();
     let w_active = rec.column("active.manipulability").unwrap();

@@ -2,7 +2,7 @@
 //! kinematic arm: twists in the base and the tip frame, a joint jog into a joint limit, the
 //! command timeout and deceleration, pause/resume/cancel, the rules between paths and servoing,
 //! and the acceleration limit (on servo start/stop, a path replace and a joint-limit
-//! activation), with the configuration's braking check.
+//! activation), with the braking envelope.
 
 mod common;
 
@@ -339,12 +339,22 @@ fn the_acceleration_limit_holds_on_a_path_replace_and_a_joint_limit_activation()
     );
 
     // A jog at the velocity limit into joint 4's lower limit: the limit holds, and the joint
-    // stays inside its physical limit (the configuration's braking check).
+    // stays inside its physical limit (the braking envelope).
     let lower = cfg.model.joints[3].lower;
+    let min_q4 = jog_joint_4_down(&mut arm, &cfg, 300);
+    assert!(
+        min_q4 > lower,
+        "q4 reached {min_q4}, physical limit {lower}"
+    );
+}
+
+/// Jog joint 4 down at its velocity limit for `ticks`, asserting the acceleration limit on every
+/// tick; returns the lowest q4 reached.
+fn jog_joint_4_down(arm: &mut Arm, cfg: &Config, ticks: usize) -> f64 {
     let mut jog = vec![0.0; 7];
     jog[3] = -cfg.model.joints[3].velocity_limit;
     let mut min_q4 = f64::INFINITY;
-    for _ in 0..300 {
+    for _ in 0..ticks {
         let t = arm.t;
         arm.c.jog(&jog, t).unwrap();
         arm.tick();
@@ -355,16 +365,18 @@ fn the_acceleration_limit_holds_on_a_path_replace_and_a_joint_limit_activation()
         "{}",
         arm.worst_step_ratio
     );
-    assert!(
-        min_q4 > lower,
-        "q4 reached {min_q4}, physical limit {lower}"
-    );
+    min_q4
 }
 
+/// An acceleration limit whose braking distance at the velocity limit (0.2 rad at 1 rad/s²)
+/// is far longer than joint 4's 0.03 rad band is accepted: the braking envelope starts braking
+/// before the band (`src/controller/limits.rs`), and a jog at the velocity limit into the
+/// joint's lower limit stops at its safety threshold, within a·dt on every tick. (Before the
+/// envelope the configuration refused it.)
 #[test]
-fn an_acceleration_limit_the_joint_limit_band_cannot_brake_in_is_refused_with_the_numbers() {
+fn a_low_acceleration_limit_is_accepted_and_still_stops_joint_4_at_its_safety_threshold() {
     let cfg = setik::config::load_default().unwrap();
-    let e = cfg
+    let slow = cfg
         .with_parameters(
             &[(
                 "max_joint_acceleration".to_string(),
@@ -372,11 +384,26 @@ fn an_acceleration_limit_the_joint_limit_band_cannot_brake_in_is_refused_with_th
             )],
             Phase::Running,
         )
-        .unwrap_err()
-        .to_string();
+        .expect("accepted: the envelope brakes in time whatever the band");
+    let k = slow
+        .hierarchy
+        .index_of("joint_limits/j2s7s300_joint_4")
+        .unwrap();
+    let safety = slow.hierarchy.levels[k]
+        .thresholds()
+        .and_then(|t| t.lower())
+        .unwrap()
+        .safety;
+    let mut arm = Arm::new(&slow);
+    let min_q4 = jog_joint_4_down(&mut arm, &slow, 400);
     assert!(
-        e.contains("j2s7s300_joint_2") && e.contains("1 rad/s²") && e.contains("0.08"),
-        "{e}"
+        min_q4 >= safety - 1e-5,
+        "q4 reached {min_q4}, safety threshold {safety}"
+    );
+    assert!(
+        arm.q[3] - safety < 0.005,
+        "the jog goes on to the threshold: q4 = {}",
+        arm.q[3]
     );
     let e = cfg
         .with_parameters(

@@ -335,7 +335,6 @@ pub(crate) fn from_raw(
     let collision = collision::collision(&raw, &model)?;
     let hierarchy = validate::hierarchy(&raw, &model, &collision, timing.rate_hz)?;
     let node = validate::node(&raw.node, &model)?;
-    validate::braking(&node, &hierarchy, &model, timing.rate_hz)?;
     Ok(Config {
         node,
         collision,

@@ -294,65 +294,6 @@ pub(crate) fn joint_accelerations(a: &[f64], model: &Model) -> R<Vec<f64>> {
     Ok(a)
 }
 
-/// The acceleration limit must not let a joint pass its physical limit (the issue of braking:
-/// v²/2a). A joint-limit task activates at σ_a; from there the command turns round within
-/// `max_joint_acceleration`, and the joint travels v²/(2a) + v·dt more (one period before the
-/// activation is seen). That must fit in the band plus the safety margin, σ_a − σ_m, at the
-/// joint's velocity limit, or the configuration is refused naming the numbers. This is the
-/// check for joint-limit tasks, whose σ is the joint; other set-based tasks (distances,
-/// manipulability) have no such bound, and the acceleration limit yields to them while they
-/// are active (`Controller::tick`).
-pub(crate) fn braking(
-    node: &super::NodeConfig,
-    hierarchy: &Hierarchy,
-    model: &Model,
-    rate_hz: f64,
-) -> R<()> {
-    let Some(a) = &node.max_joint_acceleration else {
-        return Ok(());
-    };
-    let dt = 1.0 / rate_hz;
-    for l in &hierarchy.levels {
-        let (crate::task::Task::JointPosition(t), Role::SetBased(th)) = (l.task(), l.role()) else {
-            continue;
-        };
-        let j = t.joint();
-        let v = model.joints[j].velocity_limit;
-        if !v.is_finite() {
-            return Err(err(
-                "node.max_joint_acceleration",
-                format!(
-                    "{} has no velocity limit, so its braking distance into level {:?} is unbounded; \
-                     give robot.velocity_limits.{}",
-                    model.joints[j].name,
-                    l.name(),
-                    model.joints[j].name
-                ),
-            ));
-        }
-        let needed = v * v / (2.0 * a[j]) + v * dt;
-        let sides = [
-            th.lower().map(|s| s.activation - th.physical_min()),
-            th.upper().map(|s| th.physical_max() - s.activation),
-        ];
-        for room in sides.into_iter().flatten() {
-            if room.is_finite() && needed > room {
-                return Err(err(
-                    "node.max_joint_acceleration",
-                    format!(
-                        "{}: {} rad/s² brakes {v} rad/s in {needed:.4} rad (v²/2a + v·dt at {rate_hz} Hz),                          more than the {room:.4} rad from the activation threshold of level {:?} to the                          physical limit; give at least {:.3} rad/s², or widen the band",
-                        model.joints[j].name,
-                        a[j],
-                        l.name(),
-                        v * v / (2.0 * (room - v * dt).max(1e-9)),
-                    ),
-                ));
-            }
-        }
-    }
-    Ok(())
-}
-
 /// The YAML hierarchy → levels, with joint limits expanded and twins appended.
 pub(crate) fn hierarchy(
     raw: &RawConfig,

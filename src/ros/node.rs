@@ -224,42 +224,10 @@ pub(super) fn create<T>(r: Result<T, impl std::fmt::Debug>, what: &str) -> Resul
     r.map_err(|e| RosError::Create(format!("{what}: {e:?}")))
 }
 
-/// The event as text for `~/events` (std_msgs/String): `kind key=value ...`.
+/// The event as text for `~/events` (std_msgs/String): `kind key=value ...`
+/// ([`Event::text`]).
 pub fn event_text(e: &Event, level_names: &[String]) -> String {
-    match e {
-        Event::WaypointReached { index } => format!("waypoint_reached index={index}"),
-        Event::GoalBlocked {
-            index,
-            level,
-            error_m,
-        } => format!(
-            "goal_blocked index={index} task={} error_m={error_m:.6}",
-            level_names.get(*level).map_or("?", String::as_str)
-        ),
-        Event::GoalTimeout { index, error_m } => {
-            format!("goal_timeout index={index} error_m={error_m:.6}")
-        }
-        Event::ServoStarted { jog: true } => "servo_started mode=joint_jog".to_string(),
-        Event::ServoStarted { jog: false } => "servo_started mode=twist".to_string(),
-        Event::ServoStopped { timeout_s } => format!(
-            "servo_stopped reason=no command for incoming_command_timeout={timeout_s}s; decelerating to rest"
-        ),
-        Event::PathDropped { index } => {
-            format!("path_dropped index={index} reason=a servo command took over")
-        }
-        Event::Paused => "paused".to_string(),
-        Event::Resumed => "resumed".to_string(),
-        Event::Cancelled { dropped } => format!("cancelled dropped={dropped}"),
-        Event::SwitchDone => "hierarchy_switched".to_string(),
-        Event::SwitchAborted(e) => format!("hierarchy_switch_aborted reason={e}"),
-        Event::PathDone {
-            rms_error_m,
-            max_error_m,
-            final_error_m,
-        } => format!(
-            "path_done rms_error_m={rms_error_m:.6} max_error_m={max_error_m:.6} final_error_m={final_error_m:.6}"
-        ),
-    }
+    e.text(level_names)
 }
 
 /// Run the controller node until `shutdown` resolves; then one zero command is published.

@@ -44,7 +44,11 @@
 //!   trajectory and the goal queue carry over. Both commands are within the velocity limits
 //!   and so is any convex combination of them.
 
+pub mod limits;
+
 use nalgebra::Isometry3;
+
+pub use limits::{BrakingPass, CommandLimits, Limited};
 
 use crate::config::Config;
 use crate::error::StepError;
@@ -143,6 +147,47 @@ pub enum Event {
         /// Distance from the tip to the final waypoint [m].
         final_error_m: f64,
     },
+}
+
+impl Event {
+    /// The event as text, as the node's `~/events` (std_msgs/String) and `setik simulate`
+    /// print it: `kind key=value ...`; `level_names` name the levels it refers to.
+    pub fn text(&self, level_names: &[String]) -> String {
+        match self {
+        Event::WaypointReached { index } => format!("waypoint_reached index={index}"),
+        Event::GoalBlocked {
+            index,
+            level,
+            error_m,
+        } => format!(
+            "goal_blocked index={index} task={} error_m={error_m:.6}",
+            level_names.get(*level).map_or("?", String::as_str)
+        ),
+        Event::GoalTimeout { index, error_m } => {
+            format!("goal_timeout index={index} error_m={error_m:.6}")
+        }
+        Event::ServoStarted { jog: true } => "servo_started mode=joint_jog".to_string(),
+        Event::ServoStarted { jog: false } => "servo_started mode=twist".to_string(),
+        Event::ServoStopped { timeout_s } => format!(
+            "servo_stopped reason=no command for incoming_command_timeout={timeout_s}s; decelerating to rest"
+        ),
+        Event::PathDropped { index } => {
+            format!("path_dropped index={index} reason=a servo command took over")
+        }
+        Event::Paused => "paused".to_string(),
+        Event::Resumed => "resumed".to_string(),
+        Event::Cancelled { dropped } => format!("cancelled dropped={dropped}"),
+        Event::SwitchDone => "hierarchy_switched".to_string(),
+        Event::SwitchAborted(e) => format!("hierarchy_switch_aborted reason={e}"),
+        Event::PathDone {
+            rms_error_m,
+            max_error_m,
+            final_error_m,
+        } => format!(
+            "path_done rms_error_m={rms_error_m:.6} max_error_m={max_error_m:.6} final_error_m={final_error_m:.6}"
+        ),
+    }
+    }
 }
 
 /// Why the arm is held rather than driven (for `/diagnostics`).
@@ -268,11 +313,8 @@ pub struct Prepared {
     /// The joint-velocity level for jogging (last), if the chain fits one.
     jog_level: Option<usize>,
     velocity_limits: Vec<f64>,
-    /// `max_joint_acceleration`, if any.
-    acceleration: Option<Vec<f64>>,
-    /// Set-based levels (bit k: level k, k < 64) the acceleration limit yields to while they
-    /// are active: all but joint limits.
-    yield_to: u64,
+    /// The acceleration limit and the braking envelope ([`limits`]).
+    limits: CommandLimits,
     /// The joint-limit levels and their joints: while one is active its joint brakes on its
     /// own ([`servo::limit_acceleration`]).
     joint_limits: Vec<(usize, usize)>,
@@ -312,26 +354,10 @@ impl Prepared {
         if let Some(k) = jog_level {
             let _ = solver.set_enabled(k, false);
         }
-        let yield_to = solver
-            .hierarchy()
-            .levels
-            .iter()
-            .enumerate()
-            .filter(|(k, l)| {
-                *k < 64
-                    && matches!(l.role(), Role::SetBased(_))
-                    && !matches!(l.task(), Task::JointPosition(_))
-            })
-            .fold(0u64, |m, (k, _)| m | 1 << k);
-        let joint_limits = solver
-            .hierarchy()
-            .levels
-            .iter()
-            .enumerate()
-            .filter_map(|(k, l)| match (l.role(), l.task()) {
-                (Role::SetBased(_), Task::JointPosition(t)) => Some((k, t.joint())),
-                _ => None,
-            })
+        let h = solver.hierarchy();
+        let joint_limits = h
+            .safety_levels()
+            .filter_map(|k| h.limited_joint(k).map(|j| (k, j)))
             .collect();
         let Some(op_level) = solver
             .hierarchy()
@@ -359,8 +385,7 @@ impl Prepared {
             rate_hz: cfg.timing.rate_hz,
             jog_level,
             velocity_limits: cfg.params.velocity_limits.clone(),
-            acceleration: cfg.node.max_joint_acceleration.clone(),
-            yield_to,
+            limits: CommandLimits::new(n, cfg.node.max_joint_acceleration.clone()),
             joint_limits,
             solver,
         })
@@ -398,14 +423,20 @@ impl Prepared {
             .fold(0u64, |m, (_, j)| m | 1 << j)
     }
 
-    /// Bit mask of the active levels (k < 64).
-    fn active_mask(&self) -> u64 {
-        self.out
-            .active
-            .iter()
-            .take(64)
-            .enumerate()
-            .fold(0u64, |m, (k, &a)| if a { m | 1 << k } else { m })
+    /// The acceleration limit and the braking envelope on `cmd`, after `prev`.
+    fn limit(&mut self, cmd: &mut [f64], prev: &[f64], dt: f64) -> Limited {
+        let own = self.braking_joints();
+        self.limits.apply(cmd, prev, dt, own, &self.solver)
+    }
+
+    /// True if set-based level `k` is past its safety threshold at the last step.
+    fn past_safety(&self, k: usize) -> bool {
+        self.solver
+            .hierarchy()
+            .levels
+            .get(k)
+            .and_then(|l| l.thresholds())
+            .is_some_and(|t| t.margin_to_safety(self.out.value[k]) < 0.0)
     }
 
     /// The control rate it was configured for [Hz] (the caller's loop runs at it).
@@ -490,6 +521,13 @@ pub struct Controller {
     warp: f64,
     /// Largest change of a joint's command at the last tick [rad/s].
     command_change: f64,
+    /// How much of the acceleration-limited command the braking envelope let through at the
+    /// last tick (1: all of it; see [`limits`]).
+    envelope: f64,
+    /// A safety threshold that braking could not keep, latched while its level is past it.
+    braking: Option<BrakingPass>,
+    /// The acceleration limit yielded at the last tick ([`Limited::yielded`]).
+    yielded: bool,
     /// Events of inputs, or of a tick that had another: sent one per tick, oldest first.
     pending: Pending,
 }
@@ -582,6 +620,9 @@ impl Controller {
             paused: false,
             warp: 1.0,
             command_change: 0.0,
+            envelope: 1.0,
+            braking: None,
+            yielded: false,
             pending: Pending::default(),
         })
     }
@@ -747,6 +788,24 @@ impl Controller {
     /// The largest change of a joint's command at the last tick [rad/s].
     pub fn command_change(&self) -> f64 {
         self.command_change
+    }
+
+    /// How much of the acceleration-limited command the braking envelope let through at the
+    /// last tick: 1 all of it, 0 the brake ([`limits`]).
+    pub fn envelope(&self) -> f64 {
+        self.envelope
+    }
+
+    /// True if the acceleration limit yielded at the last tick: braking could not keep a
+    /// safety threshold and the solver's own command kept it better ([`limits`]).
+    pub fn yielded(&self) -> bool {
+        self.yielded
+    }
+
+    /// A safety threshold that braking could not keep (it was inside the braking distance when
+    /// the tick began), while its level is still past it: a pass forced by braking.
+    pub fn braking_pass(&self) -> Option<BrakingPass> {
+        self.braking
     }
 
     /// True once a valid state has been seen (the tip pose is then known).
@@ -1139,7 +1198,7 @@ impl Controller {
                     dt,
                     self.servo_driving,
                     &self.active.velocity_limits,
-                    self.active.acceleration.as_deref(),
+                    self.active.limits.acceleration(),
                     &self.q_est,
                 );
                 Reference::Joints(&self.jog_ref)
@@ -1179,14 +1238,17 @@ impl Controller {
             Reference::Pose(pose, _) => Some(pose),
             Reference::Joints(_) => None,
         };
-        // The acceleration limit, unless a set-based task it cannot brake for (not a joint
-        // limit: those bands are validated) is active: that task's command goes out as it is.
-        let safety_acts = self.active.active_mask() & self.active.yield_to != 0;
-        self.command_change = match &self.active.acceleration {
-            Some(a) if !safety_acts => {
-                servo::limit_acceleration(cmd, &self.last_cmd, a, dt, self.active.braking_joints())
-            }
-            _ => servo::largest_change(cmd, &self.last_cmd),
+        // The acceleration limit and the braking envelope (see [`limits`]): every safety
+        // threshold of the running hierarchy is kept, and the command never steps.
+        let limited = self.active.limit(cmd, &self.last_cmd, dt);
+        self.command_change = limited.change;
+        self.envelope = limited.envelope;
+        self.yielded = limited.yielded;
+        self.braking = match (limited.braking, self.braking) {
+            (Some(b), _) => Some(b),
+            // Latched until that level is back inside its safety threshold.
+            (None, Some(b)) if self.active.past_safety(b.level) => Some(b),
+            _ => None,
         };
         if matches!(event, Some(Event::SwitchDone)) {
             self.promote();

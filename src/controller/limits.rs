@@ -1,0 +1,249 @@
+//! The command's limits after the solver: the acceleration limit and the **braking envelope**,
+//! which together keep every safety threshold under the acceleration limit.
+//!
+//! # Why an envelope
+//! The set-based framework (Di Lillo et al. 2019, eqs. 10–12) inserts a task at its activation
+//! threshold σ_a and drives it to its safety threshold σ_s. That holds σ_s as long as the command
+//! can turn round within the band |σ_a − σ_s|. Under an acceleration limit it cannot always: the
+//! Jaco²'s joint 4 reaches its activation threshold at 0.628 rad/s, and braking at 4 rad/s² takes
+//! v²/2a + v·dt = 0.056 rad against a band of 0.03 rad, so it went 0.02 rad past σ_s.
+//!
+//! # The rule
+//! At every tick the command u must be one that can still be **braked to rest in time**: if from
+//! now on the command were scaled down uniformly at the joint acceleration limits (every joint
+//! slowing together, which keeps the direction of q̇ and so the priorities), no safety threshold
+//! would be passed. That brake takes T(u) = max_i |u_i|/a_i, during which each σ keeps moving
+//! along its row J (σ̇ = J u falls linearly to 0 with q̇), so the travel towards σ_s is
+//!
+//!   D(u) = σ̇_towards · (T(u)/2 + dt)
+//!
+//! (the dt for the one period the command runs before the next tick sees its effect). The rule is
+//! D(u) ≤ σ − σ_s for every side of every set-based level: joint limits, distances,
+//! manipulability alike. This is the velocity damper of Faverjon and Tournassoud (the approach
+//! speed bounded by the distance) in the form the acceleration limiter can always honour: the
+//! brake itself, u·(1 − dt/T), changes each joint by |u_i|·dt/T ≤ a_i·dt, and keeps the rule
+//! true at the next tick (to first order: D_{k+1} = D_k − σ̇·dt − σ̇·dt²/2T ≤ d_{k+1}). So the
+//! deceleration a σ is credited with is not a constant bound but what the uniform brake gives it,
+//! ā = |σ̇|/T: exact for that brake, and conservative for a joint's own limit (it could brake
+//! alone at a_j ≥ |q̇_j|/T).
+//!
+//! # One tick
+//! 1. The acceleration limit: the change u − u_prev scaled by one factor to within a_i·dt
+//!    (joints whose joint-limit task is active change on their own, so that they brake at
+//!    their full a_i).
+//! 2. If that command keeps the rule, it goes out.
+//! 3. Else the command goes as far from the brake b = u_prev·(1 − dt/T(u_prev)) towards it as
+//!    the rule allows (bisection on the segment; both ends are within the acceleration limits,
+//!    so every point between is). The arm slows before the threshold as much as needed, and not
+//!    earlier.
+//! 4. If even the brake breaks the rule, no command within the acceleration limit can keep it:
+//!    the threshold was already inside the braking distance when the tick began (an obstacle
+//!    set arrived in front of a moving arm, a threshold or the acceleration limit was changed
+//!    at run time, or a curved σ turned faster than the first-order prediction saw: below).
+//!    It is reported ([`BrakingPass`]), and the command is the brake, or
+//! 5. the solver's own command, if that keeps the threshold better: the acceleration limit
+//!    yields for this tick ([`Limited::yielded`]), since the safety threshold is the
+//!    framework's promise and the acceleration limit a comfort of the hardware's.
+//!
+//! For a joint limit σ is linear, the prediction exact, and steps 4–5 never happen with a fair
+//! start (`tests/safety_limits.rs`). A distance's J can turn within a step (the witness point of
+//! a capsule moving from one end to the other as it tilts over the table, a second pair coming
+//! in under the soft minimum), and then the first-order prediction is late: in 200 random runs
+//! of the default, the brake alone let the table be passed by up to 4.5 mm.
+//!
+//! Outside step 5 the acceleration limit holds on every tick, and the envelope never steps the
+//! command.
+//! A safety stop (stale or bad state, a solver error) is not limited: it is zero at once.
+//!
+//! Allocation-free after [`CommandLimits::new`].
+
+use crate::solver::Solver;
+
+/// The fraction of a side's band |σ_a − σ_s| the envelope's prediction may exceed the room by
+/// before a command counts as breaking the rule: numerical slack only (3·10⁻⁶ rad on a Jaco²
+/// joint), so that a task held at its threshold by eq. (10) is not braked for rounding.
+pub const ENVELOPE_SLACK: f64 = 1e-4;
+
+/// Bisection steps on the segment from the brake to the limited command: the command comes
+/// within 2⁻¹² of the segment's length of the largest that keeps the rule.
+const BISECTION_STEPS: usize = 12;
+
+/// A safety threshold that braking cannot keep (step 4 of the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BrakingPass {
+    /// The set-based level.
+    pub level: usize,
+    /// How far past σ_s the brake is predicted to take it [σ units].
+    pub predicted_past: f64,
+}
+
+/// What the limits did at one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limited {
+    /// The largest change of a joint's command [rad/s].
+    pub change: f64,
+    /// 1 when the acceleration-limited command kept the braking rule; below 1, how far from the
+    /// brake towards it the command went (0: the brake).
+    pub envelope: f64,
+    /// A threshold the brake could not keep, if any.
+    pub braking: Option<BrakingPass>,
+    /// The acceleration limit yielded at this tick: the brake could not keep a threshold and
+    /// the solver's own command kept it better (step 5 of the module docs).
+    pub yielded: bool,
+}
+
+/// The acceleration limit and the braking envelope, with their scratch space.
+#[derive(Debug, Clone)]
+pub struct CommandLimits {
+    /// a_i [rad/s²], if the command's acceleration is limited.
+    accel: Option<Vec<f64>>,
+    desired: Vec<f64>,
+    brake: Vec<f64>,
+    limited: Vec<f64>,
+    trial: Vec<f64>,
+}
+
+impl CommandLimits {
+    /// Limits for `n` joints; `accel` is `max_joint_acceleration` (none: no limit and no
+    /// envelope, the solver's own set-based logic alone holds the thresholds).
+    pub fn new(n: usize, accel: Option<Vec<f64>>) -> Self {
+        Self {
+            accel,
+            desired: vec![0.0; n],
+            brake: vec![0.0; n],
+            limited: vec![0.0; n],
+            trial: vec![0.0; n],
+        }
+    }
+
+    /// The acceleration limit, if any.
+    pub fn acceleration(&self) -> Option<&[f64]> {
+        self.accel.as_deref()
+    }
+
+    /// Limit `cmd` (the solver's q̇, saturated) given the previous command `prev`, the period
+    /// `dt` and the running `solver` (its set-based rows at this state). `own`: joints (bit i)
+    /// whose joint-limit level is active, which change on their own.
+    pub fn apply(
+        &mut self,
+        cmd: &mut [f64],
+        prev: &[f64],
+        dt: f64,
+        own: u64,
+        solver: &Solver,
+    ) -> Limited {
+        let Some(a) = self.accel.as_deref() else {
+            return Limited {
+                change: crate::servo::largest_change(cmd, prev),
+                envelope: 1.0,
+                braking: None,
+                yielded: false,
+            };
+        };
+        self.desired.copy_from_slice(cmd);
+        crate::servo::limit_acceleration(cmd, prev, a, dt, own);
+        let (excess, _) = worst_excess(solver, cmd, a, dt);
+        let mut limited = Limited {
+            change: 0.0,
+            envelope: 1.0,
+            braking: None,
+            yielded: false,
+        };
+        if excess > ENVELOPE_SLACK {
+            let factor = (1.0 - dt / stop_time(prev, a).max(f64::MIN_POSITIVE)).max(0.0);
+            for (b, p) in self.brake.iter_mut().zip(prev) {
+                *b = p * factor;
+            }
+            let (excess, level) = worst_excess(solver, &self.brake, a, dt);
+            if excess > ENVELOPE_SLACK {
+                limited.envelope = 0.0;
+                limited.braking = Some(BrakingPass {
+                    level,
+                    predicted_past: excess * band(solver, level),
+                });
+                // Step 5: the solver's own command, if it keeps the threshold where no braking
+                // can (the acceleration limit yields for this tick, and says so).
+                if worst_excess(solver, &self.desired, a, dt).0 < excess {
+                    cmd.copy_from_slice(&self.desired);
+                    limited.yielded = true;
+                } else {
+                    cmd.copy_from_slice(&self.brake);
+                }
+            } else {
+                self.limited.copy_from_slice(cmd);
+                let (mut lo, mut hi) = (0.0, 1.0);
+                for _ in 0..BISECTION_STEPS {
+                    let mid = 0.5 * (lo + hi);
+                    blend(&mut self.trial, &self.brake, &self.limited, mid);
+                    if worst_excess(solver, &self.trial, a, dt).0 <= ENVELOPE_SLACK {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                blend(cmd, &self.brake, &self.limited, lo);
+                limited.envelope = lo;
+            }
+        }
+        limited.change = crate::servo::largest_change(cmd, prev);
+        limited
+    }
+}
+
+/// out = b + t·(c − b).
+fn blend(out: &mut [f64], b: &[f64], c: &[f64], t: f64) {
+    for ((o, b), c) in out.iter_mut().zip(b).zip(c) {
+        *o = b + t * (c - b);
+    }
+}
+
+/// T(u) = max_i |u_i|/a_i: how long the uniform brake takes to bring `u` to rest [s].
+pub fn stop_time(u: &[f64], a: &[f64]) -> f64 {
+    u.iter()
+        .zip(a)
+        .map(|(u, a)| u.abs() / a)
+        .fold(0.0, f64::max)
+}
+
+/// The band |σ_a − σ_s| of level `k`'s narrower side (the unit of the envelope's slack).
+fn band(solver: &Solver, k: usize) -> f64 {
+    solver
+        .hierarchy()
+        .levels
+        .get(k)
+        .and_then(|l| l.thresholds())
+        .map_or(1.0, crate::set_based::Thresholds::band_width)
+}
+
+/// The largest (D(u) − room) / band over every side of every set-based level, and its level:
+/// ≤ 0 when braking `u` uniformly from now on keeps every safety threshold (module docs).
+///
+/// First order: a second-order term from J̇ ≈ (J_k − J_{k−1})/dt was tried and made the
+/// distance tasks' passes worse (46 of 200 runs past σ_s against 17): the estimate follows the
+/// witness points' jumps a step late. The curvature is answered in the solver instead, by the
+/// active task's feed-forward (`solver::curvature_drift`).
+pub fn worst_excess(solver: &Solver, u: &[f64], a: &[f64], dt: f64) -> (f64, usize) {
+    let lead = 0.5 * stop_time(u, a) + dt;
+    let mut worst = (f64::NEG_INFINITY, 0);
+    for row in solver.safety_rows() {
+        let rate: f64 = row.jacobian.iter().zip(u).map(|(j, v)| j * v).sum();
+        let t = row.thresholds;
+        // (σ − σ_s towards the side, the approach speed towards it, the band).
+        let sides = [
+            t.lower()
+                .map(|s| (row.value - s.safety, -rate, s.activation - s.safety)),
+            t.upper()
+                .map(|s| (s.safety - row.value, rate, s.safety - s.activation)),
+        ];
+        for (room, approach, band) in sides.into_iter().flatten() {
+            if approach <= 0.0 {
+                continue;
+            }
+            let excess = (approach * lead - room.max(0.0)) / band;
+            if excess > worst.0 {
+                worst = (excess, row.level);
+            }
+        }
+    }
+    worst
+}
