@@ -92,13 +92,39 @@ pub struct Limited {
     pub yielded: bool,
 }
 
+impl Limited {
+    /// Nothing limited yet.
+    pub const NONE: Self = Self {
+        change: 0.0,
+        envelope: 1.0,
+        braking: None,
+        yielded: false,
+    };
+
+    /// A safety stop's command `cmd` (zero, at once), after `prev`.
+    pub fn stop(cmd: &[f64], prev: &[f64]) -> Self {
+        Self {
+            change: crate::servo::largest_change(cmd, prev),
+            ..Self::NONE
+        }
+    }
+}
+
 /// The acceleration limit and the braking envelope, with their scratch space.
 #[derive(Debug, Clone)]
 pub struct CommandLimits {
     /// a_i [rad/s²], if the command's acceleration is limited.
     accel: Option<Vec<f64>>,
+    scratch: Scratch,
+}
+
+/// The commands the envelope compares, allocated once.
+#[derive(Debug, Clone)]
+struct Scratch {
+    /// The solver's command, before the acceleration limit.
     desired: Vec<f64>,
     brake: Vec<f64>,
+    /// The acceleration-limited command.
     limited: Vec<f64>,
     trial: Vec<f64>,
 }
@@ -109,10 +135,12 @@ impl CommandLimits {
     pub fn new(n: usize, accel: Option<Vec<f64>>) -> Self {
         Self {
             accel,
-            desired: vec![0.0; n],
-            brake: vec![0.0; n],
-            limited: vec![0.0; n],
-            trial: vec![0.0; n],
+            scratch: Scratch {
+                desired: vec![0.0; n],
+                brake: vec![0.0; n],
+                limited: vec![0.0; n],
+                trial: vec![0.0; n],
+            },
         }
     }
 
@@ -132,61 +160,65 @@ impl CommandLimits {
         own: u64,
         solver: &Solver,
     ) -> Limited {
-        let Some(a) = self.accel.as_deref() else {
-            return Limited {
-                change: crate::servo::largest_change(cmd, prev),
-                envelope: 1.0,
-                braking: None,
-                yielded: false,
-            };
-        };
-        self.desired.copy_from_slice(cmd);
-        crate::servo::limit_acceleration(cmd, prev, a, dt, own);
-        let (excess, _) = worst_excess(solver, cmd, a, dt);
-        let mut limited = Limited {
-            change: 0.0,
-            envelope: 1.0,
-            braking: None,
-            yielded: false,
-        };
-        if excess > ENVELOPE_SLACK {
-            let factor = (1.0 - dt / stop_time(prev, a).max(f64::MIN_POSITIVE)).max(0.0);
-            for (b, p) in self.brake.iter_mut().zip(prev) {
-                *b = p * factor;
-            }
-            let (excess, level) = worst_excess(solver, &self.brake, a, dt);
-            if excess > ENVELOPE_SLACK {
-                limited.envelope = 0.0;
-                limited.braking = Some(BrakingPass {
-                    level,
-                    predicted_past: excess * band(solver, level),
-                });
-                // Step 5: the solver's own command, if it keeps the threshold where no braking
-                // can (the acceleration limit yields for this tick, and says so).
-                if worst_excess(solver, &self.desired, a, dt).0 < excess {
-                    cmd.copy_from_slice(&self.desired);
-                    limited.yielded = true;
-                } else {
-                    cmd.copy_from_slice(&self.brake);
-                }
-            } else {
-                self.limited.copy_from_slice(cmd);
-                let (mut lo, mut hi) = (0.0, 1.0);
-                for _ in 0..BISECTION_STEPS {
-                    let mid = 0.5 * (lo + hi);
-                    blend(&mut self.trial, &self.brake, &self.limited, mid);
-                    if worst_excess(solver, &self.trial, a, dt).0 <= ENVELOPE_SLACK {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                    }
-                }
-                blend(cmd, &self.brake, &self.limited, lo);
-                limited.envelope = lo;
+        let mut limited = Limited::NONE;
+        if let Some(a) = self.accel.as_deref() {
+            self.scratch.desired.copy_from_slice(cmd);
+            crate::servo::limit_acceleration(cmd, prev, a, dt, own);
+            if worst_excess(solver, cmd, a, dt).excess > ENVELOPE_SLACK {
+                self.scratch
+                    .envelope(cmd, prev, a, dt, solver, &mut limited);
             }
         }
         limited.change = crate::servo::largest_change(cmd, prev);
         limited
+    }
+}
+
+impl Scratch {
+    /// Steps 3–5 of the module docs, for an acceleration-limited `cmd` that breaks the rule.
+    fn envelope(
+        &mut self,
+        cmd: &mut [f64],
+        prev: &[f64],
+        a: &[f64],
+        dt: f64,
+        solver: &Solver,
+        limited: &mut Limited,
+    ) {
+        let factor = (1.0 - dt / stop_time(prev, a).max(f64::MIN_POSITIVE)).max(0.0);
+        for (b, p) in self.brake.iter_mut().zip(prev) {
+            *b = p * factor;
+        }
+        let brake = worst_excess(solver, &self.brake, a, dt);
+        if brake.excess > ENVELOPE_SLACK {
+            limited.envelope = 0.0;
+            limited.braking = Some(BrakingPass {
+                level: brake.level,
+                predicted_past: brake.excess * brake.band,
+            });
+            // Step 5: the solver's own command, if it keeps the threshold where no braking
+            // can (the acceleration limit yields for this tick, and says so).
+            limited.yielded = worst_excess(solver, &self.desired, a, dt).excess < brake.excess;
+            cmd.copy_from_slice(if limited.yielded {
+                &self.desired
+            } else {
+                &self.brake
+            });
+            return;
+        }
+        self.limited.copy_from_slice(cmd);
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..BISECTION_STEPS {
+            let mid = 0.5 * (lo + hi);
+            blend(&mut self.trial, &self.brake, &self.limited, mid);
+            if worst_excess(solver, &self.trial, a, dt).excess <= ENVELOPE_SLACK {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        blend(cmd, &self.brake, &self.limited, lo);
+        limited.envelope = lo;
     }
 }
 
@@ -205,26 +237,32 @@ pub fn stop_time(u: &[f64], a: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The band |σ_a − σ_s| of level `k`'s narrower side (the unit of the envelope's slack).
-fn band(solver: &Solver, k: usize) -> f64 {
-    solver
-        .hierarchy()
-        .levels
-        .get(k)
-        .and_then(|l| l.thresholds())
-        .map_or(1.0, crate::set_based::Thresholds::band_width)
+/// The side of a set-based level that a command comes closest to breaking the rule on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Excess {
+    /// (D(u) − room) / band: ≤ 0 where the rule holds.
+    pub excess: f64,
+    /// The level.
+    pub level: usize,
+    /// That side's band |σ_a − σ_s|.
+    pub band: f64,
 }
 
-/// The largest (D(u) − room) / band over every side of every set-based level, and its level:
-/// ≤ 0 when braking `u` uniformly from now on keeps every safety threshold (module docs).
+/// The largest (D(u) − room) / band over every side of every set-based level, with its level
+/// and band: ≤ 0 when braking `u` uniformly from now on keeps every safety threshold (module
+/// docs).
 ///
 /// First order: a second-order term from J̇ ≈ (J_k − J_{k−1})/dt was tried and made the
 /// distance tasks' passes worse (46 of 200 runs past σ_s against 17): the estimate follows the
 /// witness points' jumps a step late. The curvature is answered in the solver instead, by the
 /// active task's feed-forward (`solver::curvature_drift`).
-pub fn worst_excess(solver: &Solver, u: &[f64], a: &[f64], dt: f64) -> (f64, usize) {
+pub fn worst_excess(solver: &Solver, u: &[f64], a: &[f64], dt: f64) -> Excess {
     let lead = 0.5 * stop_time(u, a) + dt;
-    let mut worst = (f64::NEG_INFINITY, 0);
+    let mut worst = Excess {
+        excess: f64::NEG_INFINITY,
+        level: 0,
+        band: 1.0,
+    };
     for row in solver.safety_rows() {
         let rate: f64 = row.jacobian.iter().zip(u).map(|(j, v)| j * v).sum();
         let t = row.thresholds;
@@ -240,8 +278,12 @@ pub fn worst_excess(solver: &Solver, u: &[f64], a: &[f64], dt: f64) -> (f64, usi
                 continue;
             }
             let excess = (approach * lead - room.max(0.0)) / band;
-            if excess > worst.0 {
-                worst = (excess, row.level);
+            if excess > worst.excess {
+                worst = Excess {
+                    excess,
+                    level: row.level,
+                    band,
+                };
             }
         }
     }

@@ -28,15 +28,15 @@
 //! - **Pause, resume, cancel**: a pause slows the path's clock to a stop within 1.5 times the
 //!   path's own acceleration bound (and a servo reference to rest) and keeps the queue; a cancel drops the queue
 //!   and the servo command, and the reference comes to rest from where it is.
-//! - **Acceleration limit** (`max_joint_acceleration`): after the velocity saturation, the change
-//!   of the command is scaled (one factor for all joints, keeping its direction) to within
-//!   a_i·dt. It holds on a path replace, a switch, servo start and stop, a pause, and at a
-//!   joint-limit task's activation (the configuration refuses a band its joint cannot brake in;
-//!   a joint whose joint-limit task is active is limited on its own, so it brakes at its full
-//!   a_i and not slower for another joint's sake).
-//!   While any other set-based task (a distance, manipulability) is active, whose σ has no such
-//!   bound, it yields: that task's command goes out as the solver gives it. A safety stop
-//!   (stale or bad state) is not limited.
+//! - **Acceleration limit** (`max_joint_acceleration`) and **braking envelope** ([`limits`]):
+//!   after the velocity saturation, the change of the command is scaled (one factor for all
+//!   joints, keeping its direction) to within a_i·dt, a joint whose joint-limit task is active
+//!   limited on its own so that it brakes at its full a_i. The command is then kept one that a
+//!   uniform brake at the acceleration limits could still stop before every safety threshold.
+//!   So a path replace, a switch, servo start and stop, a pause and a safety task's activation
+//!   do not step the command. Only where no command within the limit can keep a threshold (a
+//!   distance whose Jacobian turned within a step) does the limit yield for that tick, and the
+//!   tick says so. A safety stop (stale or bad state, a solver error) is not limited.
 //! - **Live hierarchy switch**: a [`Prepared`] hierarchy (built and validated off the control
 //!   thread) is taken at a tick boundary; for `switch_blend_s` both hierarchies are solved and
 //!   the command moves from the old one's to the new one's along
@@ -53,7 +53,7 @@ pub use limits::{BrakingPass, CommandLimits, Limited};
 use crate::config::Config;
 use crate::error::StepError;
 use crate::hierarchy::Role;
-use crate::servo::{self, JogReference, TwistFrame, TwistReference};
+use crate::servo::{JogReference, TwistFrame, TwistReference};
 use crate::task::joint::JointPositions;
 use crate::task::{Target, Task};
 use crate::trajectory::Trajectory;
@@ -154,39 +154,39 @@ impl Event {
     /// print it: `kind key=value ...`; `level_names` name the levels it refers to.
     pub fn text(&self, level_names: &[String]) -> String {
         match self {
-        Event::WaypointReached { index } => format!("waypoint_reached index={index}"),
-        Event::GoalBlocked {
-            index,
-            level,
-            error_m,
-        } => format!(
-            "goal_blocked index={index} task={} error_m={error_m:.6}",
-            level_names.get(*level).map_or("?", String::as_str)
-        ),
-        Event::GoalTimeout { index, error_m } => {
-            format!("goal_timeout index={index} error_m={error_m:.6}")
+            Event::WaypointReached { index } => format!("waypoint_reached index={index}"),
+            Event::GoalBlocked {
+                index,
+                level,
+                error_m,
+            } => format!(
+                "goal_blocked index={index} task={} error_m={error_m:.6}",
+                level_names.get(*level).map_or("?", String::as_str)
+            ),
+            Event::GoalTimeout { index, error_m } => {
+                format!("goal_timeout index={index} error_m={error_m:.6}")
+            }
+            Event::ServoStarted { jog: true } => "servo_started mode=joint_jog".to_string(),
+            Event::ServoStarted { jog: false } => "servo_started mode=twist".to_string(),
+            Event::ServoStopped { timeout_s } => format!(
+                "servo_stopped reason=no command for incoming_command_timeout={timeout_s}s; decelerating to rest"
+            ),
+            Event::PathDropped { index } => {
+                format!("path_dropped index={index} reason=a servo command took over")
+            }
+            Event::Paused => "paused".to_string(),
+            Event::Resumed => "resumed".to_string(),
+            Event::Cancelled { dropped } => format!("cancelled dropped={dropped}"),
+            Event::SwitchDone => "hierarchy_switched".to_string(),
+            Event::SwitchAborted(e) => format!("hierarchy_switch_aborted reason={e}"),
+            Event::PathDone {
+                rms_error_m,
+                max_error_m,
+                final_error_m,
+            } => format!(
+                "path_done rms_error_m={rms_error_m:.6} max_error_m={max_error_m:.6} final_error_m={final_error_m:.6}"
+            ),
         }
-        Event::ServoStarted { jog: true } => "servo_started mode=joint_jog".to_string(),
-        Event::ServoStarted { jog: false } => "servo_started mode=twist".to_string(),
-        Event::ServoStopped { timeout_s } => format!(
-            "servo_stopped reason=no command for incoming_command_timeout={timeout_s}s; decelerating to rest"
-        ),
-        Event::PathDropped { index } => {
-            format!("path_dropped index={index} reason=a servo command took over")
-        }
-        Event::Paused => "paused".to_string(),
-        Event::Resumed => "resumed".to_string(),
-        Event::Cancelled { dropped } => format!("cancelled dropped={dropped}"),
-        Event::SwitchDone => "hierarchy_switched".to_string(),
-        Event::SwitchAborted(e) => format!("hierarchy_switch_aborted reason={e}"),
-        Event::PathDone {
-            rms_error_m,
-            max_error_m,
-            final_error_m,
-        } => format!(
-            "path_done rms_error_m={rms_error_m:.6} max_error_m={max_error_m:.6} final_error_m={final_error_m:.6}"
-        ),
-    }
     }
 }
 
@@ -316,7 +316,7 @@ pub struct Prepared {
     /// The acceleration limit and the braking envelope ([`limits`]).
     limits: CommandLimits,
     /// The joint-limit levels and their joints: while one is active its joint brakes on its
-    /// own ([`servo::limit_acceleration`]).
+    /// own ([`crate::servo::limit_acceleration`]).
     joint_limits: Vec<(usize, usize)>,
 }
 
@@ -519,15 +519,10 @@ pub struct Controller {
     paused: bool,
     /// The path clock's rate: 1 running, ramping to 0 when paused.
     warp: f64,
-    /// Largest change of a joint's command at the last tick [rad/s].
-    command_change: f64,
-    /// How much of the acceleration-limited command the braking envelope let through at the
-    /// last tick (1: all of it; see [`limits`]).
-    envelope: f64,
+    /// What the command's limits did at the last tick ([`limits`]).
+    limited: Limited,
     /// A safety threshold that braking could not keep, latched while its level is past it.
     braking: Option<BrakingPass>,
-    /// The acceleration limit yielded at the last tick ([`Limited::yielded`]).
-    yielded: bool,
     /// Events of inputs, or of a tick that had another: sent one per tick, oldest first.
     pending: Pending,
 }
@@ -619,10 +614,8 @@ impl Controller {
             timed_out: false,
             paused: false,
             warp: 1.0,
-            command_change: 0.0,
-            envelope: 1.0,
+            limited: Limited::NONE,
             braking: None,
-            yielded: false,
             pending: Pending::default(),
         })
     }
@@ -787,19 +780,19 @@ impl Controller {
 
     /// The largest change of a joint's command at the last tick [rad/s].
     pub fn command_change(&self) -> f64 {
-        self.command_change
+        self.limited.change
     }
 
     /// How much of the acceleration-limited command the braking envelope let through at the
     /// last tick: 1 all of it, 0 the brake ([`limits`]).
     pub fn envelope(&self) -> f64 {
-        self.envelope
+        self.limited.envelope
     }
 
     /// True if the acceleration limit yielded at the last tick: braking could not keep a
     /// safety threshold and the solver's own command kept it better ([`limits`]).
     pub fn yielded(&self) -> bool {
-        self.yielded
+        self.limited.yielded
     }
 
     /// A safety threshold that braking could not keep (it was inside the braking distance when
@@ -1134,7 +1127,7 @@ impl Controller {
         if self.status != Status::Running {
             // A safety stop: zero at once, not within the acceleration limit. The servo
             // references stop where they are, so that nothing runs on when states return.
-            self.command_change = servo::largest_change(cmd, &self.last_cmd);
+            self.limited = Limited::stop(cmd, &self.last_cmd);
             self.last_cmd.fill(0.0);
             self.servo_driving = false;
             self.twist_ref.twist = [0.0; 6];
@@ -1206,7 +1199,7 @@ impl Controller {
         };
         if let Err(e) = self.active.follow(&reference, &self.q_est) {
             self.status = Status::SolverError(e);
-            self.command_change = servo::largest_change(cmd, &self.last_cmd);
+            self.limited = Limited::stop(cmd, &self.last_cmd);
             self.last_cmd.fill(0.0);
             return None;
         }
@@ -1239,12 +1232,10 @@ impl Controller {
             Reference::Joints(_) => None,
         };
         // The acceleration limit and the braking envelope (see [`limits`]): every safety
-        // threshold of the running hierarchy is kept, and the command never steps.
-        let limited = self.active.limit(cmd, &self.last_cmd, dt);
-        self.command_change = limited.change;
-        self.envelope = limited.envelope;
-        self.yielded = limited.yielded;
-        self.braking = match (limited.braking, self.braking) {
+        // threshold of the running hierarchy is kept within the acceleration limit, which
+        // yields only where no command within it could keep one.
+        self.limited = self.active.limit(cmd, &self.last_cmd, dt);
+        self.braking = match (self.limited.braking, self.braking) {
             (Some(b), _) => Some(b),
             // Latched until that level is back inside its safety threshold.
             (None, Some(b)) if self.active.past_safety(b.level) => Some(b),

@@ -242,8 +242,6 @@ struct LevelWs {
     /// A set-based level's J at the previous step (1×n), for its curvature over a step
     /// ([`curvature_drift`]); NaN until there is one.
     prev_jac: DVector<f64>,
-    /// J_k − J_{k−1} of a set-based level (0 at its first step).
-    djac: DVector<f64>,
     /// NSB: (λ², σ_min) of J_k itself, reused when J̃_k = J_k (P = I above it).
     own_damping: (f64, f64),
     /// tr(J_k J_kᵀ) this step: the scale of the exact path's truncation.
@@ -396,7 +394,6 @@ impl Solver {
                 xdot: [0.0; MAX_ROWS],
                 own: DVector::zeros(n),
                 prev_jac: DVector::from_element(n, f64::NAN),
-                djac: DVector::zeros(n),
                 own_damping: (dls::LAMBDA2_FLOOR, f64::INFINITY),
                 scale: 0.0,
                 damping: level.damping().unwrap_or(params.damping),
@@ -564,7 +561,6 @@ impl Solver {
         for ws in &mut self.levels {
             ws.band = Band::Free;
             ws.prev_jac.fill(f64::NAN);
-            ws.djac.fill(0.0);
         }
     }
 
@@ -758,16 +754,8 @@ impl Solver {
                 // Eq. (10): σ_d = the safety threshold of the band reached, σ̇_d = 0. Out of
                 // its band the level is not inserted; its error is reported as 0.
                 ws.err[0] = t.desired(ws.band).map_or(0.0, |sd| sd - ws.value);
-                for ((d, p), j) in ws
-                    .djac
-                    .iter_mut()
-                    .zip(ws.prev_jac.iter_mut())
-                    .zip(ws.jac.iter())
-                {
-                    *d = if p.is_finite() { j - *p } else { 0.0 };
-                    *p = *j;
-                }
                 ws.rate[0] = curvature_drift(ws, &self.last_qdot, level.gain()[0] * t.band_width());
+                ws.prev_jac.copy_from_slice(ws.jac.as_slice());
                 true
             } else {
                 false
@@ -802,22 +790,19 @@ impl Solver {
 /// first step and on the side away from the threshold; bounded by `bound` (K times the band,
 /// eq. 10's own velocity one band away), so that a jump of q cannot throw the task.
 fn curvature_drift(ws: &LevelWs, last_qdot: &DVector<f64>, bound: f64) -> f64 {
-    if ws.band == Band::Free {
-        return 0.0;
-    }
-    let drift: f64 = 0.5 * ws.djac.dot(last_qdot);
-    if !drift.is_finite() {
-        return 0.0;
-    }
-    let towards = match ws.band {
-        Band::Lower => drift < 0.0,
-        Band::Upper => drift > 0.0,
-        Band::Free => false,
-    };
-    if towards {
-        (-drift).clamp(-bound, bound)
-    } else {
-        0.0
+    // (J_k − J_{k−1}) q̇_{k−1}; NaN at the first step, when J_{k−1} is not known yet.
+    let drift: f64 = 0.5
+        * ws.jac
+            .iter()
+            .zip(ws.prev_jac.iter())
+            .zip(last_qdot.iter())
+            .map(|((j, p), u)| (j - p) * u)
+            .sum::<f64>();
+    match ws.band {
+        Band::Lower if drift < 0.0 => (-drift).min(bound),
+        Band::Upper if drift > 0.0 => (-drift).max(-bound),
+        // Free, away from the threshold, or NaN.
+        _ => 0.0,
     }
 }
 
@@ -924,7 +909,7 @@ fn saturate(qdot: &mut DVector<f64>, qdot_safety: &DVector<f64>, limits: &[f64])
     let mut alpha: f64 = 1.0;
     for ((q, s), lim) in qdot.iter().zip(qdot_safety.iter()).zip(limits) {
         let r = q - s;
-        if (s + r).abs() > *lim && r != 0.0 {
+        if q.abs() > *lim && r != 0.0 {
             let bound = if r > 0.0 { lim - s } else { -lim - s };
             alpha = alpha.min((bound / r).max(0.0));
         }
