@@ -5,8 +5,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-echo "== Python test dependencies (the Cyclone DDS peer, PyYAML)"
-python3 -m pip install --quiet --disable-pip-version-check cyclonedds pyyaml
+# Every Python package goes into a venv under target/, never into the system's Python: a
+# distribution's own python3 refuses system-wide pip installs (PEP 668).
+PEER_VENV=target/peer-venv
+echo "== Python test dependencies (the Cyclone DDS peer, PyYAML) in ${PEER_VENV}"
+[ -x "${PEER_VENV}/bin/python" ] || python3 -m venv "${PEER_VENV}"
+"${PEER_VENV}/bin/pip" install --quiet --disable-pip-version-check cyclonedds pyyaml
+PEER_PY="${PEER_VENV}/bin/python"
 # A real ROS 2 client: rclpy Jazzy on rmw_fastrtps_cpp (the default RMW), from the ROS 2 pip
 # wheels, in a venv of its own under target/ (no ROS install, no sourcing).
 ROS_VENV=target/rclpy-venv
@@ -42,7 +47,7 @@ ${NETNS} cargo test --release --frozen 2>&1 | tee "$log"
 status=${PIPESTATUS[0]}
 echo "== the Jaco² collision model against Kinova's URDF (tests/collision_model_check.py)"
 for c in config/jaco2_default.yaml config/jaco2_table_obstacles.yaml; do
-  if python3 tests/collision_model_check.py "$c" > target/collision_model_check.log 2>&1; then
+  if "${PEER_PY}" tests/collision_model_check.py "$c" > target/collision_model_check.log 2>&1; then
     echo "collision model $c: 1 passed, 0 failed" | tee -a "$log"
   else
     cat target/collision_model_check.log
@@ -51,7 +56,7 @@ for c in config/jaco2_default.yaml config/jaco2_table_obstacles.yaml; do
   fi
 done
 echo "== interoperability with Cyclone DDS (tests/peer/interop.py) ${NETNS:+(inside $NETNS)}"
-${NETNS} python3 tests/peer/interop.py 2>&1 | tee -a "$log"
+${NETNS} "${PEER_PY}" tests/peer/interop.py 2>&1 | tee -a "$log"
 peer_status=${PIPESTATUS[0]}
 [ "$status" -eq 0 ] && status=$peer_status
 echo "== a real ROS 2 client: rclpy on Fast DDS (tests/peer/rclpy_peer.py) ${NETNS:+(inside $NETNS)}"
