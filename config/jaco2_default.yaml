@@ -132,6 +132,27 @@ hierarchy:                           # order = priority, first is highest
     twin_desired: 0.06
     twin_gain: 0.5
 
+  # Live obstacles (~/obstacles: visualization_msgs/MarkerArray, README "Live obstacles"): the
+  # forearm, the wrist and the hand (links 4-7, what reaches into the space around the arm)
+  # against whatever is published there, none until something is. As the table and
+  # self-collision tasks, and for the same reasons: a 1 cm band, a twin that keeps 6 cm, and a
+  # place below the arm's own collisions and above the manipulability (a collision with the
+  # world is a safety matter, a low w only one of tracking). Empty, it is never in band and
+  # costs a check of the empty set per step. With it there are seven set-based levels;
+  # max_in_band stays 4, as in jaco2_table_obstacles.yaml where the same seven are rolled out
+  # and timed: more in band than four is a corner where the arm is pressed into one already.
+  - name: obstacles
+    task: obstacle_distance
+    role: set_based
+    links: [j2s7s300_link_4, j2s7s300_link_5, j2s7s300_link_6, j2s7s300_link_7]
+    gain: 2.0
+    safety_min: 0.02
+    activation_min: 0.03
+    release_rate: 0.005
+    twin: true
+    twin_desired: 0.06
+    twin_gain: 0.5
+
   # Keep away from singularities: w = sqrt(det(J Jᵀ)) of the 6×7 Jacobian never below 0.005.
   # (The arm's largest w is about 0.1; at Home it is 0.023.) Its gradient is only a few 1e-2
   # long, below the solver's ε = 0.05, so this level has its own ε: otherwise it would be damped

@@ -317,6 +317,32 @@ impl Hierarchy {
             .map(|(k, _)| k)
     }
 
+    /// The set-based distance levels and their tasks, priority order.
+    pub fn distance_levels(&self) -> impl Iterator<Item = (usize, &crate::task::Distance)> + '_ {
+        self.safety_levels()
+            .filter_map(|k| self.levels[k].task.as_distance().map(|d| (k, d)))
+    }
+
+    /// The set-based joint-limit levels with both thresholds: (level, joint, thresholds).
+    pub fn joint_limit_levels(&self) -> impl Iterator<Item = (usize, usize, &Thresholds)> + '_ {
+        self.safety_levels().filter_map(|k| {
+            let t = self.levels[k].thresholds()?;
+            (t.lower().is_some() && t.upper().is_some())
+                .then_some(())
+                .and(self.limited_joint(k).map(|j| (k, j, t)))
+        })
+    }
+
+    /// The first manipulability level, whatever its role (a passive one measures too).
+    pub fn manipulability_level(&self) -> Option<usize> {
+        self.levels.iter().position(|l| l.task.is_manipulability())
+    }
+
+    /// True if a level counts the live obstacles (`~/obstacles`).
+    pub fn takes_live_obstacles(&self) -> bool {
+        self.levels.iter().any(|l| l.task.takes_live_obstacles())
+    }
+
     /// Number of set-based levels.
     pub fn set_based_count(&self) -> usize {
         self.levels

@@ -55,15 +55,32 @@ pub enum Band {
 
 impl fmt::Display for Thresholds {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "physical [{}, {}]", self.physical_min, self.physical_max)?;
+        // As a person writes them: σ_s = limit ∓ margin is 0.870305, not 0.870304748437335.
+        use crate::numeric::Human as H;
+        write!(
+            f,
+            "physical [{}, {}]",
+            H(self.physical_min),
+            H(self.physical_max)
+        )?;
         if let Some(l) = self.lower {
-            write!(f, ", lower safety {} activation {}", l.safety, l.activation)?;
+            write!(
+                f,
+                ", lower safety {} activation {}",
+                H(l.safety),
+                H(l.activation)
+            )?;
         }
         if let Some(u) = self.upper {
-            write!(f, ", upper activation {} safety {}", u.activation, u.safety)?;
+            write!(
+                f,
+                ", upper activation {} safety {}",
+                H(u.activation),
+                H(u.safety)
+            )?;
         }
         if self.release_rate > 0.0 {
-            write!(f, ", release rate {}", self.release_rate)?;
+            write!(f, ", release rate {}", H(self.release_rate))?;
         }
         Ok(())
     }

@@ -13,7 +13,7 @@ use crate::config::Config;
 use crate::controller::{Controller, Event, Status};
 use crate::hierarchy::Role;
 use crate::sim::{Integrator, IntegratorOptions};
-use crate::task::{Target, Task};
+use crate::task::Target;
 use crate::trajectory::{OnGoalFailure, Trajectory};
 use crate::{Error, Solver};
 
@@ -33,6 +33,10 @@ pub struct SimOptions {
     /// What the controller does when a waypoint is blocked or times out, in place of the
     /// configuration's `on_goal_failure` (`skip`: follow the whole path whatever it meets).
     pub on_goal_failure: Option<OnGoalFailure>,
+    /// False: the acceleration limit without the braking envelope, a plain rate limit, as the
+    /// controller was before it (issue 17). Only for the comparison `setik reproduce` plots:
+    /// it passes safety thresholds. The node always brakes.
+    pub braking_envelope: bool,
 }
 
 impl Default for SimOptions {
@@ -42,6 +46,7 @@ impl Default for SimOptions {
             settle_s: 1.0,
             integrator: IntegratorOptions::default(),
             on_goal_failure: None,
+            braking_envelope: true,
         }
     }
 }
@@ -224,6 +229,9 @@ pub fn simulate(
     }
     let cfg = &cfg;
     let mut controller = Controller::new(cfg)?;
+    if !options.braking_envelope {
+        controller.plain_rate_limit();
+    }
     let dt = 1.0 / cfg.timing.rate_hz;
     let q0 = initial_q(cfg, wp)?;
     let mut arm = Integrator::new(
@@ -416,13 +424,8 @@ impl Recorder {
             })
             .collect();
         // Distance levels (set-based ones: a twin measures the same), probed at the actual q.
-        let probes: Vec<(usize, crate::task::Distance)> = set_based
-            .iter()
-            .filter_map(|&(k, _, _)| match levels[k].task() {
-                Task::Distance(d) => Some((k, d.clone())),
-                _ => None,
-            })
-            .collect();
+        let probes: Vec<(usize, crate::task::Distance)> =
+            h.distance_levels().map(|(k, d)| (k, d.clone())).collect();
         for (k, _) in &probes {
             header.push(format!("distance.{}", level_names[*k]));
         }
@@ -434,9 +437,7 @@ impl Recorder {
             min_distance: vec![f64::INFINITY; probes.len()],
             probes,
             // The first manipulability level, set-based or not (a passive one measures too).
-            manip_level: levels
-                .iter()
-                .position(|l| matches!(l.task(), Task::Manipulability(_))),
+            manip_level: h.manipulability_level(),
             set_based,
             level_names,
             data: cfg.model.data(),

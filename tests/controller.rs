@@ -154,3 +154,108 @@ fn a_switch_while_nothing_moves_is_immediate() {
         "the old hierarchy is handed back for dropping"
     );
 }
+
+/// Record and replay without DDS: every kind of input (states with a late one and a bad one,
+/// goals, a twist, a jog, pause, resume, cancel, an obstacle set, a live switch) into a
+/// recording controller; the replay gives its commands bit for bit. On another configuration
+/// the same inputs part at a tick the replay names, so the check is not vacuous.
+#[test]
+fn every_input_replays_bit_for_bit_and_another_configuration_parts() {
+    use nalgebra::Vector3;
+    use setik::collision::{Capsule, Obstacle, ObstacleSet};
+    use setik::controller::record::{Input, Mismatch};
+    use setik::servo::TwistFrame;
+    use setik::trajectory::Waypoint;
+
+    let cfg = setik::config::load_path(&common::repo().join("config/jaco2_table_obstacles.yaml"))
+        .unwrap();
+    let mut c = Controller::recorded(&cfg, 2000).unwrap();
+    let mut q = setik::simulation::JACO2_HOME.to_vec();
+    let mut cmd = vec![0.0; q.len()];
+    let mut t = 0.0;
+    let mut tick = |c: &mut Controller, q: &mut Vec<f64>, cmd: &mut Vec<f64>, k: usize| {
+        for (q, v) in q.iter_mut().zip(cmd.iter()) {
+            *q += v * DT;
+        }
+        t += DT;
+        // Every third state is missing (the prediction runs); one is a bad one.
+        if k % 3 != 0 {
+            let _ = c.measurement(q, t);
+        }
+        if k == 50 {
+            let _ = c.measurement(&[f64::NAN; 7], t);
+        }
+        c.tick(t, cmd);
+        t
+    };
+    c.measurement(&q, 0.0).unwrap();
+    c.tick(0.0, &mut cmd);
+    let tip = c.output().tip.translation.vector;
+    let wp = |d: Vector3<f64>| Waypoint {
+        position: tip + d,
+        orientation: None,
+        hold_s: 0.2,
+    };
+    c.goal(
+        &[
+            wp(Vector3::new(0.0, 0.05, 0.0)),
+            wp(Vector3::new(0.0, 0.05, -0.03)),
+        ],
+        false,
+    )
+    .unwrap();
+    let mut set = ObstacleSet::with_capacity(cfg.collision.max_obstacles);
+    set.copy_from(&[Obstacle::Capsule(Capsule::sphere(
+        tip + Vector3::new(0.0, 0.2, 0.1),
+        0.03,
+    ))])
+    .unwrap();
+    for k in 0..600 {
+        let now = tick(&mut c, &mut q, &mut cmd, k);
+        match k {
+            40 => c.set_obstacles(&mut set).unwrap(),
+            120 => {
+                c.pause();
+            }
+            160 => {
+                c.resume();
+            }
+            220 => {
+                let next = changed(&cfg, "tasks.joint_limits.twin_gain", Value::Double(0.3));
+                let _ = c.switch(prepared(&next));
+            }
+            300..=340 => {
+                let _ = c.twist([0.0, 0.0, 0.02, 0.0, 0.0, 0.0], TwistFrame::Base, now);
+            }
+            380..=420 => {
+                let _ = c.jog(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2], now);
+            }
+            450 => {
+                c.goal(&[wp(Vector3::zeros())], true).unwrap();
+            }
+            500 => {
+                c.cancel();
+            }
+            _ => {}
+        }
+    }
+    let recording = c.take_recording().expect("recording");
+    assert!(!recording.full());
+    let kinds = |f: fn(&Input) -> bool| recording.inputs().iter().any(f);
+    assert!(kinds(|i| matches!(i, Input::Obstacles { .. })));
+    assert!(kinds(|i| matches!(i, Input::Switch(_))));
+    assert!(kinds(|i| matches!(i, Input::Jog { .. })));
+    assert!(kinds(|i| matches!(i, Input::Cancel)));
+    let replayed = recording
+        .replay()
+        .unwrap()
+        .unwrap_or_else(|m| panic!("{m}"));
+    assert_eq!(replayed.ticks, 601);
+
+    // The same inputs on a slower operational gain part once the path starts.
+    let other = changed(&cfg, "tasks.ee_pose.gain", Value::Double(1.0));
+    match recording.replay_on(&other).unwrap() {
+        Err(Mismatch::Command { tick, .. }) => assert!(tick < 50, "parted at tick {tick}"),
+        r => panic!("another gain should part: {r:?}"),
+    }
+}

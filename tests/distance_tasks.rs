@@ -130,9 +130,19 @@ fn minimal(composition: &str, obstacles: &str, entry: &str) -> Config {
     ))
 }
 
-/// The whole default, `entry` inserted just above the pose task.
+/// The whole default, its own live `obstacles` entry taken out (`entry` takes its place
+/// here) and `entry` inserted just above the pose task.
 fn default_with(composition: &str, obstacles: &str, entry: &str) -> Config {
     let (_, hierarchy) = default_parts();
+    let own = hierarchy
+        .find("  - name: obstacles\n")
+        .expect("the default has a live obstacle entry");
+    let end = own
+        + hierarchy[own..]
+            .find("\n\n")
+            .expect("a blank line after it")
+        + 2;
+    let hierarchy = format!("{}{}", &hierarchy[..own], &hierarchy[end..]);
     let pose = "  - name: ee_pose";
     assert!(hierarchy.contains(pose));
     let hierarchy = hierarchy.replace(pose, &format!("{entry}{pose}"));

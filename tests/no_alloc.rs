@@ -465,6 +465,47 @@ fn controller_ticks_and_a_switch_do_not_allocate() {
     );
 }
 
+/// A recording controller (`Controller::recorded`, its storage allocated at start) records
+/// measurements, twists, jogs, pauses and ticks without allocating; what it recorded replays.
+#[test]
+fn a_recording_controller_records_ticks_and_servo_commands_without_allocating() {
+    use setik::servo::TwistFrame;
+    let cfg = setik::config::load_default().unwrap();
+    let mut c = setik::controller::Controller::recorded(&cfg, 1000).unwrap();
+    let mut q = setik::simulation::JACO2_HOME.to_vec();
+    let mut cmd = vec![0.0; 7];
+    let (n, ()) = allocations_during(|| {
+        for k in 0..500 {
+            let t = k as f64 * 0.01;
+            for (qi, v) in q.iter_mut().zip(&cmd) {
+                *qi += v * 0.01;
+            }
+            let _ = c.measurement(&q, t);
+            match k {
+                10..=100 => {
+                    let _ = c.twist([0.0, 0.02, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base, t);
+                }
+                150..=200 => {
+                    let _ = c.jog(&[0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], t);
+                }
+                250 => {
+                    c.pause();
+                }
+                300 => {
+                    c.resume();
+                }
+                _ => {}
+            }
+            c.tick(t, &mut cmd);
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 500 recorded ticks");
+    let recording = c.take_recording().unwrap();
+    assert!(!recording.full());
+    let replayed = recording.replay().unwrap().unwrap();
+    assert_eq!(replayed.ticks, 500);
+}
+
 /// Servoing: twists in both frames, a timeout and its deceleration, a jog, pause, resume and
 /// cancel, all at the command rate, allocate nothing (the jog reference is sized at setup).
 #[test]

@@ -197,7 +197,14 @@ fn case2_line_is_near_singular_without_the_set_based_task() {
         |_| {},
     )
     .unwrap();
-    let w = r.column("manipulability").unwrap();
+    // The passive level is an optimization level: switched off (NaN) while the arm is idle,
+    // before the goal's first tick (`idle_null_space: hold`).
+    let w: Vec<f64> = r
+        .column("manipulability")
+        .unwrap()
+        .into_iter()
+        .filter(|w| w.is_finite())
+        .collect();
     let min = w.iter().cloned().fold(f64::INFINITY, f64::min);
     assert!(
         min < 1e-3,
@@ -235,7 +242,13 @@ fn unreachable_waypoint_ends_bounded_and_reported() {
         s.final_position_error_m
     );
     assert!(s.final_position_error_m < 2.2);
-    for v in r.data.iter().filter(|v| !v.is_nan()) {
-        assert!(v.is_finite());
+    // Every value is finite, but a distance with nothing to measure: the live obstacle task
+    // with no obstacle is +∞ away.
+    for (c, name) in r.header.iter().enumerate() {
+        for v in r.column(name).unwrap().iter().filter(|v| !v.is_nan()) {
+            let distance = name.starts_with("distance.") || name.starts_with("sigma.obstacles");
+            let nothing_there = distance && *v == f64::INFINITY;
+            assert!(v.is_finite() || nothing_there, "column {c} {name}: {v}");
+        }
     }
 }

@@ -143,21 +143,32 @@ fn field(text: &str, key: &str) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
+/// Resolves once `true` is sent on the channel: a node's or loopback's shutdown.
+async fn stopped(mut rx: tokio::sync::watch::Receiver<bool>) {
+    let _ = rx.wait_for(|v| *v).await;
+}
+
+/// The kinematic loopback at 100 Hz from Home, holding its last command, until `stop`.
+fn spawn_loopback(
+    cfg: &Config,
+    net: Network,
+    stop: &tokio::sync::watch::Receiver<bool>,
+) -> tokio::task::JoinHandle<Result<(), setik::ros::RosError>> {
+    tokio::spawn(setik::ros::loopback::run(
+        cfg.clone(),
+        loopback_options(cfg, Hold::LastCommand, 100.0),
+        setik::ros::context(net).unwrap(),
+        stopped(stop.clone()),
+    ))
+}
+
 #[test]
 fn node_and_loopback_reach_a_waypoint_and_stop_at_zero_on_shutdown() {
     runtime().block_on(async {
         let net = network();
         let cfg = setik::config::load_default().unwrap();
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-        let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
-            let _ = rx.wait_for(|v| *v).await;
-        };
-        let lb = tokio::spawn(setik::ros::loopback::run(
-            cfg.clone(),
-            loopback_options(&cfg, Hold::LastCommand, 100.0),
-            setik::ros::context(net).unwrap(),
-            stopped(stop_rx.clone()),
-        ));
+        let lb = spawn_loopback(&cfg, net, &stop_rx);
         let node = tokio::spawn(setik::ros::node::run(
             cfg.clone(),
             setik::ros::context(net).unwrap(),
@@ -192,7 +203,7 @@ fn node_and_loopback_reach_a_waypoint_and_stop_at_zero_on_shutdown() {
                 && (p0.z - 0.5031).abs() < 1e-3,
             "{p0:?}"
         );
-        // Before any goal the tip holds still (the twins may move the arm in the null space).
+        // Before any goal the arm is idle and holds still (`idle_null_space: hold`).
         let c = next(&mut cmds, Duration::from_secs(5))
             .await
             .expect("commands");
@@ -791,4 +802,236 @@ fn allowed_cpus() -> Vec<usize> {
         }
     }
     cpus
+}
+
+/// Record and replay: the node, driven over DDS (the loopback's states, a path, a twist that
+/// takes over, a goal that takes over from it), records every input its controller took;
+/// replayed into a fresh `Controller`, they give the node's commands bit for bit. So the node's
+/// loop adds nothing to the controller's tick, and a run can be debugged offline.
+#[test]
+fn a_recorded_node_run_replays_into_a_fresh_controller_bit_for_bit() {
+    use setik::controller::record::Input;
+    runtime().block_on(async {
+        let net = network();
+        let cfg = setik::config::load_default().unwrap();
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let lb = spawn_loopback(&cfg, net, &stop_rx);
+        // Room for 60 s at 100 Hz; the run takes about 15.
+        let node = tokio::spawn(setik::ros::node::run_recorded(
+            cfg.clone(),
+            setik::ros::context(net).unwrap(),
+            stopped(stop_rx.clone()),
+            6000,
+        ));
+        let mut peer = Peer::new(net);
+        let ee = peer.sub::<PoseStamped>("/ik_controller/ee_pose", "geometry_msgs", "PoseStamped");
+        let ev = peer.sub::<StringMsg>("/ik_controller/events", "std_msgs", "String");
+        let wp = peer.publisher::<PoseStamped>(
+            "/ik_controller/waypoint",
+            "geometry_msgs",
+            "PoseStamped",
+        );
+        let tw = peer.publisher::<TwistStamped>(
+            "/ik_controller/delta_twist_cmds",
+            "geometry_msgs",
+            "TwistStamped",
+        );
+        let mut ee = std::pin::pin!(ee.async_stream());
+        let mut ev = std::pin::pin!(ev.async_stream());
+        let start = next(&mut ee, Duration::from_secs(20))
+            .await
+            .expect("ee_pose");
+        let mut goal = start.clone();
+        goal.header.frame_id = "j2s7s300_link_base".into();
+        goal.pose.position.y += 0.04;
+        let mut done = None;
+        for _ in 0..5 {
+            let _ = wp.publish(goal.clone());
+            done = event(&mut ev, "path_done", Duration::from_secs(8)).await;
+            if done.is_some() {
+                break;
+            }
+        }
+        done.expect("path_done");
+        // A twist for half a second at the command rate, then a goal that takes over.
+        let twist = TwistStamped {
+            header: Header {
+                frame_id: "j2s7s300_link_base".into(),
+                ..Header::default()
+            },
+            twist: Twist {
+                linear: Vector3Msg {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.02,
+                },
+                angular: Vector3Msg::default(),
+            },
+        };
+        for _ in 0..50 {
+            let _ = tw.publish(twist.clone());
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        event(&mut ev, "servo_stopped", Duration::from_secs(3))
+            .await
+            .expect("servo_stopped");
+        goal.pose.position.y -= 0.04;
+        let _ = wp.publish(goal.clone());
+        event(&mut ev, "path_done", Duration::from_secs(10))
+            .await
+            .expect("the second path_done");
+        let _ = stop_tx.send(true);
+        let recording = node.await.unwrap().unwrap();
+        lb.await.unwrap().unwrap();
+
+        let count = |f: fn(&Input) -> bool| recording.inputs().iter().filter(|i| f(i)).count();
+        let ticks = count(|i| matches!(i, Input::Tick { .. }));
+        let states = count(|i| matches!(i, Input::Measurement { .. }));
+        let goals = count(|i| matches!(i, Input::Goal { .. }));
+        let twists = count(|i| matches!(i, Input::Twist { .. }));
+        assert!(!recording.full(), "6000 cycles are room enough");
+        assert!(ticks > 200, "{ticks} ticks");
+        assert!(states > 100, "{states} joint states");
+        assert!(goals >= 2, "{goals} goals");
+        assert!(twists >= 20, "{twists} twists");
+        let replayed = recording
+            .replay()
+            .expect("the configuration builds")
+            .unwrap_or_else(|m| panic!("the replay parted: {m}"));
+        assert_eq!(replayed.ticks, ticks);
+        println!(
+            "replayed {ticks} ticks, {states} states, {goals} goals, {twists} twists bit for bit"
+        );
+    });
+}
+
+/// One tick, closed loop: the case-1 square through the node over DDS with the loopback, its
+/// states one cycle late, and through `simulate` with a feedback delay of one step, give the
+/// same events in the same order and the same tracking, within 10 % or 0.05 mm of RMS,
+/// whichever is larger.
+#[test]
+fn the_node_over_dds_and_simulate_with_one_step_of_delay_give_the_same_path() {
+    use setik::config::waypoints::WaypointFile;
+    use setik::simulation::{simulate, SimOptions};
+    runtime().block_on(async {
+        let net = network();
+        let cfg = setik::config::load_default().unwrap();
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        // Each state published one loopback period (10 ms) after it was integrated: held 5 ms,
+        // it goes out at the loopback's next cycle. Without it the loopback integrates the
+        // command and publishes within the node's cycle, a delay of 0 steps.
+        let options = LoopbackOptions {
+            latency_ms: 5.0,
+            ..loopback_options(&cfg, Hold::LastCommand, 100.0)
+        };
+        let lb = tokio::spawn(setik::ros::loopback::run(
+            cfg.clone(),
+            options,
+            setik::ros::context(net).unwrap(),
+            stopped(stop_rx.clone()),
+        ));
+        let node = tokio::spawn(setik::ros::node::run(
+            cfg.clone(),
+            setik::ros::context(net).unwrap(),
+            stopped(stop_rx.clone()),
+        ));
+        let mut peer = Peer::new(net);
+        let ee = peer.sub::<PoseStamped>("/ik_controller/ee_pose", "geometry_msgs", "PoseStamped");
+        let ev = peer.sub::<StringMsg>("/ik_controller/events", "std_msgs", "String");
+        let path = peer.publisher::<PoseArray>("/ik_controller/path", "geometry_msgs", "PoseArray");
+        let mut ee = std::pin::pin!(ee.async_stream());
+        let mut ev = std::pin::pin!(ev.async_stream());
+        let start = next(&mut ee, Duration::from_secs(20))
+            .await
+            .expect("ee_pose");
+        let mut square = WaypointFile::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/case1_square.yaml"),
+        )
+        .unwrap();
+        // As a PoseArray gives them: the start's orientation, no hold.
+        let o = start.pose.orientation;
+        let orientation = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            o.w, o.x, o.y, o.z,
+        ));
+        for w in &mut square.waypoints {
+            w.orientation = Some(orientation);
+            w.hold_s = 0.0;
+        }
+        let msg = PoseArray {
+            header: Header {
+                frame_id: "j2s7s300_link_base".into(),
+                ..Header::default()
+            },
+            poses: square
+                .waypoints
+                .iter()
+                .map(|w| Pose {
+                    position: Point {
+                        x: w.position.x,
+                        y: w.position.y,
+                        z: w.position.z,
+                    },
+                    orientation: o,
+                })
+                .collect(),
+        };
+        // Resent until the first event shows it arrived (discovery).
+        let mut over_dds = Vec::new();
+        for _ in 0..5 {
+            let _ = path.publish(msg.clone());
+            if let Some(e) = event(&mut ev, "", Duration::from_secs(5)).await {
+                over_dds.push(e);
+                break;
+            }
+        }
+        while !over_dds.last().is_some_and(|e| e.starts_with("path_done")) {
+            let e = event(&mut ev, "", Duration::from_secs(10))
+                .await
+                .unwrap_or_else(|| panic!("no path_done over DDS: {over_dds:?}"));
+            over_dds.push(e);
+        }
+        let _ = stop_tx.send(true);
+        node.await.unwrap().unwrap();
+        lb.await.unwrap().unwrap();
+
+        let mut options = SimOptions::default();
+        options.integrator.feedback_delay_steps = 1;
+        let sim = simulate(&cfg, &square, options, |_| {}).unwrap();
+        let offline: Vec<String> = sim
+            .summary
+            .events
+            .iter()
+            .map(|e| {
+                // "<t> <event>": the event's text.
+                e.split_once(' ')
+                    .map_or(e.clone(), |(_, text)| text.to_string())
+            })
+            .collect();
+        let kinds = |v: &[String]| -> Vec<String> {
+            v.iter()
+                .map(|e| {
+                    // The kind and its index, not the figures.
+                    e.split_whitespace()
+                        .take_while(|w| !w.contains("error"))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                })
+                .collect()
+        };
+        assert_eq!(kinds(&over_dds), kinds(&offline), "the events, in order");
+        let (rms_dds, rms_sim) = (
+            field(over_dds.last().unwrap(), "rms_error_m="),
+            field(offline.last().unwrap(), "rms_error_m="),
+        );
+        let allowed = (0.1 * rms_sim).max(0.05e-3);
+        println!(
+            "case-1 square: RMS {:.4} mm over DDS, {:.4} mm in simulate with one step of delay",
+            rms_dds * 1e3,
+            rms_sim * 1e3
+        );
+        assert!(
+            (rms_dds - rms_sim).abs() <= allowed,
+            "RMS {rms_dds} over DDS against {rms_sim} offline (allowed ±{allowed})"
+        );
+    });
 }

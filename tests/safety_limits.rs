@@ -257,3 +257,114 @@ fn random_rollouts_of_the_default_keep_every_safety_threshold_within_the_acceler
     assert_eq!(b.step_errors, 0, "{b:#?}");
     assert!(b.worst_step_ratio <= 1.0 + 1e-9, "{b:#?}");
 }
+
+/// A sphere dropped inside the hand's braking distance: the hand moves at the default's full
+/// twist speed towards where a sphere appears, so close that no command within the acceleration
+/// limit can stop before the live obstacle task's safety threshold. The pass is reported as
+/// forced by braking (`Controller::braking_pass`, naming the level), and σ goes past σ_s by no
+/// more than the brake predicted. Nothing penetrates.
+#[test]
+fn a_sphere_dropped_inside_the_braking_distance_is_a_forced_pass_no_deeper_than_predicted() {
+    use nalgebra::Vector3;
+    use setik::collision::{Capsule, Obstacle, ObstacleSet};
+    use setik::servo::TwistFrame;
+
+    const DT: f64 = 0.01;
+    let cfg = setik::config::load_default().unwrap();
+    let level = cfg
+        .hierarchy
+        .index_of("obstacles")
+        .expect("the live obstacle task");
+    let safety = cfg.hierarchy.levels[level]
+        .thresholds()
+        .and_then(|t| t.lower())
+        .unwrap()
+        .safety;
+    let speed = cfg.node.limits.linear_speed;
+    let twist = [0.0, speed, 0.0, 0.0, 0.0, 0.0];
+    let radius = 0.03;
+    // σ of the live obstacle task at `q` with a sphere at `center`, from a controller of its own.
+    let sigma = |q: &[f64], center: Vector3<f64>| {
+        let mut probe = Controller::new(&cfg).unwrap();
+        let mut cmd = vec![0.0; q.len()];
+        let mut set = ObstacleSet::with_capacity(cfg.collision.max_obstacles);
+        set.copy_from(&[Obstacle::Capsule(Capsule::sphere(center, radius))])
+            .unwrap();
+        probe.set_obstacles(&mut set).unwrap();
+        probe.measurement(q, 0.0).unwrap();
+        probe.tick(0.0, &mut cmd);
+        probe.output().value[level]
+    };
+
+    // The hand at full twist speed along +y, from Home.
+    let mut c = Controller::new(&cfg).unwrap();
+    let mut q = setik::simulation::JACO2_HOME.to_vec();
+    let mut cmd = vec![0.0; 7];
+    let mut t = 0.0;
+    c.measurement(&q, t).unwrap();
+    c.tick(t, &mut cmd);
+    let step = |c: &mut Controller, q: &mut Vec<f64>, cmd: &mut Vec<f64>, t: &mut f64| {
+        for (qi, v) in q.iter_mut().zip(cmd.iter()) {
+            *qi += v * DT;
+        }
+        *t += DT;
+        c.measurement(q, *t).unwrap();
+        let _ = c.twist(twist, TwistFrame::Base, *t);
+        c.tick(*t, cmd);
+    };
+    for _ in 0..150 {
+        step(&mut c, &mut q, &mut cmd, &mut t);
+    }
+    // Where the sphere goes: ahead of the tip along y, moved until σ is 0.3 mm outside σ_s
+    // (σ moves with the sphere almost one for one along the closest pair's normal).
+    // Placed for the state of the next tick, the first that sees it.
+    let tip = c.output().tip.translation.vector;
+    let next: Vec<f64> = q.iter().zip(&cmd).map(|(q, v)| q + v * DT).collect();
+    let mut center = tip + Vector3::new(0.0, 0.2, 0.0);
+    for _ in 0..6 {
+        let s = sigma(&next, center);
+        center.y -= s - (safety + 3e-4);
+    }
+    let start = sigma(&next, center);
+    assert!(
+        (start - safety - 3e-4).abs() < 5e-5,
+        "placed at σ = {start}"
+    );
+    let mut set = ObstacleSet::with_capacity(cfg.collision.max_obstacles);
+    set.copy_from(&[Obstacle::Capsule(Capsule::sphere(center, radius))])
+        .unwrap();
+    c.set_obstacles(&mut set).unwrap();
+
+    let mut predicted = 0.0f64;
+    let mut reported = 0;
+    let mut lowest = f64::INFINITY;
+    for _ in 0..300 {
+        step(&mut c, &mut q, &mut cmd, &mut t);
+        let sigma = c.output().value[level];
+        lowest = lowest.min(sigma);
+        assert!(
+            sigma >= safety || c.braking_pass().is_some(),
+            "σ − σ_s = {} mm at {t} s without a forced pass",
+            (sigma - safety) * 1e3
+        );
+        if let Some(b) = c.braking_pass() {
+            assert_eq!(b.level, level, "the pass names the live obstacle task");
+            predicted = predicted.max(b.predicted_past);
+            reported += 1;
+        }
+    }
+    println!(
+        "sphere at σ − σ_s = 0.3 mm, the hand at {speed} m/s: lowest σ − σ_s {:.3} mm, braking predicted {:.3} mm past, reported on {reported} ticks",
+        (lowest - safety) * 1e3,
+        predicted * 1e3
+    );
+    assert!(reported > 0, "the pass is reported as forced by braking");
+    assert!(predicted > 0.0);
+    assert!(
+        lowest >= safety - predicted - 1e-5,
+        "σ went {} mm past σ_s, more than the {} mm the brake predicted",
+        (safety - lowest) * 1e3,
+        predicted * 1e3
+    );
+    assert!(lowest > 0.0, "no contact with the padded bodies");
+}

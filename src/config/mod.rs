@@ -190,9 +190,11 @@ pub struct NodeConfig {
     /// within the acceleration limits and holds [s] (MoveIt Servo's `incoming_command_timeout`).
     pub incoming_command_timeout_s: f64,
     /// Largest change of each joint's command per second, model order [rad/s² or m/s²]; `None`:
-    /// no limit (the paper's case studies). Validated against every joint-limit band
-    /// ([`validate::braking`]).
+    /// no limit (the paper's case studies). The braking envelope keeps every safety threshold
+    /// within it ([`crate::controller::limits`]).
     pub max_joint_acceleration: Option<Vec<f64>>,
+    /// What the optimization levels (the twins) do while nothing drives the arm.
+    pub idle_null_space: IdleNullSpace,
     /// Least severe message logged (stderr and /rosout): debug, info, warn, error or fatal
     /// (`--ros-args --log-level`).
     pub log_level: String,
@@ -206,6 +208,58 @@ pub struct NodeConfig {
     pub cpu_affinity: Vec<usize>,
     /// Lock the node's memory (mlockall) at start, so the loop never waits on a page fault.
     pub lock_memory: bool,
+}
+
+/// What the optimization levels do while nothing drives the arm (`idle_null_space`). Driving
+/// are a running path (its `hold_s` included) and a servo command within its timeout; idle are
+/// no goal, a pause, a path held after `goal_blocked` or `goal_timeout`, and a servo command
+/// that timed out (`servo_stopped`). The set-based safety tasks act either way.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum IdleNullSpace {
+    /// The optimization levels are switched off, so the arm comes to rest within the
+    /// acceleration limits and stays (MoveIt Servo halts too): an arm that has arrived does
+    /// not swing its elbow next to a person.
+    Hold,
+    /// The optimization levels go on moving the arm in the null space, what is below the
+    /// safety tasks bounded to `speed` per joint [rad/s or m/s].
+    Optimize {
+        /// `idle_null_space_speed`.
+        speed: f64,
+    },
+}
+
+impl IdleNullSpace {
+    /// The default null-space speed of `optimize` [rad/s]: a tenth of the Jaco²'s slowest
+    /// joint limit, so a drifting elbow is slow enough to see coming.
+    pub const DEFAULT_SPEED: f64 = 0.1;
+
+    /// As in the YAML and the parameter.
+    pub fn name(self) -> &'static str {
+        match self {
+            IdleNullSpace::Hold => "hold",
+            IdleNullSpace::Optimize { .. } => "optimize",
+        }
+    }
+
+    /// Parse `name` with `speed` for `optimize`.
+    ///
+    /// # Errors
+    /// The allowed names.
+    pub fn from_name(name: &str, speed: f64) -> Result<Self, String> {
+        match name {
+            "hold" => Ok(IdleNullSpace::Hold),
+            "optimize" => Ok(IdleNullSpace::Optimize { speed }),
+            _ => Err(format!("{name:?}: allowed values are hold, optimize")),
+        }
+    }
+
+    /// The optimize speed (the default while holding, for the parameter's value).
+    pub fn speed(self) -> f64 {
+        match self {
+            IdleNullSpace::Hold => Self::DEFAULT_SPEED,
+            IdleNullSpace::Optimize { speed } => speed,
+        }
+    }
 }
 
 impl Config {

@@ -314,6 +314,21 @@ impl Config {
                 "a twist or joint jog older than this stops driving: the reference decelerates to rest and holds [s]",
                 Some(Range::Double(0.001, 60.0)),
             ),
+            with_constraints(
+                param(
+                    "idle_null_space",
+                    Value::String(self.node.idle_null_space.name().to_string()),
+                    "what the twins do while nothing drives: hold (come to rest and stay) or optimize (move in the null space at up to idle_null_space_speed)",
+                    None,
+                ),
+                "one of: hold, optimize",
+            ),
+            param(
+                "idle_null_space_speed",
+                Value::Double(self.node.idle_null_space.speed()),
+                "with idle_null_space optimize: the largest joint speed of an idle arm's null-space motion [rad/s]",
+                Some(Range::Double(1e-3, 10.0)),
+            ),
             param(
                 "max_joint_acceleration",
                 Value::DoubleArray(self.node.max_joint_acceleration.clone().unwrap_or_default()),
@@ -728,7 +743,7 @@ impl Config {
 /// YAML's `node:` section may change live (the trajectory bounds, the blend time) is `next`'s.
 fn keep_wiring(next: &mut super::NodeConfig, running: &super::NodeConfig, phase: Phase) {
     let (limits, blend, goal) = (next.limits, next.switch_blend_s, next.goal);
-    let timeout = next.incoming_command_timeout_s;
+    let (timeout, idle) = (next.incoming_command_timeout_s, next.idle_null_space);
     let acceleration = next.max_joint_acceleration.take();
     let real_time = (next.thread_priority, next.lock_memory);
     *next = running.clone();
@@ -736,6 +751,7 @@ fn keep_wiring(next: &mut super::NodeConfig, running: &super::NodeConfig, phase:
     next.switch_blend_s = blend;
     next.goal = goal;
     next.incoming_command_timeout_s = timeout;
+    next.idle_null_space = idle;
     next.max_joint_acceleration = acceleration;
     // The real-time settings act once, as the threads are made: from the command line at
     // start, never while running.
@@ -820,6 +836,12 @@ fn apply(
         "state_timeout_ms" => raw.solver.state_timeout_ms = num,
         "switch_blend_s" => raw.node.switch_blend_s = Some(num),
         "incoming_command_timeout" => raw.node.incoming_command_timeout = Some(num),
+        "idle_null_space" => {
+            if let Value::String(s) = v {
+                raw.node.idle_null_space = Some(s.clone());
+            }
+        }
+        "idle_null_space_speed" => raw.node.idle_null_space_speed = Some(num),
         "max_joint_acceleration" => {
             if let Value::DoubleArray(a) = v {
                 raw.node.max_joint_acceleration = (!a.is_empty()).then(|| a.clone());

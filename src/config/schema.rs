@@ -86,6 +86,10 @@ pub(crate) struct RawNode {
     pub(crate) switch_blend_s: Option<f64>,
     /// A servo command older than this stops driving [s] (default 0.1).
     pub(crate) incoming_command_timeout: Option<f64>,
+    /// What the optimization levels do while nothing drives: `hold` (default) or `optimize`.
+    pub(crate) idle_null_space: Option<String>,
+    /// With `optimize`, the joint speed of an idle arm's null-space motion [rad/s].
+    pub(crate) idle_null_space_speed: Option<f64>,
     /// Largest change of each joint's command per second [rad/s² or m/s²], model order (absent:
     /// no limit).
     pub(crate) max_joint_acceleration: Option<Vec<f64>>,

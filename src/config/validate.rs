@@ -251,6 +251,15 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
             0.1,
             "incoming_command_timeout",
         )?,
+        idle_null_space: super::IdleNullSpace::from_name(
+            n.idle_null_space.as_deref().unwrap_or("hold"),
+            pos(
+                n.idle_null_space_speed,
+                super::IdleNullSpace::DEFAULT_SPEED,
+                "idle_null_space_speed",
+            )?,
+        )
+        .map_err(|m| err("node.idle_null_space", m))?,
         // `[]`: none, as the parameter takes it.
         max_joint_acceleration: match &n.max_joint_acceleration {
             None => None,

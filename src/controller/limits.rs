@@ -77,6 +77,44 @@ pub struct BrakingPass {
     pub predicted_past: f64,
 }
 
+/// A pass forced by braking, followed from the tick it was found until it is over: while the
+/// level goes on towards its safety threshold, while it is past it, and never once it is back
+/// at it or turned round before reaching it. So every sample past σ_s that the brake could not
+/// avoid is counted as forced, however many ticks later it comes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BrakingLatch {
+    /// The pass as found.
+    pub pass: BrakingPass,
+    /// σ − σ_s at the last tick [σ units].
+    margin: f64,
+    /// The level has been past σ_s since.
+    reached: bool,
+}
+
+impl BrakingLatch {
+    /// Follow `pass`, found where the level's margin to σ_s is `margin`.
+    pub fn new(pass: BrakingPass, margin: f64) -> Self {
+        Self {
+            pass,
+            margin,
+            reached: margin < 0.0,
+        }
+    }
+
+    /// The next tick's margin: `None` once the pass is over.
+    pub fn follow(mut self, margin: f64) -> Option<Self> {
+        let over = if margin < 0.0 {
+            self.reached = true;
+            false
+        } else {
+            // Back inside after the pass, or turned round before it.
+            self.reached || margin >= self.margin
+        };
+        self.margin = margin;
+        (!over).then_some(self)
+    }
+}
+
 /// What the limits did at one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limited {
@@ -115,6 +153,8 @@ impl Limited {
 pub struct CommandLimits {
     /// a_i [rad/s²], if the command's acceleration is limited.
     accel: Option<Vec<f64>>,
+    /// The braking envelope on (always, but for [`CommandLimits::plain_rate_limit`]).
+    envelope: bool,
     scratch: Scratch,
 }
 
@@ -135,6 +175,7 @@ impl CommandLimits {
     pub fn new(n: usize, accel: Option<Vec<f64>>) -> Self {
         Self {
             accel,
+            envelope: true,
             scratch: Scratch {
                 desired: vec![0.0; n],
                 brake: vec![0.0; n],
@@ -142,6 +183,13 @@ impl CommandLimits {
                 trial: vec![0.0; n],
             },
         }
+    }
+
+    /// The acceleration limit alone, without the braking envelope: what the controller did
+    /// before it, which passes joint 4's safety threshold in issue 17's reproducer. For the
+    /// comparison `setik reproduce` plots; nothing else turns the envelope off.
+    pub(crate) fn plain_rate_limit(&mut self) {
+        self.envelope = false;
     }
 
     /// The acceleration limit, if any.
@@ -164,7 +212,7 @@ impl CommandLimits {
         if let Some(a) = self.accel.as_deref() {
             self.scratch.desired.copy_from_slice(cmd);
             crate::servo::limit_acceleration(cmd, prev, a, dt, own);
-            if worst_excess(solver, cmd, a, dt).excess > ENVELOPE_SLACK {
+            if self.envelope && worst_excess(solver, cmd, a, dt).excess > ENVELOPE_SLACK {
                 self.scratch
                     .envelope(cmd, prev, a, dt, solver, &mut limited);
             }

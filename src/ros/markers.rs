@@ -378,24 +378,18 @@ impl Scene {
         let bodies = cfg.collision.bodies.clone();
         let levels = cfg
             .hierarchy
-            .levels
-            .iter()
-            .enumerate()
-            .filter(|(_, l)| matches!(l.role(), crate::Role::SetBased(_)))
-            .filter_map(|(k, l)| match l.task() {
-                crate::Task::Distance(d) => Some(SceneLevel {
-                    level: k,
-                    bodies: d
-                        .bodies()
-                        .iter()
-                        .map(|b| bodies.iter().position(|x| x == b).unwrap_or(usize::MAX))
-                        .collect(),
-                    plane: match d.against() {
-                        Against::Plane(h) => Some(*h),
-                        _ => None,
-                    },
-                }),
-                _ => None,
+            .distance_levels()
+            .map(|(k, d)| SceneLevel {
+                level: k,
+                bodies: d
+                    .bodies()
+                    .iter()
+                    .map(|b| bodies.iter().position(|x| x == b).unwrap_or(usize::MAX))
+                    .collect(),
+                plane: match d.against() {
+                    Against::Plane(h) => Some(*h),
+                    _ => None,
+                },
             })
             .collect();
         Self {

@@ -25,9 +25,9 @@ use super::{topic_name, RosError};
 use crate::collision::{Obstacle, ObstacleSet, ObstacleTable};
 use crate::config::params::{Phase, Value};
 use crate::config::Config;
+use crate::controller::record::Recording;
 use crate::controller::{Controller, Drive, Event, Hold, Prepared, Status};
 use crate::task::distance::Closest;
-use crate::task::Task;
 use crate::StepError;
 
 /// Most joints a command carries (a 7-DOF arm plus fingers fits easily).
@@ -165,6 +165,9 @@ pub(super) struct StatusReport {
     pub(super) closest: [Option<Closest>; MAX_LEVELS],
     pub(super) drive: Drive,
     pub(super) hold: Hold,
+    /// Nothing drives the arm, and what its optimization levels then do.
+    pub(super) idle: bool,
+    pub(super) idle_null_space: crate::config::IdleNullSpace,
     /// The accepted mode, the modes composed, and the set-based levels in band.
     pub(super) mode: u16,
     pub(super) modes_tried: usize,
@@ -239,7 +242,26 @@ pub async fn run(
     context: Context,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), RosError> {
-    run_with(cfg, context, shutdown, false).await
+    run_with(cfg, context, shutdown, false, None)
+        .await
+        .map(|_| ())
+}
+
+/// [`run`], recording the controller's inputs and commands for up to `ticks` control cycles
+/// (allocated at start): a run over DDS that [`Recording::replay`] reproduces offline, bit for
+/// bit.
+///
+/// # Errors
+/// As [`run`].
+pub async fn run_recorded(
+    cfg: Config,
+    context: Context,
+    shutdown: impl std::future::Future<Output = ()>,
+    ticks: usize,
+) -> Result<Box<Recording>, RosError> {
+    run_with(cfg, context, shutdown, false, Some(ticks))
+        .await?
+        .ok_or_else(|| RosError::Invalid("the control thread ended without its recording".into()))
 }
 
 /// [`run`] as the `setik run` process: a panic in any thread of the process also stops the arm
@@ -253,7 +275,9 @@ pub async fn run_process(
     context: Context,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), RosError> {
-    run_with(cfg, context, shutdown, true).await
+    run_with(cfg, context, shutdown, true, None)
+        .await
+        .map(|_| ())
 }
 
 async fn run_with(
@@ -261,7 +285,8 @@ async fn run_with(
     context: Context,
     shutdown: impl std::future::Future<Output = ()>,
     stop_on_panic: bool,
-) -> Result<(), RosError> {
+    record: Option<usize>,
+) -> Result<Option<Box<Recording>>, RosError> {
     let n = cfg.model.dof();
     if n > MAX_JOINTS || cfg.node.command_joints.len() + cfg.node.extra_zero_entries > MAX_JOINTS {
         return Err(RosError::Invalid(format!(
@@ -615,9 +640,7 @@ async fn run_with(
         let out_tx = out_tx.clone();
         let base = base.clone();
         let max = cfg.collision.max_obstacles;
-        let uses_live = cfg.hierarchy.levels.iter().any(|l| {
-            matches!(l.task(), Task::Distance(d) if matches!(d.against(), crate::task::distance::Against::Obstacles { live: true, .. }))
-        });
+        let uses_live = cfg.hierarchy.takes_live_obstacles();
         tokio::spawn(async move {
             let mut table = ObstacleTable::new(max);
             let mut stream = std::pin::pin!(obstacles_sub.async_stream());
@@ -677,7 +700,11 @@ async fn run_with(
     };
 
     // The control thread.
-    let controller = Controller::new(&cfg).map_err(|e| RosError::Invalid(e.to_string()))?;
+    let controller = match record {
+        None => Controller::new(&cfg),
+        Some(ticks) => Controller::recorded(&cfg, ticks),
+    }
+    .map_err(|e| RosError::Invalid(e.to_string()))?;
     let rate = cfg.timing.rate_hz;
     let status_rate = cfg.node.status_rate_hz;
     log.info(&format!(
@@ -716,13 +743,16 @@ async fn run_with(
     shutdown.await;
     log.info("shutting down: zero command");
     stop.store(true, Ordering::SeqCst);
-    let _ = tokio::task::spawn_blocking(move || {
-        let _ = control.join();
+    let recording = tokio::task::spawn_blocking(move || {
+        let recording = control.join().ok().flatten();
         let _ = publisher.join();
+        recording
     })
-    .await;
+    .await
+    .ok()
+    .flatten();
     drop(node);
-    Ok(())
+    Ok(recording)
 }
 
 /// The floor of the node's CPU at `rate_hz`: the control thread's deadline loop and its command
@@ -807,7 +837,7 @@ fn control_loop(
     out: SyncSender<Out>,
     stop: Arc<AtomicBool>,
     sim_clock: Option<Arc<AtomicU64>>,
-) {
+) -> Option<Box<Recording>> {
     let n = controller.solver().model().dof();
     let mut status_every = status_decimation(rate_hz, status_rate_hz);
     let start = Instant::now();
@@ -1039,6 +1069,8 @@ fn control_loop(
                 q: [f64::NAN; MAX_JOINTS],
                 closest: [None; MAX_LEVELS],
                 drive: controller.drive(),
+                idle: controller.idle(),
+                idle_null_space: controller.options().idle,
                 hold: controller.hold(),
                 mode: o.mode,
                 modes_tried: o.modes_tried,
@@ -1057,7 +1089,7 @@ fn control_loop(
                 .iter_mut()
                 .zip(&controller.solver().hierarchy().levels)
             {
-                if let Task::Distance(d) = l.task() {
+                if let Some(d) = l.task().as_distance() {
                     *c = d.closest();
                 }
             }
@@ -1086,6 +1118,7 @@ fn control_loop(
         cpu_percent: cpu.percent(),
     })));
     let _ = out.send(Out::Shutdown);
+    controller.take_recording()
 }
 
 /// Every how many cycles the status is reported, for `status_rate_hz` at `rate_hz`.

@@ -353,6 +353,8 @@ fn diagnostics(
             ),
             kv("drive", s.drive.name().to_string()),
             kv("hold", hold_text(&s.hold, names)),
+            kv("idle", s.idle.to_string()),
+            kv("idle_null_space", idle_text(s.idle_null_space)),
             kv("mode", format!("{:#b}", s.mode)),
             kv("modes_tried", s.modes_tried.to_string()),
             kv("in_band", s.in_band_count.to_string()),
@@ -439,6 +441,16 @@ fn diagnostics(
             frame_id: String::new(),
         },
         status,
+    }
+}
+
+/// What the twins do while nothing drives, as `/diagnostics` says it.
+fn idle_text(idle: crate::config::IdleNullSpace) -> String {
+    match idle {
+        crate::config::IdleNullSpace::Hold => "hold: at rest the twins stop".into(),
+        crate::config::IdleNullSpace::Optimize { speed } => {
+            format!("optimize: at rest the twins move the arm at up to {speed} rad/s")
+        }
     }
 }
 

@@ -331,6 +331,9 @@ pub struct Solver {
     /// Equality and optimization levels switched on ([`Solver::set_enabled`]); a level switched
     /// off is neither evaluated nor inserted.
     enabled: Vec<bool>,
+    /// A joint-speed bound on the levels below the safety tasks ([`Solver::cap_below_safety`]);
+    /// infinite for none.
+    below_safety_cap: f64,
 }
 
 impl Solver {
@@ -421,6 +424,7 @@ impl Solver {
             mode_lists,
             sigma_min: f64::INFINITY,
             enabled: vec![true; nl],
+            below_safety_cap: f64::INFINITY,
             model,
             hierarchy,
             params,
@@ -540,6 +544,18 @@ impl Solver {
         Ok(())
     }
 
+    /// Bound the joint speed of what the levels below the inserted safety tasks command (the
+    /// r of q̇ = q̇_s + α r in [`saturate`]) to `speed` [rad/s or m/s], on top of the velocity
+    /// limits; `f64::INFINITY` for no bound. The safety tasks keep the full limits. The node
+    /// uses it for an idle arm's null-space motion (`idle_null_space: optimize`).
+    pub fn cap_below_safety(&mut self, speed: f64) {
+        self.below_safety_cap = if speed.is_nan() {
+            f64::INFINITY
+        } else {
+            speed.abs()
+        };
+    }
+
     /// Whether level `level` is switched on ([`Solver::set_enabled`]).
     pub fn enabled(&self, level: usize) -> bool {
         self.enabled.get(level).copied().unwrap_or(false)
@@ -620,6 +636,7 @@ impl Solver {
                 &mut self.qdot,
                 &self.qdot_safety,
                 &self.params.velocity_limits,
+                self.below_safety_cap,
             );
             if acceptable(
                 &self.levels,
@@ -893,7 +910,10 @@ fn compose(
 ///
 /// Returns the scale of the part below the safety tasks (1: no saturation), or, when the safety
 /// tasks alone reach a limit, the factor that scales them (nothing below them moves then).
-fn saturate(qdot: &mut DVector<f64>, qdot_safety: &DVector<f64>, limits: &[f64]) -> f64 {
+///
+/// `cap` bounds the part below the safety tasks further, |α r_i| ≤ cap ([`Solver::cap_below_safety`]:
+/// the null-space motion of an idle arm); the safety part keeps the velocity limits.
+fn saturate(qdot: &mut DVector<f64>, qdot_safety: &DVector<f64>, limits: &[f64], cap: f64) -> f64 {
     let mut safe_scale: f64 = 1.0;
     for (v, lim) in qdot_safety.iter().zip(limits) {
         if v.abs() > *lim {
@@ -912,6 +932,9 @@ fn saturate(qdot: &mut DVector<f64>, qdot_safety: &DVector<f64>, limits: &[f64])
         if q.abs() > *lim && r != 0.0 {
             let bound = if r > 0.0 { lim - s } else { -lim - s };
             alpha = alpha.min((bound / r).max(0.0));
+        }
+        if r.abs() > cap {
+            alpha = alpha.min(cap / r.abs());
         }
     }
     if alpha < 1.0 {

@@ -381,6 +381,25 @@ impl Task {
         each_kind!(self, t => t.check(model))
     }
 
+    /// The distance task, if it is one: its bodies, what it keeps them from, its closest pair.
+    pub fn as_distance(&self) -> Option<&Distance> {
+        match self {
+            Task::Distance(d) => Some(d),
+            _ => None,
+        }
+    }
+
+    /// True for a manipulability task.
+    pub fn is_manipulability(&self) -> bool {
+        matches!(self, Task::Manipulability(_))
+    }
+
+    /// True for a distance task that counts the live obstacles (`~/obstacles`).
+    pub fn takes_live_obstacles(&self) -> bool {
+        self.as_distance()
+            .is_some_and(|d| matches!(d.against(), distance::Against::Obstacles { live: true, .. }))
+    }
+
     /// See [`Kind::joint`].
     pub fn joint(&self) -> Option<usize> {
         each_kind!(self, t => Kind::joint(t))

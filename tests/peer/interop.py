@@ -496,7 +496,10 @@ def test_a_panic_in_any_thread_sends_a_zero_command_and_exits_non_zero():
     the last command a driver receives is zero, the panic is logged, and the exit status is 101."""
     for where in ("control", "publisher", "tokio"):
         d = next_domain()
-        node = Setik(d, "run", env={"SETIK_INJECT_FAULT": f"panic_{where}:2.5"})
+        # idle_null_space:=optimize: held at HOME with no goal, the twins move the arm (with the
+        # default, hold, an idle arm's command is zero and a zero after the panic proves nothing).
+        node = Setik(d, "run", "--ros-args", "-p", "idle_null_space:=optimize",
+                     env={"SETIK_INJECT_FAULT": f"panic_{where}:2.5"})
         try:
             peer = Peer(d)
             js = peer.writer("/joint_states", M.JointState, SENSOR)
@@ -511,7 +514,7 @@ def test_a_panic_in_any_thread_sends_a_zero_command_and_exits_non_zero():
             code = node.proc.wait(timeout=10)
             got.extend(drain(cmds, 0.5))
             assert code == 101, f"{where}: exit status {code}"
-            # Held at HOME, the twins move the arm: commands were non-zero before the panic.
+            # Held at HOME, the twins move the arm (optimize): commands were non-zero before the panic.
             assert any(max(abs(v) for v in c.data) > 1e-3 for c in got), f"{where}: never moving"
             assert got and all(v == 0.0 for v in got[-1].data), f"{where}: last command {got[-1].data if got else None}"
             log = node.output()
@@ -528,7 +531,8 @@ def test_joint_trajectory_output_ends_at_rest_and_stops_after_sigkill():
     at the commanded velocity and a last point at rest within 5 periods; after a SIGKILL the
     last trajectory it got ends that soon; the loopback playing the controller then stops."""
     d = next_domain()
-    node = Setik(d, "run", "--ros-args", "-p", "output:=joint_trajectory")
+    # idle_null_space:=optimize: held at HOME, the twins move the arm, so the points move.
+    node = Setik(d, "run", "--ros-args", "-p", "output:=joint_trajectory", "-p", "idle_null_space:=optimize")
     try:
         peer = Peer(d)
         js = peer.writer("/joint_states", M.JointState, SENSOR)

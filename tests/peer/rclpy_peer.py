@@ -201,10 +201,12 @@ def test_rclpy_driver_receives_commands_and_diagnostics():
                      "/diagnostics status running")
                 wait(lambda: len(cmds) > 20, 10, "commands")
                 assert all(len(m.data) == 7 for m in cmds[-20:]), [len(m.data) for m in cmds[-20:]]
-                # The arm is held at HOME here, so the twins keep pulling it towards mid-range in
-                # the null space: non-zero, finite commands within the Jaco²'s limits (36°/s and 48°/s).
+                # The arm is held at HOME here with no goal: idle, so the twins rest
+                # (idle_null_space: hold) and the commands are finite, within the Jaco²'s limits
+                # (36°/s and 48°/s), and zero: an idle arm holds still.
                 limits = [0.628] * 4 + [0.838] * 3
                 assert all(abs(v) <= lim + 1e-9 for m in cmds[-20:] for v, lim in zip(m.data, limits)), cmds[-1].data
+                assert all(abs(v) < 1e-9 for m in cmds[-20:] for v in m.data), ("idle at HOME: still", cmds[-1].data)
                 wait(lambda: ee, 5, "ee_pose")
                 assert ee[-1].header.frame_id == "j2s7s300_link_base", ee[-1].header.frame_id
                 # The watchdog: states stop, the node says so and commands zero.
@@ -364,12 +366,8 @@ def test_publish_waypoints_and_print_events_as_a_user():
     out = Lines(printer.stdout)
     try:
         wait(lambda: out.lines, 20, "print_events.py to start")
-        # From Home the joint twin moves the arm towards mid-range in the null space, fast enough
-        # at first to saturate the joint velocities, which slows the pose task: a path sent then
-        # tracks at a few mm RMS. Send it once the arm is at rest, as a user would.
-        with Client(d, "setik_rclpy_watch") as c:
-            states = c.collect(JointState, "/joint_states", qos_profile_sensor_data)
-            wait(lambda: states and max(abs(v) for v in states[-1].velocity) < 0.005, 60, "the arm at rest")
+        # Idle at Home the twins rest (idle_null_space: hold), so the path goes out at once, as a
+        # user sends it; the joint twin's pull starts with it.
         t0 = time.time()
         sender = script("publish_waypoints.py", "config/case1_square.yaml", domain=d)
         so, se = sender.communicate(timeout=60)

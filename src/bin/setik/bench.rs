@@ -8,7 +8,9 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use setik::config::{Config, SplitMix64};
-use setik::{Role, Solver, Target, Task};
+use setik::controller::{Controller, Event};
+use setik::trajectory::Waypoint;
+use setik::{Role, Solver, Target};
 
 /// Timings of one scenario.
 pub(crate) struct Scenario {
@@ -22,6 +24,9 @@ pub(crate) struct Scenario {
 pub(crate) struct Report {
     all: Scenario,
     scenarios: Vec<Scenario>,
+    /// [`Controller::measurement`] and [`Controller::tick`] in a closed kinematic loop: what
+    /// the node's control thread runs per cycle, around the step (not in `all`).
+    controller: Scenario,
 }
 
 fn percentile(sorted: &[u64], p: f64) -> u64 {
@@ -74,6 +79,7 @@ impl Report {
             sc.insert(s.name.to_string(), s.json());
         }
         top["scenarios"] = serde_json::Value::Object(sc);
+        top["controller_tick"] = self.controller.json();
         top
     }
     pub(crate) fn to_text(&self) -> String {
@@ -82,6 +88,8 @@ impl Report {
         for s in &self.scenarios {
             out += &s.line();
         }
+        out += "setik bench: Controller::measurement + Controller::tick (watchdog, reference, step, acceleration limit, braking envelope, goal outcomes), closed loop along waypoints\n";
+        out += &self.controller.line();
         out
     }
 }
@@ -108,24 +116,21 @@ fn random_q(cfg: &Config, rng: &mut SplitMix64, in_band: &[usize]) -> Vec<f64> {
         })
         .collect();
     // Keep every joint-limit task inside its free band, except those asked to be in band.
-    for (k, l) in h.levels.iter().enumerate() {
-        if let (Role::SetBased(t), Task::JointPosition(jp)) = (l.role(), l.task()) {
-            let joint = jp.joint();
-            let (lo, hi) = (t.lower().unwrap().activation, t.upper().unwrap().activation);
-            if in_band.contains(&k) {
-                // Between the safety and the activation threshold, on a random side.
-                let u = rng.next_f64();
-                q[joint] = if rng.next_f64() < 0.5 {
-                    let s = t.lower().unwrap();
-                    s.safety + u * (s.activation - s.safety)
-                } else {
-                    let s = t.upper().unwrap();
-                    s.activation + u * (s.safety - s.activation)
-                };
+    for (k, joint, t) in h.joint_limit_levels() {
+        let (lo, hi) = (t.lower().unwrap().activation, t.upper().unwrap().activation);
+        if in_band.contains(&k) {
+            // Between the safety and the activation threshold, on a random side.
+            let u = rng.next_f64();
+            q[joint] = if rng.next_f64() < 0.5 {
+                let s = t.lower().unwrap();
+                s.safety + u * (s.activation - s.safety)
             } else {
-                let margin = 0.05 * (hi - lo);
-                q[joint] = lo + margin + (hi - lo - 2.0 * margin) * rng.next_f64();
-            }
+                let s = t.upper().unwrap();
+                s.activation + u * (s.safety - s.activation)
+            };
+        } else {
+            let margin = 0.05 * (hi - lo);
+            q[joint] = lo + margin + (hi - lo - 2.0 * margin) * rng.next_f64();
         }
     }
     q
@@ -149,14 +154,7 @@ fn samples(
     want: Want,
     seed: u64,
 ) -> Result<Vec<Sample>> {
-    let distance_levels: Vec<usize> = cfg
-        .hierarchy
-        .levels
-        .iter()
-        .enumerate()
-        .filter(|(_, l)| matches!((l.role(), l.task()), (Role::SetBased(_), Task::Distance(_))))
-        .map(|(k, _)| k)
-        .collect();
+    let distance_levels: Vec<usize> = cfg.hierarchy.distance_levels().map(|(k, _)| k).collect();
     let (in_band_wanted, distances_wanted) = match want {
         Want::InBand(n) => (n, 0),
         Want::Distances(n) => (0, n),
@@ -166,11 +164,8 @@ fn samples(
     }
     let joint_limit_levels: Vec<usize> = cfg
         .hierarchy
-        .levels
-        .iter()
-        .enumerate()
-        .filter(|(_, l)| matches!((l.role(), l.task()), (Role::SetBased(t), Task::JointPosition(_)) if t.lower().is_some() && t.upper().is_some()))
-        .map(|(k, _)| k)
+        .joint_limit_levels()
+        .map(|(k, _, _)| k)
         .collect();
     if in_band_wanted > joint_limit_levels.len() {
         return Ok(Vec::new());
@@ -304,5 +299,77 @@ pub(crate) fn run(cfg: &Config, steps: usize) -> Result<Report> {
         all.modes_tried += s.modes_tried;
         all.in_band += s.in_band;
     }
-    Ok(Report { all, scenarios })
+    let controller = tick(cfg, steps)?;
+    Ok(Report {
+        all,
+        scenarios,
+        controller,
+    })
+}
+
+/// The controller's cycle in a closed kinematic loop at the configuration's rate: from where
+/// `simulate` starts (the Jaco²'s Home, else the middle of the joint ranges), a
+/// measurement of q += q̇·dt and a tick, timed together. The goals are pseudo-random tip
+/// offsets of up to 10 cm, sent (outside the timing) whenever the last path is done, failed or
+/// held, so the ticks run paths, waypoint outcomes and whatever set-based tasks they meet.
+fn tick(cfg: &Config, steps: usize) -> Result<Scenario> {
+    let mut c = Controller::new(cfg)?;
+    let n = cfg.model.dof();
+    let dt = 1.0 / cfg.timing.rate_hz;
+    let mut q = setik::simulation::default_configuration(&cfg.model);
+    let mut cmd = vec![0.0; n];
+    let mut rng = SplitMix64(0x7e57_7e57);
+    let mut ns = Vec::with_capacity(steps);
+    let mut waypoints = Vec::with_capacity(4);
+    let (mut allocations, mut modes_tried, mut in_band) = (0, 0, 0);
+    let mut t = 0.0;
+    let _ = c.measurement(&q, t);
+    c.tick(t, &mut cmd);
+    let mut idle_since = 0usize;
+    for i in 0..steps {
+        if !c.has_path() && i >= idle_since {
+            let tip = c.output().tip.translation.vector;
+            waypoints.clear();
+            for _ in 0..3 {
+                let d = Vector3::new(
+                    rng.next_f64() - 0.5,
+                    rng.next_f64() - 0.5,
+                    rng.next_f64() - 0.5,
+                ) * 0.2;
+                waypoints.push(Waypoint {
+                    position: tip + d,
+                    orientation: None,
+                    hold_s: 0.1,
+                });
+            }
+            let _ = c.goal(&waypoints, true);
+            // A short rest between paths, so idle ticks are timed too.
+            idle_since = i + 20;
+        }
+        for (q, v) in q.iter_mut().zip(&cmd) {
+            *q += v * dt;
+        }
+        t += dt;
+        let before = crate::allocations();
+        let t0 = Instant::now();
+        let _ = c.measurement(&q, t);
+        let event = c.tick(t, &mut cmd);
+        let elapsed = t0.elapsed();
+        allocations += crate::allocations() - before;
+        std::hint::black_box(&cmd);
+        if let Some(Event::GoalBlocked { .. } | Event::GoalTimeout { .. }) = event {
+            // Held after a failure: the next path replaces it.
+            let _ = c.cancel();
+        }
+        ns.push(elapsed.as_nanos() as u64);
+        modes_tried += c.output().modes_tried;
+        in_band += c.output().in_band_count;
+    }
+    Ok(Scenario {
+        name: "controller_tick",
+        ns,
+        allocations,
+        modes_tried,
+        in_band,
+    })
 }

@@ -473,3 +473,95 @@ pub(crate) fn all(record: &SimRecord, out: &Path, title: &str) -> Result<Vec<Pat
     }
     Ok(paths)
 }
+
+/// One joint over time in two runs of the same path, with its safety and activation
+/// thresholds and its physical limit: the braking envelope's run (`braked`) against a plain
+/// rate limit's (`plain`). Returns the file's path.
+pub(crate) fn braking_comparison(
+    braked: &SimRecord,
+    plain: &SimRecord,
+    joint: &str,
+    (physical, safety, activation): (f64, f64, f64),
+    path: &Path,
+) -> Result<PathBuf> {
+    fonts();
+    let column = format!("q.{joint}");
+    let t = Series::col(braked, "t");
+    let (b, p) = (Series::col(braked, &column), Series::col(plain, &column));
+    let tp = Series::col(plain, "t");
+    // From shortly before either run first comes within 6 cm of the activation threshold to
+    // 1.5 s after, between the physical limit and there: where the two part.
+    let near = activation + 0.06;
+    let first = |t: &[f64], y: &[f64]| {
+        t.iter()
+            .zip(y)
+            .find(|(_, y)| **y <= near)
+            .map_or(f64::INFINITY, |(t, _)| *t)
+    };
+    let t0 = (first(&t, &b).min(first(&tp, &p)) - 0.3).max(0.0);
+    let t1 = t0 + 1.8;
+    let window = |t: &[f64], y: &[f64]| -> Vec<(f64, f64)> {
+        t.iter()
+            .zip(y)
+            .filter(|(t, _)| (t0..=t1).contains(*t))
+            .map(|(t, y)| (*t, *y))
+            .collect()
+    };
+    let (wb, wp) = (window(&t, &b), window(&tp, &p));
+    let (lo, hi) = (physical - 0.01, near);
+    let root = BitMapBackend::new(path, (W, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{joint}: the braking envelope against a plain rate limit (same path, a = 4 rad/s²)"),
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(72)
+        .build_cartesian_2d(t0..t1, lo..hi)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc(format!("{joint} [rad]"))
+        .draw()
+        .map_err(e)?;
+    for (v, c, label) in [
+        (physical, BLACK, "physical limit"),
+        (safety, SAFETY, "safety threshold σ_s"),
+        (activation, ACTIVATION, "activation threshold σ_a"),
+    ] {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(t0, v), (t1, v)],
+                8,
+                6,
+                c.stroke_width(2),
+            ))
+            .map_err(e)?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .draw_series(LineSeries::new(wp, RGBColor(230, 120, 0).stroke_width(3)))
+        .map_err(e)?
+        .label("plain rate limit: passes σ_s")
+        .legend(|(x, y)| {
+            PathElement::new([(x, y), (x + 20, y)], RGBColor(230, 120, 0).stroke_width(3))
+        });
+    chart
+        .draw_series(LineSeries::new(wb, BLUE.stroke_width(3)))
+        .map_err(e)?
+        .label("braking envelope: brakes before σ_a, holds σ_s")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLUE.stroke_width(3)));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(path.to_path_buf())
+}

@@ -132,8 +132,79 @@ pub(crate) const EXPERIMENTS: [(&str, &str, &str, &str, bool); 6] = [
 fn without_distance_twins(cfg: &mut setik::config::Config) {
     cfg.hierarchy.levels.retain(|l| {
         !(matches!(l.role(), setik::Role::Optimization { twin_of: Some(_) })
-            && matches!(l.task(), setik::Task::Distance(_)))
+            && l.task().as_distance().is_some())
     });
+}
+
+/// Issue 17's reproducer on the embedded default: joint 4 reaches its activation threshold at
+/// its velocity limit. Run with the braking envelope (as the node runs) and with the plain
+/// rate limit it replaced; `braking/joint4.png` shows both against the thresholds.
+fn braking(out: &Path, plots: bool) -> Result<Vec<PathBuf>> {
+    const JOINT: &str = "j2s7s300_joint_4";
+    let cfg = setik::config::load_default()?;
+    let wp = WaypointFile::from_str(
+        include_str!("../../../tests/fixtures/joint4_braking_waypoints.yaml"),
+        "<embedded tests/fixtures/joint4_braking_waypoints.yaml>",
+    )?;
+    let braked = simulate(
+        &cfg,
+        &wp,
+        SimOptions::default(),
+        progress_bar("joint4_braking"),
+    )?;
+    let plain_options = SimOptions {
+        braking_envelope: false,
+        ..SimOptions::default()
+    };
+    let plain = simulate(
+        &cfg,
+        &wp,
+        plain_options,
+        progress_bar("joint4_plain_rate_limit"),
+    )?;
+    let level = cfg
+        .hierarchy
+        .index_of(&format!("joint_limits/{JOINT}"))
+        .ok_or_else(|| anyhow::anyhow!("the default has no joint-limit task for {JOINT}"))?;
+    let th = cfg.hierarchy.levels[level]
+        .thresholds()
+        .and_then(|t| t.lower())
+        .ok_or_else(|| anyhow::anyhow!("{JOINT}'s task has no lower threshold"))?;
+    let joint = cfg
+        .model
+        .joints
+        .iter()
+        .find(|j| j.name == JOINT)
+        .ok_or_else(|| anyhow::anyhow!("no joint {JOINT}"))?;
+    let lowest = |r: &SimRecord| {
+        r.column(&format!("q.{JOINT}"))
+            .unwrap_or_default()
+            .into_iter()
+            .fold(f64::INFINITY, f64::min)
+    };
+    let step = |r: &SimRecord| r.summary.max_command_change_rad_s;
+    println!(
+        "joint4_braking: {JOINT} lowest {:.5} rad against its safety threshold {:.5} with the braking envelope ({} samples past), {:.5} with a plain rate limit ({} samples past); largest command change {:.3} and {:.3} rad/s per tick (a·dt = 0.04)",
+        lowest(&braked),
+        th.safety,
+        braked.summary.safety_violations,
+        lowest(&plain),
+        plain.summary.safety_violations,
+        step(&braked),
+        step(&plain),
+    );
+    let dir = out.join("braking");
+    std::fs::create_dir_all(&dir)?;
+    if !plots {
+        return Ok(Vec::new());
+    }
+    Ok(vec![crate::plots::braking_comparison(
+        &braked,
+        &plain,
+        JOINT,
+        (joint.lower, th.safety, th.activation),
+        &dir.join("joint4.png"),
+    )?])
 }
 
 pub(crate) fn reproduce(out: &Path, plots: bool) -> Result<()> {
@@ -150,7 +221,15 @@ pub(crate) fn reproduce(out: &Path, plots: bool) -> Result<()> {
             without_distance_twins(&mut cfg);
         }
         let wp = WaypointFile::from_str(waypoints, "<embedded waypoints>")?;
-        let record = simulate(&cfg, &wp, SimOptions::default(), progress_bar(name))?;
+        // The obstacle sweep's path runs into the ball and under the table on purpose: it is
+        // followed whole (a blocked waypoint is skipped), not held at the first one.
+        let options = SimOptions {
+            on_goal_failure: name
+                .starts_with("obstacle_sweep")
+                .then_some(setik::trajectory::OnGoalFailure::Skip),
+            ..SimOptions::default()
+        };
+        let record = simulate(&cfg, &wp, options, progress_bar(name))?;
         all_plots.extend(write(&record, &out.join(name), name, plots)?);
         rows.push((name, record.summary));
     }
@@ -196,12 +275,13 @@ pub(crate) fn reproduce(out: &Path, plots: bool) -> Result<()> {
             );
         }
     }
+    all_plots.extend(braking(out, plots)?);
     for p in all_plots {
         println!("plot: {}", p.display());
     }
     println!(
         "{} experiments in {:.2} s; outputs in {}",
-        EXPERIMENTS.len(),
+        EXPERIMENTS.len() + 1,
         t0.elapsed().as_secs_f64(),
         out.display()
     );

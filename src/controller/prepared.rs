@@ -1,0 +1,254 @@
+//! A hierarchy built off the control thread ([`Prepared`]): its solver, its options, and the
+//! steps the controller takes on it (follow a reference, switch levels for a drive, limit the
+//! command).
+
+use std::sync::Arc;
+
+use nalgebra::Isometry3;
+
+use super::limits::{CommandLimits, Limited};
+use super::Drive;
+use crate::config::{Config, IdleNullSpace};
+use crate::error::StepError;
+use crate::hierarchy::Role;
+use crate::servo::JogReference;
+use crate::task::joint::JointPositions;
+use crate::task::{Target, Task};
+use crate::trajectory::{GoalOptions, Limits};
+use crate::{Error, Level, Solver, StepOutput};
+
+/// Name of the joint-velocity level appended for jogging (last, switched off until a jog).
+pub const JOG_LEVEL: &str = "joint_jog";
+
+/// Node timing and limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerOptions {
+    /// Watchdog [s].
+    pub state_timeout_s: f64,
+    /// Predict the state from the commands between measurements.
+    pub predict: bool,
+    /// Trajectory bounds for incoming waypoints.
+    pub limits: Limits,
+    /// When a waypoint is reached, blocked or timed out.
+    pub goal: GoalOptions,
+    /// A servo command older than this stops driving [s].
+    pub command_timeout_s: f64,
+    /// What the optimization levels do while nothing drives.
+    pub idle: IdleNullSpace,
+}
+
+impl ControllerOptions {
+    /// The options a configuration gives.
+    pub fn from_config(cfg: &Config) -> Self {
+        Self {
+            state_timeout_s: cfg.timing.state_timeout_ms / 1000.0,
+            predict: cfg.node.predict_state,
+            limits: cfg.node.limits,
+            goal: cfg.node.goal,
+            command_timeout_s: cfg.node.incoming_command_timeout_s,
+            idle: cfg.node.idle_null_space,
+        }
+    }
+}
+
+/// A hierarchy and its options, built off the control thread for [`Controller::switch`] (and
+/// for the controller's start).
+#[derive(Debug)]
+pub struct Prepared {
+    pub(super) solver: Solver,
+    pub(super) out: StepOutput,
+    pub(super) op_level: usize,
+    /// The first manipulability level, for the diagnostics.
+    pub(super) manipulability_level: Option<usize>,
+    pub(super) options: ControllerOptions,
+    pub(super) lower: Vec<f64>,
+    pub(super) upper: Vec<f64>,
+    pub(super) blend_s: f64,
+    pub(super) rate_hz: f64,
+    /// The joint-velocity level for jogging (last), if the chain fits one.
+    pub(super) jog_level: Option<usize>,
+    pub(super) velocity_limits: Vec<f64>,
+    /// The acceleration limit and the braking envelope ([`limits`]).
+    pub(super) limits: CommandLimits,
+    /// The joint-limit levels and their joints: while one is active its joint brakes on its
+    /// own ([`crate::servo::limit_acceleration`]).
+    pub(super) joint_limits: Vec<(usize, usize)>,
+    /// The configuration it was built from (for [`super::record`]: a switch replays from it).
+    pub(super) source: Arc<Config>,
+    /// The drive and idleness the levels are switched for ([`Prepared::set_levels`]).
+    drive: Drive,
+    idle: bool,
+}
+
+impl Prepared {
+    /// Build the solver of a validated configuration; the options are the configuration's
+    /// ([`ControllerOptions::from_config`]).
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] if the hierarchy has no equality frame task to follow goals, or the
+    /// solver cannot be built.
+    pub fn new(cfg: &Config) -> Result<Self, Error> {
+        // The hierarchy, and the joint-velocity level that takes the operational level's place
+        // while jogging: last, so that the configuration's level numbers stay; with the levels
+        // between switched off it is right below the safety tasks (see `Controller::jog`).
+        let n = cfg.model.dof();
+        let mut hierarchy = cfg.hierarchy.clone();
+        let jog_level = (n <= crate::task::MAX_ROWS).then_some(hierarchy.levels.len());
+        if jog_level.is_some() {
+            let gain = cfg
+                .hierarchy
+                .levels
+                .iter()
+                .find(|l| matches!(l.role(), Role::Equality) && !l.task().is_scalar())
+                .map_or(1.0, |l| l.gain()[0]);
+            let level = Level::new(
+                JOG_LEVEL,
+                Task::JointPositions(JointPositions::new((0..n).collect())),
+                Role::Equality,
+                gain,
+            )
+            .map_err(|e| Error::Invalid(e.to_string()))?;
+            hierarchy.levels.push(level);
+        }
+        let mut solver = Solver::new(cfg.model.clone(), hierarchy, cfg.params.clone())?;
+        if let Some(k) = jog_level {
+            let _ = solver.set_enabled(k, false);
+        }
+        let h = solver.hierarchy();
+        let joint_limits = h
+            .safety_levels()
+            .filter_map(|k| h.limited_joint(k).map(|j| (k, j)))
+            .collect();
+        let Some(op_level) = solver
+            .hierarchy()
+            .levels
+            .iter()
+            .position(|l| matches!(l.role(), Role::Equality) && !l.task().is_scalar())
+        else {
+            return Err(Error::Invalid(
+                "the hierarchy has no equality position/orientation/pose level for the goals"
+                    .into(),
+            ));
+        };
+        Ok(Self {
+            out: solver.output(),
+            op_level,
+            manipulability_level: solver.hierarchy().manipulability_level(),
+            options: ControllerOptions::from_config(cfg),
+            lower: cfg.model.joints.iter().map(|j| j.lower).collect(),
+            upper: cfg.model.joints.iter().map(|j| j.upper).collect(),
+            blend_s: cfg.node.switch_blend_s,
+            rate_hz: cfg.timing.rate_hz,
+            jog_level,
+            velocity_limits: cfg.params.velocity_limits.clone(),
+            limits: CommandLimits::new(n, cfg.node.max_joint_acceleration.clone()),
+            joint_limits,
+            source: Arc::new(cfg.clone()),
+            drive: Drive::Path,
+            idle: false,
+            solver,
+        })
+    }
+
+    /// Switch the equality and optimization levels for `drive` and for whether anything drives
+    /// (`idle`); the set-based levels always stay:
+    /// - jogging: only the joint-velocity level; else all but it;
+    /// - idle with `idle_null_space: hold`: no optimization level either, so the twins' pull
+    ///   stops (the acceleration limit brings the null-space motion to rest); with `optimize`
+    ///   the levels below the safety tasks are bounded to its speed instead.
+    ///
+    /// Nothing is done if neither changed, so a tick pays for it only when one does.
+    pub(super) fn set_levels(&mut self, drive: Drive, idle: bool) {
+        if (drive, idle) == (self.drive, self.idle) {
+            return;
+        }
+        (self.drive, self.idle) = (drive, idle);
+        let hold = idle && self.options.idle == IdleNullSpace::Hold;
+        for k in 0..self.solver.hierarchy().levels.len() {
+            let on = match self.solver.hierarchy().levels[k].role() {
+                Role::SetBased(_) => continue,
+                Role::Optimization { .. } => !hold && drive != Drive::Jog,
+                Role::Equality => match self.jog_level {
+                    Some(jog) => (k == jog) == (drive == Drive::Jog),
+                    None => true,
+                },
+            };
+            let _ = self.solver.set_enabled(k, on);
+        }
+        let cap = match self.options.idle {
+            IdleNullSpace::Optimize { speed } if idle => speed,
+            _ => f64::INFINITY,
+        };
+        self.solver.cap_below_safety(cap);
+    }
+
+    /// Set the joint-velocity level's target and feed-forward from the jog reference, then step.
+    fn track_joints(&mut self, r: &JogReference, q: &[f64]) -> Result<(), StepError> {
+        if let Some(k) = self.jog_level {
+            let mut target = [0.0; crate::task::MAX_ROWS];
+            target[..r.q.len()].copy_from_slice(&r.q);
+            let _ = self.solver.set_target(k, Target::Joints(target), &r.qdot);
+        }
+        self.solver.step(q, &mut self.out)
+    }
+
+    /// The joints whose joint-limit level is active (bit i: joint i).
+    fn braking_joints(&self) -> u64 {
+        self.joint_limits
+            .iter()
+            .filter(|(k, j)| self.out.active[*k] && *j < 64)
+            .fold(0u64, |m, (_, j)| m | 1 << j)
+    }
+
+    /// The acceleration limit and the braking envelope on `cmd`, after `prev`.
+    pub(super) fn limit(&mut self, cmd: &mut [f64], prev: &[f64], dt: f64) -> Limited {
+        let own = self.braking_joints();
+        self.limits.apply(cmd, prev, dt, own, &self.solver)
+    }
+
+    /// σ − σ_s of set-based level `k` at the last step, towards its nearer safety threshold
+    /// (negative past it; infinite for a level without thresholds).
+    pub(super) fn margin_to_safety(&self, k: usize) -> f64 {
+        self.solver
+            .hierarchy()
+            .levels
+            .get(k)
+            .and_then(|l| l.thresholds())
+            .map_or(f64::INFINITY, |t| t.margin_to_safety(self.out.value[k]))
+    }
+
+    /// The control rate it was configured for [Hz] (the caller's loop runs at it).
+    pub fn rate_hz(&self) -> f64 {
+        self.rate_hz
+    }
+
+    /// Set the operational task's target and feed-forward, then step.
+    fn track(
+        &mut self,
+        pose: &Isometry3<f64>,
+        twist: &[f64; 6],
+        q: &[f64],
+    ) -> Result<(), StepError> {
+        // Cannot fail: the pose and twist are finite, and a frame task takes its part of both.
+        let _ = self
+            .solver
+            .set_target(self.op_level, Target::Pose(*pose), twist);
+        self.solver.step(q, &mut self.out)
+    }
+
+    /// Step for the reference of `drive`.
+    pub(super) fn follow(&mut self, r: &Reference<'_>, q: &[f64]) -> Result<(), StepError> {
+        match r {
+            Reference::Pose(pose, twist) => self.track(pose, twist, q),
+            Reference::Joints(j) => self.track_joints(j, q),
+        }
+    }
+}
+
+/// What the operational level follows this tick.
+pub(super) enum Reference<'a> {
+    /// σ_d, σ̇_d of the operational (pose) level.
+    Pose(Isometry3<f64>, [f64; 6]),
+    /// The jog reference, for the joint-velocity level.
+    Joints(&'a JogReference),
+}
