@@ -31,19 +31,27 @@
 //! 1. The acceleration limit: the change u − u_prev scaled by one factor to within a_i·dt
 //!    (joints whose joint-limit task is active change on their own, so that they brake at
 //!    their full a_i).
-//! 2. If that command keeps the rule, it goes out.
+//! 2. If that command keeps the rule, it goes out. Else, if some joints changed on their own,
+//!    the change is scaled by one factor for all joints instead: a convex combination of the
+//!    last command and the solver's, so a σ that both move away from its threshold is moved
+//!    away by it too (the mix with a joint at its own rate approached it: an active
+//!    self-collision task held at 3 % of its way out for seconds, beside a joint at its limit).
+//!    If that keeps the rule, it goes out.
 //! 3. Else the command goes as far from the brake b = u_prev·(1 − dt/T(u_prev)) towards it as
 //!    the rule allows (bisection on the segment; both ends are within the acceleration limits,
 //!    so every point between is). The arm slows before the threshold as much as needed, and not
 //!    earlier.
-//! 4. If even the brake breaks the rule, no command within the acceleration limit can keep it:
-//!    the threshold was already inside the braking distance when the tick began (an obstacle
-//!    set arrived in front of a moving arm, a threshold or the acceleration limit was changed
-//!    at run time, or a curved σ turned faster than the first-order prediction saw: below).
-//!    It is reported ([`BrakingPass`]), and the command is the brake, or
-//! 5. the solver's own command, if that keeps the threshold better: the acceleration limit
-//!    yields for this tick ([`Limited::yielded`]), since the safety threshold is the
-//!    framework's promise and the acceleration limit a comfort of the hardware's.
+//! 4. If even the brake breaks the rule, no command on that segment can keep it: the threshold
+//!    was already inside the braking distance when the tick began (an obstacle set arrived in
+//!    front of a moving arm, a threshold or the acceleration limit was changed at run time, or a
+//!    curved σ turned faster than the first-order prediction saw: below). It is reported
+//!    ([`BrakingPass`]), and the command is the brake or the limited command, whichever keeps
+//!    the threshold better, or
+//! 5. the solver's own command, if that keeps the threshold better and the pass predicted
+//!    within the limit is more than [`YIELD_ABOVE`] of the band: the acceleration limit yields
+//!    for this tick ([`Limited::yielded`]), since the safety threshold is the framework's
+//!    promise and the acceleration limit a comfort of the hardware's; for less, the limit
+//!    holds.
 //!
 //! For a joint limit σ is linear, the prediction exact, and steps 4–5 never happen with a fair
 //! start (`tests/safety_limits.rs`). A distance's J can turn within a step (the witness point of
@@ -63,6 +71,12 @@ use crate::solver::Solver;
 /// before a command counts as breaking the rule: numerical slack only (3·10⁻⁶ rad on a Jaco²
 /// joint), so that a task held at its threshold by eq. (10) is not braked for rounding.
 pub const ENVELOPE_SLACK: f64 = 1e-4;
+
+/// The predicted pass, as a fraction of the band, below which the acceleration limit never
+/// yields (step 5): 1 % of the band (0.1 mm of a distance task's 1 cm, 3·10⁻⁴ rad of a joint's
+/// 0.03), the tolerance within which a sample does not count as past σ_s. Yielding a step of up
+/// to 1 rad/s for a pass of micrometres was most of the yields in the rollouts.
+pub const YIELD_ABOVE: f64 = 0.01;
 
 /// Bisection steps on the segment from the brake to the limited command: the command comes
 /// within 2⁻¹² of the segment's length of the largest that keeps the rule.
@@ -213,8 +227,19 @@ impl CommandLimits {
             self.scratch.desired.copy_from_slice(cmd);
             crate::servo::limit_acceleration(cmd, prev, a, dt, own);
             if self.envelope && worst_excess(solver, cmd, a, dt).excess > ENVELOPE_SLACK {
-                self.scratch
-                    .envelope(cmd, prev, a, dt, solver, &mut limited);
+                // The joints that change on their own break the command's direction: their
+                // mix with the others can approach a threshold that both the last command and
+                // the solver's move away from (an active self-collision task, stuck at 3 % of
+                // its way out for seconds, beside a joint at its limit). The envelope works on
+                // the uniformly limited command, a convex combination of the two.
+                if own != 0 {
+                    cmd.copy_from_slice(&self.scratch.desired);
+                    crate::servo::limit_acceleration(cmd, prev, a, dt, 0);
+                }
+                if worst_excess(solver, cmd, a, dt).excess > ENVELOPE_SLACK {
+                    self.scratch
+                        .envelope(cmd, prev, a, dt, solver, &mut limited);
+                }
             }
         }
         limited.change = crate::servo::largest_change(cmd, prev);
@@ -240,18 +265,26 @@ impl Scratch {
         let brake = worst_excess(solver, &self.brake, a, dt);
         if brake.excess > ENVELOPE_SLACK {
             limited.envelope = 0.0;
-            limited.braking = Some(BrakingPass {
-                level: brake.level,
-                predicted_past: brake.excess * brake.band,
-            });
-            // Step 5: the solver's own command, if it keeps the threshold where no braking
-            // can (the acceleration limit yields for this tick, and says so).
-            limited.yielded = worst_excess(solver, &self.desired, a, dt).excess < brake.excess;
-            cmd.copy_from_slice(if limited.yielded {
-                &self.desired
+            // Within the acceleration limit, the brake or the limited command, whichever
+            // keeps the threshold better.
+            let within = worst_excess(solver, cmd, a, dt);
+            let best = if within.excess < brake.excess {
+                within
             } else {
-                &self.brake
+                cmd.copy_from_slice(&self.brake);
+                brake
+            };
+            limited.braking = Some(BrakingPass {
+                level: best.level,
+                predicted_past: best.excess.max(0.0) * best.band,
             });
+            // Step 5: the solver's own command, if it keeps the threshold where nothing
+            // within the limit can (the acceleration limit yields for this tick, and says so).
+            limited.yielded = best.excess > YIELD_ABOVE
+                && worst_excess(solver, &self.desired, a, dt).excess < best.excess;
+            if limited.yielded {
+                cmd.copy_from_slice(&self.desired);
+            }
             return;
         }
         self.limited.copy_from_slice(cmd);
