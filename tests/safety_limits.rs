@@ -249,7 +249,11 @@ fn random_rollouts_of_the_default_keep_every_safety_threshold_within_the_acceler
         // Regression bound for the curved σ, not the promise (2 cm safety distance;
         // manipulability 0.005): 10⁴ runs on 2026-12-21 gave 2.02 mm and 9.7e-5, 200 runs
         // 0.63 mm (the README, "Acceleration limit").
-        let bound = if name == "manipulability" { 1e-4 } else { 2.5e-3 };
+        let bound = if name == "manipulability" {
+            1e-4
+        } else {
+            2.5e-3
+        };
         assert!(
             *past <= bound,
             "{name}: {runs} runs past σ_s, by up to {past} (seed {seed}); bound {bound}"

@@ -176,6 +176,11 @@ pub(super) struct StatusReport {
     pub(super) operational_sigma_min: f64,
     /// The largest change of a joint's command in one cycle since the last report [rad/s].
     pub(super) command_change_max: f64,
+    /// Cycles since the last report where the acceleration limit yielded to keep a safety
+    /// threshold ([`Controller::yielded`]).
+    pub(super) yields: u64,
+    /// A pass forced by braking, while it lasts ([`Controller::braking_pass`]).
+    pub(super) braking: Option<crate::controller::BrakingPass>,
 }
 
 /// The control thread's timing, handed over at shutdown.
@@ -864,6 +869,7 @@ fn control_loop(
     let mut last_state_wall: Option<Instant> = None;
     let mut refused: Option<(crate::controller::ServoError, Instant)> = None;
     let mut command_change_max = 0.0f64;
+    let mut yields = 0u64;
     loop {
         let wall_timeout = Duration::from_secs_f64(controller.options().state_timeout_s);
         if stop.load(Ordering::SeqCst) {
@@ -1016,6 +1022,7 @@ fn control_loop(
             None
         };
         command_change_max = command_change_max.max(controller.command_change());
+        yields += u64::from(controller.yielded());
         let step_done = Instant::now();
         step_hist.record(step_done.duration_since(woke).as_secs_f64() * 1e6);
         command.q[..n].copy_from_slice(controller.q_estimate());
@@ -1081,8 +1088,11 @@ fn control_loop(
                     .copied()
                     .unwrap_or(f64::NAN),
                 command_change_max,
+                yields,
+                braking: controller.braking_pass(),
             };
             command_change_max = 0.0;
+            yields = 0;
             report.q[..n].copy_from_slice(controller.q_estimate());
             for (c, l) in report
                 .closest

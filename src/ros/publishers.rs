@@ -380,6 +380,20 @@ fn diagnostics(
                     inside.join("; ")
                 },
             ),
+            kv("acceleration_limit_yields", s.yields.to_string()),
+            kv(
+                "braking_pass",
+                s.braking.map_or_else(
+                    || "none".to_string(),
+                    |b| {
+                        format!(
+                            "{} inside its braking distance: up to {:.3e} past its safety threshold",
+                            names.get(b.level).map_or("?", String::as_str),
+                            b.predicted_past
+                        )
+                    },
+                ),
+            ),
             kv(
                 "forced_pass",
                 s.forced.map_or_else(
