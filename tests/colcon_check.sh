@@ -14,7 +14,8 @@ py_ament="${1:-target/rclpy-venv/bin/python}"
 venv=target/colcon-venv
 [ -x "$venv/bin/colcon" ] || python3 -m venv "$venv"
 "$venv/bin/pip" install --quiet --disable-pip-version-check colcon-core colcon-ros colcon-cargo colcon-ros-cargo
-command -v cargo-ament-build >/dev/null || cargo install --quiet --locked cargo-ament-build --version 0.1.11
+# A debug build of the tool: it only copies files, and builds in a third of the time.
+command -v cargo-ament-build >/dev/null || cargo install --quiet --locked --debug cargo-ament-build --version 0.1.11
 
 # colcon must not crawl target/ (venvs, build output): COLCON_IGNORE there. The package's build
 # folder is a link to target/, so cargo ament-build reuses the dependencies built there.
