@@ -112,8 +112,8 @@ enum Command {
     /// Closed-loop kinematic simulation of a hierarchy following a waypoint file; writes
     /// timeseries.csv, summary.json and plots to --out.
     Simulate {
-        /// Configuration YAML.
-        config: PathBuf,
+        /// Configuration YAML (default: the embedded Jaco² hierarchy).
+        config: Option<PathBuf>,
         /// Waypoint YAML.
         #[arg(long)]
         waypoints: PathBuf,
@@ -274,7 +274,12 @@ fn run() -> anyhow::Result<()> {
                 },
                 ..Default::default()
             };
-            simulate::run_one(&config, &waypoints, &out, options, !no_plots)?;
+            let cfg = load(config.as_ref())?;
+            let name = config
+                .as_ref()
+                .and_then(|p| p.file_stem())
+                .map_or("jaco2_default".into(), |s| s.to_string_lossy().into_owned());
+            simulate::run_one(&cfg, &name, &waypoints, &out, options, !no_plots)?;
         }
         Command::Reproduce { out, no_plots } => simulate::reproduce(&out, !no_plots)?,
         Command::Run { config } => {

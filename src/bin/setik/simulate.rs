@@ -46,20 +46,20 @@ fn write(record: &SimRecord, out: &Path, title: &str, plots: bool) -> Result<Vec
 }
 
 pub(crate) fn run_one(
-    config: &Path,
+    cfg: &setik::config::Config,
+    config_name: &str,
     waypoints: &Path,
     out: &Path,
     options: SimOptions,
     plots: bool,
 ) -> Result<()> {
-    let cfg = setik::config::load_path(config)?;
     let wp = WaypointFile::load(waypoints)?;
     let t0 = Instant::now();
-    let record = simulate(&cfg, &wp, options, progress_bar("simulate"))?;
+    let record = simulate(cfg, &wp, options, progress_bar("simulate"))?;
     let elapsed = t0.elapsed().as_secs_f64();
     let title = format!(
         "{} + {}",
-        config.file_stem().unwrap_or_default().to_string_lossy(),
+        config_name,
         waypoints.file_stem().unwrap_or_default().to_string_lossy()
     );
     let paths = write(&record, out, &title, plots)?;
