@@ -121,8 +121,9 @@ impl BrakingLatch {
             self.reached = true;
             false
         } else {
-            // Back inside after the pass, or turned round before it.
-            self.reached || margin >= self.margin
+            // Back inside after the pass, or turned round before it (a tick that did not move
+            // it, dt = 0 under a slow /clock, has not turned round).
+            self.reached || margin > self.margin
         };
         self.margin = margin;
         (!over).then_some(self)

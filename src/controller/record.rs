@@ -206,10 +206,17 @@ impl Recording {
     /// configurations.
     ///
     /// # Errors
-    /// As [`Recording::replay`].
+    /// As [`Recording::replay`], and [`Error::Invalid`] for a chain of another number of joints.
     pub fn replay_on(&self, cfg: &Config) -> Result<Result<Replayed, Mismatch>, Error> {
-        let mut c = Controller::new(cfg)?;
         let n = cfg.model.dof();
+        if n != self.start.model.dof() {
+            return Err(Error::Invalid(format!(
+                "the recording is of a {}-joint chain; {} has {n} joints",
+                self.start.model.dof(),
+                cfg.source
+            )));
+        }
+        let mut c = Controller::new(cfg)?;
         let mut cmd = vec![0.0; n];
         let mut ticks = 0;
         for input in &self.inputs {
