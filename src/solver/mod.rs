@@ -73,6 +73,7 @@
 //! projector; the tests check idempotence and annihilation on that path.
 
 pub mod modes;
+mod probe;
 
 use nalgebra::{Const, DMatrix, DVector, Dim, Isometry3, SMatrix, SVector};
 
@@ -219,6 +220,8 @@ pub struct SafetyRow<'a> {
     pub thresholds: &'a crate::set_based::Thresholds,
     /// J = ∂σ/∂q (n entries).
     pub jacobian: &'a [f64],
+    /// Inserted in the hierarchy at the last step (eq. 10 drives it to σ_s).
+    pub active: bool,
 }
 
 /// Per-level workspace, sized m×n at setup.
@@ -334,6 +337,8 @@ pub struct Solver {
     /// A joint-speed bound on the levels below the safety tasks ([`Solver::cap_below_safety`]);
     /// infinite for none.
     below_safety_cap: f64,
+    /// The curved safety levels' look-ahead ([`Solver::probe_ahead`]).
+    probe: probe::Probe,
 }
 
 impl Solver {
@@ -425,6 +430,7 @@ impl Solver {
             sigma_min: f64::INFINITY,
             enabled: vec![true; nl],
             below_safety_cap: f64::INFINITY,
+            probe: probe::Probe::new(&model, &hierarchy),
             model,
             hierarchy,
             params,
@@ -496,8 +502,35 @@ impl Solver {
                 value: ws.value,
                 thresholds: t,
                 jacobian: ws.jac.as_slice(),
+                active: self.inserted[k],
             })
         })
+    }
+
+    /// Whether the set-based level `k` is curved (a distance, the manipulability: not a joint's
+    /// own position), so that its σ along a path is not its tangent's and
+    /// [`Solver::probe_ahead`] evaluates it.
+    pub fn is_curved(&self, k: usize) -> bool {
+        self.probe.probes(k)
+    }
+
+    /// Whether any set-based level is curved.
+    pub fn has_curved(&self) -> bool {
+        !self.probe.is_empty()
+    }
+
+    /// Evaluate the curved set-based levels (distances, manipulability) at q + s·u, q the last
+    /// step's configuration: the braking envelope's look-ahead along the uniform brake's path
+    /// (`solver/probe.rs`). Read with [`Solver::probed`]. The step's own values, witness points
+    /// and caches are left untouched. Allocation-free.
+    pub fn probe_ahead(&mut self, u: &[f64], s: f64) {
+        self.probe
+            .evaluate(&self.model, u, s, &mut self.shared.obstacles, &self.enabled);
+    }
+
+    /// σ of level `k` at the configuration last probed; NaN if it is not curved or is disabled.
+    pub fn probed(&self, k: usize) -> f64 {
+        self.probe.value(k)
     }
 
     /// Index of the level named `name`.
@@ -592,6 +625,7 @@ impl Solver {
             return Err(e);
         }
         forward_kinematics(&self.model, &mut self.data, q);
+        self.probe.q.copy_from_slice(q);
         self.evaluate_levels(q);
 
         // Set-based levels in their band, priority order.
