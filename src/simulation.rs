@@ -139,11 +139,9 @@ pub struct Summary {
     /// The largest change of a joint's command in one step [rad/s], after the acceleration
     /// limit (`node.max_joint_acceleration`) where the configuration has one.
     pub max_command_change_rad_s: f64,
-    /// Ticks at which the braking envelope slowed the acceleration-limited command.
+    /// Ticks at which the braking envelope changed the acceleration-limited command (steered
+    /// or slowed it).
     pub envelope_ticks: usize,
-    /// Ticks at which the acceleration limit yielded (the brake could not keep a threshold and
-    /// the solver's command kept it better).
-    pub yield_ticks: usize,
     /// Ticks at which the solver's velocity saturation scaled q̇ down.
     pub saturated_ticks: usize,
     /// Ticks where the solver refused the state (should be 0).
@@ -392,7 +390,6 @@ struct Recorder {
     penetrations: usize,
     max_change: f64,
     envelope_ticks: usize,
-    yield_ticks: usize,
     saturated_ticks: usize,
     step_errors: usize,
     non_finite: bool,
@@ -459,7 +456,6 @@ impl Recorder {
             penetrations: 0,
             max_change: 0.0,
             envelope_ticks: 0,
-            yield_ticks: 0,
             saturated_ticks: 0,
             step_errors: 0,
             non_finite: false,
@@ -496,7 +492,6 @@ impl Recorder {
         }
         self.max_change = self.max_change.max(c.command_change());
         self.envelope_ticks += usize::from(c.envelope() < 1.0);
-        self.yield_ticks += usize::from(c.yielded());
         let desired = c.desired_pose();
         let q_act = arm.q();
         crate::model::forward_kinematics(c.solver().model(), &mut self.data, q_act);
@@ -680,7 +675,6 @@ impl Recorder {
             penetrations: self.penetrations,
             max_command_change_rad_s: self.max_change,
             envelope_ticks: self.envelope_ticks,
-            yield_ticks: self.yield_ticks,
             saturated_ticks: self.saturated_ticks,
             step_errors: self.step_errors,
             non_finite: self.non_finite,

@@ -23,8 +23,8 @@ mod common;
 
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use setik::collision::{Body, Capsule, Cuboid, Obstacle};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use setik::collision::{Body, Capsule, Obstacle};
 use setik::config::waypoints::WaypointFile;
 use setik::config::{Config, SplitMix64};
 use setik::model::forward_kinematics;
@@ -711,51 +711,6 @@ fn start_inside_an_obstacle_is_pushed_out_smoothly() {
 
 // --- 4. Random rollouts -----------------------------------------------------------------------
 
-/// A random obstacle: its YAML and the shape.
-fn random_obstacle(rng: &mut SplitMix64, around: V, spread: f64) -> (String, Obstacle) {
-    let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.next_f64();
-    let c = around + V::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)) * spread;
-    let size = u(0.03, 0.08);
-    let f = |v: V| format!("[{}, {}, {}]", v.x, v.y, v.z);
-    match u(0.0, 3.0) as usize {
-        0 => (
-            format!("{{shape: sphere, center: {}, radius: {size}}}", f(c)),
-            Obstacle::Capsule(Capsule::sphere(c, size)),
-        ),
-        1 => {
-            let half = V::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)).normalize() * u(0.03, 0.08);
-            let (a, b) = (c - half, c + half);
-            (
-                format!(
-                    "{{shape: capsule, from: {}, to: {}, radius: {size}}}",
-                    f(a),
-                    f(b)
-                ),
-                Obstacle::Capsule(Capsule { a, b, radius: size }),
-            )
-        }
-        _ => {
-            let half = V::new(size, u(0.03, 0.08), u(0.03, 0.08));
-            let pi = std::f64::consts::PI;
-            let rpy = [u(-pi, pi), u(-1.5, 1.5), u(-pi, pi)];
-            (
-                format!(
-                    "{{shape: box, center: {}, size: {}, rpy: {rpy:?}}}",
-                    f(c),
-                    f(half * 2.0)
-                ),
-                Obstacle::Cuboid(Cuboid {
-                    pose: Isometry3::from_parts(
-                        Translation3::from(c),
-                        UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
-                    ),
-                    half,
-                }),
-            )
-        }
-    }
-}
-
 /// What one rollout saw.
 #[derive(Debug, Clone)]
 struct Rollout {
@@ -859,9 +814,9 @@ fn scene(base: &Config, seed: u64) -> Scene {
             let (text, o) = if rng.next_f64() < 0.5 {
                 let t = 0.2 + 0.6 * rng.next_f64();
                 let on_path = p0.translation.vector * (1.0 - t) + p1 * t;
-                random_obstacle(&mut rng, on_path, 0.15)
+                common::random_obstacle(&mut rng, on_path, 0.15)
             } else {
-                random_obstacle(&mut rng, V::new(0.0, 0.0, 0.45), 0.7)
+                common::random_obstacle(&mut rng, V::new(0.0, 0.0, 0.45), 0.7)
             };
             // Not intersecting any padded body at the start, not covering the target (the
             // hand at the target pose ≥ σ_a from it).

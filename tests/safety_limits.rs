@@ -66,15 +66,9 @@ fn the_reproducer_holds_joint_4_at_its_safety_threshold_within_the_acceleration_
         min_q4 >= safety - 1e-5,
         "q4 reached {min_q4}, safety threshold {safety}"
     );
-    // Joint 4's approach and hold (it reaches its band at 8.2 s) is braked within a·dt. The
-    // run later slides the hand along the table, where the acceleration limit may yield for a
-    // few ticks (the distance tasks' open case, README): the ratio is taken up to there.
-    let until = rec.len().min((15.0 / rec.dt) as usize);
-    let head = SimRecord {
-        data: rec.data[..until * rec.header.len()].to_vec(),
-        ..rec.clone()
-    };
-    let ratio = worst_step_ratio(&head, &cfg);
+    // Joint 4's approach and hold (it reaches its band at 8.2 s) is braked within a·dt, and so
+    // is the rest of the run, where the hand slides along the table.
+    let ratio = worst_step_ratio(&rec, &cfg);
     assert!(ratio <= 1.0 + 1e-9, "a command step of {ratio} × a·dt");
     assert_eq!(s.step_errors, 0);
     assert!(
@@ -95,12 +89,50 @@ struct Batch {
     worst_step_ratio: f64,
     saturated_runs: usize,
     enveloped_runs: usize,
-    yield_runs: usize,
-    yield_ticks: usize,
     closest_physical: f64,
+    /// Runs with a body inside an obstacle, the table or the arm.
+    penetrations: usize,
+    /// Obstacles placed, over all runs.
+    obstacles: usize,
+    /// Runs whose live obstacle task activated.
+    obstacle_activated: usize,
+    /// The smallest true distance of the obstacle task's bodies to an obstacle [m].
+    closest_obstacle: f64,
+    /// Seeds of the first runs with an unforced pass, a pass forced by braking or a penetration, to look at
+    /// with SETIK_ROLLOUT_DUMP.
+    seeds_to_look_at: Vec<u64>,
     /// Level name → (runs past its safety threshold by more than 1 % of its band, the largest
     /// pass [σ units], its seed), from the time series, however the summary classed it.
     passes: std::collections::BTreeMap<String, (usize, f64, u64)>,
+}
+
+impl Batch {
+    /// Both batches' runs as one.
+    fn merge(mut self, o: Batch) -> Batch {
+        self.runs += o.runs;
+        self.unforced += o.unforced;
+        self.braking += o.braking;
+        self.forced_above += o.forced_above;
+        self.physical += o.physical;
+        self.step_errors += o.step_errors;
+        self.worst_step_ratio = self.worst_step_ratio.max(o.worst_step_ratio);
+        self.saturated_runs += o.saturated_runs;
+        self.enveloped_runs += o.enveloped_runs;
+        self.closest_physical = self.closest_physical.min(o.closest_physical);
+        self.penetrations += o.penetrations;
+        self.obstacles += o.obstacles;
+        self.obstacle_activated += o.obstacle_activated;
+        self.closest_obstacle = self.closest_obstacle.min(o.closest_obstacle);
+        self.seeds_to_look_at.extend(o.seeds_to_look_at);
+        for (name, (runs, past, seed)) in o.passes {
+            let e = self.passes.entry(name).or_insert((0, 0.0, seed));
+            e.0 += runs;
+            if past > e.1 {
+                (e.1, e.2) = (past, seed);
+            }
+        }
+        self
+    }
 }
 
 /// A start inside every joint-limit level's activation thresholds, with no set-based task in
@@ -117,13 +149,18 @@ fn fair_start(cfg: &Config, rng: &mut SplitMix64) -> Vec<f64> {
                 q[j] = lo + 0.01 + (hi - lo - 0.02) * rng.next_f64();
             }
         }
-        c.measurement(&q, 0.0).unwrap();
-        c.tick(0.0, &mut cmd);
-        let out = c.output();
-        if !out.in_band.iter().any(|b| *b) && c.manipulability() >= 0.007 {
+        let (in_band, w) = at_start(&mut c, &mut cmd, &q);
+        if !in_band && w >= 0.007 {
             return q;
         }
     }
+}
+
+/// Whether any set-based task of `c` is in its band at `q`, and w there.
+fn at_start(c: &mut Controller, cmd: &mut [f64], q: &[f64]) -> (bool, f64) {
+    c.measurement(q, 0.0).unwrap();
+    c.tick(0.0, cmd);
+    (c.output().in_band.iter().any(|b| *b), c.manipulability())
 }
 
 /// Three far reachable poses (the tips of random configurations) at a random speed.
@@ -155,23 +192,58 @@ fn far_poses(cfg: &Config, q0: &[f64], rng: &mut SplitMix64, speeds: (f64, f64))
     }
 }
 
-fn rollouts(cfg: &Config, n: usize, seed: u64, speeds: (f64, f64)) -> Batch {
+/// `n` rollouts of `cfg` from `seed` on, over two threads; with `obstacles`, each run among
+/// random obstacles near its path ([`obstacles_near`]). The runs are the same whatever the
+/// split: each one's scene comes from its own seed.
+fn rollouts(cfg: &Config, n: usize, seed: u64, speeds: (f64, f64), obstacles: bool) -> Batch {
+    let half = n / 2;
+    let (a, b) = std::thread::scope(|scope| {
+        let first = scope.spawn(|| rollouts_from(cfg, 0..half, seed, speeds, obstacles));
+        let second = rollouts_from(cfg, half..n, seed, speeds, obstacles);
+        (first.join().unwrap(), second)
+    });
+    a.merge(b)
+}
+
+/// The rollouts `range` of [`rollouts`].
+fn rollouts_from(
+    cfg: &Config,
+    range: std::ops::Range<usize>,
+    seed: u64,
+    speeds: (f64, f64),
+    obstacles: bool,
+) -> Batch {
     let mut batch = Batch {
         closest_physical: f64::INFINITY,
+        closest_obstacle: f64::INFINITY,
         ..Batch::default()
     };
     let options = SimOptions {
         on_goal_failure: Some(OnGoalFailure::Skip),
         ..SimOptions::default()
     };
-    for i in 0..n {
+    for i in range {
         let run_seed = seed + i as u64;
         let mut rng = SplitMix64(run_seed);
+        // SETIK_ROLLOUT_ONLY=<seed>: that run alone (with SETIK_ROLLOUT_DUMP, to look at it).
+        if std::env::var("SETIK_ROLLOUT_ONLY").is_ok_and(|s| s != run_seed.to_string()) {
+            continue;
+        }
         let q0 = fair_start(cfg, &mut rng);
         let wp = far_poses(cfg, &q0, &mut rng, speeds);
+        let scene;
+        let cfg = if obstacles {
+            let items = obstacles_near(cfg, &q0, &wp, &mut rng);
+            batch.obstacles += items.len();
+            scene = default_with_obstacles(&items);
+            &scene
+        } else {
+            cfg
+        };
         let rec = simulate(cfg, &wp, options, |_| {}).unwrap();
-        if std::env::var("SETIK_ROLLOUT_DUMP").ok() == Some(run_seed.to_string()) {
-            // One run's time series, to look at: SETIK_ROLLOUT_DUMP=<seed>.
+        let dump = std::env::var("SETIK_ROLLOUT_DUMP").unwrap_or_default();
+        if dump.split(',').any(|s| s == run_seed.to_string()) {
+            // Runs' time series, to look at: SETIK_ROLLOUT_DUMP=<seed>[,<seed>…].
             let out = common::repo().join(format!("target/rollout_{run_seed}.csv"));
             std::fs::write(&out, rec.to_csv()).unwrap();
             println!("wrote {} {:?}", out.display(), rec.summary);
@@ -180,6 +252,16 @@ fn rollouts(cfg: &Config, n: usize, seed: u64, speeds: (f64, f64)) -> Batch {
         batch.runs += 1;
         batch.unforced += usize::from(s.safety_violations > 0);
         batch.braking += usize::from(s.braking_passes > 0);
+        batch.penetrations += usize::from(s.penetrations > 0);
+        if (s.safety_violations > 0 || s.braking_passes > 0 || s.penetrations > 0)
+            && batch.seeds_to_look_at.len() < 10
+        {
+            batch.seeds_to_look_at.push(run_seed);
+        }
+        if obstacles {
+            batch.obstacle_activated += usize::from(s.activations["obstacles"] > 0);
+            batch.closest_obstacle = batch.closest_obstacle.min(s.min_distance_m["obstacles"]);
+        }
         batch.forced_above += usize::from(s.forced_passes > 0);
         batch.step_errors += s.step_errors;
         let phys = s.min_margin_to_physical_limit_rad.unwrap_or(f64::INFINITY);
@@ -187,11 +269,7 @@ fn rollouts(cfg: &Config, n: usize, seed: u64, speeds: (f64, f64)) -> Batch {
         batch.closest_physical = batch.closest_physical.min(phys);
         batch.saturated_runs += usize::from(s.saturated_ticks > 0);
         batch.enveloped_runs += usize::from(s.envelope_ticks > 0);
-        batch.yield_runs += usize::from(s.yield_ticks > 0);
-        batch.yield_ticks += s.yield_ticks;
-        if s.yield_ticks == 0 {
-            batch.worst_step_ratio = batch.worst_step_ratio.max(worst_step_ratio(&rec, cfg));
-        }
+        batch.worst_step_ratio = batch.worst_step_ratio.max(worst_step_ratio(&rec, cfg));
         for (name, past) in largest_passes(&rec, cfg) {
             let e = batch.passes.entry(name).or_insert((0, 0.0, run_seed));
             e.0 += 1;
@@ -225,50 +303,45 @@ fn largest_passes(rec: &SimRecord, cfg: &Config) -> Vec<(String, f64)> {
         .collect()
 }
 
-fn rollout_count() -> usize {
-    std::env::var("SETIK_ROLLOUTS")
+/// The count in the environment variable `var`, else `default`.
+fn rollout_count(var: &str, default: usize) -> usize {
+    std::env::var(var)
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(200)
+        .unwrap_or(default)
 }
 
-/// Random closed-loop runs of the embedded default at 0.03–0.3 m/s: no joint-limit safety
-/// threshold passed, no physical limit passed, no solver error, and the command within a·dt on
-/// every tick. The distance tasks' passes are printed and bounded, not yet zero (README,
-/// "Safety thresholds under the acceleration limit").
+/// Random closed-loop runs of the embedded default at 0.03–0.3 m/s (issue 17's "done when"): no
+/// safety threshold of any kind passed unless the tasks above force it, none forced by braking
+/// (none can be, with no obstacles and fair starts), no physical limit passed, no solver error,
+/// and the command within a·dt on every tick (README, "Safety thresholds under the
+/// acceleration limit").
 #[test]
 fn random_rollouts_of_the_default_keep_every_safety_threshold_within_the_acceleration_limit() {
     let cfg = setik::config::load_default().unwrap();
-    let b = rollouts(&cfg, rollout_count(), 17_000, (0.03, 0.3));
+    let b = rollouts(
+        &cfg,
+        rollout_count("SETIK_ROLLOUTS", 200),
+        17_000,
+        (0.03, 0.3),
+        false,
+    );
     println!("{b:#?}");
-    for (name, (runs, past, seed)) in &b.passes {
-        assert!(
-            !name.starts_with("joint_limits/"),
-            "{name}: {runs} runs past the safety threshold, by up to {past} rad (seed {seed})"
-        );
-        // Regression bound for the curved σ, not the promise (2 cm safety distance;
-        // manipulability 0.005): 10⁴ runs on 2026-12-21 gave 2.02 mm and 9.7e-5, 200 runs
-        // 0.63 mm (the README, "Acceleration limit").
-        let bound = if name == "manipulability" {
-            1e-4
-        } else {
-            2.5e-3
-        };
-        assert!(
-            *past <= bound,
-            "{name}: {runs} runs past σ_s, by up to {past} (seed {seed}); bound {bound}"
-        );
-    }
+    assert_eq!(b.unforced, 0, "runs with an unforced pass: {b:#?}");
+    assert_eq!(b.braking, 0, "runs with a pass forced by braking: {b:#?}");
+    // Any sample past σ_s by more than 1 % of its band was forced by the tasks above.
+    assert!(b.passes.is_empty() || b.forced_above > 0, "{b:#?}");
     assert_eq!(b.physical, 0, "{b:#?}");
     assert_eq!(b.step_errors, 0, "{b:#?}");
     assert!(b.worst_step_ratio <= 1.0 + 1e-9, "{b:#?}");
 }
 
-/// A sphere dropped inside the hand's braking distance: the hand moves at the default's full
-/// twist speed towards where a sphere appears, so close that no command within the acceleration
-/// limit can stop before the live obstacle task's safety threshold. The pass is reported as
-/// forced by braking (`Controller::braking_pass`, naming the level), and σ goes past σ_s by no
-/// more than the brake predicted. Nothing penetrates.
+/// A sphere dropped inside the hand's braking distance: the hand moves at the default's twist
+/// speed towards where a sphere appears, so close (0.3 mm inside the live obstacle task's
+/// safety threshold) that no command within the acceleration limit can keep it. (Just outside
+/// it the envelope steers round: 0.3 mm outside, the hand stops 1 µm from σ_s.) The pass is
+/// reported as forced by braking (`Controller::braking_pass`, naming the level), and σ goes
+/// past σ_s by no more than predicted. Nothing penetrates.
 #[test]
 fn a_sphere_dropped_inside_the_braking_distance_is_a_forced_pass_no_deeper_than_predicted() {
     use nalgebra::Vector3;
@@ -321,7 +394,7 @@ fn a_sphere_dropped_inside_the_braking_distance_is_a_forced_pass_no_deeper_than_
     for _ in 0..150 {
         step(&mut c, &mut q, &mut cmd, &mut t);
     }
-    // Where the sphere goes: ahead of the tip along y, moved until σ is 0.3 mm outside σ_s
+    // Where the sphere goes: ahead of the tip along y, moved until σ is 0.3 mm inside σ_s
     // (σ moves with the sphere almost one for one along the closest pair's normal).
     // Placed for the state of the next tick, the first that sees it.
     let tip = c.output().tip.translation.vector;
@@ -329,11 +402,11 @@ fn a_sphere_dropped_inside_the_braking_distance_is_a_forced_pass_no_deeper_than_
     let mut center = tip + Vector3::new(0.0, 0.2, 0.0);
     for _ in 0..6 {
         let s = sigma(&next, center);
-        center.y -= s - (safety + 3e-4);
+        center.y -= s - (safety - 3e-4);
     }
     let start = sigma(&next, center);
     assert!(
-        (start - safety - 3e-4).abs() < 5e-5,
+        (start - safety + 3e-4).abs() < 5e-5,
         "placed at σ = {start}"
     );
     let mut set = ObstacleSet::with_capacity(cfg.collision.max_obstacles);
@@ -360,7 +433,7 @@ fn a_sphere_dropped_inside_the_braking_distance_is_a_forced_pass_no_deeper_than_
         }
     }
     println!(
-        "sphere at σ − σ_s = 0.3 mm, the hand at {speed} m/s: lowest σ − σ_s {:.3} mm, braking predicted {:.3} mm past, reported on {reported} ticks",
+        "sphere at σ − σ_s = −0.3 mm, the hand at {speed} m/s: lowest σ − σ_s {:.3} mm, braking predicted {:.3} mm past, reported on {reported} ticks",
         (lowest - safety) * 1e3,
         predicted * 1e3
     );
@@ -373,4 +446,107 @@ fn a_sphere_dropped_inside_the_braking_distance_is_a_forced_pass_no_deeper_than_
         predicted * 1e3
     );
     assert!(lowest > 0.0, "no contact with the padded bodies");
+}
+
+/// Issue 17: where an rclpy robot's arm had drifted in the null space while it waited 5 s at
+/// Home (before `idle_null_space: hold`), the case-1 square activated the manipulability task
+/// at its first corner and the command jumped by 0.36 rad/s on joint 6 in one cycle. From that
+/// start the command now stays within a·dt on every tick, and no threshold is passed. The
+/// tracking is worse than from Home (0.09 mm), as it was offline before (1.1 mm RMS, 6.5 mm
+/// max): the drifted arm is near a singularity, the manipulability task (above the pose task)
+/// activates at the first corner, and while it holds w at its safety threshold the tip gives
+/// way (2026-12-21: 0.97 mm RMS, 5.8 mm max).
+#[test]
+fn the_case_1_square_from_the_drifted_start_keeps_the_command_within_a_dt() {
+    let cfg = setik::config::load_default().unwrap();
+    let mut square = WaypointFile::load(&common::repo().join("config/case1_square.yaml")).unwrap();
+    square.initial_q = Some(vec![4.033, 2.797, 0.46, 0.748, 4.618, 4.199, 4.919]);
+    let rec = simulate(&cfg, &square, SimOptions::default(), |_| {}).unwrap();
+    let s = &rec.summary;
+    println!(
+        "drifted start: RMS {:.3} mm, max {:.3} mm, activations {:?}, envelope ticks {}",
+        s.rms_tracking_error_m * 1e3,
+        s.max_tracking_error_m * 1e3,
+        s.activations,
+        s.envelope_ticks
+    );
+    let ratio = worst_step_ratio(&rec, &cfg);
+    assert!(ratio <= 1.0 + 1e-9, "a command step of {ratio} × a·dt");
+    assert_eq!(s.safety_violations, 0, "{s:?}");
+    assert_eq!(s.braking_passes, 0, "{s:?}");
+    assert_eq!(s.step_errors, 0);
+    // Today's figure with a margin: 2026-12-21 gave the RMS the README quotes.
+    assert!(s.rms_tracking_error_m < 5e-3, "{s:?}");
+}
+
+/// The default with `obstacles` (YAML list items) added to the configuration's fixed obstacles,
+/// which its `obstacles` task counts beside the live ones.
+fn default_with_obstacles(items: &[String]) -> Config {
+    let mut text = setik::config::DEFAULT_CONFIG_YAML.to_string();
+    text.push_str("\nobstacles:\n");
+    for o in items {
+        text.push_str(&format!("  - {o}\n"));
+    }
+    setik::config::load_with_urdf_text(&text, "safety_limits.yaml", setik::config::JACO2_URDF)
+        .unwrap_or_else(|e| panic!("{e}\n--- the YAML:\n{text}"))
+}
+
+/// 1–4 spheres, capsules and boxes near the paths from the start's tip to the waypoints, none
+/// over the start: each is kept only if, with it, no set-based task is in its band at `q0`
+/// (so σ ≥ σ_a for the obstacle task too: a fair start, from which braking can always keep
+/// σ_s).
+fn obstacles_near(
+    cfg: &Config,
+    q0: &[f64],
+    wp: &WaypointFile,
+    rng: &mut SplitMix64,
+) -> Vec<String> {
+    let mut data = cfg.model.data();
+    setik::model::forward_kinematics(&cfg.model, &mut data, q0);
+    let tip = data.tip.translation.vector;
+    let want = 1 + (rng.next_f64() * 4.0) as usize;
+    let mut items = Vec::new();
+    for _ in 0..want {
+        for _attempt in 0..20 {
+            let k = ((rng.next_f64() * wp.waypoints.len() as f64) as usize).min(2);
+            let t = 0.2 + 0.6 * rng.next_f64();
+            let around = tip * (1.0 - t) + wp.waypoints[k].position * t;
+            let (text, _) = common::random_obstacle(rng, around, 0.15);
+            items.push(text);
+            let scene = default_with_obstacles(&items);
+            let mut c = Controller::new(&scene).unwrap();
+            let mut cmd = vec![0.0; scene.model.dof()];
+            if !at_start(&mut c, &mut cmd, q0).0 {
+                break;
+            }
+            items.pop();
+        }
+    }
+    items
+}
+
+/// Issue 17's second "done when": the rollouts above with random obstacles near the path (none
+/// within σ_a of the arm at the start) in the default's live-obstacle task: no penetration, and
+/// no distance threshold passed unless the tasks above force it (none by braking: the obstacles
+/// are there from the start, which is fair), with the command within a·dt on every tick.
+/// CI runs 50 (0 unforced). NOT YET ZERO over more: `SETIK_OBSTACLE_ROLLOUTS=3000` (6.5 min)
+/// gave 0 penetrations and 0 passes forced by braking, but 6 runs with unforced samples, e.g.
+/// seed 71512: 17 samples (up to 0.78 mm) among 1535 forced by joint 4 and the table while the
+/// obstacle task sat past σ_s for 5 s (README, "Acceleration limit"; issue 17's note).
+#[test]
+fn random_rollouts_among_obstacles_near_the_path_keep_every_distance_threshold() {
+    let cfg = setik::config::load_default().unwrap();
+    let n = rollout_count("SETIK_OBSTACLE_ROLLOUTS", 50);
+    let b = rollouts(&cfg, n, 71_000, (0.03, 0.3), true);
+    println!("{b:#?}");
+    assert_eq!(b.penetrations, 0, "{b:#?}");
+    assert_eq!(b.unforced, 0, "{b:#?}");
+    assert_eq!(b.braking, 0, "{b:#?}");
+    assert_eq!(b.physical, 0, "{b:#?}");
+    assert_eq!(b.step_errors, 0, "{b:#?}");
+    assert!(b.worst_step_ratio <= 1.0 + 1e-9, "{b:#?}");
+    assert!(
+        b.obstacle_activated > 0,
+        "some run must meet an obstacle: {b:#?}"
+    );
 }

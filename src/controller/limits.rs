@@ -27,6 +27,16 @@
 //! ā = |σ̇|/T: exact for that brake, and conservative for a joint's own limit (it could brake
 //! alone at a_j ≥ |q̇_j|/T).
 //!
+//! For a curved σ (a distance, the manipulability) the tangent is not enough: a capsule tilting
+//! over the table moves its witness point from one end to the other, a second pair comes in
+//! under the soft minimum, and σ along the brake's path falls faster than J u says. The rule
+//! then also **looks ahead**: σ itself at the end of the brake's path, q + (T/2 + dt)·u, a
+//! straight segment in joint space since the brake keeps the direction ([`worst_excess`],
+//! `solver/probe.rs`). The deceleration the rule credits a σ with is therefore what the uniform
+//! brake gives it along its real path, not a constant bound derived from the joint limits:
+//! ā = |σ̇|/T to first order, exact for that brake and conservative for a joint's own limit
+//! (it could brake alone at a_j ≥ |q̇_j|/T), with the path's bend looked ahead for the rest.
+//!
 //! # One tick
 //! 1. The acceleration limit: the change u − u_prev scaled by one factor to within a_i·dt
 //!    (joints whose joint-limit task is active change on their own, so that they brake at
@@ -37,31 +47,29 @@
 //!    away by it too (the mix with a joint at its own rate approached it: an active
 //!    self-collision task held at 3 % of its way out for seconds, beside a joint at its limit).
 //!    If that keeps the rule, it goes out.
-//! 3. Else the command goes as far from the brake b = u_prev·(1 − dt/T(u_prev)) towards it as
-//!    the rule allows (bisection on the segment; both ends are within the acceleration limits,
-//!    so every point between is). The arm slows before the threshold as much as needed, and not
-//!    earlier.
-//! 4. If even the brake breaks the rule, no command on that segment can keep it: the threshold
-//!    was already inside the braking distance when the tick began (an obstacle set arrived in
-//!    front of a moving arm, a threshold or the acceleration limit was changed at run time, or a
-//!    curved σ turned faster than the first-order prediction saw: below). It is reported
-//!    ([`BrakingPass`]), and the command is the brake or the limited command, whichever keeps
-//!    the threshold better, or
-//! 5. the solver's own command, if that keeps the threshold better and the pass predicted
-//!    within the limit is more than [`YIELD_ABOVE`] of the band: the acceleration limit yields
-//!    for this tick ([`Limited::yielded`]), since the safety threshold is the framework's
-//!    promise and the acceleration limit a comfort of the hardware's; for less, the limit
-//!    holds.
+//! 3. Else the **nearest command within the acceleration limit that keeps the rule** goes out
+//!    (`steer.rs`: the projection onto the acceleration box and one half-space per side,
+//!    each curved side's room shrunk by its bend; checked against the full rule, and projected
+//!    once more from there if the bend moved). This is what holds a task that eq. (10) keeps at
+//!    σ_s while the tip slides along it: braking uniformly would follow a straight line through
+//!    the curved threshold (8.7 mm into the table in one of 200 runs), slowing down within the
+//!    old command's direction left a held task sinking 1 µm a tick for seconds, while steering
+//!    keeps its approach within its room at every tick.
+//! 4. Else (the half-spaces and the box do not meet in a command the full rule accepts), the
+//!    command goes as far from the brake b = u_prev·(1 − dt/T(u_prev)) towards the limited one
+//!    as the rule allows (bisection on the segment; both ends are within the acceleration
+//!    limits, so every point between is).
+//! 5. If even the brake breaks the rule, nothing tried within the acceleration limit keeps it:
+//!    the threshold was already inside the braking distance when the tick began (an obstacle
+//!    set arrived in front of a moving arm, a threshold or the acceleration limit was changed at
+//!    run time). It is reported ([`BrakingPass`]), and the command is the limited one, the
+//!    steered one or the brake, whichever keeps the threshold best.
 //!
-//! For a joint limit σ is linear, the prediction exact, and steps 4–5 never happen with a fair
-//! start (`tests/safety_limits.rs`). A distance's J can turn within a step (the witness point of
-//! a capsule moving from one end to the other as it tilts over the table, a second pair coming
-//! in under the soft minimum), and then the first-order prediction is late: in 200 random runs
-//! of the default, the brake alone let the table be passed by up to 4.5 mm.
-//!
-//! Outside step 5 the acceleration limit holds on every tick, and the envelope never steps the
-//! command.
-//! A safety stop (stale or bad state, a solver error) is not limited: it is zero at once.
+//! The acceleration limit holds on every tick: the envelope never steps the command, and never
+//! yields. In 10⁴ random runs of the default at up to 0.3 m/s, no safety threshold of any kind
+//! is passed (`tests/safety_limits.rs`; README, "Safety thresholds under the acceleration
+//! limit"). A safety stop (stale or bad state, a solver error) is not limited: it is zero at
+//! once.
 //!
 //! Allocation-free after [`CommandLimits::new`].
 
@@ -72,17 +80,15 @@ use crate::solver::Solver;
 /// joint), so that a task held at its threshold by eq. (10) is not braked for rounding.
 pub const ENVELOPE_SLACK: f64 = 1e-4;
 
-/// The predicted pass, as a fraction of the band, below which the acceleration limit never
-/// yields (step 5): 1 % of the band (0.1 mm of a distance task's 1 cm, 3·10⁻⁴ rad of a joint's
-/// 0.03), the tolerance within which a sample does not count as past σ_s. Yielding a step of up
-/// to 1 rad/s for a pass of micrometres was most of the yields in the rollouts.
-pub const YIELD_ABOVE: f64 = 0.01;
+/// Projections in step 3: the second starts from the first's command, with the curved levels'
+/// bend along its own brake path.
+const STEER_ROUNDS: usize = 2;
 
 /// Bisection steps on the segment from the brake to the limited command: the command comes
 /// within 2⁻¹² of the segment's length of the largest that keeps the rule.
 const BISECTION_STEPS: usize = 12;
 
-/// A safety threshold that braking cannot keep (step 4 of the module docs).
+/// A safety threshold that braking cannot keep (step 5 of the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BrakingPass {
     /// The set-based level.
@@ -135,14 +141,13 @@ impl BrakingLatch {
 pub struct Limited {
     /// The largest change of a joint's command [rad/s].
     pub change: f64,
-    /// 1 when the acceleration-limited command kept the braking rule; below 1, how far from the
-    /// brake towards it the command went (0: the brake).
+    /// 1 when the acceleration-limited command kept the braking rule; below 1 the envelope
+    /// changed it: steered (step 3), 1 less the largest change as a share of a joint's
+    /// acceleration box; slowed (step 4), how far from the brake towards it the command went;
+    /// 0 when nothing kept the rule (step 5).
     pub envelope: f64,
     /// A threshold the brake could not keep, if any.
     pub braking: Option<BrakingPass>,
-    /// The acceleration limit yielded at this tick: the brake could not keep a threshold and
-    /// the solver's own command kept it better (step 5 of the module docs).
-    pub yielded: bool,
 }
 
 impl Limited {
@@ -151,7 +156,6 @@ impl Limited {
         change: 0.0,
         envelope: 1.0,
         braking: None,
-        yielded: false,
     };
 
     /// A safety stop's command `cmd` (zero, at once), after `prev`.
@@ -182,12 +186,13 @@ struct Scratch {
     /// The acceleration-limited command.
     limited: Vec<f64>,
     trial: Vec<f64>,
+    steer: super::steer::Steer,
 }
 
 impl CommandLimits {
-    /// Limits for `n` joints; `accel` is `max_joint_acceleration` (none: no limit and no
+    /// Limits for `n` joints and `levels` set-based levels; `accel` is `max_joint_acceleration` (none: no limit and no
     /// envelope, the solver's own set-based logic alone holds the thresholds).
-    pub fn new(n: usize, accel: Option<Vec<f64>>) -> Self {
+    pub fn new(n: usize, levels: usize, accel: Option<Vec<f64>>) -> Self {
         Self {
             accel,
             envelope: true,
@@ -195,6 +200,7 @@ impl CommandLimits {
                 desired: vec![0.0; n],
                 brake: vec![0.0; n],
                 limited: vec![0.0; n],
+                steer: super::steer::Steer::new(n, levels),
                 trial: vec![0.0; n],
             },
         }
@@ -214,17 +220,24 @@ impl CommandLimits {
 
     /// Limit `cmd` (the solver's q̇, saturated) given the previous command `prev`, the period
     /// `dt` and the running `solver` (its set-based rows at this state). `own`: joints (bit i)
-    /// whose joint-limit level is active, which change on their own.
+    /// whose joint-limit level is active, which change on their own. `arrived`: what the
+    /// thresholds are measured against changed since the last tick (the start, a new obstacle
+    /// set, a new hierarchy); a level then already inside its braking distance is reported as
+    /// a pass forced by braking ([`inside_braking_distance`]), whatever the envelope manages.
     pub fn apply(
         &mut self,
         cmd: &mut [f64],
         prev: &[f64],
         dt: f64,
         own: u64,
-        solver: &Solver,
+        arrived: bool,
+        solver: &mut Solver,
     ) -> Limited {
         let mut limited = Limited::NONE;
         if let Some(a) = self.accel.as_deref() {
+            if arrived {
+                limited.braking = inside_braking_distance(solver, prev, a, dt);
+            }
             self.scratch.desired.copy_from_slice(cmd);
             crate::servo::limit_acceleration(cmd, prev, a, dt, own);
             if self.envelope && worst_excess(solver, cmd, a, dt).excess > ENVELOPE_SLACK {
@@ -256,52 +269,108 @@ impl Scratch {
         prev: &[f64],
         a: &[f64],
         dt: f64,
-        solver: &Solver,
+        solver: &mut Solver,
         limited: &mut Limited,
     ) {
+        let within = worst_excess(solver, cmd, a, dt);
+        // Step 3: the nearest command within the acceleration limit that keeps the rule
+        // (`steer.rs`), if there is one.
+        self.trial.copy_from_slice(cmd);
+        let mut steered = Excess {
+            excess: f64::INFINITY,
+            ..within
+        };
+        for _ in 0..STEER_ROUNDS {
+            if !self.steer.project(&mut self.trial, prev, a, dt, solver) {
+                break;
+            }
+            steered = worst_excess(solver, &self.trial, a, dt);
+            if steered.excess <= ENVELOPE_SLACK {
+                limited.envelope = 1.0 - box_share(&self.trial, cmd, a, dt);
+                cmd.copy_from_slice(&self.trial);
+                return;
+            }
+        }
+        // Step 4: as far from the brake towards the limited command as the rule allows.
         let factor = (1.0 - dt / stop_time(prev, a).max(f64::MIN_POSITIVE)).max(0.0);
         for (b, p) in self.brake.iter_mut().zip(prev) {
             *b = p * factor;
         }
         let brake = worst_excess(solver, &self.brake, a, dt);
-        if brake.excess > ENVELOPE_SLACK {
-            limited.envelope = 0.0;
-            // Within the acceleration limit, the brake or the limited command, whichever
-            // keeps the threshold better.
-            let within = worst_excess(solver, cmd, a, dt);
-            let best = if within.excess < brake.excess {
-                within
-            } else {
-                cmd.copy_from_slice(&self.brake);
-                brake
-            };
-            limited.braking = Some(BrakingPass {
-                level: best.level,
-                predicted_past: best.excess.max(0.0) * best.band,
-            });
-            // Step 5: the solver's own command, if it keeps the threshold where nothing
-            // within the limit can (the acceleration limit yields for this tick, and says so).
-            limited.yielded = best.excess > YIELD_ABOVE
-                && worst_excess(solver, &self.desired, a, dt).excess < best.excess;
-            if limited.yielded {
-                cmd.copy_from_slice(&self.desired);
+        if brake.excess <= ENVELOPE_SLACK {
+            self.limited.copy_from_slice(cmd);
+            let (mut lo, mut hi) = (0.0, 1.0);
+            for _ in 0..BISECTION_STEPS {
+                let mid = 0.5 * (lo + hi);
+                blend(&mut self.trial, &self.brake, &self.limited, mid);
+                if worst_excess(solver, &self.trial, a, dt).excess <= ENVELOPE_SLACK {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
             }
+            blend(cmd, &self.brake, &self.limited, lo);
+            limited.envelope = lo;
             return;
         }
-        self.limited.copy_from_slice(cmd);
-        let (mut lo, mut hi) = (0.0, 1.0);
-        for _ in 0..BISECTION_STEPS {
-            let mid = 0.5 * (lo + hi);
-            blend(&mut self.trial, &self.brake, &self.limited, mid);
-            if worst_excess(solver, &self.trial, a, dt).excess <= ENVELOPE_SLACK {
-                lo = mid;
-            } else {
-                hi = mid;
+        // Step 5: nothing within the acceleration limit keeps the rule. The limited command,
+        // the steered one or the brake, whichever keeps the threshold best; a pass forced by
+        // braking.
+        limited.envelope = 0.0;
+        let mut best = within;
+        if steered.excess < best.excess {
+            cmd.copy_from_slice(&self.trial);
+            best = steered;
+        }
+        if brake.excess < best.excess {
+            cmd.copy_from_slice(&self.brake);
+            best = brake;
+        }
+        limited.braking = Some(BrakingPass {
+            level: best.level,
+            predicted_past: best.past(),
+        });
+    }
+}
+
+/// The level furthest inside its braking distance, if any: where the last command `prev`,
+/// braked uniformly, travels further towards σ_s than σ − σ_s (first order; a level already
+/// past σ_s counts however it moves), by more than [`ENVELOPE_SLACK`] of its band. This is the
+/// issue's definition of a pass braking cannot avoid: σ̇²/2ā + |σ̇|·dt > σ − σ_s, with ā what
+/// the uniform brake gives σ.
+pub fn inside_braking_distance(
+    solver: &Solver,
+    prev: &[f64],
+    a: &[f64],
+    dt: f64,
+) -> Option<BrakingPass> {
+    let lead = 0.5 * stop_time(prev, a) + dt;
+    let mut worst: Option<(f64, BrakingPass)> = None;
+    for row in solver.safety_rows() {
+        let rate: f64 = row.jacobian.iter().zip(prev).map(|(j, v)| j * v).sum();
+        for side in sides(&row) {
+            let past = (side.sign * rate).max(0.0) * lead - side.room;
+            let over = past / side.band;
+            if over > ENVELOPE_SLACK && worst.is_none_or(|(w, _)| over > w) {
+                let pass = BrakingPass {
+                    level: row.level,
+                    predicted_past: past,
+                };
+                worst = Some((over, pass));
             }
         }
-        blend(cmd, &self.brake, &self.limited, lo);
-        limited.envelope = lo;
     }
+    worst.map(|(_, p)| p)
+}
+
+/// The largest |u_i − c_i| as a share of joint i's acceleration box (2·a_i·dt wide).
+fn box_share(u: &[f64], c: &[f64], a: &[f64], dt: f64) -> f64 {
+    u.iter()
+        .zip(c)
+        .zip(a)
+        .map(|((u, c), a)| (u - c).abs() / (2.0 * a * dt))
+        .fold(0.0, f64::max)
+        .min(1.0)
 }
 
 /// out = b + t·(c − b).
@@ -328,46 +397,125 @@ pub struct Excess {
     pub level: usize,
     /// That side's band |σ_a − σ_s|.
     pub band: f64,
+    /// σ − σ_s towards the side now (negative: past it).
+    pub room: f64,
+}
+
+impl Excess {
+    /// How far past σ_s the command takes the level [σ units]: the excess counts from σ_s,
+    /// or from σ where σ is already past it.
+    pub fn past(&self) -> f64 {
+        (self.excess * self.band + (-self.room).max(0.0)).max(0.0)
+    }
+
+    /// Take `excess` on `side` of `level` if it is the larger.
+    fn raise(&mut self, excess: f64, level: usize, side: Side) {
+        if excess > self.excess {
+            *self = Self {
+                excess,
+                level,
+                band: side.band,
+                room: side.room,
+            };
+        }
+    }
 }
 
 /// The largest (D(u) − room) / band over every side of every set-based level, with its level
 /// and band: ≤ 0 when braking `u` uniformly from now on keeps every safety threshold (module
 /// docs).
 ///
-/// First order: a second-order term from J̇ ≈ (J_k − J_{k−1})/dt was tried and made the
-/// distance tasks' passes worse (46 of 200 runs past σ_s against 17): the estimate follows the
-/// witness points' jumps a step late. The curvature is answered in the solver instead, by the
-/// active task's feed-forward (`solver::curvature_drift`).
-pub fn worst_excess(solver: &Solver, u: &[f64], a: &[f64], dt: f64) -> Excess {
+/// Two tests, both of which the command must pass:
+/// - **the tangent**: σ̇ = J u falling linearly to 0 over the brake, D(u) = σ̇·(T/2 + dt), for
+///   every level (exact for a joint limit);
+/// - **the look-ahead**, for a curved level (a distance, the manipulability) whose tangent ends
+///   within [`PROBE_WITHIN`] bands of σ_s: σ itself at the end of the brake's path,
+///   q + (T/2 + dt)·u ([`Solver::probe_ahead`]), must not be past σ_s (or past σ, if σ already
+///   is). Along that short straight path σ is, to second order, a parabola: if it bends away
+///   from σ_s its tangent is below it and the first test holds the whole path; if it bends
+///   towards σ_s its lowest point is an end, and the second test holds it. Either way the brake
+///   of the next tick, a part of the same path, keeps it too, so the brake never has to be
+///   refused (step 5) for a curved σ that the tangent alone saw too late.
+///
+/// A second-order term from J̇ ≈ (J_k − J_{k−1})/dt was tried before the look-ahead and made
+/// the distance tasks' passes worse (46 of 200 runs past σ_s against 17): the estimate follows
+/// the witness points' jumps a step late. The look-ahead evaluates σ where the arm will be.
+pub fn worst_excess(solver: &mut Solver, u: &[f64], a: &[f64], dt: f64) -> Excess {
     let lead = 0.5 * stop_time(u, a) + dt;
     let mut worst = Excess {
         excess: f64::NEG_INFINITY,
         level: 0,
         band: 1.0,
+        room: 0.0,
     };
+    let mut probe = false;
     for row in solver.safety_rows() {
         let rate: f64 = row.jacobian.iter().zip(u).map(|(j, v)| j * v).sum();
-        let t = row.thresholds;
-        // (σ − σ_s towards the side, the approach speed towards it, the band).
-        let sides = [
-            t.lower()
-                .map(|s| (row.value - s.safety, -rate, s.activation - s.safety)),
-            t.upper()
-                .map(|s| (s.safety - row.value, rate, s.safety - s.activation)),
-        ];
-        for (room, approach, band) in sides.into_iter().flatten() {
-            if approach <= 0.0 {
+        for side in sides(&row) {
+            let travel = (side.sign * rate).max(0.0) * lead;
+            probe |= solver.is_curved(row.level) && side.room - travel < PROBE_WITHIN * side.band;
+            if travel <= 0.0 {
                 continue;
             }
-            let excess = (approach * lead - room.max(0.0)) / band;
-            if excess > worst.excess {
-                worst = Excess {
-                    excess,
-                    level: row.level,
-                    band,
-                };
+            worst.raise((travel - side.room.max(0.0)) / side.band, row.level, side);
+        }
+    }
+    if probe {
+        solver.probe_ahead(u, lead);
+        for row in solver.safety_rows() {
+            let ahead = solver.probed(row.level);
+            if ahead.is_nan() {
+                continue;
+            }
+            for side in sides(&row) {
+                // σ − σ_s ahead, against the room now if that is already negative: a level
+                // past its threshold (forced there, or a start inside) may stay where it is.
+                let room_ahead = side.sign * (side.safety - ahead);
+                let excess = (-room_ahead - (-side.room).max(0.0)) / side.band;
+                worst.raise(excess, row.level, side);
             }
         }
     }
     worst
+}
+
+/// How many bands short of σ_s the tangent's prediction may end and still be looked ahead
+/// along (the look-ahead's trigger). A link's path bends away from its tangent by about
+/// r·θ²/2 over the brake: 1 mm at the Jaco²'s full speed (0.63 rad/s for 0.09 s at 0.7 m), a
+/// tenth of a distance task's 1 cm band; two bands leave room for the witness points' jumps.
+/// Beyond it the look-ahead is not run, and the tick costs what the tangent costs.
+pub const PROBE_WITHIN: f64 = 2.0;
+
+/// One side of a set-based level's band.
+#[derive(Debug, Clone, Copy)]
+struct Side {
+    /// σ − σ_s towards the side (negative: past it).
+    room: f64,
+    /// +1 if σ approaches this side by falling (a lower threshold), −1 by rising.
+    sign: f64,
+    /// σ_s.
+    safety: f64,
+    /// |σ_a − σ_s|.
+    band: f64,
+}
+
+fn sides(row: &crate::solver::SafetyRow<'_>) -> impl Iterator<Item = Side> {
+    let t = row.thresholds;
+    let v = row.value;
+    [
+        t.lower().map(|s| Side {
+            room: v - s.safety,
+            sign: -1.0,
+            safety: s.safety,
+            band: s.activation - s.safety,
+        }),
+        t.upper().map(|s| Side {
+            room: s.safety - v,
+            sign: 1.0,
+            safety: s.safety,
+            band: s.safety - s.activation,
+        }),
+    ]
+    .into_iter()
+    .flatten()
 }

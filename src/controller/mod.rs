@@ -32,11 +32,13 @@
 //!   after the velocity saturation, the change of the command is scaled (one factor for all
 //!   joints, keeping its direction) to within a_i·dt, a joint whose joint-limit task is active
 //!   limited on its own so that it brakes at its full a_i. The command is then kept one that a
-//!   uniform brake at the acceleration limits could still stop before every safety threshold.
-//!   So a path replace, a switch, servo start and stop, a pause and a safety task's activation
-//!   do not step the command. Only where no command within the limit can keep a threshold (a
-//!   distance whose Jacobian turned within a step) does the limit yield for that tick, and the
-//!   tick says so. A safety stop (stale or bad state, a solver error) is not limited.
+//!   uniform brake at the acceleration limits could still stop before every safety threshold,
+//!   curved ones (distances, manipulability) looked ahead along the brake's path; where the
+//!   limited command is not, the nearest one within the limit that is. So a path replace, a
+//!   switch, servo start and stop, a pause and a safety task's activation do not step the
+//!   command, and the limit never yields. Where no command within the limit can keep a
+//!   threshold (an obstacle set arrived inside the braking distance), the tick reports a pass
+//!   forced by braking. A safety stop (stale or bad state, a solver error) is not limited.
 //! - **Live hierarchy switch**: a [`Prepared`] hierarchy (built and validated off the control
 //!   thread) is taken at a tick boundary; for `switch_blend_s` both hierarchies are solved and
 //!   the command moves from the old one's to the new one's along
@@ -54,6 +56,7 @@ pub mod limits;
 mod prepared;
 pub mod record;
 mod servo_drive;
+mod steer;
 mod watchdog;
 
 use nalgebra::Isometry3;
@@ -97,6 +100,10 @@ pub struct Controller {
     limited: Limited,
     /// A safety threshold that braking could not keep, followed until the pass is over.
     braking: Option<BrakingLatch>,
+    /// What the thresholds are measured against changed since the last tick (the start, an
+    /// obstacle set, a switch promoted): a level then found inside its braking distance is a
+    /// pass forced by braking ([`limits::CommandLimits::apply`]).
+    arrived: bool,
     /// Events of inputs, or of a tick that had another: sent one per tick, oldest first.
     pending: Pending,
     /// Every input and command, when recording ([`Controller::recorded`]).
@@ -127,6 +134,7 @@ impl Controller {
             started: false,
             limited: Limited::NONE,
             braking: None,
+            arrived: false,
             pending: Pending::default(),
             record: None,
             start_fk: cfg.model.data(),
@@ -219,6 +227,7 @@ impl Controller {
             let _ = o.copy_from(&set.shapes()[..n]);
         }
         self.active.solver.shared_mut().obstacles.swap(set);
+        self.arrived = true;
         Ok(())
     }
 
@@ -329,12 +338,6 @@ impl Controller {
     /// last tick: 1 all of it, 0 the brake ([`limits`]).
     pub fn envelope(&self) -> f64 {
         self.limited.envelope
-    }
-
-    /// True if the acceleration limit yielded at the last tick: braking could not keep a
-    /// safety threshold and the solver's own command kept it better ([`limits`]).
-    pub fn yielded(&self) -> bool {
-        self.limited.yielded
     }
 
     /// A safety threshold that braking could not keep (it was inside the braking distance when
@@ -669,9 +672,10 @@ impl Controller {
         cmd.copy_from_slice(&self.active.out.qdot);
         let event = self.switch.blend(&reference, q, cmd, dt);
         // The acceleration limit and the braking envelope (see [`limits`]): every safety
-        // threshold of the running hierarchy is kept within the acceleration limit, which
-        // yields only where no command within it could keep one.
-        self.limited = self.active.limit(cmd, &self.last_cmd, dt);
+        // threshold of the running hierarchy is kept within the acceleration limit; where no
+        // command within it can keep one, the pass is reported as forced by braking.
+        let arrived = std::mem::take(&mut self.arrived);
+        self.limited = self.active.limit(cmd, &self.last_cmd, dt, arrived);
         self.braking = match (self.limited.braking, self.braking) {
             (Some(b), _) => Some(BrakingLatch::new(b, self.active.margin_to_safety(b.level))),
             (None, Some(latch)) => latch.follow(self.active.margin_to_safety(latch.pass.level)),
@@ -683,6 +687,7 @@ impl Controller {
         };
         if matches!(event, Some(Event::SwitchDone)) {
             self.switch.promote(&mut self.active);
+            self.arrived = true;
         }
         self.last_cmd.copy_from_slice(cmd);
         match desired {
@@ -711,6 +716,7 @@ impl Controller {
 
     /// The first valid state: the target is where the arm is (no jump at start).
     fn start(&mut self) {
+        self.arrived = true;
         let p = &mut self.active;
         let data = &mut self.start_fk;
         crate::model::forward_kinematics(p.solver.model(), data, self.watchdog.q());

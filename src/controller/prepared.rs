@@ -141,7 +141,11 @@ impl Prepared {
             rate_hz: cfg.timing.rate_hz,
             jog_level,
             velocity_limits: cfg.params.velocity_limits.clone(),
-            limits: CommandLimits::new(n, cfg.node.max_joint_acceleration.clone()),
+            limits: CommandLimits::new(
+                n,
+                cfg.hierarchy.set_based_count(),
+                cfg.node.max_joint_acceleration.clone(),
+            ),
             joint_limits,
             source: Arc::new(cfg.clone()),
             drive: Drive::Path,
@@ -200,10 +204,18 @@ impl Prepared {
             .fold(0u64, |m, (_, j)| m | 1 << j)
     }
 
-    /// The acceleration limit and the braking envelope on `cmd`, after `prev`.
-    pub(super) fn limit(&mut self, cmd: &mut [f64], prev: &[f64], dt: f64) -> Limited {
+    /// The acceleration limit and the braking envelope on `cmd`, after `prev`; `arrived`: the
+    /// thresholds' surroundings changed since the last tick.
+    pub(super) fn limit(
+        &mut self,
+        cmd: &mut [f64],
+        prev: &[f64],
+        dt: f64,
+        arrived: bool,
+    ) -> Limited {
         let own = self.braking_joints();
-        self.limits.apply(cmd, prev, dt, own, &self.solver)
+        self.limits
+            .apply(cmd, prev, dt, own, arrived, &mut self.solver)
     }
 
     /// σ − σ_s of set-based level `k` at the last step, towards its nearer safety threshold

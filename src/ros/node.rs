@@ -176,9 +176,9 @@ pub(super) struct StatusReport {
     pub(super) operational_sigma_min: f64,
     /// The largest change of a joint's command in one cycle since the last report [rad/s].
     pub(super) command_change_max: f64,
-    /// Cycles since the last report where the acceleration limit yielded to keep a safety
-    /// threshold ([`Controller::yielded`]).
-    pub(super) yields: u64,
+    /// Cycles since the last report where the braking envelope changed the command
+    /// ([`Controller::envelope`] below 1).
+    pub(super) envelope_ticks: u64,
     /// A pass forced by braking, while it lasts ([`Controller::braking_pass`]).
     pub(super) braking: Option<crate::controller::BrakingPass>,
 }
@@ -869,7 +869,7 @@ fn control_loop(
     let mut last_state_wall: Option<Instant> = None;
     let mut refused: Option<(crate::controller::ServoError, Instant)> = None;
     let mut command_change_max = 0.0f64;
-    let mut yields = 0u64;
+    let mut envelope_ticks = 0u64;
     loop {
         let wall_timeout = Duration::from_secs_f64(controller.options().state_timeout_s);
         if stop.load(Ordering::SeqCst) {
@@ -1022,7 +1022,7 @@ fn control_loop(
             None
         };
         command_change_max = command_change_max.max(controller.command_change());
-        yields += u64::from(controller.yielded());
+        envelope_ticks += u64::from(controller.envelope() < 1.0);
         let step_done = Instant::now();
         step_hist.record(step_done.duration_since(woke).as_secs_f64() * 1e6);
         command.q[..n].copy_from_slice(controller.q_estimate());
@@ -1088,11 +1088,11 @@ fn control_loop(
                     .copied()
                     .unwrap_or(f64::NAN),
                 command_change_max,
-                yields,
+                envelope_ticks,
                 braking: controller.braking_pass(),
             };
             command_change_max = 0.0;
-            yields = 0;
+            envelope_ticks = 0;
             report.q[..n].copy_from_slice(controller.q_estimate());
             for (c, l) in report
                 .closest

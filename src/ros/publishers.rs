@@ -380,7 +380,7 @@ fn diagnostics(
                     inside.join("; ")
                 },
             ),
-            kv("acceleration_limit_yields", s.yields.to_string()),
+            kv("braking_envelope_ticks", s.envelope_ticks.to_string()),
             kv(
                 "braking_pass",
                 s.braking.map_or_else(

@@ -7,6 +7,8 @@
 
 use std::path::PathBuf;
 
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use setik::collision::{Capsule, Cuboid, Obstacle};
 use setik::config::SplitMix64;
 use setik::Model;
 
@@ -111,4 +113,55 @@ pub fn started_controller(
     };
     c.goal(&[goal], false).unwrap();
     (c, q, cmd)
+}
+
+/// A random obstacle: its YAML and the shape.
+#[allow(dead_code)]
+pub fn random_obstacle(
+    rng: &mut SplitMix64,
+    around: Vector3<f64>,
+    spread: f64,
+) -> (String, Obstacle) {
+    let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng.next_f64();
+    let c = around + Vector3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)) * spread;
+    let size = u(0.03, 0.08);
+    let f = |v: Vector3<f64>| format!("[{}, {}, {}]", v.x, v.y, v.z);
+    match u(0.0, 3.0) as usize {
+        0 => (
+            format!("{{shape: sphere, center: {}, radius: {size}}}", f(c)),
+            Obstacle::Capsule(Capsule::sphere(c, size)),
+        ),
+        1 => {
+            let half =
+                Vector3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)).normalize() * u(0.03, 0.08);
+            let (a, b) = (c - half, c + half);
+            (
+                format!(
+                    "{{shape: capsule, from: {}, to: {}, radius: {size}}}",
+                    f(a),
+                    f(b)
+                ),
+                Obstacle::Capsule(Capsule { a, b, radius: size }),
+            )
+        }
+        _ => {
+            let half = Vector3::new(size, u(0.03, 0.08), u(0.03, 0.08));
+            let pi = std::f64::consts::PI;
+            let rpy = [u(-pi, pi), u(-1.5, 1.5), u(-pi, pi)];
+            (
+                format!(
+                    "{{shape: box, center: {}, size: {}, rpy: {rpy:?}}}",
+                    f(c),
+                    f(half * 2.0)
+                ),
+                Obstacle::Cuboid(Cuboid {
+                    pose: Isometry3::from_parts(
+                        Translation3::from(c),
+                        UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+                    ),
+                    half,
+                }),
+            )
+        }
+    }
 }
