@@ -27,6 +27,8 @@ pub(crate) struct Report {
     /// [`Controller::measurement`] and [`Controller::tick`] in a closed kinematic loop: what
     /// the node's control thread runs per cycle, around the step (not in `all`).
     controller: Scenario,
+    /// The same at full speed towards far poses, where the braking envelope works.
+    controller_fast: Scenario,
 }
 
 fn percentile(sorted: &[u64], p: f64) -> u64 {
@@ -49,6 +51,7 @@ impl Scenario {
         serde_json::json!({
             "median_ns": percentile(&s, 0.5),
             "p99_ns": percentile(&s, 0.99),
+            "max_ns": s.last().copied().unwrap_or(0),
             "steps": self.ns.len(),
             "allocations_per_step": self.allocations as f64 / steps,
             "mean_modes_tried": self.modes_tried as f64 / steps,
@@ -59,10 +62,11 @@ impl Scenario {
         let s = self.sorted();
         let steps = self.ns.len().max(1) as f64;
         format!(
-            "{:<24} median {:>6} ns   p99 {:>6} ns   steps {:>7}   allocations/step {}   modes tried/step {:.2}   in band/step {:.2}\n",
+            "{:<24} median {:>6} ns   p99 {:>6} ns   max {:>7} ns   steps {:>7}   allocations/step {}   modes tried/step {:.2}   in band/step {:.2}\n",
             self.name,
             percentile(&s, 0.5),
             percentile(&s, 0.99),
+            s.last().copied().unwrap_or(0),
             self.ns.len(),
             self.allocations as f64 / steps,
             self.modes_tried as f64 / steps,
@@ -80,6 +84,7 @@ impl Report {
         }
         top["scenarios"] = serde_json::Value::Object(sc);
         top["controller_tick"] = self.controller.json();
+        top["controller_tick_fast"] = self.controller_fast.json();
         top
     }
     pub(crate) fn to_text(&self) -> String {
@@ -90,6 +95,7 @@ impl Report {
         }
         out += "setik bench: Controller::measurement + Controller::tick (watchdog, reference, step, acceleration limit, braking envelope, goal outcomes), closed loop along waypoints\n";
         out += &self.controller.line();
+        out += &self.controller_fast.line();
         out
     }
 }
@@ -299,21 +305,37 @@ pub(crate) fn run(cfg: &Config, steps: usize) -> Result<Report> {
         all.modes_tried += s.modes_tried;
         all.in_band += s.in_band;
     }
-    let controller = tick(cfg, steps)?;
+    let controller = tick(cfg, steps, Paths::Near)?;
+    let controller_fast = tick(cfg, steps, Paths::Far)?;
     Ok(Report {
         all,
         scenarios,
         controller,
+        controller_fast,
     })
+}
+
+/// Where the controller scenarios send the tip.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Paths {
+    /// Pseudo-random offsets of up to 10 cm at the configuration's path speed.
+    Near,
+    /// The tips of pseudo-random configurations at 0.3 m/s, as `tests/safety_limits.rs`'s
+    /// rollouts: the joints saturate, and the braking envelope and its look-ahead work.
+    Far,
 }
 
 /// The controller's cycle in a closed kinematic loop at the configuration's rate: from where
 /// `simulate` starts (the Jaco²'s Home, else the middle of the joint ranges), a
-/// measurement of q += q̇·dt and a tick, timed together. The goals are pseudo-random tip
-/// offsets of up to 10 cm, sent (outside the timing) whenever the last path is done, failed or
-/// held, so the ticks run paths, waypoint outcomes and whatever set-based tasks they meet.
-fn tick(cfg: &Config, steps: usize) -> Result<Scenario> {
-    let mut c = Controller::new(cfg)?;
+/// measurement of q += q̇·dt and a tick, timed together. The goals ([`Paths`]) are sent
+/// (outside the timing) whenever the last path is done, failed or held, so the ticks run
+/// paths, waypoint outcomes and whatever set-based tasks they meet.
+fn tick(cfg: &Config, steps: usize, paths: Paths) -> Result<Scenario> {
+    let mut cfg = cfg.clone();
+    if paths == Paths::Far {
+        cfg.node.limits.linear_speed = 0.3;
+    }
+    let mut c = Controller::new(&cfg)?;
     let n = cfg.model.dof();
     let dt = 1.0 / cfg.timing.rate_hz;
     let mut q = setik::simulation::default_configuration(&cfg.model);
@@ -321,6 +343,8 @@ fn tick(cfg: &Config, steps: usize) -> Result<Scenario> {
     let mut rng = SplitMix64(0x7e57_7e57);
     let mut ns = Vec::with_capacity(steps);
     let mut waypoints = Vec::with_capacity(4);
+    let mut data = cfg.model.data();
+    let mut random_q = vec![0.0; n];
     let (mut allocations, mut modes_tried, mut in_band) = (0, 0, 0);
     let mut t = 0.0;
     let _ = c.measurement(&q, t);
@@ -328,17 +352,37 @@ fn tick(cfg: &Config, steps: usize) -> Result<Scenario> {
     let mut idle_since = 0usize;
     for i in 0..steps {
         if !c.has_path() && i >= idle_since {
-            let tip = c.output().tip.translation.vector;
+            let tip = c.output().tip;
             waypoints.clear();
             for _ in 0..3 {
-                let d = Vector3::new(
-                    rng.next_f64() - 0.5,
-                    rng.next_f64() - 0.5,
-                    rng.next_f64() - 0.5,
-                ) * 0.2;
+                let (position, orientation) = match paths {
+                    Paths::Near => {
+                        let d = Vector3::new(
+                            rng.next_f64() - 0.5,
+                            rng.next_f64() - 0.5,
+                            rng.next_f64() - 0.5,
+                        ) * 0.2;
+                        (tip.translation.vector + d, None)
+                    }
+                    Paths::Far => {
+                        for (r, j) in random_q.iter_mut().zip(&cfg.model.joints) {
+                            let (lo, hi) = if j.lower.is_finite() && j.upper.is_finite() {
+                                (j.lower, j.upper)
+                            } else {
+                                (-std::f64::consts::PI, std::f64::consts::PI)
+                            };
+                            *r = lo + (hi - lo) * rng.next_f64();
+                        }
+                        setik::model::forward_kinematics(&cfg.model, &mut data, &random_q);
+                        (
+                            data.tip.translation.vector,
+                            Some(nalgebra::UnitQuaternion::from(data.tip.rotation)),
+                        )
+                    }
+                };
                 waypoints.push(Waypoint {
-                    position: tip + d,
-                    orientation: None,
+                    position,
+                    orientation,
                     hold_s: 0.1,
                 });
             }
@@ -366,7 +410,10 @@ fn tick(cfg: &Config, steps: usize) -> Result<Scenario> {
         in_band += c.output().in_band_count;
     }
     Ok(Scenario {
-        name: "controller_tick",
+        name: match paths {
+            Paths::Near => "controller_tick",
+            Paths::Far => "controller_tick_fast",
+        },
         ns,
         allocations,
         modes_tried,

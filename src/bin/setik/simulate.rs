@@ -183,8 +183,14 @@ fn braking(out: &Path, plots: bool) -> Result<Vec<PathBuf>> {
             .fold(f64::INFINITY, f64::min)
     };
     let step = |r: &SimRecord| r.summary.max_command_change_rad_s;
+    // a_i·dt per joint, as "0.04–0.06".
+    let dt = 1.0 / cfg.timing.rate_hz;
+    let a_dt = cfg.node.max_joint_acceleration.as_deref().unwrap_or(&[]);
+    let (lo, hi) = a_dt.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), a| {
+        (lo.min(a * dt), hi.max(a * dt))
+    });
     println!(
-        "joint4_braking: {JOINT} lowest {:.5} rad against its safety threshold {:.5} with the braking envelope ({} samples past), {:.5} with a plain rate limit ({} samples past); largest command change {:.3} and {:.3} rad/s per tick (a·dt = 0.04)",
+        "joint4_braking: {JOINT} lowest {:.5} rad against its safety threshold {:.5} with the braking envelope ({} samples past), {:.5} with a plain rate limit ({} samples past); largest command change {:.3} and {:.3} rad/s per tick (a·dt = {lo:.2}–{hi:.2})",
         lowest(&braked),
         th.safety,
         braked.summary.safety_violations,
