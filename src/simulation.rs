@@ -123,7 +123,8 @@ pub struct Summary {
     /// The largest tolerance used ([`SAFETY_TOLERANCE_OF_BAND`] of a level's band).
     pub safety_tolerance: f64,
     /// Samples at which a safety task was past its safety threshold forced by an active one
-    /// above it (the solver's [`crate::solver::ForcedPass`]).
+    /// above it (the solver's [`crate::solver::ForcedPass`]), and those after, until it is back
+    /// at σ_s, at which it is no deeper than it was forced to (its way back).
     pub forced_passes: usize,
     /// Samples at which a safety task was past its safety threshold because braking could not
     /// keep it ([`crate::controller::BrakingPass`]).
@@ -375,6 +376,9 @@ struct Recorder {
     activations: Vec<usize>,
     active_time: Vec<f64>,
     was_active: Vec<bool>,
+    /// Per level, a pass the tasks above forced, followed while the level stays past σ_s and
+    /// no deeper than it was forced to: (the level that forced it, the deepest margin).
+    forced_since: Vec<Option<(usize, f64)>>,
     sum_sq: f64,
     max_err: f64,
     sum_sq_rot: f64,
@@ -441,6 +445,7 @@ impl Recorder {
             activations: vec![0; nl],
             active_time: vec![0.0; nl],
             was_active: vec![false; nl],
+            forced_since: vec![None; nl],
             sum_sq: 0.0,
             max_err: 0.0,
             sum_sq_rot: 0.0,
@@ -572,15 +577,32 @@ impl Recorder {
                 self.min_safety = Some(self.min_safety.map_or(margin, |m| m.min(margin)));
             }
             if margin >= -tolerance {
+                self.forced_since[k] = None;
                 continue;
             }
-            if let Some(f) = out.forced.filter(|f| f.level == k) {
+            // A pass the tasks above forced lasts until the level is back at σ_s: once they
+            // let go, eq. (10) brings it back within the acceleration limit, and the samples on
+            // the way (the level no deeper than it was forced to, often left out of the
+            // hierarchy by the mode search since it moves away) are that pass's, not a new one.
+            let forced = match (out.forced.filter(|f| f.level == k), self.forced_since[k]) {
+                (Some(f), since) => {
+                    let deepest = since.map_or(margin, |(_, m)| m.min(margin));
+                    self.forced_since[k] = Some((f.by, deepest));
+                    Some(f.by)
+                }
+                (None, Some((by, deepest))) if margin >= deepest - tolerance => Some(by),
+                (None, _) => {
+                    self.forced_since[k] = None;
+                    None
+                }
+            };
+            if let Some(by) = forced {
                 self.forced_passes += 1;
                 *self
                     .forced_pass_tasks
                     .entry(format!(
                         "{} by {}",
-                        self.level_names[f.level], self.level_names[f.by]
+                        self.level_names[k], self.level_names[by]
                     ))
                     .or_default() += 1;
             } else if c.braking_pass().is_some_and(|b| b.level == k) {

@@ -529,10 +529,11 @@ fn obstacles_near(
 /// within σ_a of the arm at the start) in the default's live-obstacle task: no penetration, and
 /// no distance threshold passed unless the tasks above force it (none by braking: the obstacles
 /// are there from the start, which is fair), with the command within a·dt on every tick.
-/// CI runs 50 (0 unforced). NOT YET ZERO over more: `SETIK_OBSTACLE_ROLLOUTS=3000` (6.5 min)
-/// gave 0 penetrations and 0 passes forced by braking, but 6 runs with unforced samples, e.g.
-/// seed 71512: 17 samples (up to 0.78 mm) among 1535 forced by joint 4 and the table while the
-/// obstacle task sat past σ_s for 5 s (README, "Acceleration limit"; issue 17's note).
+/// CI runs 50; `SETIK_OBSTACLE_ROLLOUTS=3000` (6.5 min) is the run the README quotes. Its 17
+/// runs with passes forced by the tasks above include their way back to σ_s once those let go
+/// (`simulation`'s `forced_passes`): counted per tick, 6 runs had such samples as unforced
+/// (seed 71512: 17 of them, the obstacle task left out by the mode search while it climbed
+/// back from 0.78 mm past, after 1535 forced by joint 4 and the table).
 #[test]
 fn random_rollouts_among_obstacles_near_the_path_keep_every_distance_threshold() {
     let cfg = setik::config::load_default().unwrap();
