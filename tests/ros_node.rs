@@ -907,8 +907,11 @@ fn a_recorded_node_run_replays_into_a_fresh_controller_bit_for_bit() {
 
 /// One tick, closed loop: the case-1 square through the node over DDS with the loopback, its
 /// states one cycle late, and through `simulate` with a feedback delay of one step, give the
-/// same events in the same order and the same tracking, within 10 % or 0.05 mm of RMS,
-/// whichever is larger.
+/// same events in the same order and the same tracking. Over DDS a state is one cycle late on
+/// most ticks and two on a loaded machine's late ones (the loop's lateness p99 reaches 8 ms of
+/// the 10 ms period when the suite runs beside it), so the RMS must lie between `simulate`'s
+/// with one and with two steps of delay (0.24 and 0.40 mm), give or take 10 % or 0.05 mm,
+/// whichever is larger. A fixed band around one step failed once in CI at 0.33 mm.
 #[test]
 fn the_node_over_dds_and_simulate_with_one_step_of_delay_give_the_same_path() {
     use setik::config::waypoints::WaypointFile;
@@ -994,9 +997,12 @@ fn the_node_over_dds_and_simulate_with_one_step_of_delay_give_the_same_path() {
         node.await.unwrap().unwrap();
         lb.await.unwrap().unwrap();
 
-        let mut options = SimOptions::default();
-        options.integrator.feedback_delay_steps = 1;
-        let sim = simulate(&cfg, &square, options, |_| {}).unwrap();
+        let delayed = |steps: usize| {
+            let mut options = SimOptions::default();
+            options.integrator.feedback_delay_steps = steps;
+            simulate(&cfg, &square, options, |_| {}).unwrap()
+        };
+        let (sim, late) = (delayed(1), delayed(2));
         let offline: Vec<String> = sim
             .summary
             .events
@@ -1019,19 +1025,31 @@ fn the_node_over_dds_and_simulate_with_one_step_of_delay_give_the_same_path() {
                 .collect()
         };
         assert_eq!(kinds(&over_dds), kinds(&offline), "the events, in order");
-        let (rms_dds, rms_sim) = (
-            field(over_dds.last().unwrap(), "rms_error_m="),
-            field(offline.last().unwrap(), "rms_error_m="),
-        );
-        let allowed = (0.1 * rms_sim).max(0.05e-3);
+        let last_rms = |s: &setik::simulation::SimRecord| {
+            s.summary
+                .events
+                .iter()
+                .rev()
+                .find_map(|e| e.contains("path_done").then(|| field(e, "rms_error_m=")))
+                .expect("path_done in simulate")
+        };
+        let rms_dds = field(over_dds.last().unwrap(), "rms_error_m=");
+        let (rms_one, rms_two) = (last_rms(&sim), last_rms(&late));
+        let allowed = (0.1 * rms_one).max(0.05e-3);
         println!(
-            "case-1 square: RMS {:.4} mm over DDS, {:.4} mm in simulate with one step of delay",
+            "case-1 square: RMS {:.4} mm over DDS; in simulate {:.4} mm with one step of delay, \
+             {:.4} mm with two",
             rms_dds * 1e3,
-            rms_sim * 1e3
+            rms_one * 1e3,
+            rms_two * 1e3
         );
         assert!(
-            (rms_dds - rms_sim).abs() <= allowed,
-            "RMS {rms_dds} over DDS against {rms_sim} offline (allowed ±{allowed})"
+            rms_one < rms_two,
+            "a longer delay tracks worse: {rms_one} with one step, {rms_two} with two"
+        );
+        assert!(
+            rms_dds >= rms_one - allowed && rms_dds <= rms_two + allowed,
+            "RMS {rms_dds} over DDS outside [{rms_one}, {rms_two}] offline (±{allowed})"
         );
     });
 }
