@@ -240,19 +240,21 @@ impl CommandLimits {
             }
             self.scratch.desired.copy_from_slice(cmd);
             crate::servo::limit_acceleration(cmd, prev, a, dt, own);
-            if self.envelope && worst_excess(solver, cmd, a, dt).excess > ENVELOPE_SLACK {
+            if self.envelope {
+                let mut within = worst_excess(solver, cmd, a, dt);
                 // The joints that change on their own break the command's direction: their
                 // mix with the others can approach a threshold that both the last command and
                 // the solver's move away from (an active self-collision task, stuck at 3 % of
                 // its way out for seconds, beside a joint at its limit). The envelope works on
                 // the uniformly limited command, a convex combination of the two.
-                if own != 0 {
+                if within.excess > ENVELOPE_SLACK && own != 0 {
                     cmd.copy_from_slice(&self.scratch.desired);
                     crate::servo::limit_acceleration(cmd, prev, a, dt, 0);
+                    within = worst_excess(solver, cmd, a, dt);
                 }
-                if worst_excess(solver, cmd, a, dt).excess > ENVELOPE_SLACK {
+                if within.excess > ENVELOPE_SLACK {
                     self.scratch
-                        .envelope(cmd, prev, a, dt, solver, &mut limited);
+                        .envelope(cmd, within, prev, a, dt, solver, &mut limited);
                 }
             }
         }
@@ -262,17 +264,19 @@ impl CommandLimits {
 }
 
 impl Scratch {
-    /// Steps 3–5 of the module docs, for an acceleration-limited `cmd` that breaks the rule.
+    /// Steps 3–5 of the module docs, for an acceleration-limited `cmd` that breaks the rule
+    /// by `within` ([`worst_excess`] of `cmd`).
+    #[allow(clippy::too_many_arguments)]
     fn envelope(
         &mut self,
         cmd: &mut [f64],
+        within: Excess,
         prev: &[f64],
         a: &[f64],
         dt: f64,
         solver: &mut Solver,
         limited: &mut Limited,
     ) {
-        let within = worst_excess(solver, cmd, a, dt);
         // Step 3: the nearest command within the acceleration limit that keeps the rule
         // (`steer.rs`), if there is one.
         self.trial.copy_from_slice(cmd);
@@ -344,20 +348,16 @@ pub fn inside_braking_distance(
     a: &[f64],
     dt: f64,
 ) -> Option<BrakingPass> {
-    let lead = 0.5 * stop_time(prev, a) + dt;
     let mut worst: Option<(f64, BrakingPass)> = None;
-    for row in solver.safety_rows() {
-        let rate: f64 = row.jacobian.iter().zip(prev).map(|(j, v)| j * v).sum();
-        for side in sides(&row) {
-            let past = (side.sign * rate).max(0.0) * lead - side.room;
-            let over = past / side.band;
-            if over > ENVELOPE_SLACK && worst.is_none_or(|(w, _)| over > w) {
-                let pass = BrakingPass {
-                    level: row.level,
-                    predicted_past: past,
-                };
-                worst = Some((over, pass));
-            }
+    for (level, side, travel) in tangent_travels(solver, prev, a, dt) {
+        let past = travel - side.room;
+        let over = past / side.band;
+        if over > ENVELOPE_SLACK && worst.is_none_or(|(w, _)| over > w) {
+            let pass = BrakingPass {
+                level,
+                predicted_past: past,
+            };
+            worst = Some((over, pass));
         }
     }
     worst.map(|(_, p)| p)
@@ -441,7 +441,6 @@ impl Excess {
 /// the distance tasks' passes worse (46 of 200 runs past σ_s against 17): the estimate follows
 /// the witness points' jumps a step late. The look-ahead evaluates σ where the arm will be.
 pub fn worst_excess(solver: &mut Solver, u: &[f64], a: &[f64], dt: f64) -> Excess {
-    let lead = 0.5 * stop_time(u, a) + dt;
     let mut worst = Excess {
         excess: f64::NEG_INFINITY,
         level: 0,
@@ -449,18 +448,14 @@ pub fn worst_excess(solver: &mut Solver, u: &[f64], a: &[f64], dt: f64) -> Exces
         room: 0.0,
     };
     let mut probe = false;
-    for row in solver.safety_rows() {
-        let rate: f64 = row.jacobian.iter().zip(u).map(|(j, v)| j * v).sum();
-        for side in sides(&row) {
-            let travel = (side.sign * rate).max(0.0) * lead;
-            probe |= solver.is_curved(row.level) && side.room - travel < PROBE_WITHIN * side.band;
-            if travel <= 0.0 {
-                continue;
-            }
-            worst.raise((travel - side.room.max(0.0)) / side.band, row.level, side);
+    for (level, side, travel) in tangent_travels(solver, u, a, dt) {
+        probe |= solver.is_curved(level) && side.room - travel < PROBE_WITHIN * side.band;
+        if travel > 0.0 {
+            worst.raise((travel - side.room.max(0.0)) / side.band, level, side);
         }
     }
     if probe {
+        let lead = 0.5 * stop_time(u, a) + dt;
         solver.probe_ahead(u, lead);
         for row in solver.safety_rows() {
             let ahead = solver.probed(row.level);
@@ -486,20 +481,38 @@ pub fn worst_excess(solver: &mut Solver, u: &[f64], a: &[f64], dt: f64) -> Exces
 /// Beyond it the look-ahead is not run, and the tick costs what the tangent costs.
 pub const PROBE_WITHIN: f64 = 2.0;
 
-/// One side of a set-based level's band.
-#[derive(Debug, Clone, Copy)]
-struct Side {
-    /// σ − σ_s towards the side (negative: past it).
-    room: f64,
-    /// +1 if σ approaches this side by falling (a lower threshold), −1 by rising.
-    sign: f64,
-    /// σ_s.
-    safety: f64,
-    /// |σ_a − σ_s|.
-    band: f64,
+/// The tangent's prediction for every side of every set-based level: (level, side, travel),
+/// the travel towards σ_s of braking `u` uniformly, σ̇·(T(u)/2 + dt) with σ̇ = J u, or 0 where
+/// σ moves away (module docs, "The rule").
+fn tangent_travels<'a>(
+    solver: &'a Solver,
+    u: &'a [f64],
+    a: &[f64],
+    dt: f64,
+) -> impl Iterator<Item = (usize, Side, f64)> + 'a {
+    let lead = 0.5 * stop_time(u, a) + dt;
+    solver.safety_rows().flat_map(move |row| {
+        let rate: f64 = row.jacobian.iter().zip(u).map(|(j, v)| j * v).sum();
+        sides(&row).map(move |side| (row.level, side, (side.sign * rate).max(0.0) * lead))
+    })
 }
 
-fn sides(row: &crate::solver::SafetyRow<'_>) -> impl Iterator<Item = Side> {
+/// One side of a set-based level's band.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Side {
+    /// σ − σ_s towards the side (negative: past it).
+    pub(super) room: f64,
+    /// The direction σ moves in to approach the side: −1 for a lower threshold, +1 for an
+    /// upper one.
+    pub(super) sign: f64,
+    /// σ_s.
+    pub(super) safety: f64,
+    /// |σ_a − σ_s|.
+    pub(super) band: f64,
+}
+
+/// The sides of `row`'s band: a lower threshold, an upper one, or both.
+pub(super) fn sides(row: &crate::solver::SafetyRow<'_>) -> impl Iterator<Item = Side> {
     let t = row.thresholds;
     let v = row.value;
     [

@@ -119,23 +119,18 @@ impl Steer {
             } else {
                 0.0
             };
-            let t = row.thresholds;
-            let sides = [
-                t.lower().map(|s| (-1.0, row.value - s.safety)),
-                t.upper().map(|s| (1.0, s.safety - row.value)),
-            ];
-            for (sign, room) in sides.into_iter().flatten() {
+            for side in super::limits::sides(&row) {
                 if self.sides * n >= self.normal.len() {
                     break;
                 }
                 let k = self.sides;
                 for (w, j) in self.normal[k * n..(k + 1) * n].iter_mut().zip(row.jacobian) {
-                    *w = sign * j;
+                    *w = side.sign * j;
                 }
                 // The room, less the bend towards this side: a level held at σ_s on a surface
                 // that bends towards it must be pulled away at the rate the bend would take it.
-                let towards = (sign * bend).max(0.0) * stretch;
-                self.offset[k] = (room.max(0.0) - towards) / lead;
+                let towards = (side.sign * bend).max(0.0) * stretch;
+                self.offset[k] = (side.room.max(0.0) - towards) / lead;
                 self.sides += 1;
             }
         }

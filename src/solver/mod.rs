@@ -220,8 +220,6 @@ pub struct SafetyRow<'a> {
     pub thresholds: &'a crate::set_based::Thresholds,
     /// J = ∂σ/∂q (n entries).
     pub jacobian: &'a [f64],
-    /// Inserted in the hierarchy at the last step (eq. 10 drives it to σ_s).
-    pub active: bool,
 }
 
 /// Per-level workspace, sized m×n at setup.
@@ -502,7 +500,6 @@ impl Solver {
                 value: ws.value,
                 thresholds: t,
                 jacobian: ws.jac.as_slice(),
-                active: self.inserted[k],
             })
         })
     }
