@@ -4,8 +4,8 @@
 # lib/setik/, the config, URDF and launch files in share/setik/, and the package in the ament
 # index. There are no ros2cli or launch wheels, so the launch file itself is exercised only where
 # ROS 2 is installed. Needs target/release built (tests/run.sh does it first); the colcon build
-# points cargo at that target folder, so it rebuilds setik itself (about a minute), not its
-# dependencies.
+# points cargo at that target folder and, with one feature set for every build (Cargo.toml's
+# resolver), finds everything built (under a second).
 #   bash tests/colcon_check.sh [PYTHON_WITH_AMENT_INDEX]
 set -euo pipefail
 cd "$(dirname "$0")/.."
