@@ -43,6 +43,7 @@ fn loopback_options(cfg: &Config, hold: Hold, rate_hz: f64) -> LoopbackOptions {
         hold,
         topic: cfg.node.joint_states_topic.clone(),
         reliable_commands: false,
+        sample_on_command: false,
     }
 }
 
@@ -905,13 +906,13 @@ fn a_recorded_node_run_replays_into_a_fresh_controller_bit_for_bit() {
     });
 }
 
-/// One tick, closed loop: the case-1 square through the node over DDS with the loopback, its
-/// states one cycle late, and through `simulate` with a feedback delay of one step, give the
-/// same events in the same order and the same tracking. Over DDS a state is one cycle late on
-/// most ticks and two on a loaded machine's late ones (the loop's lateness p99 reaches 8 ms of
-/// the 10 ms period when the suite runs beside it), so the RMS must lie between `simulate`'s
-/// with one and with two steps of delay (0.24 and 0.40 mm), give or take 10 % or 0.05 mm,
-/// whichever is larger. A fixed band around one step failed once in CI at 0.33 mm.
+/// One tick, closed loop: the case-1 square through the node over DDS with the loopback
+/// sampling its state as each command arrives (so the node's next tick reads the state one
+/// period old, as `simulate --feedback-delay 1` measures), and through `simulate` with a
+/// feedback delay of one step, give the same events in the same order and the same tracking,
+/// within 10 % or 0.05 mm of RMS, whichever is larger. (A loopback on its own clock, its phase
+/// against the node's free, left some states two cycles late on a loaded machine: 0.33 mm
+/// against 0.245 once in CI.)
 #[test]
 fn the_node_over_dds_and_simulate_with_one_step_of_delay_give_the_same_path() {
     use setik::config::waypoints::WaypointFile;
@@ -920,12 +921,9 @@ fn the_node_over_dds_and_simulate_with_one_step_of_delay_give_the_same_path() {
         let net = network();
         let cfg = setik::config::load_default().unwrap();
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-        // Each state published one loopback period (10 ms) after it was integrated: held 5 ms,
-        // it goes out at the loopback's next cycle. Without it the loopback integrates the
-        // command and publishes within the node's cycle, a delay of 0 steps.
         let options = LoopbackOptions {
-            latency_ms: 5.0,
-            ..loopback_options(&cfg, Hold::LastCommand, 100.0)
+            sample_on_command: true,
+            ..loopback_options(&cfg, Hold::LastCommand, cfg.timing.rate_hz)
         };
         let lb = tokio::spawn(setik::ros::loopback::run(
             cfg.clone(),
@@ -997,12 +995,9 @@ fn the_node_over_dds_and_simulate_with_one_step_of_delay_give_the_same_path() {
         node.await.unwrap().unwrap();
         lb.await.unwrap().unwrap();
 
-        let delayed = |steps: usize| {
-            let mut options = SimOptions::default();
-            options.integrator.feedback_delay_steps = steps;
-            simulate(&cfg, &square, options, |_| {}).unwrap()
-        };
-        let (sim, late) = (delayed(1), delayed(2));
+        let mut options = SimOptions::default();
+        options.integrator.feedback_delay_steps = 1;
+        let sim = simulate(&cfg, &square, options, |_| {}).unwrap();
         let offline: Vec<String> = sim
             .summary
             .events
@@ -1025,31 +1020,19 @@ fn the_node_over_dds_and_simulate_with_one_step_of_delay_give_the_same_path() {
                 .collect()
         };
         assert_eq!(kinds(&over_dds), kinds(&offline), "the events, in order");
-        let last_rms = |s: &setik::simulation::SimRecord| {
-            s.summary
-                .events
-                .iter()
-                .rev()
-                .find_map(|e| e.contains("path_done").then(|| field(e, "rms_error_m=")))
-                .expect("path_done in simulate")
-        };
-        let rms_dds = field(over_dds.last().unwrap(), "rms_error_m=");
-        let (rms_one, rms_two) = (last_rms(&sim), last_rms(&late));
-        let allowed = (0.1 * rms_one).max(0.05e-3);
+        let (rms_dds, rms_sim) = (
+            field(over_dds.last().unwrap(), "rms_error_m="),
+            field(offline.last().unwrap(), "rms_error_m="),
+        );
+        let allowed = (0.1 * rms_sim).max(0.05e-3);
         println!(
-            "case-1 square: RMS {:.4} mm over DDS; in simulate {:.4} mm with one step of delay, \
-             {:.4} mm with two",
+            "case-1 square: RMS {:.4} mm over DDS, {:.4} mm in simulate with one step of delay",
             rms_dds * 1e3,
-            rms_one * 1e3,
-            rms_two * 1e3
+            rms_sim * 1e3
         );
         assert!(
-            rms_one < rms_two,
-            "a longer delay tracks worse: {rms_one} with one step, {rms_two} with two"
-        );
-        assert!(
-            rms_dds >= rms_one - allowed && rms_dds <= rms_two + allowed,
-            "RMS {rms_dds} over DDS outside [{rms_one}, {rms_two}] offline (±{allowed})"
+            (rms_dds - rms_sim).abs() <= allowed,
+            "RMS {rms_dds} over DDS against {rms_sim} offline (allowed ±{allowed})"
         );
     });
 }

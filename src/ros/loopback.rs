@@ -5,6 +5,15 @@
 //! Command semantics, as the real drivers: ros2_control's JointGroupVelocityController holds
 //! the last command ([`Hold::LastCommand`]); the kinova driver consumes one 10 ms point per
 //! message and stops when they run out ([`Hold::PointPerMessage`]).
+//!
+//! **Sampled on command** ([`LoopbackOptions::sample_on_command`]): instead of at its own rate,
+//! the arm publishes its state the moment each command arrives, having held the previous one
+//! for the wall time since. The node's next tick then reads the state of one period before,
+//! exactly one step of delay as `setik simulate --feedback-delay 1` has it, whatever the phase
+//! between the two clocks: a free-running arm left some states two cycles late on a loaded
+//! 2-core machine, and the square's RMS moved by a third. (Taking one period per command, as
+//! a lockstep simulator does, is not the same: a late tick of the node's wall-clock loop then
+//! left the arm a period behind its reference, 1 mm RMS.)
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex};
@@ -48,6 +57,10 @@ pub struct LoopbackOptions {
     pub reliable_commands: bool,
     /// Joint-state topic.
     pub topic: String,
+    /// Publish the state when each command arrives (module docs); the clock then publishes only
+    /// before the first command and once none has come for 5 periods. Holding the last command
+    /// only.
+    pub sample_on_command: bool,
 }
 
 fn create<T>(r: Result<T, impl std::fmt::Debug>, what: &str) -> Result<T, RosError> {
@@ -80,6 +93,14 @@ pub async fn run(
             "drop fraction must be in [0, 1] and latency ≥ 0 ms".into(),
         ));
     }
+    if options.sample_on_command
+        && (options.hold != Hold::LastCommand || cfg.node.output == OutputAdapter::JointTrajectory)
+    {
+        return Err(RosError::Invalid(format!(
+            "sample on command holds each velocity command until the next: not with {:?} and output {:?}",
+            options.hold, cfg.node.output
+        )));
+    }
     let mut arm = Integrator::new(
         &model,
         &cfg.params.velocity_limits,
@@ -104,8 +125,9 @@ pub async fn run(
         &js_full,
     )?;
 
-    // Commands, converted to rad/s in model order.
+    // Commands, converted to rad/s in model order; `arrived` wakes an arm sampled on command.
     let commands: Arc<Mutex<VecDeque<Vec<f64>>>> = Arc::new(Mutex::new(VecDeque::new()));
+    let arrived = Arc::new(tokio::sync::Notify::new());
     // The arm's view of the node's timing: the gaps between commands as they arrive.
     let gaps = Arc::new(Mutex::new(Gaps::new(cfg.timing.rate_hz)));
     let cmd_full = cfg
@@ -190,15 +212,20 @@ pub async fn run(
             "std_msgs",
             "Float64MultiArray",
             cmd_qos.clone(),
-            queued(&commands, &joints, move |m: &Float64MultiArray, joints| {
-                (m.data.len() >= joints.len()).then(|| {
-                    let mut v = vec![0.0; n];
-                    for (k, &j) in joints.iter().enumerate() {
-                        v[j] = m.data[k];
-                    }
-                    v
-                })
-            })
+            queued(
+                &commands,
+                &arrived,
+                &joints,
+                move |m: &Float64MultiArray, joints| {
+                    (m.data.len() >= joints.len()).then(|| {
+                        let mut v = vec![0.0; n];
+                        for (k, &j) in joints.iter().enumerate() {
+                            v[j] = m.data[k];
+                        }
+                        v
+                    })
+                }
+            )
         ),
         OutputAdapter::KinovaJointVelocity => subscribe!(
             KinovaJointVelocity,
@@ -207,6 +234,7 @@ pub async fn run(
             cmd_qos.clone(),
             queued(
                 &commands,
+                &arrived,
                 &joints,
                 move |m: &KinovaJointVelocity, joints| {
                     let d = [
@@ -225,15 +253,20 @@ pub async fn run(
             "sensor_msgs",
             "JointState",
             cmd_qos.clone(),
-            queued(&commands, &joints, move |m: &JointState, _joints| {
-                let mut v = vec![0.0; n];
-                for (name, vel) in m.name.iter().zip(&m.velocity) {
-                    if let Some(&i) = names.get(name) {
-                        v[i] = *vel;
+            queued(
+                &commands,
+                &arrived,
+                &joints,
+                move |m: &JointState, _joints| {
+                    let mut v = vec![0.0; n];
+                    for (name, vel) in m.name.iter().zip(&m.velocity) {
+                        if let Some(&i) = names.get(name) {
+                            v[i] = *vel;
+                        }
                     }
+                    Some(v)
                 }
-                Some(v)
-            })
+            )
         ),
     }
 
@@ -245,11 +278,38 @@ pub async fn run(
     let mut delayed: VecDeque<(Instant, JointState)> = VecDeque::new();
     let mut ticker = tokio::time::interval(period);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    // Sampled on command: when the arm was last integrated, and when a state last went out.
+    let mut integrated = Instant::now();
+    let mut sent: Option<Instant> = None;
     tokio::pin!(shutdown);
     loop {
-        tokio::select! {
+        let command = tokio::select! {
             _ = &mut shutdown => break,
-            _ = ticker.tick() => {}
+            _ = ticker.tick() => false,
+            _ = arrived.notified(), if options.sample_on_command => true,
+        };
+        if options.sample_on_command {
+            // Before the first command and once none has come for 5 periods (the node
+            // stopped), the clock publishes; between commands it must not: a state sampled
+            // off the command's phase is what made the delay vary.
+            let quiet = sent.is_none_or(|at| at.elapsed() >= 5 * period);
+            if !command && !quiet {
+                continue;
+            }
+            let now = Instant::now();
+            arm.step(
+                &current,
+                now.saturating_duration_since(integrated).as_secs_f64(),
+            );
+            integrated = now;
+            let _ = js_pub.publish(state(&joint_names, &arm));
+            sent = Some(now);
+            if let Ok(mut q) = commands.lock() {
+                if let Some(last) = q.drain(..).next_back() {
+                    current = last;
+                }
+            }
+            continue;
         }
         // Apply commands.
         let steps = if cfg.node.output == OutputAdapter::JointTrajectory {
@@ -288,16 +348,7 @@ pub async fn run(
         for (cmd, h) in steps {
             arm.step(&cmd, h);
         }
-        let msg = JointState {
-            header: Header {
-                stamp: Time::now(),
-                frame_id: String::new(),
-            },
-            name: joint_names.clone(),
-            position: arm.q().to_vec(),
-            velocity: arm.qdot().to_vec(),
-            effort: Vec::new(),
-        };
+        let msg = state(&joint_names, &arm);
         if options.drop_fraction > 0.0 && rng.next_f64() < options.drop_fraction {
             continue;
         }
@@ -321,14 +372,29 @@ pub async fn run(
     Ok(())
 }
 
+/// The arm's joint state now.
+fn state(names: &[String], arm: &Integrator) -> JointState {
+    JointState {
+        header: Header {
+            stamp: Time::now(),
+            frame_id: String::new(),
+        },
+        name: names.to_vec(),
+        position: arm.q().to_vec(),
+        velocity: arm.qdot().to_vec(),
+        effort: Vec::new(),
+    }
+}
+
 /// A message handler that converts a velocity command to rad/s in model order and queues it
 /// for the arm.
 fn queued<M>(
     commands: &Arc<Mutex<VecDeque<Vec<f64>>>>,
+    arrived: &Arc<tokio::sync::Notify>,
     joints: &[usize],
     convert: impl Fn(&M, &[usize]) -> Option<Vec<f64>>,
 ) -> impl Fn(&M, Instant) {
-    let (commands, joints) = (commands.clone(), joints.to_vec());
+    let (commands, arrived, joints) = (commands.clone(), arrived.clone(), joints.to_vec());
     move |m, _| {
         if let Some(v) = convert(m, &joints) {
             if let Ok(mut q) = commands.lock() {
@@ -338,6 +404,7 @@ fn queued<M>(
                     q.pop_front();
                 }
             }
+            arrived.notify_one();
         }
     }
 }

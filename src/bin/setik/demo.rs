@@ -43,6 +43,7 @@ pub(crate) fn loopback_options(
         },
         topic: cfg.node.joint_states_topic.clone(),
         reliable_commands: false,
+        sample_on_command: false,
     })
 }
 

@@ -174,6 +174,10 @@ enum Command {
         /// --point-per-message always subscribes reliably).
         #[arg(long)]
         reliable_commands: bool,
+        /// Publish the state when each command arrives instead of at --rate-hz: the node then
+        /// has exactly one step of delay, as `simulate --feedback-delay 1`.
+        #[arg(long)]
+        sample_on_command: bool,
         /// Start configuration, comma separated [rad] (default: Jaco² Home or limit mid-points).
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         initial_q: Option<Vec<f64>>,
@@ -303,6 +307,7 @@ fn run() -> anyhow::Result<()> {
             drop,
             point_per_message,
             reliable_commands,
+            sample_on_command,
             initial_q,
         } => {
             let cfg = load(config.as_ref())?;
@@ -316,6 +321,7 @@ fn run() -> anyhow::Result<()> {
                 initial_q,
             )?;
             options.reliable_commands = reliable_commands;
+            options.sample_on_command = sample_on_command;
             runtime()?.block_on(async move {
                 let context = setik::ros::context(network)?;
                 setik::ros::loopback::run(cfg, options, context, setik::ros::shutdown_signal())
