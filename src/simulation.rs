@@ -358,8 +358,9 @@ const TAIL_COLUMNS: [&str; 21] = [
 ];
 
 /// The fraction of a set-based level's band by which σ may be past its safety threshold before
-/// a sample counts as a pass ([`Summary::safety_violations`]).
-pub const SAFETY_TOLERANCE_OF_BAND: f64 = 0.01;
+/// a sample counts as a pass ([`Summary::safety_violations`]): the controller's, which follows
+/// forced passes with it.
+pub use crate::controller::forced::SAFETY_TOLERANCE_OF_BAND;
 
 /// What a run keeps: the samples and the running figures of the summary.
 struct Recorder {
@@ -376,9 +377,6 @@ struct Recorder {
     activations: Vec<usize>,
     active_time: Vec<f64>,
     was_active: Vec<bool>,
-    /// Per level, a pass the tasks above forced, followed while the level stays past σ_s and
-    /// no deeper than it was forced to: (the level that forced it, the deepest margin).
-    forced_since: Vec<Option<(usize, f64)>>,
     sum_sq: f64,
     max_err: f64,
     sum_sq_rot: f64,
@@ -445,7 +443,6 @@ impl Recorder {
             activations: vec![0; nl],
             active_time: vec![0.0; nl],
             was_active: vec![false; nl],
-            forced_since: vec![None; nl],
             sum_sq: 0.0,
             max_err: 0.0,
             sum_sq_rot: 0.0,
@@ -577,26 +574,12 @@ impl Recorder {
                 self.min_safety = Some(self.min_safety.map_or(margin, |m| m.min(margin)));
             }
             if margin >= -tolerance {
-                self.forced_since[k] = None;
                 continue;
             }
-            // A pass the tasks above forced lasts until the level is back at σ_s: once they
-            // let go, eq. (10) brings it back within the acceleration limit, and the samples on
-            // the way (the level no deeper than it was forced to, often left out of the
-            // hierarchy by the mode search since it moves away) are that pass's, not a new one.
-            let forced = match (out.forced.filter(|f| f.level == k), self.forced_since[k]) {
-                (Some(f), since) => {
-                    let deepest = since.map_or(margin, |(_, m)| m.min(margin));
-                    self.forced_since[k] = Some((f.by, deepest));
-                    Some(f.by)
-                }
-                (None, Some((by, deepest))) if margin >= deepest - tolerance => Some(by),
-                (None, _) => {
-                    self.forced_since[k] = None;
-                    None
-                }
-            };
-            if let Some(by) = forced {
+            // A pass the tasks above forced lasts until the level is back at σ_s, as the
+            // controller follows it (`controller/forced.rs`), so that the summary and the
+            // node's /diagnostics count the same passes.
+            if let Some(by) = c.forced_by(k) {
                 self.forced_passes += 1;
                 *self
                     .forced_pass_tasks

@@ -259,3 +259,105 @@ fn every_input_replays_bit_for_bit_and_another_configuration_parts() {
         r => panic!("another gain should part: {r:?}"),
     }
 }
+
+/// A run-time parameter change that puts a safety threshold inside the braking distance is
+/// counted as forced by braking, not refused and not an unforced pass (README, "Safety
+/// thresholds under the acceleration limit"): joint 4 jogged down at its velocity limit, and
+/// `tasks.joint_limits.safety_margin_rad` raised so that its new safety threshold is 2 cm of
+/// rad ahead, within the 0.056 rad the 4 rad/s² brake needs. From the switch on, every sample
+/// past the new threshold is reported as a pass forced by braking, it goes no further past than
+/// the braking predicted, and it ends: the joint comes back to σ_s.
+#[test]
+fn a_threshold_moved_inside_the_braking_distance_at_run_time_is_a_pass_forced_by_braking() {
+    let cfg = setik::config::load_default().unwrap();
+    let n = cfg.model.dof();
+    let mut q = setik::simulation::JACO2_HOME.to_vec();
+    q[3] = 1.3;
+    let mut c = Controller::new(&cfg).unwrap();
+    let mut cmd = vec![0.0; n];
+    let mut jog = vec![0.0; n];
+    jog[3] = -cfg.params.velocity_limits[3];
+    let mut t = 0.0;
+    let tick = |c: &mut Controller, q: &mut Vec<f64>, cmd: &mut Vec<f64>, t: &mut f64| {
+        for (q, v) in q.iter_mut().zip(cmd.iter()) {
+            *q += v * DT;
+        }
+        *t += DT;
+        c.measurement(q, *t).unwrap();
+        c.jog(&jog, *t).unwrap();
+        c.tick(*t, cmd)
+    };
+    c.measurement(&q, 0.0).unwrap();
+    c.tick(0.0, &mut cmd);
+    // 0.4 s: at full speed from 0.16 s on.
+    for _ in 0..40 {
+        tick(&mut c, &mut q, &mut cmd, &mut t);
+    }
+    assert!(
+        (cmd[3] + cfg.params.velocity_limits[3]).abs() < 1e-6,
+        "joint 4 at its velocity limit before the change: {}",
+        cmd[3]
+    );
+    let lower = cfg.model.joints[3].lower;
+    let safety = q[3] - 0.02;
+    let next = cfg
+        .with_parameters(
+            &[
+                (
+                    "tasks.joint_limits.safety_margin_rad".into(),
+                    Value::Double(safety - lower),
+                ),
+                ("switch_blend_s".into(), Value::Double(0.0)),
+            ],
+            Phase::Running,
+        )
+        .unwrap_or_else(|e| panic!("the change is accepted, not refused: {e}"));
+    c.switch(prepared(&next)).unwrap();
+    let level = c
+        .solver()
+        .hierarchy()
+        .levels
+        .iter()
+        .position(|l| l.name() == "joint_limits/j2s7s300_joint_4")
+        .unwrap();
+    let (mut forced, mut unforced, mut deepest, mut predicted) = (0, 0, 0.0f64, 0.0f64);
+    let mut switched = false;
+    for _ in 0..300 {
+        let e = tick(&mut c, &mut q, &mut cmd, &mut t);
+        switched |= e == Some(Event::SwitchDone);
+        if !switched {
+            continue;
+        }
+        let past = safety - q[3];
+        deepest = deepest.max(past);
+        if let Some(b) = c.braking_pass().filter(|b| b.level == level) {
+            predicted = predicted.max(b.predicted_past);
+        }
+        // The summary's tolerance: 1 % of the 0.03 rad band.
+        if past > 0.01 * 0.03 {
+            if c.braking_pass().is_some_and(|b| b.level == level) {
+                forced += 1;
+            } else {
+                unforced += 1;
+            }
+        }
+    }
+    println!(
+        "safety threshold moved 0.02 rad ahead of joint 4 at 0.63 rad/s: {forced} samples \
+         past it forced by braking, {unforced} unforced; {deepest:.4} rad past at most, \
+         {predicted:.4} predicted; {:.4} rad past at the end",
+        safety - q[3]
+    );
+    assert!(switched, "the switch was promoted");
+    assert!(forced > 0, "the pass is reported as forced by braking");
+    assert_eq!(unforced, 0, "no sample past it is an unforced pass");
+    assert!(
+        deepest <= predicted * 1.05 + 1e-4,
+        "no further past than the braking predicts: {deepest} against {predicted}"
+    );
+    assert!(
+        safety - q[3] <= 0.01 * 0.03,
+        "back at the safety threshold after 3 s: {} past",
+        safety - q[3]
+    );
+}

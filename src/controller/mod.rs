@@ -51,6 +51,7 @@
 
 mod blend;
 mod events;
+pub mod forced;
 mod goals;
 pub mod limits;
 mod prepared;
@@ -345,6 +346,20 @@ impl Controller {
     /// it ([`BrakingLatch`]): a pass forced by braking.
     pub fn braking_pass(&self) -> Option<BrakingPass> {
         self.braking.map(|b| b.pass)
+    }
+
+    /// The level that forced set-based level `k` past its safety threshold, from the step the
+    /// solver found it until the level is back at σ_s ([`forced`]).
+    pub fn forced_by(&self, k: usize) -> Option<usize> {
+        self.active.forced.by(k)
+    }
+
+    /// The highest-priority level in a pass the tasks above forced, while it lasts
+    /// ([`forced`]): what `/diagnostics` reports as `forced_pass`.
+    pub fn forced_pass(&self) -> Option<crate::solver::ForcedPass> {
+        self.active
+            .forced
+            .first(self.active.solver.hierarchy(), &self.active.out)
     }
 
     /// True once a valid state has been seen (the tip pose is then known).

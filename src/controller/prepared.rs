@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use nalgebra::Isometry3;
 
+use super::forced::ForcedLatches;
 use super::limits::{CommandLimits, Limited};
 use super::Drive;
 use crate::config::{Config, IdleNullSpace};
@@ -75,6 +76,8 @@ pub struct Prepared {
     pub(super) joint_limits: Vec<(usize, usize)>,
     /// The configuration it was built from (for [`super::record`]: a switch replays from it).
     pub(super) source: Arc<Config>,
+    /// Passes the tasks above force, followed until they are over ([`ForcedLatches`]).
+    pub(super) forced: ForcedLatches,
     /// The drive and idleness the levels are switched for ([`Prepared::set_levels`]).
     drive: Drive,
     idle: bool,
@@ -148,6 +151,7 @@ impl Prepared {
             ),
             joint_limits,
             source: Arc::new(cfg.clone()),
+            forced: ForcedLatches::new(solver.hierarchy()),
             drive: Drive::Path,
             idle: false,
             solver,
@@ -248,12 +252,14 @@ impl Prepared {
         self.solver.step(q, &mut self.out)
     }
 
-    /// Step for the reference of `drive`.
+    /// Step for the reference of `drive`, and follow the passes the tasks above force.
     pub(super) fn follow(&mut self, r: &Reference<'_>, q: &[f64]) -> Result<(), StepError> {
         match r {
             Reference::Pose(pose, twist) => self.track(pose, twist, q),
             Reference::Joints(j) => self.track_joints(j, q),
-        }
+        }?;
+        self.forced.update(self.solver.hierarchy(), &self.out);
+        Ok(())
     }
 }
 

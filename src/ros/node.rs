@@ -157,7 +157,8 @@ pub(super) struct StatusReport {
     pub(super) step_us: f64,
     pub(super) lateness_us_max: f64,
     pub(super) overruns: u64,
-    /// A safety task past its threshold, forced by an active one above it.
+    /// A safety task past its threshold, forced by an active one above it, while the pass lasts
+    /// ([`Controller::forced_pass`]).
     pub(super) forced: Option<crate::solver::ForcedPass>,
     /// The configuration estimate (for `~/markers`).
     pub(super) q: [f64; MAX_JOINTS],
@@ -1072,7 +1073,7 @@ fn control_loop(
                 step_us: step_done.duration_since(woke).as_secs_f64() * 1e6,
                 lateness_us_max: lateness_max,
                 overruns: pacer.overruns(),
-                forced: o.forced,
+                forced: controller.forced_pass(),
                 q: [f64::NAN; MAX_JOINTS],
                 closest: [None; MAX_LEVELS],
                 drive: controller.drive(),
