@@ -551,3 +551,58 @@ fn real_time_settings_default_off_and_refuse_bad_values() {
         assert_mentions(&msg, &file, parts);
     }
 }
+
+/// Each kind reads only its own keys: another kind's key on an entry is refused at its line and
+/// column as not applying to this kind, listing the keys it has; a key of no kind is unknown;
+/// a nested struct's unknown key (a joint of `joints:`) keeps serde's message and location.
+/// Integers are still accepted for doubles in a kind's struct (`gain: 2`).
+#[test]
+fn each_kind_reads_only_its_own_keys() {
+    let yaml = good_with(
+        "    task: pose\n    role: equality\n",
+        "    task: pose\n    role: equality\n    safety_margin_rad: 0.1\n",
+    );
+    let (msg, file) = load_error("other_kinds_key", &yaml);
+    let line = line_of(&yaml, "safety_margin_rad");
+    assert_mentions(
+        &msg,
+        &file,
+        &[
+            &format!(":{line}:"),
+            "hierarchy[1].safety_margin_rad",
+            "does not apply to a pose task",
+            "name, task, role, gain, damping, singular_value_threshold",
+        ],
+    );
+    let yaml = good_with(
+        "    role: set_based\n",
+        "    role: set_based\n    speed: 3\n",
+    );
+    let (msg, file) = load_error("no_kinds_key", &yaml);
+    assert_mentions(
+        &msg,
+        &file,
+        &[
+            "hierarchy[0].speed",
+            "unknown key for a joint_limits task",
+            "safety_margin_rad",
+            "twin_gain",
+        ],
+    );
+    let yaml = good_with(
+        "    role: set_based\n",
+        "    role: set_based\n    joints:\n      j2s7s300_joint_2: {safty: [1.0, 5.0]}\n",
+    );
+    let (msg, file) = load_error("nested_key", &yaml);
+    let line = line_of(&yaml, "safty");
+    assert_mentions(&msg, &file, &["safty", "safety", &format!(":{line}:")]);
+    let dir = TempDir::new("integer_gain");
+    let path = dir.0.join("integer_gain.yaml");
+    let yaml = good_with(
+        "    role: set_based\n    gain: 2.0",
+        "    role: set_based\n    gain: 2",
+    );
+    std::fs::write(&path, yaml.replace("{URDF}", &urdf())).unwrap();
+    let cfg = setik::config::load_path(&path).expect("an integer gain loads");
+    assert_eq!(cfg.hierarchy.levels[0].gain()[0], 2.0);
+}

@@ -1,30 +1,58 @@
-//! The `collision:` and `obstacles:` sections, and the distance entries of the hierarchy
-//! (`plane`, `obstacle_distance`, `self_collision`): YAML → [`Body`]s, [`Obstacle`]s and
-//! [`Distance`] levels with their one-sided twins.
+//! The `collision:` and `obstacles:` sections: YAML → the arm's [`Body`]s and the fixed
+//! [`Obstacle`]s (the distance entries that use them are `tasks/distance.rs`).
+
+use std::collections::BTreeMap;
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use serde::Deserialize;
+use serde_saphyr::Spanned;
 
-use super::schema::{RawConfig, RawLevel, RawShape};
-use super::validate::{built, err, forbid, gains, nonneg, twin_gain, Twin, R};
+use super::fields::{err, finite3, forbid, nonneg, R};
 use crate::collision::{Body, Capsule, Cuboid, HalfSpace, Obstacle};
-use crate::hierarchy::{Level, Role};
 use crate::model::Model;
-use crate::set_based::{Side, Thresholds};
-use crate::task::distance::{Against, Distance};
-use crate::task::{Target, Task};
+
+pub use super::tasks::distance::DEFAULT_SMOOTHING;
+
+/// The `collision:` section: bodies on links, and the live obstacle slots.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawCollision {
+    /// Added to every body's radius [m] (default 0.01).
+    pub(crate) padding: Option<f64>,
+    /// Slots for live obstacles on `~/obstacles` (default 32).
+    pub(crate) max_obstacles: Option<usize>,
+    /// Link name → its bodies, in the link's frame.
+    #[serde(default)]
+    pub(crate) links: BTreeMap<String, Vec<RawShape>>,
+}
+
+/// A shape: a body of the arm (sphere, capsule) or an obstacle (also cylinder, box, plane).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawShape {
+    /// An obstacle's name, for reports.
+    pub(crate) name: Option<String>,
+    pub(crate) shape: String,
+    /// sphere, box [m].
+    pub(crate) center: Option<[f64; 3]>,
+    /// capsule, cylinder: the axis ends [m].
+    pub(crate) from: Option<[f64; 3]>,
+    pub(crate) to: Option<[f64; 3]>,
+    /// sphere, capsule, cylinder [m].
+    pub(crate) radius: Option<f64>,
+    /// box: full sizes along its axes [m].
+    pub(crate) size: Option<[f64; 3]>,
+    /// box: orientation, fixed-axis roll-pitch-yaw as URDF [rad].
+    pub(crate) rpy: Option<[f64; 3]>,
+    /// plane: outward normal (free side), and a point of the plane [m].
+    pub(crate) normal: Option<[f64; 3]>,
+    pub(crate) point: Option<[f64; 3]>,
+}
 
 /// Default padding added to every body's radius [m].
 pub const DEFAULT_PADDING: f64 = 0.01;
 /// Default number of live obstacle slots.
 pub const DEFAULT_MAX_OBSTACLES: usize = 32;
-/// Default soft-minimum length of a distance task [m].
-///
-/// With 5 mm, the levels below moving in the null space of one row could drive a second close
-/// pair in while the closest one opened: the soft minimum's curvature (about 1/s) made one step's
-/// first-order prediction wrong by a millimetre, step after step, and 6 of 10⁴ random rollouts
-/// passed σ_s by more than a step (4 of them into the padding). With 1 cm, none of those six.
-pub const DEFAULT_SMOOTHING: f64 = 0.01;
-
 /// The validated collision model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Collision {
@@ -40,33 +68,13 @@ pub struct Collision {
 
 impl Collision {
     /// The bodies on link `link`.
-    fn on_link(&self, link: &str) -> Vec<Body> {
+    pub(crate) fn on_link(&self, link: &str) -> Vec<Body> {
         self.bodies
             .iter()
             .filter(|b| b.link == link)
             .cloned()
             .collect()
     }
-}
-
-fn vec3(v: [f64; 3]) -> Vector3<f64> {
-    Vector3::from(v)
-}
-
-fn finite3(v: Option<[f64; 3]>, path: &str, key: &str, what: &str) -> R<Vector3<f64>> {
-    let Some(v) = v else {
-        return Err(err(
-            format!("{path}.{key}"),
-            format!("is required for {what}"),
-        ));
-    };
-    if v.iter().any(|x| !x.is_finite()) {
-        return Err(err(
-            format!("{path}.{key}"),
-            format!("{v:?}: every entry must be a finite number [m]"),
-        ));
-    }
-    Ok(vec3(v))
 }
 
 fn radius(r: Option<f64>, path: &str, what: &str) -> R<f64> {
@@ -180,7 +188,8 @@ fn shape(s: &RawShape, path: &str, body: bool) -> R<Obstacle> {
     }
 }
 
-fn half_space(n: Vector3<f64>, point: Vector3<f64>, path: &str) -> R<HalfSpace> {
+/// The half-space of a plane's outward normal `n` and a `point` of it.
+pub(crate) fn half_space(n: Vector3<f64>, point: Vector3<f64>, path: &str) -> R<HalfSpace> {
     let Some(normal) = Unit::try_new(n, 1e-9) else {
         return Err(err(
             format!("{path}.normal"),
@@ -196,9 +205,12 @@ fn half_space(n: Vector3<f64>, point: Vector3<f64>, path: &str) -> R<HalfSpace> 
     })
 }
 
-/// The `collision:` and `obstacles:` sections.
-pub(crate) fn collision(raw: &RawConfig, model: &Model) -> R<Collision> {
-    let c = &raw.collision;
+/// The `collision:` section `c` and the `obstacles:`.
+pub(crate) fn collision(
+    c: &RawCollision,
+    fixed: &[Spanned<RawShape>],
+    model: &Model,
+) -> R<Collision> {
     let padding = nonneg(c.padding, DEFAULT_PADDING, "collision.padding")?;
     let max_obstacles = c.max_obstacles.unwrap_or(DEFAULT_MAX_OBSTACLES);
     if max_obstacles > 1024 {
@@ -228,7 +240,7 @@ pub(crate) fn collision(raw: &RawConfig, model: &Model) -> R<Collision> {
         }
     }
     let mut obstacles = Vec::new();
-    for (i, spanned) in raw.obstacles.iter().enumerate() {
+    for (i, spanned) in fixed.iter().enumerate() {
         let path = format!("obstacles[{i}]");
         let s = &spanned.value;
         let o = shape(s, &path, false)
@@ -241,263 +253,4 @@ pub(crate) fn collision(raw: &RawConfig, model: &Model) -> R<Collision> {
         bodies,
         obstacles,
     })
-}
-
-/// The keys of the distance entries, refused by the other tasks.
-pub(crate) fn distance_keys(l: &RawLevel) -> [(&'static str, bool); 6] {
-    [
-        ("links", l.links.is_some()),
-        ("pairs", l.pairs.is_some()),
-        ("normal", l.normal.is_some()),
-        ("point", l.point.is_some()),
-        ("smoothing", l.smoothing.is_some()),
-        ("live", l.live.is_some()),
-    ]
-}
-
-/// The bodies of `links`, each link on the chain and with at least one body.
-fn bodies_of(links: &[String], path: &str, model: &Model, c: &Collision) -> R<Vec<Body>> {
-    let mut out = Vec::new();
-    for (i, link) in links.iter().enumerate() {
-        let lpath = format!("{path}[{i}]");
-        model.chain_link(link).map_err(|m| err(&lpath, m))?;
-        let b = c.on_link(link);
-        if b.is_empty() {
-            return Err(err(
-                &lpath,
-                format!("link {link:?} has no collision body: add it under collision.links"),
-            ));
-        }
-        if links[..i].contains(link) {
-            return Err(err(&lpath, format!("link {link:?} is listed twice")));
-        }
-        out.extend(b);
-    }
-    Ok(out)
-}
-
-/// A `plane`, `obstacle_distance` or `self_collision` entry: one set-based level (and its
-/// one-sided twin).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn level(
-    l: &RawLevel,
-    path: &str,
-    model: &Model,
-    c: &Collision,
-    rate_hz: f64,
-    levels: &mut Vec<Level>,
-    twins: &mut Vec<Twin>,
-) -> R<()> {
-    let what = format!("a {} task", l.task);
-    if l.role != "set_based" {
-        return Err(err(
-            format!("{path}.role"),
-            format!(
-                "{:?}: a {} task is always set_based (with `twin: true` for its optimization twin)",
-                l.role, l.task
-            ),
-        ));
-    }
-    forbid(
-        path,
-        &what,
-        &[
-            ("joint", l.joint.is_some()),
-            ("desired", l.desired.is_some()),
-            ("joints", l.joints.is_some()),
-            ("safety_margin_rad", l.safety_margin_rad.is_some()),
-            ("activation_margin_rad", l.activation_margin_rad.is_some()),
-            ("jacobian", l.jacobian.is_some()),
-            ("gradient", l.gradient.is_some()),
-            ("finite_difference_step", l.finite_difference_step.is_some()),
-            ("physical_max", l.physical_max.is_some()),
-            ("safety_max", l.safety_max.is_some()),
-            ("activation_max", l.activation_max.is_some()),
-        ],
-    )?;
-    let links = || -> R<&Vec<String>> {
-        match &l.links {
-            Some(v) if !v.is_empty() => Ok(v),
-            Some(_) => Err(err(
-                format!("{path}.links"),
-                "is empty: list at least one link",
-            )),
-            None => Err(err(
-                format!("{path}.links"),
-                format!("is required for {what}: the links whose bodies keep away"),
-            )),
-        }
-    };
-    let (bodies, against) = match l.task.as_str() {
-        "plane" => {
-            forbid(
-                path,
-                &what,
-                &[("pairs", l.pairs.is_some()), ("live", l.live.is_some())],
-            )?;
-            let bodies = bodies_of(links()?, &format!("{path}.links"), model, c)?;
-            let n = finite3(l.normal, path, "normal", &what)?;
-            let p = finite3(l.point, path, "point", &what)?;
-            (bodies, Against::Plane(half_space(n, p, path)?))
-        }
-        "obstacle_distance" => {
-            forbid(
-                path,
-                &what,
-                &[
-                    ("pairs", l.pairs.is_some()),
-                    ("normal", l.normal.is_some()),
-                    ("point", l.point.is_some()),
-                ],
-            )?;
-            let bodies = bodies_of(links()?, &format!("{path}.links"), model, c)?;
-            let live = l.live.unwrap_or(true);
-            if !live && c.obstacles.is_empty() {
-                return Err(err(
-                    format!("{path}.live"),
-                    "is false and the configuration has no `obstacles:`: this task would have nothing to keep away from",
-                ));
-            }
-            (
-                bodies,
-                Against::Obstacles {
-                    fixed: c.obstacles.iter().map(|o| o.1).collect(),
-                    live,
-                    max_live: if live { c.max_obstacles } else { 0 },
-                },
-            )
-        }
-        _ => {
-            forbid(
-                path,
-                &what,
-                &[
-                    ("links", l.links.is_some()),
-                    ("normal", l.normal.is_some()),
-                    ("point", l.point.is_some()),
-                    ("live", l.live.is_some()),
-                ],
-            )?;
-            let Some(pairs) = l.pairs.as_ref().filter(|p| !p.is_empty()) else {
-                return Err(err(
-                    format!("{path}.pairs"),
-                    "is required and not empty: pairs of links, e.g. [[link_a, link_b]]",
-                ));
-            };
-            let mut bodies: Vec<Body> = Vec::new();
-            let mut body_pairs = Vec::new();
-            // Index of each link's bodies in `bodies`, added once.
-            let mut index_of = |link: &str, p: &str| -> R<Vec<usize>> {
-                if let Some(first) = bodies.iter().position(|b| b.link == link) {
-                    return Ok((first..bodies.len())
-                        .filter(|&i| bodies[i].link == link)
-                        .collect());
-                }
-                let start = bodies.len();
-                bodies.extend(bodies_of(&[link.to_string()], p, model, c)?);
-                Ok((start..bodies.len()).collect())
-            };
-            for (i, [a, b]) in pairs.iter().enumerate() {
-                let ppath = format!("{path}.pairs[{i}]");
-                let (la, lb) = (
-                    model.chain_link(a).map_err(|m| err(&ppath, m))?.clone(),
-                    model.chain_link(b).map_err(|m| err(&ppath, m))?.clone(),
-                );
-                if a == b {
-                    return Err(err(&ppath, format!("[{a}, {b}]: a link against itself")));
-                }
-                // Adjacent links touch at their joint by construction: a pair of them would be
-                // in collision at every configuration.
-                if la.frame.abs_diff(lb.frame) <= 1 {
-                    return Err(err(
-                        &ppath,
-                        format!(
-                            "[{a}, {b}]: adjacent links (at most one joint apart) always touch at their joint; choose links at least two joints apart"
-                        ),
-                    ));
-                }
-                let ia = index_of(a, &ppath)?;
-                let ib = index_of(b, &ppath)?;
-                for &x in &ia {
-                    for &y in &ib {
-                        // The body nearer the tip first, so n̂ pushes it away from the other.
-                        body_pairs.push(if la.frame >= lb.frame { (x, y) } else { (y, x) });
-                    }
-                }
-            }
-            (bodies, Against::Pairs(body_pairs))
-        }
-    };
-    let smoothing = nonneg(l.smoothing, DEFAULT_SMOOTHING, &format!("{path}.smoothing"))?;
-    let gain = gains(&l.gain, 1, 1.0, path, rate_hz)?[0];
-    let Some(safety) = l.safety_min else {
-        return Err(err(
-            format!("{path}.safety_min"),
-            "is required: the smallest clearance the task holds [m]",
-        ));
-    };
-    let Some(activation) = l.activation_min else {
-        return Err(err(
-            format!("{path}.activation_min"),
-            "is required: the clearance at which the task enters the hierarchy [m]",
-        ));
-    };
-    // σ_m: the unpadded bodies touching.
-    let physical = l.physical_min.unwrap_or(-c.padding);
-    let t = Thresholds::new(
-        physical,
-        f64::INFINITY,
-        Some(Side { safety, activation }),
-        None,
-    )
-    .and_then(|t| t.with_release_rate(l.release_rate.unwrap_or(0.0)))
-    .map_err(|m| err(path, format!("{m} [m]")))?;
-    let id = levels.len();
-    let task = Distance::new(bodies, against, smoothing, id);
-    let k = levels.len();
-    levels.push(built(
-        Level::new(
-            &l.name,
-            Task::Distance(task.clone()),
-            Role::SetBased(t),
-            gain,
-        ),
-        path,
-    )?);
-    if l.twin {
-        // The twin keeps a clearance beyond the activation threshold, so that the set-based
-        // task activates less (§III): by default as far again beyond it as the band is wide.
-        let clearance = match l.twin_desired {
-            Some(d) if d.is_finite() && d > activation => d,
-            Some(d) => {
-                return Err(err(
-                    format!("{path}.twin_desired"),
-                    format!("{d}: the twin's clearance must be a finite number above activation_min = {activation} [m]"),
-                ))
-            }
-            None => activation + (activation - safety),
-        };
-        // Fading in over the distance from the clearance to the activation threshold.
-        let twin = task
-            .twin(clearance, clearance - activation)
-            .map_err(|e| err(format!("{path}.twin_desired"), e.to_string()))?;
-        twins.push(Twin {
-            path: path.to_string(),
-            name: format!("{}/twin", l.name),
-            task: Task::Distance(twin),
-            desired: Target::Scalar(clearance),
-            gain: twin_gain(l, path, rate_hz)?,
-            twin_of: k,
-        });
-    } else {
-        forbid(
-            path,
-            "an entry without `twin: true`",
-            &[
-                ("twin_gain", l.twin_gain.is_some()),
-                ("twin_desired", l.twin_desired.is_some()),
-            ],
-        )?;
-    }
-    Ok(())
 }

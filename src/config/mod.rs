@@ -9,15 +9,18 @@
 //! The reference of every key is `config/README.md`.
 
 pub mod collision;
+mod fields;
 pub mod params;
 mod schema;
+mod tasks;
 pub mod validate;
 pub mod waypoints;
 
 use std::path::{Path, PathBuf};
 
 pub use collision::Collision;
-pub use validate::{sampled_max_manipulability, SplitMix64, Timing};
+pub use tasks::sampled_max_manipulability;
+pub use validate::{SplitMix64, Timing};
 
 use crate::hierarchy::Hierarchy;
 use crate::model::Model;
@@ -336,27 +339,29 @@ pub(crate) fn parse_yaml<T: for<'de> serde::Deserialize<'de>>(
     text: &str,
     source: &str,
 ) -> Result<T, ConfigError> {
-    serde_saphyr::from_str(text).map_err(|e| {
-        // serde-saphyr renders "error: line L column C: <message>" and a source snippet; keep the
-        // message and carry the location in our own fields.
-        let rendered = e.to_string();
-        let first = rendered.lines().next().unwrap_or_default();
-        let mut message = first.strip_prefix("error: ").unwrap_or(first);
-        if let Some(rest) = message.strip_prefix("line ") {
-            if let Some((_, m)) = rest.split_once(": ") {
-                message = m;
-            }
+    serde_saphyr::from_str(text).map_err(|e| yaml_error(&e, source))
+}
+
+/// A YAML error of `source` as a [`ConfigError`]: serde-saphyr renders "error: line L column C:
+/// <message>" and a source snippet; the message is kept and the location carried in its fields.
+pub(crate) fn yaml_error(e: &serde_saphyr::Error, source: &str) -> ConfigError {
+    let rendered = e.to_string();
+    let first = rendered.lines().next().unwrap_or_default();
+    let mut message = first.strip_prefix("error: ").unwrap_or(first);
+    if let Some(rest) = message.strip_prefix("line ") {
+        if let Some((_, m)) = rest.split_once(": ") {
+            message = m;
         }
-        let mut err = ConfigError::at("YAML", message).in_file(source);
-        if let Some(l) = e.location() {
-            err = err.at_line(l.line(), l.column());
-        }
-        err
-    })
+    }
+    let mut err = ConfigError::at("YAML", message).in_file(source);
+    if let Some(l) = e.location() {
+        err = err.at_line(l.line(), l.column());
+    }
+    err
 }
 
 fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error> {
-    let raw: schema::RawConfig = parse_yaml(text, source)?;
+    let raw: schema::RawConfig = tasks::parse(text, source)?;
     let in_file = |e: ConfigError| Error::Config(e.in_file(source));
     let r = &raw.robot;
     let (urdf_model, urdf_path) = match urdf {
@@ -386,7 +391,7 @@ pub(crate) fn from_raw(
     let r = &raw.robot;
     validate::apply_robot_overrides(&mut model, &r.velocity_limits, &r.position_limits)?;
     let (params, timing) = validate::solver_params(&model, &raw.solver)?;
-    let collision = collision::collision(&raw, &model)?;
+    let collision = collision::collision(&raw.collision, &raw.obstacles, &model)?;
     let hierarchy = validate::hierarchy(&raw, &model, &collision, timing.rate_hz)?;
     let node = validate::node(&raw.node, &model)?;
     Ok(Config {

@@ -26,7 +26,9 @@
 use std::fmt;
 use std::path::PathBuf;
 
-use super::schema::{RawConfig, RawGain, RawLevel};
+use super::fields::RawGain;
+use super::schema::RawConfig;
+use super::tasks::RawLevel;
 use super::{from_raw, Config};
 use crate::hierarchy::{Level, Role};
 use crate::task::Target;
@@ -454,9 +456,10 @@ impl Config {
     }
 
     fn task_parameters(&self, raw: &RawLevel, out: &mut Vec<Parameter>) {
-        let (own, twins) = entry_levels(self, &raw.name);
+        let name = raw.name();
+        let (own, twins) = entry_levels(self, name);
         let Some(first) = own.first() else { return };
-        let p = |field: &str| format!("tasks.{}.{field}", raw.name);
+        let p = |field: &str| format!("tasks.{name}.{field}");
         let gain_range = Some(Range::Double(0.0, self.timing.rate_hz));
         // One number per row for a multi-row task (a single number is accepted when setting).
         let gain = if first.task().dim() > 1 {
@@ -468,10 +471,7 @@ impl Config {
             param(
                 p("gain"),
                 gain,
-                format!(
-                    "{}: CLIK gain K [1/s] (one number, or one per row)",
-                    raw.name
-                ),
+                format!("{}: CLIK gain K [1/s] (one number, or one per row)", name),
                 gain_range,
             ),
             AT_MOST_RATE,
@@ -480,13 +480,13 @@ impl Config {
         out.push(param(
             p("damping"),
             Value::Double(d.max),
-            format!("{}: λ_max of this entry's levels", raw.name),
+            format!("{}: λ_max of this entry's levels", name),
             Some(Range::Double(0.0, 1.0)),
         ));
         out.push(param(
             p("singular_value_threshold"),
             Value::Double(d.threshold),
-            format!("{}: ε of this entry's levels", raw.name),
+            format!("{}: ε of this entry's levels", name),
             Some(Range::Double(0.0, 1.0)),
         ));
         if let Some(Target::Scalar(v)) = first.target() {
@@ -494,33 +494,33 @@ impl Config {
                 out.push(param(
                     p("desired"),
                     Value::Double(v),
-                    format!("{}: desired value σ_d", raw.name),
+                    format!("{}: desired value σ_d", name),
                     None,
                 ));
             }
         }
         let set_based = |field: &str, v: f64, what: &str| {
             with_constraints(
-                param(p(field), Value::Double(v), format!("{}: {what}", raw.name), None),
+                param(p(field), Value::Double(v), format!("{}: {what}", name), None),
                 "physical_min ≤ safety_min < activation_min, activation_max < safety_max ≤ physical_max",
             )
         };
-        if raw.task == "joint_limits" {
+        if let Some((safety_margin, activation_margin)) = raw.joint_margins() {
             out.push(param(
                 p("safety_margin_rad"),
-                Value::Double(raw.safety_margin_rad.unwrap_or(0.05)),
+                Value::Double(safety_margin),
                 format!(
                     "{}: safety thresholds inside the physical limits [rad]",
-                    raw.name
+                    name
                 ),
                 Some(Range::Double(0.0, 1.0)),
             ));
             out.push(param(
                 p("activation_margin_rad"),
-                Value::Double(raw.activation_margin_rad.unwrap_or(0.1)),
+                Value::Double(activation_margin),
                 format!(
                     "{}: activation thresholds inside the safety thresholds [rad]",
-                    raw.name
+                    name
                 ),
                 Some(Range::Double(0.0, 1.0)),
             ));
@@ -558,7 +558,7 @@ impl Config {
                 Value::Double(t.release_rate()),
                 format!(
                     "{}: release hysteresis [σ units/s]; 0 = the paper's rule",
-                    raw.name
+                    name
                 ),
                 Some(Range::Double(0.0, 100.0)),
             ));
@@ -568,7 +568,7 @@ impl Config {
                 param(
                     p("twin_gain"),
                     Value::Double(tw.gain()[0]),
-                    format!("{}: gain of its optimization twin [1/s]", raw.name),
+                    format!("{}: gain of its optimization twin [1/s]", name),
                     gain_range,
                 ),
                 AT_MOST_RATE,
@@ -577,7 +577,7 @@ impl Config {
                 out.push(param(
                     p("twin_desired"),
                     Value::Double(v),
-                    format!("{}: desired value of its optimization twin", raw.name),
+                    format!("{}: desired value of its optimization twin", name),
                     None,
                 ));
             }
@@ -676,7 +676,7 @@ impl Config {
                             .raw
                             .hierarchy
                             .iter()
-                            .map(|s| s.value.name.as_str())
+                            .map(|s| s.value.name())
                             .collect();
                         format!(
                             "no task entry {entry:?}; the entries are: {}",
@@ -903,7 +903,7 @@ fn apply(
                 let level = raw
                     .hierarchy
                     .iter_mut()
-                    .find(|s| s.value.name == entry)
+                    .find(|s| s.value.name() == entry)
                     .map(|s| &mut s.value)
                     .ok_or_else(|| format!("no task entry {entry:?}"))?;
                 task_field(level, field, v)?;
@@ -916,32 +916,18 @@ fn apply(
 }
 
 fn task_field(l: &mut RawLevel, field: &str, v: &Value) -> Result<(), String> {
-    let x = v.as_f64();
-    let slot = match field {
-        "gain" => {
-            l.gain = Some(match v {
-                Value::DoubleArray(rows) => RawGain::Rows(rows.clone()),
-                _ => RawGain::Uniform(x.unwrap_or(f64::NAN)),
-            });
-            return Ok(());
-        }
-        "damping" => &mut l.damping,
-        "singular_value_threshold" => &mut l.singular_value_threshold,
-        "desired" => &mut l.desired,
-        "physical_min" => &mut l.physical_min,
-        "physical_max" => &mut l.physical_max,
-        "safety_min" => &mut l.safety_min,
-        "safety_max" => &mut l.safety_max,
-        "activation_min" => &mut l.activation_min,
-        "activation_max" => &mut l.activation_max,
-        "safety_margin_rad" => &mut l.safety_margin_rad,
-        "activation_margin_rad" => &mut l.activation_margin_rad,
-        "release_rate" => &mut l.release_rate,
-        "twin_gain" => &mut l.twin_gain,
-        "twin_desired" => &mut l.twin_desired,
-        other => return Err(format!("{other:?} is not a task field")),
-    };
-    *slot = x;
+    let entry = l.entry_mut();
+    if field == "gain" {
+        *entry.gain_mut() = Some(match v {
+            Value::DoubleArray(rows) => RawGain::Rows(rows.clone()),
+            _ => RawGain::Uniform(v.as_f64().unwrap_or(f64::NAN)),
+        });
+        return Ok(());
+    }
+    let slot = entry
+        .number(field)
+        .ok_or_else(|| format!("{field:?} is not a field of this task entry"))?;
+    *slot = v.as_f64();
     Ok(())
 }
 

@@ -1,17 +1,18 @@
-//! Raw YAML structs + the model → a validated hierarchy and solver parameters.
+//! The configuration's sections → a validated model, solver parameters, node settings and
+//! hierarchy. Each hierarchy entry is built by its kind (`tasks/`); this module runs them in
+//! order, gives them their damping and appends the twins.
 //!
 //! Every error carries the YAML path (`hierarchy[2].joints.j2s7s300_joint_9`), the line and
 //! column of the entry, the offending value and what is allowed.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::BTreeMap;
 
-use super::schema::{RawConfig, RawGain, RawJointLimit, RawLevel, RawSolver};
-use crate::hierarchy::{Hierarchy, Level, LevelError, Role, MAX_ROWS};
-use crate::model::{forward_kinematics, JointKind, Model};
-use crate::set_based::{Side, Thresholds};
+use super::fields::{built, err, nonneg, positive, R};
+use super::schema::{RawConfig, RawSolver};
+use super::tasks::{Build, Twin};
+use crate::hierarchy::{Hierarchy, Level, Role};
+use crate::model::Model;
 use crate::solver::{modes::MAX_IN_BAND_LIMIT, Composition, Damping, SolverParams};
-use crate::task::{manipulability, Gradient, ManipulabilityRows, Target, Task};
-use crate::ConfigError;
 
 /// Validated node-level settings that the solver itself does not use.
 #[derive(Debug, Clone, PartialEq)]
@@ -20,12 +21,6 @@ pub struct Timing {
     pub rate_hz: f64,
     /// Joint-state watchdog [ms].
     pub state_timeout_ms: f64,
-}
-
-pub(crate) type R<T> = Result<T, ConfigError>;
-
-pub(crate) fn err(path: impl Into<String>, msg: impl Into<String>) -> ConfigError {
-    ConfigError::at(path, msg)
 }
 
 /// Apply robot overrides (velocity and position limits) to the model.
@@ -303,7 +298,8 @@ pub(crate) fn joint_accelerations(a: &[f64], model: &Model) -> R<Vec<f64>> {
     Ok(a)
 }
 
-/// The YAML hierarchy → levels, with joint limits expanded and twins appended.
+/// The YAML hierarchy → levels, each entry built by its kind (joint limits expanded), and the
+/// twins appended.
 pub(crate) fn hierarchy(
     raw: &RawConfig,
     model: &Model,
@@ -312,26 +308,36 @@ pub(crate) fn hierarchy(
 ) -> R<Hierarchy> {
     let mut levels: Vec<Level> = Vec::new();
     let mut twins: Vec<Twin> = Vec::new();
-    let mut names = HashSet::new();
     if raw.hierarchy.is_empty() {
         return Err(err("hierarchy", "is empty: at least one level is required"));
     }
+    let solver_damping = Damping {
+        max: raw.solver.damping,
+        threshold: raw.solver.singular_value_threshold,
+    };
     for (i, spanned) in raw.hierarchy.iter().enumerate() {
         let path = format!("hierarchy[{i}]");
         let (line, column) = (spanned.referenced.line(), spanned.referenced.column());
-        let l = &spanned.value;
-        if !names.insert(l.name.clone()) {
-            return Err(err(
-                format!("{path}.name"),
-                format!("{:?} is used twice: level names must be unique", l.name),
-            )
-            .at_line(line, column));
-        }
+        let entry = spanned.value.entry();
         let before = levels.len();
-        level(l, &path, model, collision, rate_hz, &mut levels, &mut twins)
+        entry
+            .build(&mut Build {
+                path: &path,
+                model,
+                collision,
+                rate_hz,
+                levels: &mut levels,
+                twins: &mut twins,
+            })
             .map_err(|e| e.at_line(line, column))?;
-        debug_assert!(levels.len() > before);
-        if let Some(d) = level_damping(l, &path, raw).map_err(|e| e.at_line(line, column))? {
+        debug_assert!(
+            levels.len() > before,
+            "a {} entry built no level",
+            entry.task()
+        );
+        if let Some(d) = level_damping(entry.damping(), &path, solver_damping)
+            .map_err(|e| e.at_line(line, column))?
+        {
             let own: Vec<Level> = levels.drain(before..).collect();
             for lv in own {
                 levels.push(built(lv.with_damping(d), &path).map_err(|e| e.at_line(line, column))?);
@@ -354,550 +360,23 @@ pub(crate) fn hierarchy(
     Ok(Hierarchy { levels })
 }
 
-/// A level the checks above let through; should `Level::new` still refuse it, its reason, at
-/// the entry.
-pub(crate) fn built(level: Result<Level, LevelError>, path: &str) -> R<Level> {
-    level.map_err(|e| err(path, e.to_string()))
-}
-
 /// An entry's own damping: `damping` (λ_max) and/or `singular_value_threshold` (ε), the other
 /// taken from `solver`.
-fn level_damping(l: &RawLevel, path: &str, raw: &RawConfig) -> R<Option<Damping>> {
-    if l.damping.is_none() && l.singular_value_threshold.is_none() {
+fn level_damping(
+    (max, threshold): (Option<f64>, Option<f64>),
+    path: &str,
+    solver: Damping,
+) -> R<Option<Damping>> {
+    if max.is_none() && threshold.is_none() {
         return Ok(None);
     }
-    let max = nonneg(l.damping, raw.solver.damping, &format!("{path}.damping"))?;
+    let max = nonneg(max, solver.max, &format!("{path}.damping"))?;
     let threshold = nonneg(
-        l.singular_value_threshold,
-        raw.solver.singular_value_threshold,
+        threshold,
+        solver.threshold,
         &format!("{path}.singular_value_threshold"),
     )?;
     Ok(Some(Damping { max, threshold }))
-}
-
-/// An optimization twin, appended after every YAML level.
-pub(crate) struct Twin {
-    /// The YAML entry it comes from.
-    pub(crate) path: String,
-    pub(crate) name: String,
-    pub(crate) task: Task,
-    pub(crate) desired: Target,
-    pub(crate) gain: f64,
-    /// The (first) set-based level it serves.
-    pub(crate) twin_of: usize,
-}
-
-pub(crate) fn gains(
-    g: &Option<RawGain>,
-    m: usize,
-    default: f64,
-    path: &str,
-    rate_hz: f64,
-) -> R<[f64; MAX_ROWS]> {
-    let mut out = [default; MAX_ROWS];
-    match g {
-        None => {}
-        Some(RawGain::Uniform(v)) => out = [*v; MAX_ROWS],
-        Some(RawGain::Rows(v)) => {
-            if v.len() != m {
-                return Err(err(
-                    format!("{path}.gain"),
-                    format!(
-                        "has {} entries; this task has {m} rows (give {m} numbers or one)",
-                        v.len()
-                    ),
-                ));
-            }
-            out[..m].copy_from_slice(v);
-        }
-    }
-    for v in &out[..m] {
-        check_gain(*v, &format!("{path}.gain"), rate_hz)?;
-    }
-    Ok(out)
-}
-
-fn check_gain(v: f64, path: &str, rate_hz: f64) -> R<()> {
-    // The discrete CLIK σ̃_{k+1} = (1 − K·dt) σ̃_k overshoots for K·dt > 1.
-    if !(v.is_finite() && v >= 0.0 && v <= rate_hz) {
-        return Err(err(
-            path,
-            format!(
-                "gain {v}: must be in [0, rate_hz = {rate_hz}] 1/s (K·dt > 1 makes the discrete loop overshoot)"
-            ),
-        ));
-    }
-    Ok(())
-}
-
-/// Refuse keys that do not apply to this task/role.
-pub(crate) fn forbid(path: &str, what: &str, keys: &[(&str, bool)]) -> R<()> {
-    for (k, present) in keys {
-        if *present {
-            return Err(err(
-                format!("{path}.{k}"),
-                format!("does not apply to {what}"),
-            ));
-        }
-    }
-    Ok(())
-}
-
-fn set_based_keys(l: &RawLevel) -> [(&'static str, bool); 6] {
-    [
-        ("physical_min", l.physical_min.is_some()),
-        ("physical_max", l.physical_max.is_some()),
-        ("safety_min", l.safety_min.is_some()),
-        ("safety_max", l.safety_max.is_some()),
-        ("activation_min", l.activation_min.is_some()),
-        ("activation_max", l.activation_max.is_some()),
-    ]
-}
-
-fn twin_keys(l: &RawLevel) -> [(&'static str, bool); 3] {
-    [
-        ("twin", l.twin),
-        ("twin_gain", l.twin_gain.is_some()),
-        ("twin_desired", l.twin_desired.is_some()),
-    ]
-}
-
-fn level(
-    l: &RawLevel,
-    path: &str,
-    model: &Model,
-    collision: &super::collision::Collision,
-    rate_hz: f64,
-    levels: &mut Vec<Level>,
-    twins: &mut Vec<Twin>,
-) -> R<()> {
-    const TASKS: &str = "position, orientation, pose, joint_position, joint_limits, manipulability, plane, obstacle_distance, self_collision";
-    if matches!(
-        l.task.as_str(),
-        "plane" | "obstacle_distance" | "self_collision"
-    ) {
-        return super::collision::level(l, path, model, collision, rate_hz, levels, twins);
-    }
-    forbid(
-        path,
-        &format!("a {} task", l.task),
-        &super::collision::distance_keys(l),
-    )?;
-    let role = l.role.as_str();
-    if !matches!(role, "equality" | "set_based" | "optimization") {
-        return Err(err(
-            format!("{path}.role"),
-            format!("{role:?}: allowed roles are equality, set_based, optimization"),
-        ));
-    }
-    let jl_keys = [
-        ("joints", l.joints.is_some()),
-        ("safety_margin_rad", l.safety_margin_rad.is_some()),
-    ];
-    let manip_keys = [
-        ("jacobian", l.jacobian.is_some()),
-        ("gradient", l.gradient.is_some()),
-        ("finite_difference_step", l.finite_difference_step.is_some()),
-    ];
-    let what = format!("a {} task", l.task);
-    match l.task.as_str() {
-        "position" | "orientation" | "pose" => {
-            let task = match l.task.as_str() {
-                "position" => Task::position(),
-                "orientation" => Task::orientation(),
-                _ => Task::pose(),
-            };
-            if role != "equality" {
-                return Err(err(
-                    format!("{path}.role"),
-                    format!(
-                        "{role:?}: a {} task ({} rows) can only be an equality task; set-based and \
-                         optimization roles need a 1-row task (joint_position, joint_limits, manipulability)",
-                        l.task,
-                        task.dim()
-                    ),
-                ));
-            }
-            forbid(path, &what, &jl_keys)?;
-            forbid(path, &what, &manip_keys)?;
-            forbid(path, &what, &set_based_keys(l))?;
-            forbid(path, &what, &twin_keys(l))?;
-            forbid(
-                path,
-                &what,
-                &[
-                    ("release_rate", l.release_rate.is_some()),
-                    ("joint", l.joint.is_some()),
-                    ("desired", l.desired.is_some()),
-                    ("activation_margin_rad", l.activation_margin_rad.is_some()),
-                ],
-            )?;
-            let k = gains(&l.gain, task.dim(), 1.0, path, rate_hz)?;
-            let dim = task.dim();
-            let level = Level::new(&l.name, task, Role::Equality, 1.0)
-                .and_then(|level| level.with_gains(&k[..dim]));
-            levels.push(built(level, path)?);
-        }
-        "joint_limits" => {
-            if role != "set_based" {
-                return Err(err(
-                    format!("{path}.role"),
-                    format!("{role:?}: joint_limits is always set_based (use joint_position for an equality or optimization task on a joint)"),
-                ));
-            }
-            forbid(path, &what, &manip_keys)?;
-            forbid(path, &what, &set_based_keys(l))?;
-            forbid(
-                path,
-                &what,
-                &[
-                    ("joint", l.joint.is_some()),
-                    ("desired", l.desired.is_some()),
-                    ("twin_desired", l.twin_desired.is_some()),
-                ],
-            )?;
-            let gain = gains(&l.gain, 1, 1.0, path, rate_hz)?[0];
-            let safety_margin = nonneg(
-                l.safety_margin_rad,
-                0.05,
-                &format!("{path}.safety_margin_rad"),
-            )?;
-            let eps = positive(
-                l.activation_margin_rad,
-                0.1,
-                &format!("{path}.activation_margin_rad"),
-            )?;
-            let twin_gain = twin_gain(l, path, rate_hz)?;
-            // Which joints: the listed ones, else every joint with finite limits; chain order.
-            let mut chosen: Vec<(usize, RawJointLimit)> = Vec::new();
-            match &l.joints {
-                Some(map) => {
-                    if map.is_empty() {
-                        return Err(err(
-                            format!("{path}.joints"),
-                            "is empty: list at least one joint",
-                        ));
-                    }
-                    for (name, spec) in map {
-                        let j = model
-                            .joint_index(name)
-                            .map_err(|m| err(format!("{path}.joints.{name}"), m))?;
-                        chosen.push((j, spec.clone()));
-                    }
-                    chosen.sort_by_key(|(j, _)| *j);
-                }
-                None => {
-                    for (j, joint) in model.joints.iter().enumerate() {
-                        if joint.lower.is_finite() && joint.upper.is_finite() {
-                            chosen.push((j, RawJointLimit::default()));
-                        }
-                    }
-                    if chosen.is_empty() {
-                        return Err(err(
-                            format!("{path}.joints"),
-                            "no joint of the chain has finite position limits: list joints with explicit `safety: [lower, upper]`",
-                        ));
-                    }
-                }
-            }
-            // The twin of a joint_limits entry is one level, the paper's "joint optimization"
-            // (§IV-A: hierarchy item 3): one row per joint, each driven to the mid-point of its
-            // safety thresholds, sharing the null space in the least-squares sense instead of
-            // ranking the joints against each other. More than MAX_ROWS joints: several levels.
-            let mut group: Vec<(usize, f64, usize)> = Vec::new();
-            for (j, spec) in chosen {
-                let joint = &model.joints[j];
-                let jpath = format!("{path}.joints.{}", joint.name);
-                let (plo, phi) = (joint.lower, joint.upper);
-                let (slo, shi) = match spec.safety {
-                    Some([a, b]) => (a, b),
-                    None => {
-                        if !(plo.is_finite() && phi.is_finite()) {
-                            return Err(err(
-                                format!("{jpath}.safety"),
-                                format!(
-                                    "joint {} is {} (no position limits): give its safety thresholds explicitly, `safety: [lower, upper]` [rad]",
-                                    joint.name,
-                                    if joint.kind == JointKind::Continuous { "continuous" } else { "unlimited" }
-                                ),
-                            ));
-                        }
-                        (plo + safety_margin, phi - safety_margin)
-                    }
-                };
-                let e = positive(
-                    spec.activation_margin_rad.or(Some(eps)),
-                    eps,
-                    &format!("{jpath}.activation_margin_rad"),
-                )?;
-                let t = Thresholds::new(
-                    plo,
-                    phi,
-                    Some(Side {
-                        safety: slo,
-                        activation: slo + e,
-                    }),
-                    Some(Side {
-                        safety: shi,
-                        activation: shi - e,
-                    }),
-                )
-                .and_then(|t| t.with_release_rate(l.release_rate.unwrap_or(0.0)))
-                .map_err(|m| err(&jpath, format!("joint {} [rad]: {m}", joint.name)))?;
-                let k = levels.len();
-                levels.push(built(
-                    Level::new(
-                        format!("{}/{}", l.name, joint.name),
-                        Task::joint_position(j),
-                        Role::SetBased(t),
-                        gain,
-                    ),
-                    &jpath,
-                )?);
-                group.push((j, t.twin_desired(plo, phi), k));
-            }
-            if l.twin {
-                let chunks: Vec<&[(usize, f64, usize)]> = group.chunks(MAX_ROWS).collect();
-                for (c, chunk) in chunks.iter().enumerate() {
-                    let mut desired = [0.0; MAX_ROWS];
-                    for (d, (_, v, _)) in desired.iter_mut().zip(chunk.iter()) {
-                        *d = *v;
-                    }
-                    twins.push(Twin {
-                        path: path.to_string(),
-                        name: if chunks.len() == 1 {
-                            format!("{}/twin", l.name)
-                        } else {
-                            format!("{}/twin{}", l.name, c + 1)
-                        },
-                        task: Task::joint_positions(chunk.iter().map(|(j, _, _)| *j).collect()),
-                        desired: Target::Joints(desired),
-                        gain: twin_gain,
-                        twin_of: chunk[0].2,
-                    });
-                }
-            }
-        }
-        "joint_position" | "manipulability" => {
-            let task = if l.task == "joint_position" {
-                forbid(path, &what, &manip_keys)?;
-                let Some(name) = &l.joint else {
-                    return Err(err(
-                        format!("{path}.joint"),
-                        "is required: the joint's name",
-                    ));
-                };
-                let j = model
-                    .joint_index(name)
-                    .map_err(|m| err(format!("{path}.joint"), m))?;
-                Task::joint_position(j)
-            } else {
-                forbid(path, &what, &[("joint", l.joint.is_some())])?;
-                let rows = match l.jacobian.as_deref().unwrap_or("pose") {
-                    "pose" => ManipulabilityRows::Pose,
-                    "position" => ManipulabilityRows::Position,
-                    other => {
-                        return Err(err(
-                            format!("{path}.jacobian"),
-                            format!(
-                            "{other:?}: allowed values are \"pose\" (6×n) and \"position\" (3×n)"
-                        ),
-                        ))
-                    }
-                };
-                let gradient = match l.gradient.as_deref().unwrap_or("analytic") {
-                    "analytic" => {
-                        forbid(path, "an analytic gradient", &[("finite_difference_step", l.finite_difference_step.is_some())])?;
-                        Gradient::Analytic
-                    }
-                    "finite_difference" => Gradient::FiniteDifference {
-                        step: positive(l.finite_difference_step, 1e-6, &format!("{path}.finite_difference_step"))?,
-                    },
-                    other => {
-                        return Err(err(
-                            format!("{path}.gradient"),
-                            format!("{other:?}: allowed values are \"analytic\" and \"finite_difference\" (the paper's Algorithm 1)"),
-                        ))
-                    }
-                };
-                Task::manipulability(rows, gradient)
-            };
-            forbid(path, &what, &jl_keys)?;
-            let gain = gains(&l.gain, 1, 1.0, path, rate_hz)?[0];
-            let (tmin, tmax) = task_range(&task, model);
-            match role {
-                "set_based" => {
-                    forbid(
-                        path,
-                        "a set-based task (its desired value is its safety threshold, eq. 10)",
-                        &[("desired", l.desired.is_some())],
-                    )?;
-                    let (pmin_default, pmax_default) = match &task {
-                        Task::JointPosition(t) => {
-                            (model.joints[t.joint()].lower, model.joints[t.joint()].upper)
-                        }
-                        _ => (0.0, f64::INFINITY),
-                    };
-                    let pmin = l.physical_min.unwrap_or(pmin_default);
-                    let pmax = l.physical_max.unwrap_or(pmax_default);
-                    let eps = l.activation_margin_rad;
-                    let side = |s: Option<f64>,
-                                a: Option<f64>,
-                                sign: f64,
-                                key: &str|
-                     -> R<Option<Side>> {
-                        match (s, a) {
-                            (None, None) => Ok(None),
-                            (Some(s), Some(a)) => Ok(Some(Side { safety: s, activation: a })),
-                            (Some(s), None) => match eps {
-                                Some(e) => Ok(Some(Side { safety: s, activation: s + sign * e })),
-                                None => Err(err(format!("{path}.activation_{key}"), format!("is required with safety_{key} (or give activation_margin_rad)"))),
-                            },
-                            (None, Some(_)) => Err(err(format!("{path}.safety_{key}"), format!("is required with activation_{key}"))),
-                        }
-                    };
-                    let lower = side(l.safety_min, l.activation_min, 1.0, "min")?;
-                    let upper = side(l.safety_max, l.activation_max, -1.0, "max")?;
-                    let t = Thresholds::new(pmin, pmax, lower, upper)
-                        .and_then(|t| t.with_release_rate(l.release_rate.unwrap_or(0.0)))
-                        .map_err(|m| err(path, m))?;
-                    let k = levels.len();
-                    levels.push(built(
-                        Level::new(&l.name, task, Role::SetBased(t), gain),
-                        path,
-                    )?);
-                    if l.twin {
-                        let desired = match l.twin_desired {
-                            Some(d) => finite(d, &format!("{path}.twin_desired"))?,
-                            None => t.twin_desired(tmin, tmax),
-                        };
-                        twins.push(Twin {
-                            path: path.to_string(),
-                            name: format!("{}/twin", l.name),
-                            task: levels[k].task().clone(),
-                            desired: Target::Scalar(desired),
-                            gain: twin_gain(l, path, rate_hz)?,
-                            twin_of: k,
-                        });
-                    } else {
-                        forbid(path, "an entry without `twin: true`", &twin_keys(l))?;
-                    }
-                }
-                _ => {
-                    forbid(path, &format!("an {role} task"), &set_based_keys(l))?;
-                    forbid(path, &format!("an {role} task"), &twin_keys(l))?;
-                    forbid(
-                        path,
-                        &format!("an {role} task"),
-                        &[("release_rate", l.release_rate.is_some())],
-                    )?;
-                    forbid(
-                        path,
-                        &format!("an {role} task"),
-                        &[("activation_margin_rad", l.activation_margin_rad.is_some())],
-                    )?;
-                    let desired = match l.desired {
-                        Some(d) => Some(Target::Scalar(finite(d, &format!("{path}.desired"))?)),
-                        None if role == "optimization"
-                            && matches!(task, Task::Manipulability(_)) =>
-                        {
-                            // "Greater than the maximum value the arm can exhibit" (§III).
-                            Some(Target::Scalar(tmax))
-                        }
-                        // Hold the value of the first step.
-                        None => None,
-                    };
-                    let r = if role == "equality" {
-                        Role::Equality
-                    } else {
-                        Role::Optimization { twin_of: None }
-                    };
-                    let level =
-                        Level::new(&l.name, task, r, gain).and_then(|level| match desired {
-                            Some(d) => level.with_target(d),
-                            None => Ok(level),
-                        });
-                    levels.push(built(level, path)?);
-                }
-            }
-        }
-        other => {
-            return Err(err(
-                format!("{path}.task"),
-                format!("{other:?}: allowed tasks are {TASKS}"),
-            ))
-        }
-    }
-    Ok(())
-}
-
-pub(crate) fn twin_gain(l: &RawLevel, path: &str, rate_hz: f64) -> R<f64> {
-    let g = l.twin_gain.unwrap_or(1.0);
-    check_gain(g, &format!("{path}.twin_gain"), rate_hz)?;
-    Ok(g)
-}
-
-fn finite(v: f64, path: &str) -> R<f64> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(err(path, format!("{v}: must be a finite number")))
-    }
-}
-
-fn positive(v: Option<f64>, default: f64, path: &str) -> R<f64> {
-    let v = v.unwrap_or(default);
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(err(path, format!("{v}: must be a finite number > 0")))
-    }
-}
-
-pub(crate) fn nonneg(v: Option<f64>, default: f64, path: &str) -> R<f64> {
-    let v = v.unwrap_or(default);
-    if v.is_finite() && v >= 0.0 {
-        Ok(v)
-    } else {
-        Err(err(path, format!("{v}: must be a finite number ≥ 0")))
-    }
-}
-
-/// The smallest and largest value a scalar task can take, for the twins' one-sided desired values
-/// (§III: "greater than the maximum task value"). Joints: their physical limits (π beyond the
-/// safety side for continuous joints is not needed: a continuous joint's limits are explicit and
-/// two-sided). Manipulability: 0 and 1.5 × the largest value over 4096 seeded configurations
-/// within the limits, i.e. beyond anything the arm reaches (the paper picks 1.2 for its Jaco²).
-fn task_range(task: &Task, model: &Model) -> (f64, f64) {
-    match task {
-        Task::JointPosition(t) => {
-            let j = &model.joints[t.joint()];
-            (j.lower, j.upper)
-        }
-        Task::Manipulability(t) => (0.0, 1.5 * sampled_max_manipulability(model, t.rows())),
-        _ => (f64::NEG_INFINITY, f64::INFINITY),
-    }
-}
-
-/// Largest manipulability over a fixed pseudo-random sample of configurations (setup-time only).
-pub fn sampled_max_manipulability(model: &Model, rows: ManipulabilityRows) -> f64 {
-    let mut data = model.data();
-    let mut q = vec![0.0; model.dof()];
-    let mut rng = SplitMix64(0x5e71_c0de);
-    let mut best: f64 = 0.0;
-    for _ in 0..4096 {
-        for (qi, j) in q.iter_mut().zip(&model.joints) {
-            let (lo, hi) = if j.lower.is_finite() && j.upper.is_finite() {
-                (j.lower, j.upper)
-            } else {
-                (-std::f64::consts::PI, std::f64::consts::PI)
-            };
-            *qi = lo + (hi - lo) * rng.next_f64();
-        }
-        forward_kinematics(model, &mut data, &q);
-        best = best.max(manipulability::value(&data, rows));
-    }
-    best
 }
 
 /// SplitMix64: a tiny deterministic generator for setup-time sampling and benchmarks.
