@@ -30,6 +30,28 @@ pub enum ModelError {
         /// Every link of the URDF.
         available: Vec<String>,
     },
+    /// A joint named in the configuration is not on the chain.
+    #[error("no joint {name:?} on the chain {chain}; its joints are: {}", .joints.join(", "))]
+    NoJoint {
+        /// The name asked for.
+        name: String,
+        /// `base -> tip`.
+        chain: String,
+        /// The chain's joints.
+        joints: Vec<String>,
+    },
+    /// A link named in the configuration is not on the chain.
+    #[error("link {name:?} {why} {chain}; its links are: {}", .links.join(", "))]
+    NotOnChain {
+        /// The name asked for.
+        name: String,
+        /// "is in the URDF but not on the chain", or "is not a link of the URDF".
+        why: &'static str,
+        /// `base -> tip`.
+        chain: String,
+        /// The chain's links.
+        links: Vec<String>,
+    },
     /// The tip is not a descendant of the base.
     #[error("link {tip:?} is not below link {base:?} in the URDF tree: no serial chain joins them (the tip's ancestors are: {})", .tip_ancestors.join(" <- "))]
     NoChain {

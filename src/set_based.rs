@@ -86,28 +86,68 @@ impl fmt::Display for Thresholds {
     }
 }
 
+/// Thresholds that cannot be built, with the values and the order required.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum ThresholdError {
+    /// σ_m ≥ σ_M (or one is NaN).
+    #[error("physical thresholds [{min}, {max}]: the minimum must be below the maximum")]
+    Physical {
+        /// σ_m.
+        min: f64,
+        /// σ_M.
+        max: f64,
+    },
+    /// Neither side given.
+    #[error("a set-based task needs a lower side, an upper side, or both")]
+    NoSide,
+    /// A safety or activation threshold is NaN or infinite.
+    #[error("{name} is {value}; it must be a finite number")]
+    NotFinite {
+        /// Which threshold.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// Two thresholds out of order.
+    #[error("{below} = {below_value} must be below {above} = {above_value} (required: σ_m < σ_s,l < σ_a,l < σ_a,u < σ_s,u < σ_M)")]
+    Order {
+        /// The threshold that must be the lower.
+        below: &'static str,
+        /// Its value.
+        below_value: f64,
+        /// The threshold that must be the higher.
+        above: &'static str,
+        /// Its value.
+        above_value: f64,
+    },
+    /// δ of [`Thresholds::with_release_rate`] negative or not finite.
+    #[error("release rate {0}: must be a finite number ≥ 0")]
+    ReleaseRate(f64),
+}
+
 impl Thresholds {
     /// Validate and build thresholds. `lower`/`upper` are (safety, activation) pairs.
     ///
     /// # Errors
-    /// A message naming the offending values and the required order
+    /// [`ThresholdError`], naming the offending values and the required order
     /// σ_m < σ_s,l < σ_a,l < σ_a,u < σ_s,u < σ_M.
     pub fn new(
         physical_min: f64,
         physical_max: f64,
         lower: Option<Side>,
         upper: Option<Side>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ThresholdError> {
         if physical_min.is_nan() || physical_max.is_nan() || physical_min >= physical_max {
-            return Err(format!(
-                "physical thresholds [{physical_min}, {physical_max}]: the minimum must be below the maximum"
-            ));
+            return Err(ThresholdError::Physical {
+                min: physical_min,
+                max: physical_max,
+            });
         }
         if lower.is_none() && upper.is_none() {
-            return Err("a set-based task needs a lower side, an upper side, or both".into());
+            return Err(ThresholdError::NoSide);
         }
         // The chain of values that must be strictly increasing, with their names.
-        let mut chain: Vec<(&str, f64)> = vec![("physical minimum σ_m", physical_min)];
+        let mut chain: Vec<(&'static str, f64)> = vec![("physical minimum σ_m", physical_min)];
         if let Some(l) = lower {
             chain.push(("lower safety threshold σ_s,l", l.safety));
             chain.push(("lower activation threshold σ_a,l", l.activation));
@@ -117,17 +157,19 @@ impl Thresholds {
             chain.push(("upper safety threshold σ_s,u", u.safety));
         }
         chain.push(("physical maximum σ_M", physical_max));
-        for &(name, v) in &chain[1..chain.len() - 1] {
-            if !v.is_finite() {
-                return Err(format!("{name} is {v}; it must be a finite number"));
+        for &(name, value) in &chain[1..chain.len() - 1] {
+            if !value.is_finite() {
+                return Err(ThresholdError::NotFinite { name, value });
             }
         }
         for w in chain.windows(2) {
             if w[0].1 >= w[1].1 {
-                return Err(format!(
-                    "{} = {} must be below {} = {} (required: σ_m < σ_s,l < σ_a,l < σ_a,u < σ_s,u < σ_M)",
-                    w[0].0, w[0].1, w[1].0, w[1].1
-                ));
+                return Err(ThresholdError::Order {
+                    below: w[0].0,
+                    below_value: w[0].1,
+                    above: w[1].0,
+                    above_value: w[1].1,
+                });
             }
         }
         Ok(Self {
@@ -148,10 +190,10 @@ impl Thresholds {
     /// is always safe (it only keeps σ at its safety threshold). δ = 0 is the paper's rule.
     ///
     /// # Errors
-    /// A message if δ is negative or not finite.
-    pub fn with_release_rate(mut self, delta: f64) -> Result<Self, String> {
+    /// [`ThresholdError::ReleaseRate`] if δ is negative or not finite.
+    pub fn with_release_rate(mut self, delta: f64) -> Result<Self, ThresholdError> {
         if !(delta.is_finite() && delta >= 0.0) {
-            return Err(format!("release rate {delta}: must be a finite number ≥ 0"));
+            return Err(ThresholdError::ReleaseRate(delta));
         }
         self.release_rate = delta;
         Ok(self)
@@ -360,7 +402,13 @@ mod tests {
         )
         .unwrap_err();
         assert!(
-            e.contains("σ_s,l = -1.5 must be below lower activation threshold σ_a,l = -1.6"),
+            matches!(e, ThresholdError::Order { below_value, above_value, .. }
+                if below_value == -1.5 && above_value == -1.6),
+            "{e:?}"
+        );
+        assert!(
+            e.to_string()
+                .contains("σ_s,l = -1.5 must be below lower activation threshold σ_a,l = -1.6"),
             "{e}"
         );
         let e = Thresholds::new(
@@ -373,7 +421,7 @@ mod tests {
             }),
         )
         .unwrap_err();
-        assert!(e.contains("σ_M"), "{e}");
+        assert!(e.to_string().contains("σ_M"), "{e}");
         assert!(Thresholds::new(0.0, 1.0, None, None).is_err());
     }
 

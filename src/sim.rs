@@ -15,6 +15,25 @@ pub struct IntegratorOptions {
     pub feedback_delay_steps: usize,
 }
 
+/// An arm that cannot be built.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum IntegratorError {
+    /// The start configuration has the wrong length or a non-finite entry.
+    #[error("{0}")]
+    Start(#[from] crate::StepError),
+    /// Not one velocity limit per joint.
+    #[error("{given} velocity limits for {joints} joints")]
+    VelocityLimits {
+        /// Given.
+        given: usize,
+        /// The chain's.
+        joints: usize,
+    },
+    /// A negative or non-finite actuator lag.
+    #[error("actuator lag {0} s: must be a finite number ≥ 0")]
+    ActuatorLag(f64),
+}
+
 /// The kinematic arm.
 #[derive(Debug, Clone)]
 pub struct Integrator {
@@ -32,26 +51,23 @@ impl Integrator {
     /// An arm at `q0` with the model's limits (`velocity_limits` overrides the model's).
     ///
     /// # Errors
-    /// A message if `q0` has the wrong length or is not finite.
+    /// [`IntegratorError`]: `q0` of the wrong length or not finite, not one velocity limit
+    /// per joint, or a bad actuator lag.
     pub fn new(
         model: &Model,
         velocity_limits: &[f64],
         q0: &[f64],
         options: IntegratorOptions,
-    ) -> Result<Self, String> {
-        model.check_q(q0).map_err(|e| e.to_string())?;
+    ) -> Result<Self, IntegratorError> {
+        model.check_q(q0)?;
         if velocity_limits.len() != model.dof() {
-            return Err(format!(
-                "{} velocity limits for {} joints",
-                velocity_limits.len(),
-                model.dof()
-            ));
+            return Err(IntegratorError::VelocityLimits {
+                given: velocity_limits.len(),
+                joints: model.dof(),
+            });
         }
         if !(options.actuator_lag_s.is_finite() && options.actuator_lag_s >= 0.0) {
-            return Err(format!(
-                "actuator lag {} s: must be a finite number ≥ 0",
-                options.actuator_lag_s
-            ));
+            return Err(IntegratorError::ActuatorLag(options.actuator_lag_s));
         }
         let mut history = VecDeque::with_capacity(options.feedback_delay_steps + 1);
         for _ in 0..options.feedback_delay_steps {

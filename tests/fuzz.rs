@@ -664,7 +664,7 @@ fn fuzz_servo_commands_into_the_controller() {
                         orientation: None,
                         hold_s: 0.0,
                     };
-                    drop(c.goal(&[w], chunk[0] & 1 == 0));
+                    let _ = c.goal(&[w], chunk[0] & 1 == 0);
                 }
             }
             for _ in 0..3 {

@@ -34,13 +34,13 @@ impl Body {
     /// added to its radius.
     ///
     /// # Errors
-    /// The link is not on the chain (the message lists the chain's links).
+    /// [`crate::ModelError::NotOnChain`] if the link is not on the chain.
     pub fn on_link(
         model: &Model,
         link: &str,
         capsule: Capsule,
         padding: f64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, crate::ModelError> {
         let l = model.chain_link(link)?;
         let mut local = capsule.transformed(&l.frame_from_link);
         local.radius += padding;

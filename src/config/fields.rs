@@ -10,9 +10,10 @@ use crate::ConfigError;
 
 pub(crate) type R<T> = Result<T, ConfigError>;
 
-/// A validation error at YAML path `path`.
-pub(crate) fn err(path: impl Into<String>, msg: impl Into<String>) -> ConfigError {
-    ConfigError::at(path, msg)
+/// A validation error at YAML path `path`: `msg` is a message or a core error (a
+/// [`crate::set_based::ThresholdError`], a [`crate::ModelError`]), shown as text.
+pub(crate) fn err(path: impl Into<String>, msg: impl std::fmt::Display) -> ConfigError {
+    ConfigError::at(path, msg.to_string())
 }
 
 /// A level the checks above let through; should `Level::new` still refuse it, its reason, at

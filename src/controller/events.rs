@@ -173,6 +173,14 @@ impl Drive {
     }
 }
 
+/// A goal refused (the reason is for `~/events`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum GoalError {
+    /// Before the first state.
+    #[error("no joint state received yet: the start pose is unknown")]
+    NotStarted,
+}
+
 /// A servo command refused (the reason is for `~/events`).
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum ServoError {

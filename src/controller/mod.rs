@@ -62,7 +62,7 @@ mod watchdog;
 
 use nalgebra::Isometry3;
 
-pub use events::{Drive, Event, Hold, ServoError, Status};
+pub use events::{Drive, Event, GoalError, Hold, ServoError, Status};
 pub use limits::{BrakingLatch, BrakingPass, CommandLimits, Limited};
 pub use prepared::{ControllerOptions, Prepared, JOG_LEVEL};
 
@@ -392,13 +392,13 @@ impl Controller {
     ///
     /// # Errors
     /// A message if no state has been received yet.
-    pub fn goal(&mut self, waypoints: &[Waypoint], replace: bool) -> Result<(), String> {
+    pub fn goal(&mut self, waypoints: &[Waypoint], replace: bool) -> Result<(), GoalError> {
         self.note(&[], |_| Input::Goal {
             waypoints: waypoints.to_vec(),
             replace,
         });
         if !self.started {
-            return Err("no joint state received yet: the start pose is unknown".into());
+            return Err(GoalError::NotStarted);
         }
         // A goal takes over from servoing, from where the reference is.
         if self.drive != Drive::Path {

@@ -11,6 +11,8 @@ pub use kinematics::{forward_kinematics, jacobian_derivative_column};
 
 use nalgebra::{Isometry3, Matrix6xX, Unit, Vector3};
 
+use crate::ModelError;
+
 /// How a joint moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JointKind {
@@ -86,41 +88,39 @@ impl Model {
         self.joints.len()
     }
 
-    /// Index of the joint named `name`, or an error message listing the chain's joints.
-    pub fn joint_index(&self, name: &str) -> Result<usize, String> {
+    /// Index of the joint named `name`.
+    ///
+    /// # Errors
+    /// [`ModelError::NoJoint`], listing the chain's joints.
+    pub fn joint_index(&self, name: &str) -> Result<usize, ModelError> {
         self.joints
             .iter()
             .position(|j| j.name == name)
-            .ok_or_else(|| {
-                format!(
-                    "no joint {name:?} on the chain {} -> {}; its joints are: {}",
-                    self.base,
-                    self.tip,
-                    self.joint_names().join(", ")
-                )
+            .ok_or_else(|| ModelError::NoJoint {
+                name: name.to_string(),
+                chain: format!("{} -> {}", self.base, self.tip),
+                joints: self.joint_names(),
             })
     }
 
-    /// The chain link named `name`, or an error message listing the chain's links (and saying
-    /// when the link is in the URDF but off the chain).
-    pub fn chain_link(&self, name: &str) -> Result<&ChainLink, String> {
+    /// The chain link named `name`.
+    ///
+    /// # Errors
+    /// [`ModelError::NotOnChain`], listing the chain's links and saying whether the link is in
+    /// the URDF off the chain.
+    pub fn chain_link(&self, name: &str) -> Result<&ChainLink, ModelError> {
         self.chain_links
             .iter()
             .find(|l| l.name == name)
-            .ok_or_else(|| {
-                let on_chain: Vec<&str> =
-                    self.chain_links.iter().map(|l| l.name.as_str()).collect();
-                let why = if self.links.iter().any(|l| l == name) {
+            .ok_or_else(|| ModelError::NotOnChain {
+                name: name.to_string(),
+                why: if self.links.iter().any(|l| l == name) {
                     "is in the URDF but not on the chain"
                 } else {
                     "is not a link of the URDF"
-                };
-                format!(
-                    "link {name:?} {why} {} -> {}; its links are: {}",
-                    self.base,
-                    self.tip,
-                    on_chain.join(", ")
-                )
+                },
+                chain: format!("{} -> {}", self.base, self.tip),
+                links: self.chain_links.iter().map(|l| l.name.clone()).collect(),
             })
     }
 
