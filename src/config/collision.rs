@@ -11,8 +11,6 @@ use super::fields::{err, finite3, forbid, nonneg, R};
 use crate::collision::{Body, Capsule, Cuboid, HalfSpace, Obstacle};
 use crate::model::Model;
 
-pub use super::tasks::distance::DEFAULT_SMOOTHING;
-
 /// The `collision:` section: bodies on links, and the live obstacle slots.
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]

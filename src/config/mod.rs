@@ -19,6 +19,7 @@ pub mod waypoints;
 use std::path::{Path, PathBuf};
 
 pub use collision::Collision;
+pub use tasks::distance::DEFAULT_SMOOTHING;
 pub use tasks::sampled_max_manipulability;
 pub use validate::{SplitMix64, Timing};
 
