@@ -533,7 +533,10 @@ fn obstacles_near(
 /// runs with passes forced by the tasks above include their way back to σ_s once those let go
 /// (`simulation`'s `forced_passes`): counted per tick, 6 runs had such samples as unforced
 /// (seed 71512: 17 of them, the obstacle task left out by the mode search while it climbed
-/// back from 0.78 mm past, after 1535 forced by joint 4 and the table).
+/// back from 0.78 mm past, after 1535 forced by joint 4 and the table). NOT YET ZERO at 10⁴
+/// (`SETIK_OBSTACLE_ROLLOUTS=10000`, 19 min): 0 penetrations, but 3 runs with unforced samples
+/// (up to 0.13 mm, table and self-collision) and 4 counted as forced by braking, seeds 74632,
+/// 74641, 76680, 77261, 79451 (issue 17's note).
 #[test]
 fn random_rollouts_among_obstacles_near_the_path_keep_every_distance_threshold() {
     let cfg = setik::config::load_default().unwrap();
