@@ -92,21 +92,18 @@ impl RawJointLimits {
     }
 
     /// Joint `j`'s thresholds: its own safety thresholds or the physical limits ∓ the safety
-    /// margin; its own activation margin or the entry's.
-    fn thresholds(&self, j: usize, spec: &RawJointLimit, b: &Build<'_>) -> R<Thresholds> {
+    /// margin; its own activation margin or the entry's (`margins`: the entry's safety and
+    /// activation margins, checked).
+    fn thresholds(
+        &self,
+        j: usize,
+        spec: &RawJointLimit,
+        (safety_margin, eps): (f64, f64),
+        b: &Build<'_>,
+    ) -> R<Thresholds> {
         let path = b.path;
         let joint = &b.model.joints[j];
         let jpath = format!("{path}.joints.{}", joint.name);
-        let safety_margin = nonneg(
-            self.safety_margin_rad,
-            DEFAULT_SAFETY_MARGIN_RAD,
-            &format!("{path}.safety_margin_rad"),
-        )?;
-        let eps = positive(
-            self.activation_margin_rad,
-            DEFAULT_ACTIVATION_MARGIN_RAD,
-            &format!("{path}.activation_margin_rad"),
-        )?;
         let (plo, phi) = (joint.lower, joint.upper);
         let (slo, shi) = match spec.safety {
             Some([a, b]) => (a, b),
@@ -164,24 +161,26 @@ impl Entry for RawJointLimits {
         }
         let gain = gains(&self.gain, 1, 1.0, path, b.rate_hz)?[0];
         let twin_gain = twin_gain(self.twin_gain, path, b.rate_hz)?;
-        // Checked before any joint, so that a bad margin names the entry's key.
-        nonneg(
-            self.safety_margin_rad,
-            DEFAULT_SAFETY_MARGIN_RAD,
-            &format!("{path}.safety_margin_rad"),
-        )?;
-        positive(
-            self.activation_margin_rad,
-            DEFAULT_ACTIVATION_MARGIN_RAD,
-            &format!("{path}.activation_margin_rad"),
-        )?;
+        // Checked once, before any joint, so that a bad margin names the entry's key.
+        let margins = (
+            nonneg(
+                self.safety_margin_rad,
+                DEFAULT_SAFETY_MARGIN_RAD,
+                &format!("{path}.safety_margin_rad"),
+            )?,
+            positive(
+                self.activation_margin_rad,
+                DEFAULT_ACTIVATION_MARGIN_RAD,
+                &format!("{path}.activation_margin_rad"),
+            )?,
+        );
         // The twin of a joint_limits entry is one level, the paper's "joint optimization"
         // (§IV-A: hierarchy item 3): one row per joint, each driven to the mid-point of its
         // safety thresholds, sharing the null space in the least-squares sense instead of
         // ranking the joints against each other. More than MAX_ROWS joints: several levels.
         let mut group: Vec<(usize, f64, usize)> = Vec::new();
         for (j, spec) in self.chosen(b)? {
-            let t = self.thresholds(j, &spec, b)?;
+            let t = self.thresholds(j, &spec, margins, b)?;
             let joint = &b.model.joints[j];
             let k = b.levels.len();
             b.levels.push(built(
