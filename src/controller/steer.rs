@@ -28,20 +28,20 @@
 //! scaling (the caller checks it, and projects once more from there if needed).
 //!
 //! The command is the Euclidean projection of the limited command onto their intersection,
-//! by **Dykstra's alternating projections** (Boyle and Dykstra 1986): each set's projection is
-//! closed-form (a clamp, a step along J), the iteration converges to the nearest point of the
-//! intersection, and it allocates nothing. If the intersection is empty, no command within the
-//! acceleration limit keeps every threshold: a pass forced by braking.
+//! computed exactly by the dual active-set method ([`crate::numeric::nearest`]): finitely many
+//! steps, each adding or dropping one constraint, and either the nearest point or a proof that
+//! the intersection is empty. (Dykstra's alternating projections, used first, converge only
+//! linearly at a rate set by the angle between the sets: for two safety tasks on opposite
+//! sides of a wrist, rows at cos = −0.96, 60 sweeps stopped 2 % short and an existing command
+//! was reported as none.) If the intersection is empty, no command within the acceleration
+//! limit keeps every threshold: a pass forced by braking.
 //!
 //! Allocation-free after [`Steer::new`].
 
+use crate::numeric::nearest::{Nearest, Polytope};
 use crate::solver::Solver;
 
-/// Most Dykstra sweeps (each (sides + 1)·n multiply-adds); a sweep that no longer moves the
-/// point ends them sooner.
-const SWEEPS: usize = 60;
-
-/// The half-spaces, the box and Dykstra's increments, allocated once.
+/// The half-spaces, the box and the projection's scratch, allocated once.
 #[derive(Debug, Clone)]
 pub(super) struct Steer {
     n: usize,
@@ -53,10 +53,9 @@ pub(super) struct Steer {
     sides: usize,
     lo: Vec<f64>,
     hi: Vec<f64>,
-    /// Dykstra's increments: one per half-space, then the box's.
-    increment: Vec<f64>,
-    /// x + increment, the point projected.
-    y: Vec<f64>,
+    nearest: Nearest,
+    /// The command given, restored when the sets do not meet.
+    given: Vec<f64>,
 }
 
 impl Steer {
@@ -70,14 +69,14 @@ impl Steer {
             sides: 0,
             lo: vec![0.0; n],
             hi: vec![0.0; n],
-            increment: vec![0.0; (sides + 1) * n],
-            y: vec![0.0; n],
+            nearest: Nearest::new(n),
+            given: vec![0.0; n],
         }
     }
 
     /// Move `cmd` to the nearest command within the acceleration limit from `prev` (`a`, `dt`)
     /// and the velocity limits that keeps the first-order braking rule of every set-based level
-    /// of `solver`. True if the sets meet (to 10⁻⁹); `cmd` is then that command.
+    /// of `solver`. True if the sets meet; `cmd` is then that command, else it is unchanged.
     pub(super) fn project(
         &mut self,
         cmd: &mut [f64],
@@ -134,56 +133,26 @@ impl Steer {
                 self.sides += 1;
             }
         }
-        self.increment.fill(0.0);
-        for _ in 0..SWEEPS {
-            let mut moved: f64 = 0.0;
-            for k in 0..=self.sides {
-                let inc = &mut self.increment[k * n..(k + 1) * n];
-                for ((y, x), p) in self.y.iter_mut().zip(cmd.iter()).zip(inc.iter()) {
-                    *y = x + p;
-                }
-                if k < self.sides {
-                    let w = &self.normal[k * n..(k + 1) * n];
-                    let ww: f64 = w.iter().map(|w| w * w).sum();
-                    let over = dot(w, &self.y) - self.offset[k];
-                    if over > 0.0 && ww > 0.0 {
-                        for (y, w) in self.y.iter_mut().zip(w) {
-                            *y -= over / ww * w;
-                        }
-                    }
-                } else {
-                    for ((y, lo), hi) in self.y.iter_mut().zip(&self.lo).zip(&self.hi) {
-                        *y = y.clamp(*lo, *hi);
-                    }
-                }
-                for ((p, x), y) in inc.iter_mut().zip(cmd.iter_mut()).zip(&self.y) {
-                    *p += *x - *y;
-                    moved = moved.max((*x - *y).abs());
-                    *x = *y;
-                }
-            }
-            // A sweep that moved the point by less than 10⁻¹² has converged.
-            if moved < 1e-12 {
-                break;
-            }
+        let polytope = Polytope {
+            rows: &self.normal[..self.sides * n],
+            offsets: &self.offset[..self.sides],
+            lo: &self.lo,
+            hi: &self.hi,
+        };
+        // The solver's last point when the sets do not meet is outside some of them, the box
+        // perhaps too: the command given stays.
+        self.given.copy_from_slice(cmd);
+        let found = self.nearest.solve(cmd, &polytope).is_ok();
+        if !found {
+            cmd.copy_from_slice(&self.given);
+            return false;
         }
-        self.feasible(cmd)
+        // The box is the acceleration limit, kept exactly: the point is clamped into it, a
+        // move of rounding size (10⁻⁹ rad/s where nearly dependent rows were active), which the
+        // caller's check of the rule sees.
+        for ((u, lo), hi) in cmd.iter_mut().zip(&self.lo).zip(&self.hi) {
+            *u = u.clamp(*lo, *hi);
+        }
+        true
     }
-
-    /// `u` within the box and every half-space (to 10⁻⁹).
-    fn feasible(&self, u: &[f64]) -> bool {
-        let n = self.n;
-        let in_box = u
-            .iter()
-            .zip(&self.lo)
-            .zip(&self.hi)
-            .all(|((u, lo), hi)| *u >= lo - 1e-9 && *u <= hi + 1e-9);
-        in_box
-            && (0..self.sides)
-                .all(|k| dot(&self.normal[k * n..(k + 1) * n], u) <= self.offset[k] + 1e-9)
-    }
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(a, b)| a * b).sum()
 }

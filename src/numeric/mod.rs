@@ -3,6 +3,7 @@
 //! damping) need not import the solver they feed.
 
 pub mod dls;
+pub mod nearest;
 
 use std::fmt;
 
