@@ -75,10 +75,18 @@
 
 use crate::solver::Solver;
 
-/// The fraction of a side's band |σ_a − σ_s| the envelope's prediction may exceed the room by
+/// The fraction of a side's band |σ_a − σ_s| the envelope's prediction may end past σ_s
 /// before a command counts as breaking the rule: numerical slack only (3·10⁻⁶ rad on a Jaco²
-/// joint), so that a task held at its threshold by eq. (10) is not braked for rounding.
+/// joint, 1 µm on a 1 cm distance band), so that a task held at its threshold by eq. (10) is
+/// not braked for rounding. It is measured from σ_s, never from where σ is ([`Side::floor`]):
+/// measured from σ, it let a level past σ_s sink by it again at every tick, 1 µm a tick for
+/// 12 s to 0.67 mm past (issue 17, seed 76680 of the 10⁴ obstacle rollouts).
 pub const ENVELOPE_SLACK: f64 = 1e-4;
+
+/// What a level already deeper than the slack may still move towards its threshold at one
+/// command, as a fraction of its band: the rounding of the steering's projection (10⁻¹¹ m on a
+/// 1 cm band), and nothing a run can accumulate.
+const ROUNDING: f64 = 1e-9;
 
 /// Projections in step 3: the second starts from the first's command, with the curved levels'
 /// bend along its own brake path.
@@ -247,12 +255,12 @@ impl CommandLimits {
                 // the solver's move away from (an active self-collision task, stuck at 3 % of
                 // its way out for seconds, beside a joint at its limit). The envelope works on
                 // the uniformly limited command, a convex combination of the two.
-                if within.excess > ENVELOPE_SLACK && own != 0 {
+                if within.excess > 0.0 && own != 0 {
                     cmd.copy_from_slice(&self.scratch.desired);
                     crate::servo::limit_acceleration(cmd, prev, a, dt, 0);
                     within = worst_excess(solver, cmd, a, dt);
                 }
-                if within.excess > ENVELOPE_SLACK {
+                if within.excess > 0.0 {
                     self.scratch
                         .envelope(cmd, within, prev, a, dt, solver, &mut limited);
                 }
@@ -289,7 +297,7 @@ impl Scratch {
                 break;
             }
             steered = worst_excess(solver, &self.trial, a, dt);
-            if steered.excess <= ENVELOPE_SLACK {
+            if steered.excess <= 0.0 {
                 limited.envelope = 1.0 - box_share(&self.trial, cmd, a, dt);
                 cmd.copy_from_slice(&self.trial);
                 return;
@@ -301,13 +309,13 @@ impl Scratch {
             *b = p * factor;
         }
         let brake = worst_excess(solver, &self.brake, a, dt);
-        if brake.excess <= ENVELOPE_SLACK {
+        if brake.excess <= 0.0 {
             self.limited.copy_from_slice(cmd);
             let (mut lo, mut hi) = (0.0, 1.0);
             for _ in 0..BISECTION_STEPS {
                 let mid = 0.5 * (lo + hi);
                 blend(&mut self.trial, &self.brake, &self.limited, mid);
-                if worst_excess(solver, &self.trial, a, dt).excess <= ENVELOPE_SLACK {
+                if worst_excess(solver, &self.trial, a, dt).excess <= 0.0 {
                     lo = mid;
                 } else {
                     hi = mid;
@@ -391,47 +399,53 @@ pub fn stop_time(u: &[f64], a: &[f64]) -> f64 {
 /// The side of a set-based level that a command comes closest to breaking the rule on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Excess {
-    /// (D(u) − room) / band: ≤ 0 where the rule holds.
+    /// (floor − σ at the brake's end) / band, both as σ − σ_s ([`Side::floor`]): ≤ 0 where
+    /// the rule holds.
     pub excess: f64,
     /// The level.
     pub level: usize,
     /// That side's band |σ_a − σ_s|.
     pub band: f64,
-    /// σ − σ_s towards the side now (negative: past it).
-    pub room: f64,
+    /// σ − σ_s towards the side at the brake's end, as predicted (negative: past it).
+    pub end: f64,
 }
 
 impl Excess {
     /// How far past σ_s the command takes the level [σ units]: the excess counts from σ_s,
     /// or from σ where σ is already past it.
     pub fn past(&self) -> f64 {
-        (self.excess * self.band + (-self.room).max(0.0)).max(0.0)
+        (-self.end).max(0.0)
     }
 
-    /// Take `excess` on `side` of `level` if it is the larger.
-    fn raise(&mut self, excess: f64, level: usize, side: Side) {
+    /// Take the prediction that `side` of `level` ends at `end` (σ − σ_s) if it breaks the
+    /// rule the most.
+    fn raise(&mut self, end: f64, level: usize, side: Side) {
+        // A prediction that is not a number keeps nothing: it breaks the rule.
+        let excess = match (side.floor() - end) / side.band {
+            e if e.is_nan() => f64::INFINITY,
+            e => e,
+        };
         if excess > self.excess {
             *self = Self {
                 excess,
                 level,
                 band: side.band,
-                room: side.room,
+                end,
             };
         }
     }
 }
 
-/// The largest (D(u) − room) / band over every side of every set-based level, with its level
-/// and band: ≤ 0 when braking `u` uniformly from now on keeps every safety threshold (module
-/// docs).
+/// The side of every set-based level whose brake from `u` ends furthest below its floor, as
+/// (floor − σ at the end) / band, with its level and band: ≤ 0 when braking `u` uniformly from
+/// now on keeps every safety threshold (module docs; [`Side::floor`]).
 ///
 /// Two tests, both of which the command must pass:
 /// - **the tangent**: σ̇ = J u falling linearly to 0 over the brake, D(u) = σ̇·(T/2 + dt), for
 ///   every level (exact for a joint limit);
 /// - **the look-ahead**, for a curved level (a distance, the manipulability) whose tangent ends
 ///   within [`PROBE_WITHIN`] bands of σ_s: σ itself at the end of the brake's path,
-///   q + (T/2 + dt)·u ([`Solver::probe_ahead`]), must not be past σ_s (or past σ, if σ already
-///   is). Along that short straight path σ is, to second order, a parabola: if it bends away
+///   q + (T/2 + dt)·u ([`Solver::probe_ahead`]), must not be below the floor either. Along that short straight path σ is, to second order, a parabola: if it bends away
 ///   from σ_s its tangent is below it and the first test holds the whole path; if it bends
 ///   towards σ_s its lowest point is an end, and the second test holds it. Either way the brake
 ///   of the next tick, a part of the same path, keeps it too, so the brake never has to be
@@ -445,14 +459,12 @@ pub fn worst_excess(solver: &mut Solver, u: &[f64], a: &[f64], dt: f64) -> Exces
         excess: f64::NEG_INFINITY,
         level: 0,
         band: 1.0,
-        room: 0.0,
+        end: f64::INFINITY,
     };
     let mut probe = false;
     for (level, side, travel) in tangent_travels(solver, u, a, dt) {
         probe |= solver.is_curved(level) && side.room - travel < PROBE_WITHIN * side.band;
-        if travel > 0.0 {
-            worst.raise((travel - side.room.max(0.0)) / side.band, level, side);
-        }
+        worst.raise(side.room - travel, level, side);
     }
     if probe {
         let lead = 0.5 * stop_time(u, a) + dt;
@@ -463,11 +475,7 @@ pub fn worst_excess(solver: &mut Solver, u: &[f64], a: &[f64], dt: f64) -> Exces
                 continue;
             }
             for side in sides(&row) {
-                // σ − σ_s ahead, against the room now if that is already negative: a level
-                // past its threshold (forced there, or a start inside) may stay where it is.
-                let room_ahead = side.sign * (side.safety - ahead);
-                let excess = (-room_ahead - (-side.room).max(0.0)) / side.band;
-                worst.raise(excess, row.level, side);
+                worst.raise(side.sign * (side.safety - ahead), row.level, side);
             }
         }
     }
@@ -509,6 +517,16 @@ pub(super) struct Side {
     pub(super) safety: f64,
     /// |σ_a − σ_s|.
     pub(super) band: f64,
+}
+
+impl Side {
+    /// The lowest σ − σ_s the rule lets a command's brake end at: σ_s less
+    /// [`ENVELOPE_SLACK`] of the band, or, for a level already deeper (forced there, a start
+    /// inside, a threshold moved at run time), where it is now less [`ROUNDING`]: it may stay
+    /// or come back, never sink further.
+    fn floor(&self) -> f64 {
+        (-ENVELOPE_SLACK * self.band).min(self.room - ROUNDING * self.band)
+    }
 }
 
 /// The sides of `row`'s band: a lower threshold, an upper one, or both.
