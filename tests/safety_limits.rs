@@ -253,7 +253,11 @@ fn rollouts_from(
         batch.unforced += usize::from(s.safety_violations > 0);
         batch.braking += usize::from(s.braking_passes > 0);
         batch.penetrations += usize::from(s.penetrations > 0);
-        if (s.safety_violations > 0 || s.braking_passes > 0 || s.penetrations > 0)
+        let step_ratio = worst_step_ratio(&rec, cfg);
+        if (s.safety_violations > 0
+            || s.braking_passes > 0
+            || s.penetrations > 0
+            || step_ratio > 1.0 + 1e-9)
             && batch.seeds_to_look_at.len() < 10
         {
             batch.seeds_to_look_at.push(run_seed);
@@ -269,7 +273,7 @@ fn rollouts_from(
         batch.closest_physical = batch.closest_physical.min(phys);
         batch.saturated_runs += usize::from(s.saturated_ticks > 0);
         batch.enveloped_runs += usize::from(s.envelope_ticks > 0);
-        batch.worst_step_ratio = batch.worst_step_ratio.max(worst_step_ratio(&rec, cfg));
+        batch.worst_step_ratio = batch.worst_step_ratio.max(step_ratio);
         for (name, past) in largest_passes(&rec, cfg) {
             let e = batch.passes.entry(name).or_insert((0, 0.0, run_seed));
             e.0 += 1;

@@ -691,6 +691,15 @@ impl Controller {
         // command within it can keep one, the pass is reported as forced by braking.
         let arrived = std::mem::take(&mut self.arrived);
         self.limited = self.active.limit(cmd, &self.last_cmd, dt, arrived);
+        if cmd.iter().any(|v| !v.is_finite()) {
+            // The solver's command was finite (it checks), so the limits made this: a defect,
+            // stopped as a solver error is, never sent.
+            self.status = Status::SolverError(StepError::NonFiniteOutput);
+            cmd.fill(0.0);
+            self.limited = Limited::stop(cmd, &self.last_cmd);
+            self.last_cmd.fill(0.0);
+            return None;
+        }
         self.braking = match (self.limited.braking, self.braking) {
             (Some(b), _) => Some(BrakingLatch::new(b, self.active.margin_to_safety(b.level))),
             (None, Some(latch)) => latch.follow(self.active.margin_to_safety(latch.pass.level)),
