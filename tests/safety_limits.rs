@@ -533,14 +533,13 @@ fn obstacles_near(
 /// within σ_a of the arm at the start) in the default's live-obstacle task: no penetration, and
 /// no distance threshold passed unless the tasks above force it (none by braking: the obstacles
 /// are there from the start, which is fair), with the command within a·dt on every tick.
-/// CI runs 50; `SETIK_OBSTACLE_ROLLOUTS=3000` (6.5 min) is the run the README quotes. Its 17
-/// runs with passes forced by the tasks above include their way back to σ_s once those let go
-/// (`simulation`'s `forced_passes`): counted per tick, 6 runs had such samples as unforced
-/// (seed 71512: 17 of them, the obstacle task left out by the mode search while it climbed
-/// back from 0.78 mm past, after 1535 forced by joint 4 and the table). NOT YET ZERO at 10⁴
-/// (`SETIK_OBSTACLE_ROLLOUTS=10000`, 19 min): 0 penetrations, but 3 runs with unforced samples
-/// (up to 0.13 mm, table and self-collision) and 4 counted as forced by braking, seeds 74632,
-/// 74641, 76680, 77261, 79451 (issue 17's note).
+/// CI runs 50; `SETIK_OBSTACLE_ROLLOUTS=10000` (10 min) is the run the README quotes: no
+/// threshold passed in any of them, forced or not. A forced pass would count, in `simulation`'s
+/// `forced_passes`, with its way back to σ_s once the tasks above let go (counted per tick, the
+/// level left out by the mode search as it climbed back had once made such samples look
+/// unforced). Seeds 74632, 74641, 76680, 77261 and 79451 were the runs past a threshold before
+/// the steering's projection was exact and the slack counted from σ_s; 77688 and 79442 the
+/// runs whose command went NaN (issue 17's notes).
 #[test]
 fn random_rollouts_among_obstacles_near_the_path_keep_every_distance_threshold() {
     let cfg = setik::config::load_default().unwrap();

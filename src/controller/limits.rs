@@ -66,9 +66,9 @@
 //!    steered one or the brake, whichever keeps the threshold best.
 //!
 //! The acceleration limit holds on every tick: the envelope never steps the command, and never
-//! yields. In 10⁴ random runs of the default at up to 0.3 m/s, no safety threshold of any kind
-//! is passed (`tests/safety_limits.rs`; README, "Safety thresholds under the acceleration
-//! limit"). A safety stop (stale or bad state, a solver error) is not limited: it is zero at
+//! yields. In 10⁴ random runs of the default at up to 0.3 m/s, and in 10⁴ among random
+//! obstacles near the paths, no safety threshold of any kind is passed, forced or not
+//! (`tests/safety_limits.rs`; README, "Safety thresholds under the acceleration limit"). A safety stop (stale or bad state, a solver error) is not limited: it is zero at
 //! once.
 //!
 //! Allocation-free after [`CommandLimits::new`].
