@@ -5,6 +5,11 @@
 //! that copy whole, with the same checks and messages as loading a file. So a parameter can never
 //! produce a hierarchy a file could not, and a refused change leaves nothing half-applied.
 //!
+//! A global parameter is named once, in [`GLOBALS`]: its descriptor, how it is read and where
+//! it is written. A task entry's are generic over the kinds: the gain, the damping and the
+//! thresholds every set-based kind has, written through the kind's own raw entry
+//! ([`super::tasks::Entry::number`]).
+//!
 //! - Solver and node: `rate_hz`, `composition`, `compensate_under_safety`, `damping`,
 //!   `singular_value_threshold`,
 //!   `max_in_band`, `state_timeout_ms`, `switch_blend_s`, `incoming_command_timeout`,
@@ -227,11 +232,6 @@ fn with_constraints(mut p: Parameter, c: &str) -> Parameter {
     p
 }
 
-fn read_only(mut p: Parameter) -> Parameter {
-    p.descriptor.read_only = true;
-    p
-}
-
 /// The levels an entry expanded to (its twins excluded), and its twin levels.
 fn entry_levels<'a>(cfg: &'a Config, entry: &str) -> (Vec<&'a Level>, Vec<&'a Level>) {
     let prefix = format!("{entry}/");
@@ -249,197 +249,395 @@ fn entry_levels<'a>(cfg: &'a Config, entry: &str) -> (Vec<&'a Level>, Vec<&'a Le
     (own, twins)
 }
 
+/// One parameter of the solver or the node (not of a task entry): its descriptor, how its value
+/// is read from a validated [`Config`], and how a checked value is written into the YAML copy
+/// (or the node settings that have no YAML key). The one place a global parameter is named.
+struct Global {
+    name: &'static str,
+    description: &'static str,
+    range: Option<Range>,
+    /// Allowed values beyond the range, as `ros2 param describe` shows them.
+    constraints: &'static str,
+    /// Acts at start only (threads, memory, topics, the clock).
+    read_only: bool,
+    get: fn(&Config) -> Value,
+    set: Setter,
+}
+
+/// Writes a checked value into the YAML copy, or into the node settings that have no YAML key.
+type Setter = fn(&mut RawConfig, &mut super::NodeConfig, &Value) -> Result<(), String>;
+
+/// A checked number (integers were made doubles by [`coerce`]).
+fn num(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+/// A checked string.
+fn text(v: &Value) -> Result<String, String> {
+    match v {
+        Value::String(s) => Ok(s.clone()),
+        other => Err(format!("must be a string, not {}", other.kind().name())),
+    }
+}
+
+/// A checked bool.
+fn flag(v: &Value) -> Result<bool, String> {
+    match v {
+        Value::Bool(b) => Ok(*b),
+        other => Err(format!("must be a bool, not {}", other.kind().name())),
+    }
+}
+
+/// Fixed by the configuration file: refused while running (read-only), and at start too.
+fn fixed_by_file(_: &mut RawConfig, _: &mut super::NodeConfig, _: &Value) -> Result<(), String> {
+    Err("is fixed by the configuration file's node: section".into())
+}
+
+const fn global(
+    name: &'static str,
+    description: &'static str,
+    range: Option<Range>,
+    get: fn(&Config) -> Value,
+    set: Setter,
+) -> Global {
+    Global {
+        name,
+        description,
+        range,
+        constraints: "",
+        read_only: false,
+        get,
+        set,
+    }
+}
+
+impl Global {
+    const fn constrained(mut self, constraints: &'static str) -> Self {
+        self.constraints = constraints;
+        self
+    }
+
+    const fn read_only(mut self) -> Self {
+        self.read_only = true;
+        self
+    }
+
+    fn parameter(&self, cfg: &Config) -> Parameter {
+        let mut p = param(self.name, (self.get)(cfg), self.description, self.range);
+        p.descriptor.constraints = self.constraints.to_string();
+        p.descriptor.read_only = self.read_only;
+        p
+    }
+}
+
+/// The solver's and the node's parameters, in the order `list_parameters` gives them.
+const GLOBALS: &[Global] = &[
+    global(
+        "rate_hz",
+        "control loop rate [Hz]; the Jaco² driver needs 100",
+        Some(Range::Double(1.0, 10_000.0)),
+        |c| Value::Double(c.timing.rate_hz),
+        |r, _, v| {
+            r.solver.rate_hz = num(v);
+            Ok(())
+        },
+    )
+    .constrained("at least the largest gain"),
+    global(
+        "composition",
+        "how levels are composed: nsb (the paper's eq. 8) or recursive",
+        None,
+        |c| Value::String(c.params.composition.name().into()),
+        |r, _, v| {
+            r.solver.composition = text(v)?;
+            Ok(())
+        },
+    )
+    .constrained("one of: nsb, recursive"),
+    global(
+        "compensate_under_safety",
+        "an equality task under an active safety task compensates what it does along it (NSB); false: the paper's eq. 8",
+        None,
+        |c| Value::Bool(c.params.compensate_under_safety),
+        |r, _, v| {
+            r.solver.compensate_under_safety = flag(v)?;
+            Ok(())
+        },
+    ),
+    global(
+        "damping",
+        "λ_max of the damped inverse",
+        Some(Range::Double(0.0, 1.0)),
+        |c| Value::Double(c.params.damping.max),
+        |r, _, v| {
+            r.solver.damping = num(v);
+            Ok(())
+        },
+    ),
+    global(
+        "singular_value_threshold",
+        "ε: damping starts when the smallest singular value falls below it",
+        Some(Range::Double(0.0, 1.0)),
+        |c| Value::Double(c.params.damping.threshold),
+        |r, _, v| {
+            r.solver.singular_value_threshold = num(v);
+            Ok(())
+        },
+    ),
+    global(
+        "max_in_band",
+        "set-based tasks in their activation band searched per step (2^k modes)",
+        Some(Range::Integer(0, 8)),
+        |c| Value::Integer(c.params.max_in_band as i64),
+        |r, _, v| {
+            r.solver.max_in_band = num(v) as usize;
+            Ok(())
+        },
+    ),
+    global(
+        "state_timeout_ms",
+        "joint-state watchdog [ms]: older states give zero commands",
+        Some(Range::Double(1.0, 60_000.0)),
+        |c| Value::Double(c.timing.state_timeout_ms),
+        |r, _, v| {
+            r.solver.state_timeout_ms = num(v);
+            Ok(())
+        },
+    ),
+    global(
+        "switch_blend_s",
+        "a live hierarchy change blends the old and new commands over this time [s]",
+        Some(Range::Double(0.0, 10.0)),
+        |c| Value::Double(c.node.switch_blend_s),
+        |r, _, v| {
+            r.node.switch_blend_s = Some(num(v));
+            Ok(())
+        },
+    ),
+    global(
+        "incoming_command_timeout",
+        "a twist or joint jog older than this stops driving: the reference decelerates to rest and holds [s]",
+        Some(Range::Double(0.001, 60.0)),
+        |c| Value::Double(c.node.incoming_command_timeout_s),
+        |r, _, v| {
+            r.node.incoming_command_timeout = Some(num(v));
+            Ok(())
+        },
+    ),
+    global(
+        "idle_null_space",
+        "what the twins do while nothing drives: hold (come to rest and stay) or optimize (move in the null space at up to idle_null_space_speed)",
+        None,
+        |c| Value::String(c.node.idle_null_space.name().into()),
+        |r, _, v| {
+            r.node.idle_null_space = Some(text(v)?);
+            Ok(())
+        },
+    )
+    .constrained("one of: hold, optimize"),
+    global(
+        "idle_null_space_speed",
+        "with idle_null_space optimize: the largest joint speed of an idle arm's null-space motion [rad/s]",
+        Some(Range::Double(1e-3, 10.0)),
+        |c| Value::Double(c.node.idle_null_space.speed()),
+        |r, _, v| {
+            r.node.idle_null_space_speed = Some(num(v));
+            Ok(())
+        },
+    ),
+    global(
+        "max_joint_acceleration",
+        "largest change of each joint's command per second, chain order [rad/s²]; empty: no limit",
+        Some(Range::Double(1e-3, 1e4)),
+        |c| Value::DoubleArray(c.node.max_joint_acceleration.clone().unwrap_or_default()),
+        |r, _, v| match v {
+            Value::DoubleArray(a) => {
+                r.node.max_joint_acceleration = (!a.is_empty()).then(|| a.clone());
+                Ok(())
+            }
+            other => Err(format!("must be a double array, not {}", other.kind().name())),
+        },
+    ),
+    global(
+        "goal_position_tolerance",
+        "a waypoint is reached when the tip is this close to it [m]",
+        Some(Range::Double(0.0, 1.0)),
+        |c| Value::Double(c.node.goal.position_tolerance),
+        |r, _, v| {
+            r.node.goal_position_tolerance = Some(num(v));
+            Ok(())
+        },
+    ),
+    global(
+        "goal_orientation_tolerance",
+        "... and this close to its orientation, if it gave one [rad]",
+        Some(Range::Double(0.0, 3.2)),
+        |c| Value::Double(c.node.goal.orientation_tolerance),
+        |r, _, v| {
+            r.node.goal_orientation_tolerance = Some(num(v));
+            Ok(())
+        },
+    ),
+    global(
+        "goal_stall_s",
+        "goal_blocked: a set-based task active and no progress over this time [s]",
+        Some(Range::Double(0.0, 600.0)),
+        |c| Value::Double(c.node.goal.stall_s),
+        |r, _, v| {
+            r.node.goal_stall_s = Some(num(v));
+            Ok(())
+        },
+    ),
+    global(
+        "goal_time_tolerance",
+        "goal_timeout: the tip not there this long after the reference arrived [s]",
+        Some(Range::Double(0.0, 3600.0)),
+        |c| Value::Double(c.node.goal.time_tolerance),
+        |r, _, v| {
+            r.node.goal_time_tolerance = Some(num(v));
+            Ok(())
+        },
+    ),
+    global(
+        "on_goal_failure",
+        "after goal_blocked or goal_timeout: hold (keep the pose and the queue), skip (next waypoint), clear (drop the queue)",
+        None,
+        |c| Value::String(c.node.goal.on_failure.name().into()),
+        |r, _, v| {
+            r.node.on_goal_failure = Some(text(v)?);
+            Ok(())
+        },
+    )
+    .constrained("one of: hold, skip, clear"),
+    global(
+        "max_linear_speed",
+        "waypoint trajectories: largest tip speed [m/s]",
+        Some(Range::Double(0.0, 10.0)),
+        |c| Value::Double(c.node.limits.linear_speed),
+        |r, _, v| {
+            r.node.max_linear_speed = Some(num(v));
+            Ok(())
+        },
+    ),
+    global(
+        "max_angular_speed",
+        "waypoint trajectories: largest tip angular speed [rad/s]",
+        Some(Range::Double(0.0, 10.0)),
+        |c| Value::Double(c.node.limits.angular_speed),
+        |r, _, v| {
+            r.node.max_angular_speed = Some(num(v));
+            Ok(())
+        },
+    ),
+    global(
+        "max_linear_acceleration",
+        "waypoint trajectories: largest tip acceleration [m/s²]",
+        Some(Range::Double(0.0, 100.0)),
+        |c| Value::Double(c.node.limits.linear_acceleration),
+        |r, _, v| {
+            r.node.max_linear_acceleration = Some(num(v));
+            Ok(())
+        },
+    ),
+    global(
+        "max_angular_acceleration",
+        "waypoint trajectories: largest tip angular acceleration [rad/s²]",
+        Some(Range::Double(0.0, 100.0)),
+        |c| Value::Double(c.node.limits.angular_acceleration),
+        |r, _, v| {
+            r.node.max_angular_acceleration = Some(num(v));
+            Ok(())
+        },
+    ),
+    // Applied first, by `with_parameters` itself: the other changes go on top of the new file.
+    global(
+        "hierarchy",
+        "the configuration file in use; setting it switches to that file's solver: and hierarchy:",
+        None,
+        |c| Value::String(c.source.clone()),
+        |_, _, _| Ok(()),
+    )
+    .constrained("a readable configuration file for the same chain (base, tip and joints)"),
+    global(
+        "use_sim_time",
+        "follow /clock (rosgraph_msgs/Clock) instead of the wall clock",
+        None,
+        |c| Value::Bool(c.node.use_sim_time),
+        |_, n, v| {
+            n.use_sim_time = flag(v)?;
+            Ok(())
+        },
+    )
+    .read_only(),
+    global(
+        "thread_priority",
+        "SCHED_FIFO priority of the control and publisher threads; 0: normal scheduling",
+        Some(Range::Integer(0, 99)),
+        |c| Value::Integer(c.node.thread_priority.into()),
+        |r, _, v| {
+            r.node.thread_priority = Some(num(v) as i64);
+            Ok(())
+        },
+    )
+    .read_only(),
+    global(
+        "lock_memory",
+        "lock the node's memory (mlockall) at start",
+        None,
+        |c| Value::Bool(c.node.lock_memory),
+        |r, _, v| {
+            r.node.lock_memory = Some(flag(v)?);
+            Ok(())
+        },
+    )
+    .read_only(),
+    global(
+        "joint_states_topic",
+        "where joint states are read",
+        None,
+        |c| Value::String(c.node.topic(&c.node.joint_states_topic)),
+        fixed_by_file,
+    )
+    .read_only(),
+    global(
+        "command_topic",
+        "where commands are published",
+        None,
+        |c| Value::String(c.node.topic(&c.node.command_topic)),
+        fixed_by_file,
+    )
+    .read_only(),
+    global(
+        "output",
+        "the command's message type",
+        None,
+        |c| Value::String(c.node.output.name().into()),
+        set_output,
+    )
+    .read_only(),
+];
+
+/// `output` at start (read-only while running): the adapter, and its own topic unless the
+/// file chose another.
+fn set_output(_: &mut RawConfig, node: &mut super::NodeConfig, v: &Value) -> Result<(), String> {
+    let next = super::OutputAdapter::from_name(&text(v)?).map_err(|e| e.to_string())?;
+    if next == super::OutputAdapter::KinovaJointVelocity && node.command_joints.len() != 7 {
+        return Err(format!(
+            "kinova_joint_velocity carries exactly 7 joints; the configuration commands {}",
+            node.command_joints.len()
+        ));
+    }
+    if node.command_topic == node.output.default_topic() {
+        node.command_topic = next.default_topic().into();
+    }
+    node.output = next;
+    Ok(())
+}
+
 impl Config {
     /// Every parameter with its descriptor and current value, in a stable order.
     pub fn parameters(&self) -> Vec<Parameter> {
-        let s = &self.params;
-        let t = &self.timing;
-        let lim = &self.node.limits;
-        let mut out = vec![
-            with_constraints(
-                param(
-                    "rate_hz",
-                    Value::Double(t.rate_hz),
-                    "control loop rate [Hz]; the Jaco² driver needs 100",
-                    Some(Range::Double(1.0, 10_000.0)),
-                ),
-                "at least the largest gain",
-            ),
-            with_constraints(
-                param(
-                    "composition",
-                    Value::String(s.composition.name().to_string()),
-                    "how levels are composed: nsb (the paper's eq. 8) or recursive",
-                    None,
-                ),
-                "one of: nsb, recursive",
-            ),
-            param(
-                "compensate_under_safety",
-                Value::Bool(s.compensate_under_safety),
-                "an equality task under an active safety task compensates what it does along it (NSB); false: the paper's eq. 8",
-                None,
-            ),
-            param(
-                "damping",
-                Value::Double(s.damping.max),
-                "λ_max of the damped inverse",
-                Some(Range::Double(0.0, 1.0)),
-            ),
-            param(
-                "singular_value_threshold",
-                Value::Double(s.damping.threshold),
-                "ε: damping starts when the smallest singular value falls below it",
-                Some(Range::Double(0.0, 1.0)),
-            ),
-            param(
-                "max_in_band",
-                Value::Integer(s.max_in_band as i64),
-                "set-based tasks in their activation band searched per step (2^k modes)",
-                Some(Range::Integer(0, 8)),
-            ),
-            param(
-                "state_timeout_ms",
-                Value::Double(t.state_timeout_ms),
-                "joint-state watchdog [ms]: older states give zero commands",
-                Some(Range::Double(1.0, 60_000.0)),
-            ),
-            param(
-                "switch_blend_s",
-                Value::Double(self.node.switch_blend_s),
-                "a live hierarchy change blends the old and new commands over this time [s]",
-                Some(Range::Double(0.0, 10.0)),
-            ),
-            param(
-                "incoming_command_timeout",
-                Value::Double(self.node.incoming_command_timeout_s),
-                "a twist or joint jog older than this stops driving: the reference decelerates to rest and holds [s]",
-                Some(Range::Double(0.001, 60.0)),
-            ),
-            with_constraints(
-                param(
-                    "idle_null_space",
-                    Value::String(self.node.idle_null_space.name().to_string()),
-                    "what the twins do while nothing drives: hold (come to rest and stay) or optimize (move in the null space at up to idle_null_space_speed)",
-                    None,
-                ),
-                "one of: hold, optimize",
-            ),
-            param(
-                "idle_null_space_speed",
-                Value::Double(self.node.idle_null_space.speed()),
-                "with idle_null_space optimize: the largest joint speed of an idle arm's null-space motion [rad/s]",
-                Some(Range::Double(1e-3, 10.0)),
-            ),
-            param(
-                "max_joint_acceleration",
-                Value::DoubleArray(self.node.max_joint_acceleration.clone().unwrap_or_default()),
-                "largest change of each joint's command per second, chain order [rad/s²]; empty: no limit",
-                Some(Range::Double(1e-3, 1e4)),
-            ),
-            param(
-                "goal_position_tolerance",
-                Value::Double(self.node.goal.position_tolerance),
-                "a waypoint is reached when the tip is this close to it [m]",
-                Some(Range::Double(0.0, 1.0)),
-            ),
-            param(
-                "goal_orientation_tolerance",
-                Value::Double(self.node.goal.orientation_tolerance),
-                "... and this close to its orientation, if it gave one [rad]",
-                Some(Range::Double(0.0, 3.2)),
-            ),
-            param(
-                "goal_stall_s",
-                Value::Double(self.node.goal.stall_s),
-                "goal_blocked: a set-based task active and no progress over this time [s]",
-                Some(Range::Double(0.0, 600.0)),
-            ),
-            param(
-                "goal_time_tolerance",
-                Value::Double(self.node.goal.time_tolerance),
-                "goal_timeout: the tip not there this long after the reference arrived [s]",
-                Some(Range::Double(0.0, 3600.0)),
-            ),
-            with_constraints(
-                param(
-                    "on_goal_failure",
-                    Value::String(self.node.goal.on_failure.name().to_string()),
-                    "after goal_blocked or goal_timeout: hold (keep the pose and the queue), skip (next waypoint), clear (drop the queue)",
-                    None,
-                ),
-                "one of: hold, skip, clear",
-            ),
-            param(
-                "max_linear_speed",
-                Value::Double(lim.linear_speed),
-                "waypoint trajectories: largest tip speed [m/s]",
-                Some(Range::Double(0.0, 10.0)),
-            ),
-            param(
-                "max_angular_speed",
-                Value::Double(lim.angular_speed),
-                "waypoint trajectories: largest tip angular speed [rad/s]",
-                Some(Range::Double(0.0, 10.0)),
-            ),
-            param(
-                "max_linear_acceleration",
-                Value::Double(lim.linear_acceleration),
-                "waypoint trajectories: largest tip acceleration [m/s²]",
-                Some(Range::Double(0.0, 100.0)),
-            ),
-            param(
-                "max_angular_acceleration",
-                Value::Double(lim.angular_acceleration),
-                "waypoint trajectories: largest tip angular acceleration [rad/s²]",
-                Some(Range::Double(0.0, 100.0)),
-            ),
-            with_constraints(
-                param(
-                    "hierarchy",
-                    Value::String(self.source.clone()),
-                    "the configuration file in use; setting it switches to that file's solver: and hierarchy:",
-                    None,
-                ),
-                "a readable configuration file for the same chain (base, tip and joints)",
-            ),
-            read_only(param(
-                "use_sim_time",
-                Value::Bool(self.node.use_sim_time),
-                "follow /clock (rosgraph_msgs/Clock) instead of the wall clock",
-                None,
-            )),
-            read_only(param(
-                "thread_priority",
-                Value::Integer(self.node.thread_priority.into()),
-                "SCHED_FIFO priority of the control and publisher threads; 0: normal scheduling",
-                Some(Range::Integer(0, 99)),
-            )),
-            read_only(param(
-                "lock_memory",
-                Value::Bool(self.node.lock_memory),
-                "lock the node's memory (mlockall) at start",
-                None,
-            )),
-            read_only(param(
-                "joint_states_topic",
-                Value::String(self.node.topic(&self.node.joint_states_topic)),
-                "where joint states are read",
-                None,
-            )),
-            read_only(param(
-                "command_topic",
-                Value::String(self.node.topic(&self.node.command_topic)),
-                "where commands are published",
-                None,
-            )),
-            read_only(param(
-                "output",
-                Value::String(self.node.output.name().to_string()),
-                "the command's message type",
-                None,
-            )),
-        ];
+        let mut out: Vec<Parameter> = GLOBALS.iter().map(|g| g.parameter(self)).collect();
         for (j, joint) in self.model.joints.iter().enumerate() {
             let urdf = self.origin.urdf_model.joints[j].velocity_limit;
             out.push(param(
@@ -817,102 +1015,27 @@ fn apply(
     name: &str,
     v: &Value,
 ) -> Result<(), String> {
-    let num = v.as_f64().unwrap_or(f64::NAN);
-    match name {
-        "rate_hz" => raw.solver.rate_hz = num,
-        "composition" => {
-            if let Value::String(s) = v {
-                raw.solver.composition = s.clone();
-            }
-        }
-        "compensate_under_safety" => {
-            if let Value::Bool(b) = v {
-                raw.solver.compensate_under_safety = *b;
-            }
-        }
-        "damping" => raw.solver.damping = num,
-        "singular_value_threshold" => raw.solver.singular_value_threshold = num,
-        "max_in_band" => raw.solver.max_in_band = num as usize,
-        "state_timeout_ms" => raw.solver.state_timeout_ms = num,
-        "switch_blend_s" => raw.node.switch_blend_s = Some(num),
-        "incoming_command_timeout" => raw.node.incoming_command_timeout = Some(num),
-        "idle_null_space" => {
-            if let Value::String(s) = v {
-                raw.node.idle_null_space = Some(s.clone());
-            }
-        }
-        "idle_null_space_speed" => raw.node.idle_null_space_speed = Some(num),
-        "max_joint_acceleration" => {
-            if let Value::DoubleArray(a) = v {
-                raw.node.max_joint_acceleration = (!a.is_empty()).then(|| a.clone());
-            }
-        }
-        "goal_position_tolerance" => raw.node.goal_position_tolerance = Some(num),
-        "goal_orientation_tolerance" => raw.node.goal_orientation_tolerance = Some(num),
-        "goal_stall_s" => raw.node.goal_stall_s = Some(num),
-        "goal_time_tolerance" => raw.node.goal_time_tolerance = Some(num),
-        "on_goal_failure" => {
-            if let Value::String(s) = v {
-                raw.node.on_goal_failure = Some(s.clone());
-            }
-        }
-        "max_linear_speed" => raw.node.max_linear_speed = Some(num),
-        "max_angular_speed" => raw.node.max_angular_speed = Some(num),
-        "max_linear_acceleration" => raw.node.max_linear_acceleration = Some(num),
-        "max_angular_acceleration" => raw.node.max_angular_acceleration = Some(num),
-        "use_sim_time" => {
-            if let Value::Bool(b) = v {
-                node.use_sim_time = *b;
-            }
-        }
-        "thread_priority" => raw.node.thread_priority = Some(num as i64),
-        "lock_memory" => {
-            if let Value::Bool(b) = v {
-                raw.node.lock_memory = Some(*b);
-            }
-        }
-        // Read-only while running (refused before this): here only at start.
-        "output" => {
-            let Value::String(name) = v else {
-                return Err("must be a string".into());
-            };
-            let next = super::OutputAdapter::from_name(name)?;
-            if next == super::OutputAdapter::KinovaJointVelocity && node.command_joints.len() != 7 {
-                return Err(format!(
-                    "kinova_joint_velocity carries exactly 7 joints; the configuration commands {}",
-                    node.command_joints.len()
-                ));
-            }
-            // The adapter's own topic, unless the file chose another.
-            if node.command_topic == node.output.default_topic() {
-                node.command_topic = next.default_topic().into();
-            }
-            node.output = next;
-        }
-        "joint_states_topic" | "command_topic" => {
-            return Err("is fixed by the configuration file's node: section".into())
-        }
-        other => {
-            if let Some(joint) = other.strip_prefix("velocity_limits.") {
-                // > 0 is checked with the other robot overrides when the YAML is validated.
-                raw.robot.velocity_limits.insert(joint.to_string(), num);
-            } else if let Some(rest) = other.strip_prefix("tasks.") {
-                let (entry, field) = rest
-                    .rsplit_once('.')
-                    .ok_or("not a tasks.<entry>.<field> name")?;
-                let level = raw
-                    .hierarchy
-                    .iter_mut()
-                    .find(|s| s.value.name() == entry)
-                    .map(|s| &mut s.value)
-                    .ok_or_else(|| format!("no task entry {entry:?}"))?;
-                task_field(level, field, v)?;
-            } else {
-                return Err("unknown parameter".into());
-            }
-        }
+    if let Some(g) = GLOBALS.iter().find(|g| g.name == name) {
+        return (g.set)(raw, node, v);
     }
-    Ok(())
+    if let Some(joint) = name.strip_prefix("velocity_limits.") {
+        // > 0 is checked with the other robot overrides when the YAML is validated.
+        raw.robot.velocity_limits.insert(joint.to_string(), num(v));
+        return Ok(());
+    }
+    let Some(rest) = name.strip_prefix("tasks.") else {
+        return Err("unknown parameter".into());
+    };
+    let (entry, field) = rest
+        .rsplit_once('.')
+        .ok_or("not a tasks.<entry>.<field> name")?;
+    let level = raw
+        .hierarchy
+        .iter_mut()
+        .find(|s| s.value.name() == entry)
+        .map(|s| &mut s.value)
+        .ok_or_else(|| format!("no task entry {entry:?}"))?;
+    task_field(level, field, v)
 }
 
 fn task_field(l: &mut RawLevel, field: &str, v: &Value) -> Result<(), String> {
