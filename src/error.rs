@@ -155,6 +155,17 @@ pub enum Error {
     },
 }
 
+/// A name that is none of those allowed (an output adapter, a goal-failure policy, an idle
+/// mode): the name given and the allowed ones.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{given:?}: allowed values are {allowed}")]
+pub struct NotAllowed {
+    /// The name given.
+    pub given: String,
+    /// The allowed names, as a person reads them.
+    pub allowed: String,
+}
+
 /// Result alias for setup code.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 

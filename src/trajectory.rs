@@ -184,11 +184,14 @@ impl OnGoalFailure {
     ///
     /// # Errors
     /// The allowed names.
-    pub fn from_name(name: &str) -> Result<Self, String> {
+    pub fn from_name(name: &str) -> Result<Self, crate::error::NotAllowed> {
         Self::ALL
             .into_iter()
             .find(|v| v.name() == name)
-            .ok_or_else(|| format!("{name:?}: allowed values are hold, skip, clear"))
+            .ok_or_else(|| crate::error::NotAllowed {
+                given: name.to_string(),
+                allowed: "hold, skip, clear".into(),
+            })
     }
 }
 

@@ -122,7 +122,7 @@ impl OutputAdapter {
     ///
     /// # Errors
     /// The allowed values, naming the one given.
-    pub fn from_name(name: &str) -> Result<Self, String> {
+    pub fn from_name(name: &str) -> Result<Self, crate::error::NotAllowed> {
         Self::ALL
             .iter()
             .find(|(a, _)| a.name() == name)
@@ -132,7 +132,10 @@ impl OutputAdapter {
                     .iter()
                     .map(|(a, what)| format!("{} ({what})", a.name()))
                     .collect();
-                format!("{name:?}: allowed values are {}", allowed.join(", "))
+                crate::error::NotAllowed {
+                    given: name.to_string(),
+                    allowed: allowed.join(", "),
+                }
             })
     }
 
@@ -249,11 +252,14 @@ impl IdleNullSpace {
     ///
     /// # Errors
     /// The allowed names.
-    pub fn from_name(name: &str, speed: f64) -> Result<Self, String> {
+    pub fn from_name(name: &str, speed: f64) -> Result<Self, crate::error::NotAllowed> {
         match name {
             "hold" => Ok(IdleNullSpace::Hold),
             "optimize" => Ok(IdleNullSpace::Optimize { speed }),
-            _ => Err(format!("{name:?}: allowed values are hold, optimize")),
+            _ => Err(crate::error::NotAllowed {
+                given: name.to_string(),
+                allowed: "hold, optimize".into(),
+            }),
         }
     }
 
