@@ -35,7 +35,7 @@ impl RosArgs {
         let mut files = Vec::new();
         let mut cli_params = Vec::new();
         let mut i = 0;
-        let bad = |m: String| RosError::Invalid(format!("--ros-args: {m}"));
+        let bad = |m: String| RosError::invalid("--ros-args", m);
         let value = |i: usize, flag: &str| -> Result<String, RosError> {
             args.get(i + 1)
                 .cloned()
@@ -107,7 +107,7 @@ impl RosArgs {
 
 fn params_file(path: &str, node: &str) -> Result<Vec<(String, ParamValue)>, RosError> {
     let text = std::fs::read_to_string(path)
-        .map_err(|e| RosError::Invalid(format!("--params-file {path}: {e}")))?;
+        .map_err(|e| RosError::invalid(format!("--params-file {path}"), e.to_string()))?;
     params_text(&text, path, node)
 }
 
@@ -122,16 +122,17 @@ pub fn params_text(
     node: &str,
 ) -> Result<Vec<(String, ParamValue)>, RosError> {
     let doc: serde_json::Value = serde_saphyr::from_str(text).map_err(|e| {
-        RosError::Invalid(format!(
-            "--params-file {path}: {}",
-            e.to_string().lines().next().unwrap_or("")
-        ))
+        RosError::invalid(
+            format!("--params-file {path}"),
+            e.to_string().lines().next().unwrap_or(""),
+        )
     })?;
     let mut out = Vec::new();
     let Some(map) = doc.as_object() else {
-        return Err(RosError::Invalid(format!(
-            "--params-file {path}: expected `node_name: ros__parameters: {{...}}`"
-        )));
+        return Err(RosError::invalid(
+            format!("--params-file {path}"),
+            "expected `node_name: ros__parameters: {...}`",
+        ));
     };
     for (key, section) in map {
         let k = key.trim_start_matches('/');
@@ -139,9 +140,10 @@ pub fn params_text(
             continue;
         }
         let Some(params) = section.get("ros__parameters") else {
-            return Err(RosError::Invalid(format!(
-                "--params-file {path}: {key:?} has no ros__parameters"
-            )));
+            return Err(RosError::invalid(
+                format!("--params-file {path}"),
+                format!("{key:?} has no ros__parameters"),
+            ));
         };
         flatten("", params, &mut out);
     }
@@ -184,13 +186,15 @@ fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, ParamValu
 /// (the same path as `set_parameters` on the running node, but read-only ones are allowed).
 ///
 /// # Errors
-/// [`RosError::Invalid`] naming the argument or parameter, its value and what is allowed.
+/// [`RosError::Invalid`] naming the argument, its value and what is allowed; [`RosError::Param`]
+/// for a parameter refused.
 pub fn apply(cfg: &mut crate::config::Config, args: &RosArgs) -> Result<(), RosError> {
     if let Some(n) = &args.node_name {
         if n.is_empty() || !n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-            return Err(RosError::Invalid(format!(
-                "__node:={n:?}: a node name is letters, digits and _"
-            )));
+            return Err(RosError::invalid(
+                format!("__node:={n:?}"),
+                "a node name is letters, digits and _",
+            ));
         }
         cfg.node.name = n.clone();
     }
@@ -209,9 +213,7 @@ pub fn apply(cfg: &mut crate::config::Config, args: &RosArgs) -> Result<(), RosE
         cfg.node.log_level = level.clone();
     }
     if !args.params.is_empty() {
-        *cfg = cfg
-            .with_parameters(&args.params, crate::config::params::Phase::Start)
-            .map_err(|e| RosError::Invalid(e.to_string()))?;
+        *cfg = cfg.with_parameters(&args.params, crate::config::params::Phase::Start)?;
     }
     Ok(())
 }

@@ -10,7 +10,7 @@ use futures::StreamExt;
 use nalgebra::{Quaternion as NQuaternion, UnitQuaternion};
 
 use super::msg::{JointJog, Pose, TwistStamped};
-use super::node::MAX_JOINTS;
+use super::protocol::MAX_JOINTS;
 use crate::servo::TwistFrame;
 use crate::trajectory::Waypoint;
 
@@ -46,28 +46,104 @@ pub enum Input {
     Cancel,
 }
 
+/// Why an input message is refused, naming the field and its value (the text after `reason=`
+/// on `~/events`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum InputError {
+    /// A frame the input cannot be in.
+    #[error("frame_id {frame_id:?} is {allowed}")]
+    Frame {
+        /// The header's frame_id.
+        frame_id: String,
+        /// The frames it may be in, as a sentence's end.
+        allowed: String,
+    },
+    /// A position that is not three finite numbers.
+    #[error("position {0}")]
+    Position(String),
+    /// A quaternion with a NaN or infinite entry.
+    #[error("orientation {xyzw:?} has the non-finite entry {entry}")]
+    NonFiniteOrientation {
+        /// [x, y, z, w].
+        xyzw: [f64; 4],
+        /// The first bad entry.
+        entry: f64,
+    },
+    /// The zero quaternion, which is no rotation.
+    #[error("orientation {0:?} is the zero quaternion")]
+    ZeroQuaternion([f64; 4]),
+    /// A twist entry that is NaN or infinite.
+    #[error("twist.{field} is {value}: every entry must be finite")]
+    NonFiniteTwist {
+        /// `linear.x` … `angular.z`.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// As many names as velocities, or none.
+    #[error("{names} joint_names and {velocities} velocities: give one velocity per name")]
+    Lengths {
+        /// Names given.
+        names: usize,
+        /// Velocities given.
+        velocities: usize,
+    },
+    /// A jog that names no joint.
+    #[error("no joint_names: name the joints to jog")]
+    NoJoints,
+    /// A name that is not a joint of the chain.
+    #[error("unknown joint {name:?}; the chain's joints are {known}")]
+    UnknownJoint {
+        /// The name given.
+        name: String,
+        /// The chain's joints, in order.
+        known: String,
+    },
+    /// A joint named twice.
+    #[error("joint {0:?} is named twice")]
+    Twice(String),
+    /// A jog velocity that is NaN or infinite.
+    #[error("velocity of {name:?} is {value}: must be finite")]
+    NonFiniteVelocity {
+        /// The joint.
+        name: String,
+        /// Its velocity.
+        value: f64,
+    },
+    /// A pose of a path, by index.
+    #[error("poses[{index}]: {error}")]
+    PathPose {
+        /// Its index in `poses`.
+        index: usize,
+        /// What is wrong with it.
+        error: Box<InputError>,
+    },
+}
+
 /// Validate a goal pose: frame, finite numbers, a non-zero quaternion (normalised).
 ///
 /// # Errors
-/// The reason, naming the field and the value.
-pub fn goal_pose(frame_id: &str, pose: &Pose, base: &str) -> Result<Waypoint, String> {
+/// [`InputError`] naming the field and the value.
+pub fn goal_pose(frame_id: &str, pose: &Pose, base: &str) -> Result<Waypoint, InputError> {
     let frame = frame_id.trim_start_matches('/');
     if !(frame.is_empty() || frame == base) {
-        return Err(format!(
-            "frame_id {frame_id:?} is not the chain's base link {base:?} (or empty)"
-        ));
+        return Err(InputError::Frame {
+            frame_id: frame_id.to_string(),
+            allowed: format!("not the chain's base link {base:?} (or empty)"),
+        });
     }
     let p = pose.position;
     let o = pose.orientation;
-    let position = crate::config::waypoints::position(&[p.x, p.y, p.z])
-        .map_err(|m| format!("position {m}"))?;
-    let q = [o.x, o.y, o.z, o.w];
-    if let Some(v) = q.iter().find(|v| !v.is_finite()) {
-        return Err(format!("orientation {q:?} has the non-finite entry {v}"));
+    let position =
+        crate::config::waypoints::position(&[p.x, p.y, p.z]).map_err(InputError::Position)?;
+    let xyzw = [o.x, o.y, o.z, o.w];
+    if let Some(&entry) = xyzw.iter().find(|v| !v.is_finite()) {
+        return Err(InputError::NonFiniteOrientation { xyzw, entry });
     }
     let quat = NQuaternion::new(o.w, o.x, o.y, o.z);
     if quat.norm() < 1e-6 {
-        return Err(format!("orientation {q:?} is the zero quaternion"));
+        return Err(InputError::ZeroQuaternion(xyzw));
     }
     Ok(Waypoint {
         position,
@@ -80,17 +156,18 @@ pub fn goal_pose(frame_id: &str, pose: &Pose, base: &str) -> Result<Waypoint, St
 /// entries.
 ///
 /// # Errors
-/// The reason, naming the field and the value.
-pub fn twist_command(m: &TwistStamped, base: &str, tip: &str) -> Result<Input, String> {
+/// [`InputError`] naming the field and the value.
+pub fn twist_command(m: &TwistStamped, base: &str, tip: &str) -> Result<Input, InputError> {
     let frame_id = m.header.frame_id.as_str();
     let frame = match frame_id.trim_start_matches('/') {
         "" => TwistFrame::Base,
         f if f == base => TwistFrame::Base,
         f if f == tip => TwistFrame::Tip,
         _ => {
-            return Err(format!(
-                "frame_id {frame_id:?} is neither the base link {base:?}, the tip link {tip:?} nor empty"
-            ))
+            return Err(InputError::Frame {
+                frame_id: frame_id.to_string(),
+                allowed: format!("neither the base link {base:?}, the tip link {tip:?} nor empty"),
+            })
         }
     };
     let (l, a) = (m.twist.linear, m.twist.angular);
@@ -103,8 +180,8 @@ pub fn twist_command(m: &TwistStamped, base: &str, tip: &str) -> Result<Input, S
         "angular.y",
         "angular.z",
     ];
-    if let Some((name, v)) = NAMES.iter().zip(&twist).find(|(_, v)| !v.is_finite()) {
-        return Err(format!("twist.{name} is {v}: every entry must be finite"));
+    if let Some((field, &value)) = NAMES.iter().zip(&twist).find(|(_, v)| !v.is_finite()) {
+        return Err(InputError::NonFiniteTwist { field, value });
     }
     Ok(Input::Twist { twist, frame })
 }
@@ -113,17 +190,16 @@ pub fn twist_command(m: &TwistStamped, base: &str, tip: &str) -> Result<Input, S
 /// distinct names, one finite velocity per name.
 ///
 /// # Errors
-/// The reason, naming the joint or the lengths.
-pub fn jog_command(m: &JointJog, index: &HashMap<String, usize>) -> Result<Input, String> {
+/// [`InputError`] naming the joint or the lengths.
+pub fn jog_command(m: &JointJog, index: &HashMap<String, usize>) -> Result<Input, InputError> {
     if m.joint_names.len() != m.velocities.len() {
-        return Err(format!(
-            "{} joint_names and {} velocities: give one velocity per name",
-            m.joint_names.len(),
-            m.velocities.len()
-        ));
+        return Err(InputError::Lengths {
+            names: m.joint_names.len(),
+            velocities: m.velocities.len(),
+        });
     }
     if m.joint_names.is_empty() {
-        return Err("no joint_names: name the joints to jog".into());
+        return Err(InputError::NoJoints);
     }
     let mut velocities = [0.0; MAX_JOINTS];
     let mut seen = [false; MAX_JOINTS];
@@ -132,16 +208,19 @@ pub fn jog_command(m: &JointJog, index: &HashMap<String, usize>) -> Result<Input
             let mut known: Vec<(&String, &usize)> = index.iter().collect();
             known.sort_by_key(|(_, i)| **i);
             let known: Vec<&str> = known.iter().map(|(n, _)| n.as_str()).collect();
-            return Err(format!(
-                "unknown joint {name:?}; the chain's joints are {}",
-                known.join(", ")
-            ));
+            return Err(InputError::UnknownJoint {
+                name: name.clone(),
+                known: known.join(", "),
+            });
         };
         if seen[i] {
-            return Err(format!("joint {name:?} is named twice"));
+            return Err(InputError::Twice(name.clone()));
         }
         if !v.is_finite() {
-            return Err(format!("velocity of {name:?} is {v}: must be finite"));
+            return Err(InputError::NonFiniteVelocity {
+                name: name.clone(),
+                value: *v,
+            });
         }
         seen[i] = true;
         velocities[i] = *v;
@@ -158,7 +237,7 @@ pub(crate) fn spawn_reader<M>(
     refusal: &'static str,
     inputs: SyncSender<Input>,
     refuse: impl Fn(String) + Send + 'static,
-    parse: impl Fn(&M) -> Result<Input, String> + Send + 'static,
+    parse: impl Fn(&M) -> Result<Input, InputError> + Send + 'static,
 ) where
     M: ros2_client::Message + serde::de::DeserializeOwned + Send + Sync + 'static,
 {
@@ -218,8 +297,18 @@ mod tests {
             }
         ));
         let e = twist_command(&twist("base", f64::NAN), "base", "tip").unwrap_err();
+        assert!(matches!(
+            e,
+            InputError::NonFiniteTwist {
+                field: "linear.x",
+                ..
+            }
+        ));
+        let e = e.to_string();
         assert!(e.contains("twist.linear.x is NaN"), "{e}");
-        let e = twist_command(&twist("world", 0.1), "base", "tip").unwrap_err();
+        let e = twist_command(&twist("world", 0.1), "base", "tip")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("\"world\"") && e.contains("\"tip\""), "{e}");
     }
 
@@ -236,12 +325,20 @@ mod tests {
         };
         assert_eq!(&velocities[..2], &[0.0, 0.3]);
         let e = jog_command(&jog(&["j3"], &[0.3]), &index).unwrap_err();
+        assert!(matches!(&e, InputError::UnknownJoint { name, .. } if name == "j3"));
+        let e = e.to_string();
         assert!(e.contains("\"j3\"") && e.contains("j1, j2"), "{e}");
-        let e = jog_command(&jog(&["j1", "j2"], &[0.3]), &index).unwrap_err();
+        let e = jog_command(&jog(&["j1", "j2"], &[0.3]), &index)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("2 joint_names and 1 velocities"), "{e}");
-        let e = jog_command(&jog(&["j1", "j1"], &[0.3, 0.1]), &index).unwrap_err();
+        let e = jog_command(&jog(&["j1", "j1"], &[0.3, 0.1]), &index)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("named twice"), "{e}");
-        let e = jog_command(&jog(&["j1"], &[f64::INFINITY]), &index).unwrap_err();
+        let e = jog_command(&jog(&["j1"], &[f64::INFINITY]), &index)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("inf"), "{e}");
     }
 }

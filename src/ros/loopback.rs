@@ -24,7 +24,7 @@ use ros2_client::{Context, MessageTypeName, QosProfile};
 
 use super::msg::*;
 use super::stats::Histogram;
-use super::{topic_name, RosError};
+use super::{create, topic_name, RosError};
 use crate::config::{Config, OutputAdapter, SplitMix64};
 use crate::sim::{Integrator, IntegratorOptions};
 
@@ -63,10 +63,6 @@ pub struct LoopbackOptions {
     pub sample_on_command: bool,
 }
 
-fn create<T>(r: Result<T, impl std::fmt::Debug>, what: &str) -> Result<T, RosError> {
-    r.map_err(|e| RosError::Create(format!("{what}: {e:?}")))
-}
-
 /// Run the loopback until `shutdown` resolves.
 ///
 /// # Errors
@@ -80,26 +76,33 @@ pub async fn run(
     let model = cfg.model.clone();
     let n = model.dof();
     if !(options.rate_hz > 0.0 && options.rate_hz.is_finite()) {
-        return Err(RosError::Invalid(format!(
-            "loopback rate {} Hz: must be > 0",
-            options.rate_hz
-        )));
+        return Err(RosError::invalid(
+            format!("loopback rate {} Hz", options.rate_hz),
+            "must be > 0",
+        ));
     }
     if !(0.0..=1.0).contains(&options.drop_fraction)
         || options.latency_ms.is_nan()
         || options.latency_ms < 0.0
     {
-        return Err(RosError::Invalid(
-            "drop fraction must be in [0, 1] and latency ≥ 0 ms".into(),
+        return Err(RosError::invalid(
+            format!(
+                "drop fraction {} and latency {} ms",
+                options.drop_fraction, options.latency_ms
+            ),
+            "the fraction must be in [0, 1] and the latency ≥ 0 ms",
         ));
     }
     if options.sample_on_command
         && (options.hold != Hold::LastCommand || cfg.node.output == OutputAdapter::JointTrajectory)
     {
-        return Err(RosError::Invalid(format!(
-            "sample on command holds each velocity command until the next: not with {:?} and output {:?}",
-            options.hold, cfg.node.output
-        )));
+        return Err(RosError::invalid(
+            format!(
+                "--sample-on-command with {:?} and output {:?}",
+                options.hold, cfg.node.output
+            ),
+            "sample on command holds each velocity command until the next: hold the last command, on a velocity output",
+        ));
     }
     let mut arm = Integrator::new(
         &model,
@@ -107,7 +110,7 @@ pub async fn run(
         &options.initial_q,
         IntegratorOptions::default(),
     )
-    .map_err(|m| RosError::Invalid(format!("initial q: {m}")))?;
+    .map_err(|m| RosError::invalid("initial q", m.to_string()))?;
 
     let mut node = super::spawn_node(&context, &cfg.node.namespace, "setik_loopback", false)?;
     let reliable = QosProfile::publisher_default();

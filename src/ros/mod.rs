@@ -7,12 +7,14 @@
 //!   for a copy of n floats; the control thread only `try_lock`s it, so it never waits); goals,
 //!   servo commands and pause/resume/cancel, parsed and validated by one generic reader
 //!   ([`inputs`]), into a channel;
-//! - the **control thread** sleeps to absolute deadlines (tokio's timer works in 1 ms steps),
-//!   runs one [`Controller::tick`](crate::controller::Controller::tick) and hands the command, a
-//!   fixed-size value, to a bounded channel: nothing in it allocates per cycle;
+//! - the **control thread** ([`control`]) sleeps to absolute deadlines (tokio's timer works in
+//!   1 ms steps), runs one [`Controller::tick`](crate::controller::Controller::tick) and hands
+//!   the command, a fixed-size value, to a bounded channel: nothing in it allocates per cycle;
 //! - the **publisher thread** ([`publishers`]) turns that into the adapter's message and
 //!   publishes it (messages own `Vec`s, so publishing allocates: that is why it is not the
 //!   control thread), with the diagnostics, events and markers.
+//!
+//! What the threads hand each other is one file, [`protocol`], which imports none of them.
 //!
 //! ros2-client gaps worked around here: `Context::new()` always uses domain 0 and ignores
 //! `ROS_DOMAIN_ID`, `ROS_LOCALHOST_ONLY` and `ROS_AUTOMATIC_DISCOVERY_RANGE`, so [`context`]
@@ -20,6 +22,7 @@
 //! so [`params`] replaces them.
 
 pub mod args;
+mod control;
 pub mod fault;
 pub mod inputs;
 pub mod loopback;
@@ -30,6 +33,7 @@ pub mod pacer;
 pub mod panic_stop;
 pub mod param_state;
 pub mod params;
+mod protocol;
 pub mod publishers;
 pub mod realtime;
 pub mod stats;
@@ -43,12 +47,55 @@ use ros2_client::Context;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum RosError {
-    /// DDS or ROS entity creation failed.
-    #[error("ROS 2: {0}")]
-    Create(String),
-    /// Bad environment or arguments.
-    #[error("{0}")]
-    Invalid(String),
+    /// ros2-client, RustDDS or the operating system could not make something the node needs
+    /// (a participant, node, topic, reader, writer, service or thread).
+    #[error("ROS 2: {what}: {cause}")]
+    Create {
+        /// What it was for.
+        what: String,
+        /// What the library or the OS said.
+        cause: String,
+    },
+    /// An argument, environment variable, name or setting the shell refuses.
+    #[error("{what}: {reason}")]
+    Invalid {
+        /// The thing refused and its value, as given (`ROS_DOMAIN_ID="x"`, `--ros-args`).
+        what: String,
+        /// Why, and what is allowed.
+        reason: String,
+    },
+    /// A parameter given at start (`-p`, `--params-file`) refused.
+    #[error(transparent)]
+    Param(#[from] crate::config::params::ParamError),
+    /// The controller refused the configuration.
+    #[error(transparent)]
+    Controller(#[from] crate::Error),
+    /// The control thread ended without the recording asked for.
+    #[error("the control thread ended without its recording")]
+    NoRecording,
+}
+
+impl RosError {
+    /// [`RosError::Create`].
+    pub(crate) fn create(what: impl Into<String>, cause: impl Into<String>) -> Self {
+        Self::Create {
+            what: what.into(),
+            cause: cause.into(),
+        }
+    }
+
+    /// [`RosError::Invalid`].
+    pub(crate) fn invalid(what: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::Invalid {
+            what: what.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// An entity ros2-client made, or why it could not, naming `what` it was for.
+pub(crate) fn create<T>(r: Result<T, impl std::fmt::Debug>, what: &str) -> Result<T, RosError> {
+    r.map_err(|e| RosError::create(what, format!("{e:?}")))
 }
 
 /// How far discovery reaches (`ROS_AUTOMATIC_DISCOVERY_RANGE`, Jazzy; `ROS_LOCALHOST_ONLY=1`,
@@ -108,7 +155,7 @@ impl Network {
         let domain_id = match domain.map(str::trim) {
             Some(v) if !v.is_empty() => {
                 v.parse::<u16>().ok().filter(|d| *d <= 232).ok_or_else(|| {
-                    RosError::Invalid(format!("ROS_DOMAIN_ID={v:?}: must be an integer 0..=232"))
+                    RosError::invalid(format!("ROS_DOMAIN_ID={v:?}"), "must be an integer 0..=232")
                 })?
             }
             _ => 0,
@@ -125,10 +172,13 @@ impl Network {
             Some("LOCALHOST") => DiscoveryRange::Localhost,
             Some("OFF") => DiscoveryRange::Off,
             Some(_) => {
-                return Err(RosError::Invalid(format!(
-                    "ROS_AUTOMATIC_DISCOVERY_RANGE={:?}: allowed SUBNET, LOCALHOST, OFF, SYSTEM_DEFAULT",
-                    range.unwrap_or_default()
-                )))
+                return Err(RosError::invalid(
+                    format!(
+                        "ROS_AUTOMATIC_DISCOVERY_RANGE={:?}",
+                        range.unwrap_or_default()
+                    ),
+                    "allowed SUBNET, LOCALHOST, OFF, SYSTEM_DEFAULT",
+                ))
             }
         };
         Ok(Self { domain_id, range })
@@ -150,12 +200,13 @@ pub fn context(network: Network) -> Result<Context, RosError> {
             .same_host_loopback(false),
     };
     let participant = builder.build().map_err(|e| {
-        RosError::Create(format!(
-            "DDS participant on domain {}: {e:?}",
-            network.domain_id
-        ))
+        RosError::create(
+            format!("DDS participant on domain {}", network.domain_id),
+            format!("{e:?}"),
+        )
     })?;
-    Context::from_domain_participant(participant).map_err(|e| RosError::Create(format!("{e:?}")))
+    Context::from_domain_participant(participant)
+        .map_err(|e| RosError::create("ROS 2 context", format!("{e:?}")))
 }
 
 /// A node `<namespace>/<name>` on `context`, its spinner spawned on tokio (ros2-client needs it
@@ -171,7 +222,7 @@ pub fn spawn_node(
 ) -> Result<ros2_client::Node, RosError> {
     let ns = if namespace.is_empty() { "/" } else { namespace };
     let node_name = ros2_client::NodeName::new(ns, name)
-        .map_err(|e| RosError::Invalid(format!("node name {name:?}: {e:?}")))?;
+        .map_err(|e| RosError::invalid(format!("node name {name:?}"), format!("{e:?}")))?;
     let mut node = context
         .new_node(
             node_name,
@@ -181,10 +232,10 @@ pub fn spawn_node(
                 .enable_rosout(rosout)
                 .start_parameter_services(false),
         )
-        .map_err(|e| RosError::Create(format!("node {name}: {e:?}")))?;
+        .map_err(|e| RosError::create(format!("node {name}"), format!("{e:?}")))?;
     let spinner = node
         .spinner()
-        .map_err(|e| RosError::Create(format!("spinner of {name}: {e:?}")))?;
+        .map_err(|e| RosError::create(format!("spinner of {name}"), format!("{e:?}")))?;
     tokio::spawn(async move {
         let _ = spinner.spin().await;
     });
@@ -221,10 +272,10 @@ pub fn acknowledge_own(
             parameter_events,
             Some(qos.clone()),
         )
-        .map_err(|e| RosError::Create(format!("/parameter_events reader: {e:?}")))?;
+        .map_err(|e| RosError::create("/parameter_events reader", format!("{e:?}")))?;
     let log = node
         .create_subscription::<ros2_client::log::Log>(rosout, Some(qos))
-        .map_err(|e| RosError::Create(format!("/rosout reader: {e:?}")))?;
+        .map_err(|e| RosError::create("/rosout reader", format!("{e:?}")))?;
     tokio::spawn(async move {
         let mut s = std::pin::pin!(events.async_stream());
         while s.next().await.is_some() {}
@@ -338,7 +389,8 @@ pub async fn next_message<M: ros2_client::Message + 'static>(
 
 /// A ros2-client topic name from an absolute ROS name (`/a/b`).
 pub(crate) fn topic_name(full: &str) -> Result<ros2_client::Name, RosError> {
-    ros2_client::Name::parse(full).map_err(|e| RosError::Invalid(format!("topic {full:?}: {e:?}")))
+    ros2_client::Name::parse(full)
+        .map_err(|e| RosError::invalid(format!("topic {full:?}"), format!("{e:?}")))
 }
 
 /// Resolves when SIGINT or SIGTERM arrives.

@@ -58,7 +58,7 @@ pub fn install(zero: impl FnOnce() + Send + 'static, log: Logger) -> Result<(), 
                 std::process::exit(PANIC_EXIT);
             }
         })
-        .map_err(|e| RosError::Create(format!("panic stop thread: {e}")))?;
+        .map_err(|e| RosError::create("panic stop thread", e.to_string()))?;
     let stopper = stopper.thread().id();
     let default = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {

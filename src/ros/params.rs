@@ -436,7 +436,7 @@ pub fn spawn_raw_server(
         .history(ros2_client::qos::History::KeepLast { depth: 10 });
     let fqn = node.fully_qualified_name();
     let full = ros2_client::Name::new(&fqn, name)
-        .map_err(|e| RosError::Create(format!("service {fqn}/{name}: {e:?}")))?;
+        .map_err(|e| RosError::create(format!("service {fqn}/{name}"), format!("{e:?}")))?;
     let server = node
         .create_server::<RawPayload, RawPayload>(
             ros2_client::ServiceMapping::Enhanced,
@@ -445,7 +445,7 @@ pub fn spawn_raw_server(
             qos.clone(),
             qos,
         )
-        .map_err(|e| RosError::Create(format!("service {fqn}/{name}: {e:?}")))?;
+        .map_err(|e| RosError::create(format!("service {fqn}/{name}"), format!("{e:?}")))?;
     tokio::spawn(async move {
         loop {
             let Ok((id, request)) = server.async_receive_request().await else {

@@ -12,12 +12,12 @@ use super::msg::*;
 use ros2_client::{MessageTypeName, QosProfile};
 
 use super::fault::{self, maybe_panic, Fault};
-use super::node::{
-    create, event_text, level_lists, Command, LevelInfo, LiveObstacles, LoopStats, Out, Params,
-    StatusReport, MAX_JOINTS,
+use super::protocol::{
+    level_lists, Command, LevelInfo, LiveObstacles, LoopStats, Out, Params, StatusReport,
+    MAX_JOINTS,
 };
 use super::stats::{self, Histogram};
-use super::{topic_name, LogLevel, Logger, RosError};
+use super::{create, topic_name, LogLevel, Logger, RosError};
 use crate::collision::Obstacle;
 use crate::config::{Config, OutputAdapter};
 use crate::controller::{Event, Hold, Status};
@@ -152,7 +152,7 @@ impl Publishers {
                         Out::Final(l) => report_stats(&l, &to_publish, &state_to_command),
                         Out::Status(s) => self.status(&s),
                         Out::Event(e) => {
-                            let text = event_text(&e, &self.levels.names);
+                            let text = e.text(&self.levels.names);
                             match e {
                                 Event::SwitchDone => {
                                     if let Some(levels) = pending_levels.take() {
@@ -210,7 +210,7 @@ impl Publishers {
                     }
                 }
             })
-            .map_err(|e| RosError::Create(format!("publisher thread: {e}")))
+            .map_err(|e| RosError::create("publisher thread", e.to_string()))
     }
 
     /// `~/ee_pose` (once the pose is known) and `/diagnostics`.

@@ -47,10 +47,13 @@ pub fn pin_process(cpus: &[usize]) -> Result<(), RosError> {
     let mut set = CpuSet::new();
     for &c in cpus {
         if !allowed.contains(&c) || set.set(c).is_err() {
-            return Err(RosError::Invalid(format!(
-                "node.cpu_affinity: CPU {c} is not one this process may run on (it may: {})",
-                list(&allowed)
-            )));
+            return Err(RosError::invalid(
+                "node.cpu_affinity",
+                format!(
+                    "CPU {c} is not one this process may run on (it may: {})",
+                    list(&allowed)
+                ),
+            ));
         }
     }
     // sched_setaffinity pins one thread: every thread there is, by its id. A thread started
@@ -58,7 +61,7 @@ pub fn pin_process(cpus: &[usize]) -> Result<(), RosError> {
     let mut pinned = std::collections::HashSet::new();
     loop {
         let tasks = std::fs::read_dir("/proc/self/task")
-            .map_err(|e| RosError::Create(format!("node.cpu_affinity: /proc/self/task: {e}")))?;
+            .map_err(|e| RosError::create("node.cpu_affinity", format!("/proc/self/task: {e}")))?;
         let new: Vec<i32> = tasks
             .flatten()
             .filter_map(|t| t.file_name().to_str()?.parse::<i32>().ok())
@@ -72,10 +75,10 @@ pub fn pin_process(cpus: &[usize]) -> Result<(), RosError> {
             match sched_setaffinity(Pid::from_raw(tid), &set) {
                 Ok(()) | Err(nix::errno::Errno::ESRCH) => {}
                 Err(e) => {
-                    return Err(RosError::Create(format!(
-                        "node.cpu_affinity [{}]: {e}",
-                        list(cpus)
-                    )))
+                    return Err(RosError::create(
+                        format!("node.cpu_affinity [{}]", list(cpus)),
+                        e.to_string(),
+                    ))
                 }
             }
             pinned.insert(tid);
