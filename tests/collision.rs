@@ -9,6 +9,9 @@
 //! 3. the soft minimum's bounds min − s·ln N ≤ σ ≤ min and its log-sum-exp value;
 //! 4. the one-sided twin; 5. the live obstacle table and set (all-or-nothing updates).
 
+mod common;
+use common::{fk, jaco2};
+
 use nalgebra::{DMatrix, Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use setik::collision::geometry::{
     capsule_capsule, capsule_cuboid, capsule_end_half_space, capsule_half_space,
@@ -17,7 +20,6 @@ use setik::collision::{
     Body, Capsule, Contact, Cuboid, HalfSpace, Obstacle, ObstacleSet, ObstacleTable, TableError,
     Update,
 };
-use setik::model::forward_kinematics;
 use setik::task::distance::{Against, Closest, Distance};
 use setik::task::{Context, Rows, Shared};
 use setik::{Data, Model, Task};
@@ -341,12 +343,6 @@ fn degenerate_inputs_give_finite_contacts() {
 
 // --- 2. Distance tasks on the Jaco² against finite differences --------------------------------
 
-fn jaco2() -> Model {
-    let (base, tip) = ("j2s7s300_link_base", "j2s7s300_end_effector");
-    let urdf = setik::config::JACO2_URDF;
-    Model::from_urdf_str(urdf, "<j2s7s300.urdf>", base, tip).unwrap()
-}
-
 /// Uniform within the joint limits, in [−π, π] for the continuous joints.
 fn random_q(model: &Model, rng: &mut Rng) -> Vec<f64> {
     let pi = std::f64::consts::PI;
@@ -436,12 +432,6 @@ fn shared_for(model: &Model, tasks: &[&Task]) -> Shared {
 
 /// What one evaluation wrote: value, error, feed-forward, row, closest pair.
 struct Eval(f64, f64, f64, Vec<f64>, Option<Closest>);
-
-fn fk(model: &Model, q: &[f64]) -> Data {
-    let mut data = model.data();
-    forward_kinematics(model, &mut data, q);
-    data
-}
 
 /// Kinematics at `q` and `task.evaluate` in the current step of `shared` (no `begin_step`).
 fn eval_in_step(task: &mut Task, model: &Model, q: &[f64], shared: &mut Shared) -> Eval {

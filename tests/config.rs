@@ -2,13 +2,12 @@
 //! its file; bad files fail with a message that says where (the file, the YAML path such as
 //! `hierarchy[1].gain`, or the line and column) and what (the bad value, what is allowed).
 
+mod common;
+use common::repo;
+
 use std::path::{Path, PathBuf};
 
 use setik::{Error, Role};
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// A configuration file of `config/` is one with a top-level `robot:` key; the others there are
 /// waypoint files (top-level `waypoints:`), used by the simulator.

@@ -7,8 +7,10 @@
 //! (N_k^A = I − (J_k^A)† J_k^A of the augmented Jacobian), and a lower level must never change the
 //! rate J_1 q̇ of a higher one.
 
+mod common;
+use common::jaco2;
+
 use std::f64::consts::PI;
-use std::path::PathBuf;
 
 use nalgebra::{DMatrix, DVector, Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
@@ -18,22 +20,6 @@ use setik::set_based::{Side, Thresholds};
 use setik::solver::Damping;
 use setik::task::{Gradient, ManipulabilityRows};
 use setik::{Composition, Hierarchy, Level, Model, Role, Solver, SolverParams, Target, Task};
-
-// ---------------------------------------------------------------------------------------------
-// Fixtures (local: tests/common is written by someone else).
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn jaco2() -> Model {
-    Model::from_urdf_file(
-        &repo().join("urdf/j2s7s300.urdf"),
-        "j2s7s300_link_base",
-        "j2s7s300_end_effector",
-    )
-    .expect("urdf/j2s7s300.urdf loads")
-}
 
 /// The Jaco² "candle" (straight up): a singular configuration.
 const CANDLE: [f64; 7] = [0.0, PI, 0.0, PI, 0.0, PI, 0.0];

@@ -7,24 +7,19 @@
 //! angular rows are ω with Ṙ Rᵀ = [ω]×, so their finite difference is log(R(q+h) R(q−h)ᵀ)/(2h).
 
 mod common;
+use common::fk;
 
 use std::f64::consts::PI;
 
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 use setik::config::SplitMix64;
-use setik::model::{forward_kinematics, jacobian_derivative_column};
+use setik::model::jacobian_derivative_column;
 use setik::task::manipulability::{self, Gradient, ManipulabilityRows};
 use setik::task::{Context, Rows, Shared};
 use setik::{Data, Model, Task};
 
 /// Step of the central differences of FK quantities [rad or m].
 const H: f64 = 1e-6;
-
-fn fk(model: &Model, q: &[f64]) -> Data {
-    let mut data = model.data();
-    forward_kinematics(model, &mut data, q);
-    data
-}
 
 /// A spatial 5-DOF chain R-P-R-P-R with tilted joint frames and a fixed tip offset: exercises the
 /// prismatic branches of the Jacobian and of the kinematic Hessian.

@@ -3,23 +3,16 @@
 //! closed form, and hand-composed transforms for inline URDFs.
 
 mod common;
+use common::fk;
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use nalgebra::{Matrix3, Matrix4, Matrix6xX, Vector3};
 use setik::config::SplitMix64;
-use setik::model::{forward_kinematics, JointKind};
+use setik::model::JointKind;
 use setik::{Data, Model, ModelError, StepError};
 
 const EE: &str = "j2s7s300_end_effector";
-
-/// FK at q into fresh data.
-fn fk(model: &Model, q: &[f64]) -> Data {
-    model.check_q(q).expect("valid q");
-    let mut data = model.data();
-    forward_kinematics(model, &mut data, q);
-    data
-}
 
 fn rotation(data: &Data) -> Matrix3<f64> {
     data.tip.rotation.to_rotation_matrix().into_inner()

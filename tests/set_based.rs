@@ -2,27 +2,16 @@
 //! search order documented in `setik::solver::modes`, the `max_in_band` bound, and the
 //! optimization twin of §III.
 
+mod common;
+use common::{jaco2, repo};
+
 use std::f64::consts::PI;
-use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use setik::config::SplitMix64;
 use setik::set_based::{Band, Side, Thresholds};
 use setik::solver::modes::ordered_modes;
 use setik::{Composition, Hierarchy, Level, Model, Role, Solver, SolverParams, Target, Task};
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn jaco2() -> Model {
-    Model::from_urdf_file(
-        &repo().join("urdf/j2s7s300.urdf"),
-        "j2s7s300_link_base",
-        "j2s7s300_end_effector",
-    )
-    .expect("urdf/j2s7s300.urdf loads")
-}
 
 fn planar3r() -> Model {
     Model::from_urdf_file(&repo().join("urdf/planar_3r.urdf"), "base", "tip")

@@ -30,6 +30,15 @@ pub fn jaco2() -> Model {
     .expect("urdf/j2s7s300.urdf loads")
 }
 
+/// Forward kinematics at `q` into fresh data (`q` checked first).
+#[allow(dead_code)]
+pub fn fk(model: &Model, q: &[f64]) -> setik::model::Data {
+    model.check_q(q).expect("valid q");
+    let mut data = model.data();
+    setik::model::forward_kinematics(model, &mut data, q);
+    data
+}
+
 /// Path of Kinova's own description (the test oracle), outside the crate.
 #[allow(dead_code)]
 pub fn kinova_reference_path() -> PathBuf {
