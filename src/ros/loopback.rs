@@ -63,6 +63,73 @@ pub struct LoopbackOptions {
     pub sample_on_command: bool,
 }
 
+impl LoopbackOptions {
+    /// Refused: a rate that is not positive, a drop fraction outside [0, 1] or a negative
+    /// latency, and sampling on command where commands are not held until the next.
+    fn check(&self, cfg: &Config) -> Result<(), RosError> {
+        if !(self.rate_hz > 0.0 && self.rate_hz.is_finite()) {
+            return Err(RosError::invalid(
+                format!("loopback rate {} Hz", self.rate_hz),
+                "must be > 0",
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.drop_fraction)
+            || self.latency_ms.is_nan()
+            || self.latency_ms < 0.0
+        {
+            return Err(RosError::invalid(
+                format!(
+                    "drop fraction {} and latency {} ms",
+                    self.drop_fraction, self.latency_ms
+                ),
+                "the fraction must be in [0, 1] and the latency ≥ 0 ms",
+            ));
+        }
+        if self.sample_on_command
+            && (self.hold != Hold::LastCommand || cfg.node.output == OutputAdapter::JointTrajectory)
+        {
+            return Err(RosError::invalid(
+                format!(
+                    "--sample-on-command with {:?} and output {:?}",
+                    self.hold, cfg.node.output
+                ),
+                "sample on command holds each velocity command until the next: hold the last command, on a velocity output",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What the command subscription hands the arm: velocity commands (rad/s, model order) and a
+/// wake-up for an arm sampled on command, or the latest trajectory; and the gaps between
+/// arrivals.
+#[derive(Clone)]
+struct Inbox {
+    commands: Arc<Mutex<VecDeque<Vec<f64>>>>,
+    arrived: Arc<tokio::sync::Notify>,
+    /// joint_trajectory_controller's way: each message replaces the trajectory, started when it
+    /// arrives; the arm follows its points' velocities and is at rest after the last point.
+    trajectory: Arc<Mutex<Option<Received>>>,
+    /// The arm's view of the node's timing.
+    gaps: Arc<Mutex<Gaps>>,
+}
+
+impl Inbox {
+    fn new(rate_hz: f64) -> Self {
+        Self {
+            commands: Arc::new(Mutex::new(VecDeque::new())),
+            arrived: Arc::new(tokio::sync::Notify::new()),
+            trajectory: Arc::new(Mutex::new(None)),
+            gaps: Arc::new(Mutex::new(Gaps::new(rate_hz))),
+        }
+    }
+
+    /// The newest velocity command, if any came since the last call (the older ones dropped).
+    fn latest(&self) -> Option<Vec<f64>> {
+        self.commands.lock().ok()?.drain(..).next_back()
+    }
+}
+
 /// Run the loopback until `shutdown` resolves.
 ///
 /// # Errors
@@ -73,45 +140,15 @@ pub async fn run(
     context: Context,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), RosError> {
+    options.check(&cfg)?;
     let model = cfg.model.clone();
-    let n = model.dof();
-    if !(options.rate_hz > 0.0 && options.rate_hz.is_finite()) {
-        return Err(RosError::invalid(
-            format!("loopback rate {} Hz", options.rate_hz),
-            "must be > 0",
-        ));
-    }
-    if !(0.0..=1.0).contains(&options.drop_fraction)
-        || options.latency_ms.is_nan()
-        || options.latency_ms < 0.0
-    {
-        return Err(RosError::invalid(
-            format!(
-                "drop fraction {} and latency {} ms",
-                options.drop_fraction, options.latency_ms
-            ),
-            "the fraction must be in [0, 1] and the latency ≥ 0 ms",
-        ));
-    }
-    if options.sample_on_command
-        && (options.hold != Hold::LastCommand || cfg.node.output == OutputAdapter::JointTrajectory)
-    {
-        return Err(RosError::invalid(
-            format!(
-                "--sample-on-command with {:?} and output {:?}",
-                options.hold, cfg.node.output
-            ),
-            "sample on command holds each velocity command until the next: hold the last command, on a velocity output",
-        ));
-    }
-    let mut arm = Integrator::new(
+    let arm = Integrator::new(
         &model,
         &cfg.params.velocity_limits,
         &options.initial_q,
         IntegratorOptions::default(),
     )
     .map_err(|m| RosError::invalid("initial q", m.to_string()))?;
-
     let mut node = super::spawn_node(&context, &cfg.node.namespace, "setik_loopback", false)?;
     let reliable = QosProfile::publisher_default();
     let js_full = cfg.node.topic_for(&options.topic, "setik_loopback");
@@ -123,16 +160,45 @@ pub async fn run(
         ),
         &js_full,
     )?;
-    let js_pub = create(
+    let publisher = create(
         node.create_publisher::<JointState>(&js_topic, Some(reliable.clone())),
         &js_full,
     )?;
+    let inbox = Inbox::new(cfg.timing.rate_hz);
+    subscribe_commands(&mut node, &cfg, &options, &inbox)?;
+    let mut arm = Arm {
+        names: model.joint_names(),
+        current: vec![0.0; model.dof()],
+        arm,
+        inbox: inbox.clone(),
+        publisher,
+        period: Duration::from_secs_f64(1.0 / options.rate_hz),
+        rng: SplitMix64(0x100b_bac0),
+        delayed: VecDeque::new(),
+        integrated: Instant::now(),
+        sent: None,
+        output: cfg.node.output,
+        options,
+    };
+    arm.run(shutdown).await;
+    drop(node);
+    if let Ok(g) = inbox.gaps.lock() {
+        g.report();
+    }
+    Ok(())
+}
 
-    // Commands, converted to rad/s in model order; `arrived` wakes an arm sampled on command.
-    let commands: Arc<Mutex<VecDeque<Vec<f64>>>> = Arc::new(Mutex::new(VecDeque::new()));
-    let arrived = Arc::new(tokio::sync::Notify::new());
-    // The arm's view of the node's timing: the gaps between commands as they arrive.
-    let gaps = Arc::new(Mutex::new(Gaps::new(cfg.timing.rate_hz)));
+/// Subscribe the command topic as the configured output adapter's type: each message's
+/// arrival is recorded in the inbox's gaps, then it is converted to rad/s in model order and
+/// queued (or, for a trajectory, replaces the last).
+fn subscribe_commands(
+    node: &mut ros2_client::Node,
+    cfg: &Config,
+    options: &LoopbackOptions,
+    inbox: &Inbox,
+) -> Result<(), RosError> {
+    let n = cfg.model.dof();
+    let reliable = QosProfile::publisher_default();
     let cmd_full = cfg
         .node
         .topic_for(&cfg.node.command_topic, "setik_loopback");
@@ -159,7 +225,7 @@ pub async fn run(
                 node.create_subscription::<$ty>(&topic, Some($qos)),
                 &cmd_full,
             )?;
-            let gaps = gaps.clone();
+            let gaps = inbox.gaps.clone();
             let on = $on;
             tokio::spawn(async move {
                 let mut stream = std::pin::pin!(sub.async_stream());
@@ -173,18 +239,17 @@ pub async fn run(
             });
         }};
     }
-    let names: HashMap<String, usize> = model
+    let names: HashMap<String, usize> = cfg
+        .model
         .joints
         .iter()
         .enumerate()
         .map(|(i, j)| (j.name.clone(), i))
         .collect();
-    // joint_trajectory_controller's way: each message replaces the trajectory, started when it
-    // arrives; the arm follows its points' velocities and is at rest after the last point.
-    let trajectory: Arc<Mutex<Option<Received>>> = Arc::new(Mutex::new(None));
+    let (commands, arrived) = (&inbox.commands, &inbox.arrived);
     match cfg.node.output {
         OutputAdapter::JointTrajectory => {
-            let (slot, names) = (trajectory.clone(), names.clone());
+            let (slot, names) = (inbox.trajectory.clone(), names.clone());
             subscribe!(
                 JointTrajectory,
                 "trajectory_msgs",
@@ -216,8 +281,8 @@ pub async fn run(
             "Float64MultiArray",
             cmd_qos.clone(),
             queued(
-                &commands,
-                &arrived,
+                commands,
+                arrived,
                 &joints,
                 move |m: &Float64MultiArray, joints| {
                     (m.data.len() >= joints.len()).then(|| {
@@ -236,8 +301,8 @@ pub async fn run(
             "JointVelocity",
             cmd_qos.clone(),
             queued(
-                &commands,
-                &arrived,
+                commands,
+                arrived,
                 &joints,
                 move |m: &KinovaJointVelocity, joints| {
                     let d = [
@@ -257,8 +322,8 @@ pub async fn run(
             "JointState",
             cmd_qos.clone(),
             queued(
-                &commands,
-                &arrived,
+                commands,
+                arrived,
                 &joints,
                 move |m: &JointState, _joints| {
                     let mut v = vec![0.0; n];
@@ -272,51 +337,104 @@ pub async fn run(
             )
         ),
     }
+    Ok(())
+}
 
-    let period = Duration::from_secs_f64(1.0 / options.rate_hz);
-    let dt = period.as_secs_f64();
-    let joint_names = model.joint_names();
-    let mut current = vec![0.0; n];
-    let mut rng = SplitMix64(0x100b_bac0);
-    let mut delayed: VecDeque<(Instant, JointState)> = VecDeque::new();
-    let mut ticker = tokio::time::interval(period);
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    // Sampled on command: when the arm was last integrated, and when a state last went out.
-    let mut integrated = Instant::now();
-    let mut sent: Option<Instant> = None;
-    tokio::pin!(shutdown);
-    loop {
-        let command = tokio::select! {
-            _ = &mut shutdown => break,
-            _ = ticker.tick() => false,
-            _ = arrived.notified(), if options.sample_on_command => true,
-        };
-        if options.sample_on_command {
-            // Before the first command and once none has come for 5 periods (the node
-            // stopped), the clock publishes; between commands it must not: a state sampled
-            // off the command's phase is what made the delay vary.
-            let quiet = sent.is_none_or(|at| at.elapsed() >= 5 * period);
-            if !command && !quiet {
-                continue;
+/// The kinematic arm and what it publishes.
+struct Arm {
+    arm: Integrator,
+    names: Vec<String>,
+    /// The velocity command held [rad/s, model order].
+    current: Vec<f64>,
+    inbox: Inbox,
+    publisher: ros2_client::Publisher<JointState>,
+    period: Duration,
+    /// Seeded: which states are dropped.
+    rng: SplitMix64,
+    /// States waiting out their latency.
+    delayed: VecDeque<(Instant, JointState)>,
+    /// Sampled on command: when the arm was last integrated, and when a state last went out.
+    integrated: Instant,
+    sent: Option<Instant>,
+    output: OutputAdapter,
+    options: LoopbackOptions,
+}
+
+impl Arm {
+    /// On its clock, or on each command, until `shutdown`.
+    async fn run(&mut self, shutdown: impl std::future::Future<Output = ()>) {
+        let mut ticker = tokio::time::interval(self.period);
+        ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let arrived = self.inbox.arrived.clone();
+        tokio::pin!(shutdown);
+        loop {
+            let command = tokio::select! {
+                _ = &mut shutdown => break,
+                _ = ticker.tick() => false,
+                _ = arrived.notified(), if self.options.sample_on_command => true,
+            };
+            if self.options.sample_on_command {
+                self.sample(command);
+            } else {
+                self.clocked();
             }
-            let now = Instant::now();
-            arm.step(
-                &current,
-                now.saturating_duration_since(integrated).as_secs_f64(),
-            );
-            integrated = now;
-            let _ = js_pub.publish(state(&joint_names, &arm));
-            sent = Some(now);
-            if let Ok(mut q) = commands.lock() {
-                if let Some(last) = q.drain(..).next_back() {
-                    current = last;
-                }
-            }
-            continue;
         }
-        // Apply commands.
-        let steps = if cfg.node.output == OutputAdapter::JointTrajectory {
-            let v = trajectory
+    }
+
+    /// Sampled on command: the held command integrated over the wall time since, the state
+    /// out, and the newest command taken. Before the first command and once none has come for
+    /// 5 periods (the node stopped), the clock publishes; between commands it must not: a state
+    /// sampled off the command's phase is what made the delay vary.
+    fn sample(&mut self, command: bool) {
+        let quiet = self.sent.is_none_or(|at| at.elapsed() >= 5 * self.period);
+        if !command && !quiet {
+            return;
+        }
+        let now = Instant::now();
+        let held = now.saturating_duration_since(self.integrated).as_secs_f64();
+        self.arm.step(&self.current, held);
+        self.integrated = now;
+        let _ = self.publisher.publish(state(&self.names, &self.arm));
+        self.sent = Some(now);
+        if let Some(last) = self.inbox.latest() {
+            self.current = last;
+        }
+    }
+
+    /// On the arm's clock: one period of the commands as the driver applies them, then the
+    /// state, dropped or delayed as asked.
+    fn clocked(&mut self) {
+        let dt = self.period.as_secs_f64();
+        for (cmd, h) in self.commands(dt) {
+            self.arm.step(&cmd, h);
+        }
+        let msg = state(&self.names, &self.arm);
+        let o = &self.options;
+        if o.drop_fraction > 0.0 && self.rng.next_f64() < o.drop_fraction {
+            return;
+        }
+        let due = Instant::now() + Duration::from_secs_f64(o.latency_ms / 1000.0);
+        self.delayed.push_back((due, msg));
+        while self
+            .delayed
+            .front()
+            .is_some_and(|(due, _)| *due <= Instant::now())
+        {
+            if let Some((_, m)) = self.delayed.pop_front() {
+                let _ = self.publisher.publish(m);
+            }
+        }
+    }
+
+    /// The velocities over the next `dt`, as (q̇, duration) pieces: the trajectory's, the
+    /// newest command held (ros2_control), or one 10 ms point per message (the kinova driver;
+    /// out of points, the arm stops).
+    fn commands(&mut self, dt: f64) -> Vec<(Vec<f64>, f64)> {
+        let n = self.current.len();
+        if self.output == OutputAdapter::JointTrajectory {
+            let v = self
+                .inbox
+                .trajectory
                 .lock()
                 .ok()
                 .and_then(|t| {
@@ -324,55 +442,27 @@ pub async fn run(
                         .map(|(at, points)| velocity_at(points, at.elapsed().as_secs_f64(), n))
                 })
                 .unwrap_or_else(|| vec![0.0; n]);
-            vec![(v, dt)]
-        } else {
-            match options.hold {
-                Hold::LastCommand => {
-                    if let Ok(mut q) = commands.lock() {
-                        if let Some(last) = q.drain(..).next_back() {
-                            current = last;
-                        }
-                    }
-                    vec![(current.clone(), dt)]
+            return vec![(v, dt)];
+        }
+        match self.options.hold {
+            Hold::LastCommand => {
+                if let Some(last) = self.inbox.latest() {
+                    self.current = last;
                 }
-                Hold::PointPerMessage => {
-                    // One 10 ms point per message; out of points, the arm stops.
-                    let points = (dt / 0.01).round().max(1.0) as usize;
-                    let mut v = Vec::with_capacity(points);
-                    if let Ok(mut q) = commands.lock() {
-                        for _ in 0..points {
-                            v.push((q.pop_front().unwrap_or_else(|| vec![0.0; n]), 0.01));
-                        }
-                    }
-                    v
-                }
+                vec![(self.current.clone(), dt)]
             }
-        };
-        for (cmd, h) in steps {
-            arm.step(&cmd, h);
-        }
-        let msg = state(&joint_names, &arm);
-        if options.drop_fraction > 0.0 && rng.next_f64() < options.drop_fraction {
-            continue;
-        }
-        delayed.push_back((
-            Instant::now() + Duration::from_secs_f64(options.latency_ms / 1000.0),
-            msg,
-        ));
-        while delayed
-            .front()
-            .is_some_and(|(due, _)| *due <= Instant::now())
-        {
-            if let Some((_, m)) = delayed.pop_front() {
-                let _ = js_pub.publish(m);
+            Hold::PointPerMessage => {
+                let points = (dt / 0.01).round().max(1.0) as usize;
+                let mut v = Vec::with_capacity(points);
+                if let Ok(mut q) = self.inbox.commands.lock() {
+                    for _ in 0..points {
+                        v.push((q.pop_front().unwrap_or_else(|| vec![0.0; n]), 0.01));
+                    }
+                }
+                v
             }
         }
     }
-    drop(node);
-    if let Ok(g) = gaps.lock() {
-        g.report();
-    }
-    Ok(())
 }
 
 /// The arm's joint state now.
