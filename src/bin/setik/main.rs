@@ -335,76 +335,90 @@ fn run() -> anyhow::Result<()> {
             publish,
             config,
             from_loop,
-        } => {
-            if !(rate_hz > 0.0 && rate_hz <= 100_000.0 && seconds > 0.0 && seconds <= 3600.0) {
-                bail!("--rate-hz must be in (0, 100000] and --seconds in (0, 3600]");
-            }
-            let cfg = load(config.as_ref())?;
-            let (paced, cpu) = if publish {
-                let network = setik::ros::Network::from_env()?;
-                runtime()?.block_on(async move {
-                    let context = setik::ros::context(network)?;
-                    setik::ros::node::publish_floor(&cfg, &context, rate_hz, seconds, from_loop)
-                        .await
-                })?
-            } else {
-                if from_loop {
-                    bail!("--from-loop is for --publish only");
-                }
-                setik::ros::realtime::pin_process(&cfg.node.cpu_affinity)?;
-                if let Err(e) = setik::ros::realtime::set_fifo(cfg.node.thread_priority) {
-                    eprintln!("setik: warning: {e}");
-                }
-                (setik::ros::stats::bare_loop(rate_hz, seconds), f64::NAN)
-            };
-            let h = &paced.lateness;
-            if json {
-                let cpu = if cpu.is_nan() {
-                    "null".into()
-                } else {
-                    format!("{cpu:.2}")
-                };
-                println!(
-                    "{{\"rate_hz\":{rate_hz},\"lateness\":{},\"overruns\":{},\"cpu_percent\":{cpu}}}",
-                    h.json(),
-                    paced.overruns
-                );
-            } else {
-                println!(
-                    "{} at {rate_hz} Hz for {seconds} s: lateness p50 {:.0} µs p99 {:.0} µs p99.9 {:.0} µs, {} overruns{}",
-                    if publish { "publishing loop" } else { "bare loop" },
-                    h.percentile(0.5),
-                    h.percentile(0.99),
-                    h.percentile(0.999),
-                    paced.overruns,
-                    if publish { format!("; CPU {cpu:.1} % of a core") } else { String::new() }
-                );
-            }
-        }
+        } => sleep_bench(rate_hz, seconds, json, publish, config, from_loop)?,
         Command::Demo { timeout } => runtime()?.block_on(demo::run(timeout))?,
         Command::Bench {
             config,
             steps,
             json,
-        } => {
-            if steps == 0 {
-                bail!("--steps 0: give at least one step");
-            }
-            let cfg = load(config.as_ref())?;
-            count_allocations();
-            // A zero per step must mean the step allocates nothing, not that nothing counts.
-            let before = allocations();
-            drop(std::hint::black_box(Box::new(0u64)));
-            if allocations() == before {
-                bail!("the allocation counter did not count a Box::new: allocation figures would be wrong");
-            }
-            let report = bench::run(&cfg, steps)?;
-            if json {
-                println!("{}", serde_json::to_string(&report.to_json())?);
-            } else {
-                print!("{}", report.to_text());
-            }
+        } => bench_command(config, steps, json)?,
+    }
+    Ok(())
+}
+
+/// `setik sleep-bench`: the control loop's deadline sleep alone, or with the node's publishing.
+fn sleep_bench(
+    rate_hz: f64,
+    seconds: f64,
+    json: bool,
+    publish: bool,
+    config: Option<PathBuf>,
+    from_loop: bool,
+) -> anyhow::Result<()> {
+    if !(rate_hz > 0.0 && rate_hz <= 100_000.0 && seconds > 0.0 && seconds <= 3600.0) {
+        bail!("--rate-hz must be in (0, 100000] and --seconds in (0, 3600]");
+    }
+    let cfg = load(config.as_ref())?;
+    let (paced, cpu) = if publish {
+        let network = setik::ros::Network::from_env()?;
+        runtime()?.block_on(async move {
+            let context = setik::ros::context(network)?;
+            setik::ros::node::publish_floor(&cfg, &context, rate_hz, seconds, from_loop).await
+        })?
+    } else {
+        if from_loop {
+            bail!("--from-loop is for --publish only");
         }
+        setik::ros::realtime::pin_process(&cfg.node.cpu_affinity)?;
+        if let Err(e) = setik::ros::realtime::set_fifo(cfg.node.thread_priority) {
+            eprintln!("setik: warning: {e}");
+        }
+        (setik::ros::stats::bare_loop(rate_hz, seconds), f64::NAN)
+    };
+    let h = &paced.lateness;
+    if json {
+        let cpu = if cpu.is_nan() {
+            "null".into()
+        } else {
+            format!("{cpu:.2}")
+        };
+        println!(
+            "{{\"rate_hz\":{rate_hz},\"lateness\":{},\"overruns\":{},\"cpu_percent\":{cpu}}}",
+            h.json(),
+            paced.overruns
+        );
+    } else {
+        println!(
+            "{} at {rate_hz} Hz for {seconds} s: lateness p50 {:.0} µs p99 {:.0} µs p99.9 {:.0} µs, {} overruns{}",
+            if publish { "publishing loop" } else { "bare loop" },
+            h.percentile(0.5),
+            h.percentile(0.99),
+            h.percentile(0.999),
+            paced.overruns,
+            if publish { format!("; CPU {cpu:.1} % of a core") } else { String::new() }
+        );
+    }
+    Ok(())
+}
+
+/// `setik bench`: the solver's and the controller's step, timed, with allocations counted.
+fn bench_command(config: Option<PathBuf>, steps: usize, json: bool) -> anyhow::Result<()> {
+    if steps == 0 {
+        bail!("--steps 0: give at least one step");
+    }
+    let cfg = load(config.as_ref())?;
+    count_allocations();
+    // A zero per step must mean the step allocates nothing, not that nothing counts.
+    let before = allocations();
+    drop(std::hint::black_box(Box::new(0u64)));
+    if allocations() == before {
+        bail!("the allocation counter did not count a Box::new: allocation figures would be wrong");
+    }
+    let report = bench::run(&cfg, steps)?;
+    if json {
+        println!("{}", serde_json::to_string(&report.to_json())?);
+    } else {
+        print!("{}", report.to_text());
     }
     Ok(())
 }
