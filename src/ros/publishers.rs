@@ -310,7 +310,7 @@ fn diagnostics(
     live: &[(String, i32, Obstacle)],
     stamp: Time,
 ) -> DiagnosticArray {
-    let (names, thresholds) = (&info.names, &info.thresholds);
+    let names = &info.names;
     // Bodies already inside something (a start in collision, or a live obstacle dropped onto
     // the arm): reported, while the distance task pushes them out along the normal.
     let inside: Vec<String> = (0..s.levels)
@@ -324,10 +324,6 @@ fn diagnostics(
             ))
         })
         .collect();
-    let kv = |k: &str, v: String| KeyValue {
-        key: k.to_string(),
-        value: v,
-    };
     let (level, mut message) = status_text(&s.status);
     let level = if inside.is_empty() {
         level
@@ -412,42 +408,7 @@ fn diagnostics(
         ],
     }];
     for (k, name) in names.iter().enumerate().take(s.levels) {
-        let mut values = vec![];
-        if let Some(c) = s.closest.get(k).copied().flatten() {
-            if let Some((body, other)) = info.scene.witness(k, &c, live) {
-                values.push(kv("distance_m", format!("{:.6}", c.distance)));
-                values.push(kv("witness_link", body));
-                values.push(kv("closest_to", other));
-            }
-        }
-        status.push(DiagnosticStatus {
-            level: 0,
-            name: format!("{node}: task {name}"),
-            message: if s.active.get(k).copied().unwrap_or(false) {
-                "active".into()
-            } else {
-                "inactive".into()
-            },
-            hardware_id: String::new(),
-            values: vec![
-                kv(
-                    "value",
-                    format!("{:.6}", s.value.get(k).copied().unwrap_or(f64::NAN)),
-                ),
-                kv(
-                    "error",
-                    format!("{:.6}", s.error.get(k).copied().unwrap_or(f64::NAN)),
-                ),
-                kv(
-                    "in_band",
-                    s.in_band.get(k).copied().unwrap_or(false).to_string(),
-                ),
-                kv("thresholds", thresholds.get(k).cloned().unwrap_or_default()),
-            ]
-            .into_iter()
-            .chain(values)
-            .collect(),
-        });
+        status.push(task_status(node, k, name, s, info, live));
     }
     DiagnosticArray {
         header: Header {
@@ -455,6 +416,62 @@ fn diagnostics(
             frame_id: String::new(),
         },
         status,
+    }
+}
+
+/// One key and value of a diagnostic status.
+fn kv(key: &str, value: String) -> KeyValue {
+    KeyValue {
+        key: key.to_string(),
+        value,
+    }
+}
+
+/// Level `k`'s status: active or not, its value, error, band and thresholds, and for a
+/// distance level its closest pair.
+fn task_status(
+    node: &str,
+    k: usize,
+    name: &str,
+    s: &StatusReport,
+    info: &LevelInfo,
+    live: &[(String, i32, Obstacle)],
+) -> DiagnosticStatus {
+    let mut values = vec![
+        kv(
+            "value",
+            format!("{:.6}", s.value.get(k).copied().unwrap_or(f64::NAN)),
+        ),
+        kv(
+            "error",
+            format!("{:.6}", s.error.get(k).copied().unwrap_or(f64::NAN)),
+        ),
+        kv(
+            "in_band",
+            s.in_band.get(k).copied().unwrap_or(false).to_string(),
+        ),
+        kv(
+            "thresholds",
+            info.thresholds.get(k).cloned().unwrap_or_default(),
+        ),
+    ];
+    if let Some(c) = s.closest.get(k).copied().flatten() {
+        if let Some((body, other)) = info.scene.witness(k, &c, live) {
+            values.push(kv("distance_m", format!("{:.6}", c.distance)));
+            values.push(kv("witness_link", body));
+            values.push(kv("closest_to", other));
+        }
+    }
+    DiagnosticStatus {
+        level: 0,
+        name: format!("{node}: task {name}"),
+        message: if s.active.get(k).copied().unwrap_or(false) {
+            "active".into()
+        } else {
+            "inactive".into()
+        },
+        hardware_id: String::new(),
+        values,
     }
 }
 
