@@ -51,38 +51,7 @@ pub(super) fn chain_from_str(
             });
         }
     }
-    // child link -> the joint that has it as child. Branches off the chain are simply never
-    // visited by the walk below, so they are ignored.
-    let mut parent_joint: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
-    for j in &robot.joints {
-        if let Some(other) = parent_joint.insert(j.child.link.as_str(), j) {
-            return Err(ModelError::Tree(format!(
-                "link {:?} is the child of two joints, {:?} and {:?}",
-                j.child.link, other.name, j.name
-            )));
-        }
-    }
-
-    // Walk from the tip up to the base.
-    let mut chain: Vec<&urdf_rs::Joint> = Vec::new();
-    let mut ancestors = vec![tip.to_string()];
-    let mut link = tip;
-    while link != base {
-        let Some(j) = parent_joint.get(link) else {
-            return Err(ModelError::NoChain {
-                base: base.to_string(),
-                tip: tip.to_string(),
-                tip_ancestors: ancestors,
-            });
-        };
-        if chain.len() > robot.joints.len() {
-            return Err(ModelError::Tree(format!("cycle through link {link:?}")));
-        }
-        chain.push(j);
-        link = j.parent.link.as_str();
-        ancestors.push(link.to_string());
-    }
-    chain.reverse();
+    let chain = chain_joints(&robot, base, tip)?;
 
     let mut joints = Vec::new();
     let mut chain_links = vec![ChainLink {
@@ -122,49 +91,7 @@ pub(super) fn chain_from_str(
                 })
             }
         };
-        let axis = Vector3::from(j.axis.xyz.0);
-        let Some(axis) = Unit::try_new(axis, 1e-9).filter(|a| a.iter().all(|v| v.is_finite()))
-        else {
-            return Err(ModelError::InvalidJoint {
-                joint: j.name.clone(),
-                message: format!(
-                    "axis {:?} has zero length or is not finite; a unit (or non-zero) vector is required",
-                    j.axis.xyz.0
-                ),
-            });
-        };
-        let (lower, upper) = match kind {
-            JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
-            _ => {
-                let (lo, hi) = (j.limit.lower, j.limit.upper);
-                if lo.is_nan() || hi.is_nan() || lo >= hi {
-                    return Err(ModelError::InvalidJoint {
-                        joint: j.name.clone(),
-                        message: format!(
-                            "position limits lower={lo} upper={hi}: lower must be below upper \
-                             (a {} joint needs <limit lower=.. upper=..>)",
-                            kind_name(&j.joint_type)
-                        ),
-                    });
-                }
-                (lo, hi)
-            }
-        };
-        let v = j.limit.velocity;
-        let velocity_limit = if v.is_finite() && v > 0.0 {
-            v
-        } else {
-            f64::INFINITY
-        };
-        joints.push(Joint {
-            name: j.name.clone(),
-            kind,
-            parent_from_joint: placement,
-            axis,
-            lower,
-            upper,
-            velocity_limit,
-        });
+        joints.push(moving_joint(j, kind, placement)?);
         chain_links.push(ChainLink {
             name: j.child.link.clone(),
             frame: joints.len(),
@@ -185,5 +112,97 @@ pub(super) fn chain_from_str(
         last_from_tip: pending,
         links,
         chain_links,
+    })
+}
+
+/// The joints from `base` to `tip`, in order. Branches off the chain are never visited, so
+/// they are ignored.
+fn chain_joints<'a>(
+    robot: &'a urdf_rs::Robot,
+    base: &str,
+    tip: &str,
+) -> Result<Vec<&'a urdf_rs::Joint>, ModelError> {
+    // child link -> the joint that has it as child.
+    let mut parent_joint: HashMap<&str, &urdf_rs::Joint> = HashMap::new();
+    for j in &robot.joints {
+        if let Some(other) = parent_joint.insert(j.child.link.as_str(), j) {
+            return Err(ModelError::Tree(format!(
+                "link {:?} is the child of two joints, {:?} and {:?}",
+                j.child.link, other.name, j.name
+            )));
+        }
+    }
+
+    // Walk from the tip up to the base.
+    let mut chain: Vec<&urdf_rs::Joint> = Vec::new();
+    let mut ancestors = vec![tip.to_string()];
+    let mut link = tip;
+    while link != base {
+        let Some(j) = parent_joint.get(link) else {
+            return Err(ModelError::NoChain {
+                base: base.to_string(),
+                tip: tip.to_string(),
+                tip_ancestors: ancestors,
+            });
+        };
+        if chain.len() > robot.joints.len() {
+            return Err(ModelError::Tree(format!("cycle through link {link:?}")));
+        }
+        chain.push(j);
+        link = j.parent.link.as_str();
+        ancestors.push(link.to_string());
+    }
+    chain.reverse();
+    Ok(chain)
+}
+
+/// A moving joint of the chain: its axis (a unit vector), position limits (none for a
+/// continuous joint) and velocity limit (infinite when the URDF gives none).
+fn moving_joint(
+    j: &urdf_rs::Joint,
+    kind: JointKind,
+    placement: Isometry3<f64>,
+) -> Result<Joint, ModelError> {
+    let axis = Vector3::from(j.axis.xyz.0);
+    let Some(axis) = Unit::try_new(axis, 1e-9).filter(|a| a.iter().all(|v| v.is_finite())) else {
+        return Err(ModelError::InvalidJoint {
+            joint: j.name.clone(),
+            message: format!(
+                "axis {:?} has zero length or is not finite; a unit (or non-zero) vector is required",
+                j.axis.xyz.0
+            ),
+        });
+    };
+    let (lower, upper) = match kind {
+        JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
+        _ => {
+            let (lo, hi) = (j.limit.lower, j.limit.upper);
+            if lo.is_nan() || hi.is_nan() || lo >= hi {
+                return Err(ModelError::InvalidJoint {
+                    joint: j.name.clone(),
+                    message: format!(
+                        "position limits lower={lo} upper={hi}: lower must be below upper \
+                         (a {} joint needs <limit lower=.. upper=..>)",
+                        kind_name(&j.joint_type)
+                    ),
+                });
+            }
+            (lo, hi)
+        }
+    };
+    let v = j.limit.velocity;
+    let velocity_limit = if v.is_finite() && v > 0.0 {
+        v
+    } else {
+        f64::INFINITY
+    };
+    Ok(Joint {
+        name: j.name.clone(),
+        kind,
+        parent_from_joint: placement,
+        axis,
+        lower,
+        upper,
+        velocity_limit,
     })
 }
