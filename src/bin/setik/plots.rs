@@ -353,125 +353,138 @@ pub(crate) fn all(record: &SimRecord, out: &Path, title: &str) -> Result<Vec<Pat
     }
 
     // 4. Executed vs desired path: y–z and x–y projections.
-    {
-        let path = out.join("path.png");
-        let root = BitMapBackend::new(&path, (W, 560)).into_drawing_area();
-        root.fill(&WHITE).map_err(e)?;
-        let (top, body) = root.split_vertically(40);
-        top.titled(
-            &format!("{title}: executed (blue) vs desired (red dashed) end-effector path"),
-            ("sans-serif", 20),
-        )
-        .map_err(e)?;
-        let panels = body.split_evenly((1, 2));
-        for (area, (a, b)) in panels.iter().zip([("y", "z"), ("x", "y")]) {
-            let da = Series::col(record, &format!("desired.{a}"));
-            let db = Series::col(record, &format!("desired.{b}"));
-            let xa = Series::col(record, &format!("actual.{a}"));
-            let xb = Series::col(record, &format!("actual.{b}"));
-            let (alo, ahi) = range(da.iter().chain(&xa).cloned());
-            let (blo, bhi) = range(db.iter().chain(&xb).cloned());
-            // Equal scales on both axes, so a square looks square.
-            let span = (ahi - alo).max(bhi - blo);
-            let (ac, bc) = (0.5 * (alo + ahi), 0.5 * (blo + bhi));
-            let mut chart = ChartBuilder::on(area)
-                .margin(10)
-                .x_label_area_size(32)
-                .y_label_area_size(64)
-                .build_cartesian_2d(
-                    ac - span / 2.0..ac + span / 2.0,
-                    bc - span / 2.0..bc + span / 2.0,
-                )
-                .map_err(e)?;
-            chart
-                .configure_mesh()
-                .x_desc(format!("{a} [m]"))
-                .y_desc(format!("{b} [m]"))
-                .draw()
-                .map_err(e)?;
-            chart
-                .draw_series(DashedLineSeries::new(
-                    da.iter().zip(&db).map(|(x, y)| (*x, *y)),
-                    6,
-                    4,
-                    SAFETY.stroke_width(2),
-                ))
-                .map_err(e)?;
-            chart
-                .draw_series(LineSeries::new(
-                    xa.iter().zip(&xb).map(|(x, y)| (*x, *y)),
-                    BLUE.stroke_width(2),
-                ))
-                .map_err(e)?;
-        }
-        root.present().map_err(e)?;
-        paths.push(path.clone());
-    }
-
-    // 4. Activation timeline.
+    paths.push(path_plot(record, out, title)?);
+    // 5. Activation timeline.
     if !set_based.is_empty() {
-        let path = out.join("activation.png");
-        let h = 60 + 34 * set_based.len() as u32;
-        let root = BitMapBackend::new(&path, (W, h.max(160))).into_drawing_area();
-        root.fill(&WHITE).map_err(e)?;
-        let t_end = s.t.last().copied().unwrap_or(1.0).max(1e-3);
-        let n = set_based.len();
-        let labels: Vec<String> = set_based.iter().map(|s| s.to_string()).collect();
-        let mut chart = ChartBuilder::on(&root)
-            .caption(
-                format!(
-                    "{title}: activation of the set-based tasks (magenta active, yellow inactive)"
-                ),
-                ("sans-serif", 18),
-            )
-            .margin(8)
+        paths.push(activation_plot(record, &s.t, out, title, &set_based)?);
+    }
+    Ok(paths)
+}
+
+/// The executed path against the desired one, y–z and x–y, at equal scales.
+fn path_plot(record: &SimRecord, out: &Path, title: &str) -> Result<PathBuf> {
+    let path = out.join("path.png");
+    let root = BitMapBackend::new(&path, (W, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let (top, body) = root.split_vertically(40);
+    top.titled(
+        &format!("{title}: executed (blue) vs desired (red dashed) end-effector path"),
+        ("sans-serif", 20),
+    )
+    .map_err(e)?;
+    let panels = body.split_evenly((1, 2));
+    for (area, (a, b)) in panels.iter().zip([("y", "z"), ("x", "y")]) {
+        let da = Series::col(record, &format!("desired.{a}"));
+        let db = Series::col(record, &format!("desired.{b}"));
+        let xa = Series::col(record, &format!("actual.{a}"));
+        let xb = Series::col(record, &format!("actual.{b}"));
+        let (alo, ahi) = range(da.iter().chain(&xa).cloned());
+        let (blo, bhi) = range(db.iter().chain(&xb).cloned());
+        // Equal scales on both axes, so a square looks square.
+        let span = (ahi - alo).max(bhi - blo);
+        let (ac, bc) = (0.5 * (alo + ahi), 0.5 * (blo + bhi));
+        let mut chart = ChartBuilder::on(area)
+            .margin(10)
             .x_label_area_size(32)
-            .y_label_area_size(300)
-            .build_cartesian_2d(0.0..t_end, 0.0..n as f64)
+            .y_label_area_size(64)
+            .build_cartesian_2d(
+                ac - span / 2.0..ac + span / 2.0,
+                bc - span / 2.0..bc + span / 2.0,
+            )
             .map_err(e)?;
         chart
             .configure_mesh()
-            .disable_y_mesh()
-            .y_labels(n)
-            .y_label_formatter(&|v| {
-                let i = v.floor() as usize;
-                labels
-                    .get(
-                        n.saturating_sub(1)
-                            .saturating_sub(i)
-                            .min(n.saturating_sub(1)),
-                    )
-                    .cloned()
-                    .unwrap_or_default()
-            })
-            .x_desc("t [s]")
+            .x_desc(format!("{a} [m]"))
+            .y_desc(format!("{b} [m]"))
             .draw()
             .map_err(e)?;
-        for (i, name) in set_based.iter().enumerate() {
-            let row = (n - 1 - i) as f64;
+        chart
+            .draw_series(DashedLineSeries::new(
+                da.iter().zip(&db).map(|(x, y)| (*x, *y)),
+                6,
+                4,
+                SAFETY.stroke_width(2),
+            ))
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                xa.iter().zip(&xb).map(|(x, y)| (*x, *y)),
+                BLUE.stroke_width(2),
+            ))
+            .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    // The drawing areas borrow `path` until the end of the function.
+    Ok(path.clone())
+}
+
+/// When each set-based task was active, one row per task.
+fn activation_plot(
+    record: &SimRecord,
+    t: &[f64],
+    out: &Path,
+    title: &str,
+    set_based: &[&String],
+) -> Result<PathBuf> {
+    let path = out.join("activation.png");
+    let h = 60 + 34 * set_based.len() as u32;
+    let root = BitMapBackend::new(&path, (W, h.max(160))).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let t_end = t.last().copied().unwrap_or(1.0).max(1e-3);
+    let n = set_based.len();
+    let labels: Vec<String> = set_based.iter().map(|s| s.to_string()).collect();
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{title}: activation of the set-based tasks (magenta active, yellow inactive)"),
+            ("sans-serif", 18),
+        )
+        .margin(8)
+        .x_label_area_size(32)
+        .y_label_area_size(300)
+        .build_cartesian_2d(0.0..t_end, 0.0..n as f64)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .y_labels(n)
+        .y_label_formatter(&|v| {
+            let i = v.floor() as usize;
+            labels
+                .get(
+                    n.saturating_sub(1)
+                        .saturating_sub(i)
+                        .min(n.saturating_sub(1)),
+                )
+                .cloned()
+                .unwrap_or_default()
+        })
+        .x_desc("t [s]")
+        .draw()
+        .map_err(e)?;
+    for (i, name) in set_based.iter().enumerate() {
+        let row = (n - 1 - i) as f64;
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(0.0, row + 0.15), (t_end, row + 0.85)],
+                INACTIVE.filled(),
+            )))
+            .map_err(e)?;
+        for (a, b) in intervals(
+            t,
+            &Series::col(record, &format!("active.{name}")),
+            record.dt,
+        ) {
             chart
                 .draw_series(std::iter::once(Rectangle::new(
-                    [(0.0, row + 0.15), (t_end, row + 0.85)],
-                    INACTIVE.filled(),
+                    [(a, row + 0.15), (b, row + 0.85)],
+                    ACTIVE.filled(),
                 )))
                 .map_err(e)?;
-            for (a, b) in intervals(
-                &s.t,
-                &Series::col(record, &format!("active.{name}")),
-                record.dt,
-            ) {
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(a, row + 0.15), (b, row + 0.85)],
-                        ACTIVE.filled(),
-                    )))
-                    .map_err(e)?;
-            }
         }
-        root.present().map_err(e)?;
-        paths.push(path.clone());
     }
-    Ok(paths)
+    root.present().map_err(e)?;
+    // The drawing areas borrow `path` until the end of the function.
+    Ok(path.clone())
 }
 
 /// One joint over time in two runs of the same path, with its safety and activation
