@@ -2,49 +2,37 @@
 //! a waypoint the tip cannot reach ends in `goal_blocked` naming the task that holds the arm, or
 //! in `goal_timeout`; and `on_goal_failure` decides what follows.
 
+mod common;
+
 use nalgebra::Vector3;
 use setik::config::params::{Phase, Value};
 use setik::config::Config;
-use setik::controller::{Controller, Event};
+use setik::controller::Event;
 use setik::trajectory::{GoalOptions, Waypoint};
 
-const DT: f64 = 0.01;
+use common::{Arm, DT};
 
-/// A kinematic arm at Home under the controller at 100 Hz, measured every tick.
-struct Arm {
-    c: Controller,
-    q: Vec<f64>,
-    cmd: Vec<f64>,
-    t: f64,
+/// The common arm with the tip traced at every tick.
+struct Traced {
+    arm: Arm,
     /// The tip at every tick (time, position).
     trace: Vec<(f64, Vector3<f64>)>,
 }
 
-impl Arm {
+impl Traced {
+    /// At Home on `cfg`.
     fn new(cfg: &Config) -> Self {
-        let mut c = Controller::new(cfg).unwrap();
-        let q = setik::simulation::JACO2_HOME.to_vec();
-        let mut cmd = vec![0.0; q.len()];
-        c.measurement(&q, 0.0).unwrap();
-        c.tick(0.0, &mut cmd);
         Self {
-            c,
-            q,
-            cmd,
-            t: 0.0,
+            arm: Arm::new(cfg),
             trace: vec![],
         }
-    }
-
-    fn tip(&self) -> Vector3<f64> {
-        self.c.output().tip.translation.vector
     }
 
     /// Queue waypoints at `offsets` from the current tip.
     fn go(&mut self, offsets: &[[f64; 3]]) -> Vec<Vector3<f64>> {
         let at: Vec<Vector3<f64>> = offsets
             .iter()
-            .map(|o| self.tip() + Vector3::from(*o))
+            .map(|o| self.arm.position() + Vector3::from(*o))
             .collect();
         let w: Vec<Waypoint> = at
             .iter()
@@ -54,24 +42,20 @@ impl Arm {
                 hold_s: 0.0,
             })
             .collect();
-        self.c.goal(&w, false).unwrap();
+        self.arm.c.goal(&w, false).unwrap();
         at
     }
 
-    /// Run for `seconds`; every event with its time and the tip's distance to `targets[index]`
-    /// (for the waypoint events).
+    /// Run for `seconds`; every event with its time and where the tip was then.
     fn run(&mut self, seconds: f64) -> Vec<(f64, Event, Vector3<f64>)> {
         let mut events = Vec::new();
         for _ in 0..(seconds / DT).round() as usize {
-            for (q, v) in self.q.iter_mut().zip(&self.cmd) {
-                *q += v * DT;
+            let event = self.arm.tick();
+            let (t, tip) = (self.arm.t, self.arm.position());
+            if let Some(e) = event {
+                events.push((t, e, tip));
             }
-            self.t += DT;
-            self.c.measurement(&self.q, self.t).unwrap();
-            if let Some(e) = self.c.tick(self.t, &mut self.cmd) {
-                events.push((self.t, e, self.tip()));
-            }
-            self.trace.push((self.t, self.tip()));
+            self.trace.push((t, tip));
         }
         events
     }
@@ -93,7 +77,7 @@ fn default_with(changes: &[(&str, Value)]) -> Config {
 fn waypoints_are_reached_by_the_tip_within_the_tolerance() {
     let cfg = default_with(&[]);
     let tol = cfg.node.goal.position_tolerance;
-    let mut arm = Arm::new(&cfg);
+    let mut arm = Traced::new(&cfg);
     let targets = arm.go(&[[0.0, 0.05, -0.03], [0.0, 0.05, 0.05], [0.0, 0.0, 0.0]]);
     let events = arm.run(12.0);
     let reached: Vec<(usize, f64)> = events
@@ -128,7 +112,7 @@ fn waypoints_are_reached_by_the_tip_within_the_tolerance() {
 #[test]
 fn a_waypoint_beyond_the_elbow_limit_is_blocked_by_the_elbow_task() {
     let cfg = default_with(&[]);
-    let mut arm = Arm::new(&cfg);
+    let mut arm = Traced::new(&cfg);
     let target = arm.go(&[[0.0, 0.0, -0.25]])[0];
     // The reference arrives after the trapezoid: 0.25 m at 0.05 m/s and 0.1 m/s².
     let arrival = 0.25 / 0.05 + 0.05 / 0.1;
@@ -202,7 +186,7 @@ fn a_waypoint_beyond_the_elbow_limit_is_blocked_by_the_elbow_task() {
 fn on_goal_failure_skip_goes_on_and_clear_drops_the_queue() {
     for (policy, expect_next) in [("skip", true), ("clear", false)] {
         let cfg = default_with(&[("on_goal_failure", Value::String(policy.into()))]);
-        let mut arm = Arm::new(&cfg);
+        let mut arm = Traced::new(&cfg);
         let targets = arm.go(&[[0.0, 0.0, -0.25], [0.0, 0.04, 0.0]]);
         let events = arm.run(25.0);
         let reached_next = events.iter().any(|(_, e, tip)| {
@@ -218,10 +202,10 @@ fn on_goal_failure_skip_goes_on_and_clear_drops_the_queue() {
         assert_eq!(reached_next, expect_next, "{policy}: {events:?}");
         if !expect_next {
             // Cleared: the arm holds where it was when blocked.
-            let before = arm.tip();
+            let before = arm.arm.position();
             arm.run(2.0);
             assert!(
-                (arm.tip() - before).norm() < 0.005,
+                (arm.arm.position() - before).norm() < 0.005,
                 "{policy}: the arm moved"
             );
         }
@@ -236,7 +220,7 @@ fn an_unmet_tolerance_times_out() {
         ("goal_position_tolerance", Value::Double(1e-9)),
         ("goal_time_tolerance", Value::Double(2.0)),
     ]);
-    let mut arm = Arm::new(&cfg);
+    let mut arm = Traced::new(&cfg);
     arm.go(&[[0.0, 0.03, 0.0]]);
     let arrival = 0.03 / 0.05 + 0.05 / 0.1;
     let events = arm.run(arrival + 4.0);

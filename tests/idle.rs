@@ -11,70 +11,12 @@ use nalgebra::Vector3;
 use setik::config::params::Value;
 use setik::config::waypoints::WaypointFile;
 use setik::config::{Config, IdleNullSpace};
-use setik::controller::{Controller, Event};
+use setik::controller::Event;
 use setik::servo::TwistFrame;
 use setik::simulation::{simulate, SimOptions, JACO2_HOME};
 use setik::trajectory::Waypoint;
 
-const DT: f64 = 0.01;
-
-/// The embedded default's acceleration limits [rad/s²], chain order.
-const ACCELERATION: [f64; 7] = [4.0, 4.0, 4.0, 4.0, 6.0, 6.0, 6.0];
-
-/// A kinematic arm under the controller at 100 Hz: q += q̇·dt, measured every tick.
-struct Arm {
-    c: Controller,
-    q: Vec<f64>,
-    cmd: Vec<f64>,
-    t: f64,
-    /// Each tick's command change over a·dt, worst so far (1 = at the limit).
-    worst_step: f64,
-}
-
-impl Arm {
-    /// Started at `q0` on `cfg`: one state and one tick at t = 0.
-    fn at(cfg: &Config, q0: &[f64]) -> Self {
-        let mut c = Controller::new(cfg).unwrap();
-        let mut cmd = vec![0.0; q0.len()];
-        c.measurement(q0, 0.0).unwrap();
-        c.tick(0.0, &mut cmd);
-        Self {
-            c,
-            q: q0.to_vec(),
-            cmd,
-            t: 0.0,
-            worst_step: 0.0,
-        }
-    }
-
-    fn tick(&mut self) -> Option<Event> {
-        for (q, v) in self.q.iter_mut().zip(&self.cmd) {
-            *q += v * DT;
-        }
-        self.t += DT;
-        self.c.measurement(&self.q, self.t).unwrap();
-        let before = self.cmd.clone();
-        let e = self.c.tick(self.t, &mut self.cmd);
-        for ((b, c), a) in before.iter().zip(&self.cmd).zip(ACCELERATION) {
-            self.worst_step = self.worst_step.max((c - b).abs() / (a * DT));
-        }
-        e
-    }
-
-    /// Tick for `seconds`; the events.
-    fn run(&mut self, seconds: f64) -> Vec<Event> {
-        let ticks = (seconds / DT).round() as usize;
-        (0..ticks).filter_map(|_| self.tick()).collect()
-    }
-
-    fn tip(&self) -> Vector3<f64> {
-        self.c.output().tip.translation.vector
-    }
-
-    fn fastest_joint(&self) -> f64 {
-        self.cmd.iter().map(|v| v.abs()).fold(0.0, f64::max)
-    }
-}
+use common::Arm;
 
 fn default_with(name: &str, value: Value) -> Config {
     common::changed(&setik::config::load_default().unwrap(), name, value)
@@ -99,10 +41,10 @@ fn an_idle_arm_at_home_holds_still_and_optimize_moves_it_no_faster_than_its_spee
         "the default"
     );
     let mut arm = Arm::at(&hold, &JACO2_HOME);
-    let tip0 = arm.tip();
+    let tip0 = arm.position();
     arm.run(5.0);
     assert!(arm.c.idle());
-    let moved = travel(&arm.q, &JACO2_HOME);
+    let moved = travel(arm.q(), &JACO2_HOME);
     assert!(moved < 1e-6, "hold: a joint moved {moved} rad in 5 s");
 
     let optimize = common::changed(
@@ -120,7 +62,7 @@ fn an_idle_arm_at_home_holds_still_and_optimize_moves_it_no_faster_than_its_spee
         arm.tick();
         fastest = fastest.max(arm.fastest_joint());
     }
-    let moved = travel(&arm.q, &JACO2_HOME);
+    let moved = travel(arm.q(), &JACO2_HOME);
     assert!(
         moved > 0.05,
         "optimize: the twins should move the idle arm; the largest joint travel is {moved} rad"
@@ -130,9 +72,13 @@ fn an_idle_arm_at_home_holds_still_and_optimize_moves_it_no_faster_than_its_spee
         fastest <= 0.05 + 1e-12,
         "optimize: a joint moved at {fastest} rad/s, over idle_null_space_speed 0.05"
     );
-    let drift = (arm.tip() - tip0).norm();
+    let drift = (arm.position() - tip0).norm();
     assert!(drift < 1e-4, "optimize: the tip drifted {drift} m");
-    assert!(arm.worst_step <= 1.0 + 1e-9, "{}", arm.worst_step);
+    assert!(
+        arm.worst_step_ratio <= 1.0 + 1e-9,
+        "{}",
+        arm.worst_step_ratio
+    );
 }
 
 /// After a path the twins' pull stops within the acceleration limits: no command steps by more
@@ -142,7 +88,7 @@ fn after_a_path_the_null_space_motion_comes_to_rest_within_the_acceleration_limi
     let cfg = setik::config::load_default().unwrap();
     let mut arm = Arm::at(&cfg, &JACO2_HOME);
     let goal = Waypoint {
-        position: arm.tip() + Vector3::new(0.0, 0.05, -0.03),
+        position: arm.position() + Vector3::new(0.0, 0.05, -0.03),
         orientation: None,
         hold_s: 0.5,
     };
@@ -168,20 +114,20 @@ fn after_a_path_the_null_space_motion_comes_to_rest_within_the_acceleration_limi
     // every 0.5 s); what moves after that is that, not the twins.
     arm.run(5.0);
     assert!(arm.c.idle());
-    let q_rest = arm.q.clone();
-    let tip_rest = arm.tip();
+    let q_rest = arm.q().to_vec();
+    let tip_rest = arm.position();
     arm.run(2.0);
-    let moved = travel(&arm.q, &q_rest);
+    let moved = travel(arm.q(), &q_rest);
     assert!(
         moved < 1e-5,
         "held: a joint moved {moved} rad over 2 s at rest (its command was {moving} rad/s at the end of the path)"
     );
     assert!(arm.fastest_joint() < 1e-5, "{}", arm.fastest_joint());
-    assert!((arm.tip() - tip_rest).norm() < 1e-6);
+    assert!((arm.position() - tip_rest).norm() < 1e-6);
     assert!(
-        arm.worst_step <= 1.0 + 1e-9,
+        arm.worst_step_ratio <= 1.0 + 1e-9,
         "a command step of {} a·dt",
-        arm.worst_step
+        arm.worst_step_ratio
     );
 }
 
@@ -191,7 +137,7 @@ fn a_path_with_its_hold_drives_and_a_pause_a_timed_out_servo_and_a_failed_goal_a
     let cfg = setik::config::load_default().unwrap();
     let mut arm = Arm::at(&cfg, &JACO2_HOME);
     assert!(arm.c.idle(), "no goal yet");
-    let here = arm.tip();
+    let here = arm.position();
     let goal = |dy: f64, hold_s: f64| Waypoint {
         position: here + Vector3::new(0.0, dy, 0.0),
         orientation: None,
@@ -259,7 +205,11 @@ fn a_path_with_its_hold_drives_and_a_pause_a_timed_out_servo_and_a_failed_goal_a
         arm.c.idle(),
         "held after a goal failure (on_goal_failure: hold)"
     );
-    assert!(arm.worst_step <= 1.0 + 1e-9, "{}", arm.worst_step);
+    assert!(
+        arm.worst_step_ratio <= 1.0 + 1e-9,
+        "{}",
+        arm.worst_step_ratio
+    );
 }
 
 /// With `hold` a goal sent to an arm at rest at Home starts the twins' pull at once: the case-1

@@ -9,72 +9,14 @@ mod common;
 use nalgebra::{Isometry3, Vector3};
 use setik::config::params::{Phase, Value};
 use setik::config::Config;
-use setik::controller::{Controller, Drive, Event, Hold, ServoError};
+use setik::controller::{Drive, Event, Hold, ServoError};
 use setik::servo::TwistFrame;
 use setik::trajectory::Waypoint;
 
-const DT: f64 = 0.01;
+use common::{Arm, DT};
 
-struct Arm {
-    c: Controller,
-    q: Vec<f64>,
-    cmd: Vec<f64>,
-    t: f64,
-    events: Vec<(f64, Event)>,
-    /// Largest |Δq̇| of a joint over a tick, divided by that joint's acceleration limit·dt.
-    worst_step_ratio: f64,
-    accel: Vec<f64>,
-}
-
+/// What the servo tests add to the common arm.
 impl Arm {
-    fn new(cfg: &Config) -> Self {
-        let mut c = Controller::new(cfg).unwrap();
-        let q = setik::simulation::JACO2_HOME.to_vec();
-        let mut cmd = vec![0.0; q.len()];
-        c.measurement(&q, 0.0).unwrap();
-        c.tick(0.0, &mut cmd);
-        let accel = cfg
-            .node
-            .max_joint_acceleration
-            .clone()
-            .unwrap_or(vec![f64::INFINITY; q.len()]);
-        Self {
-            c,
-            q,
-            cmd,
-            t: 0.0,
-            events: vec![],
-            worst_step_ratio: 0.0,
-            accel,
-        }
-    }
-
-    fn tip(&self) -> Isometry3<f64> {
-        self.c.output().tip
-    }
-
-    /// One tick; `input` runs first, with the controller and the time.
-    fn tick(&mut self) {
-        for (q, v) in self.q.iter_mut().zip(&self.cmd) {
-            *q += v * DT;
-        }
-        self.t += DT;
-        self.c.measurement(&self.q, self.t).unwrap();
-        let prev = self.cmd.clone();
-        if let Some(e) = self.c.tick(self.t, &mut self.cmd) {
-            self.events.push((self.t, e));
-        }
-        for ((c, p), a) in self.cmd.iter().zip(&prev).zip(&self.accel) {
-            self.worst_step_ratio = self.worst_step_ratio.max((c - p).abs() / (a * DT));
-        }
-    }
-
-    fn run(&mut self, seconds: f64) {
-        for _ in 0..(seconds / DT).round() as usize {
-            self.tick();
-        }
-    }
-
     /// Send `twist` every tick for `seconds`.
     fn twist_for(&mut self, twist: [f64; 6], frame: TwistFrame, seconds: f64) {
         for _ in 0..(seconds / DT).round() as usize {
@@ -103,10 +45,6 @@ impl Arm {
             .goal(&[waypoint(p + Vector3::from(offset))], false)
             .unwrap();
         p
-    }
-
-    fn has(&self, f: impl Fn(&Event) -> bool) -> bool {
-        self.events.iter().any(|(_, e)| f(e))
     }
 }
 
@@ -180,7 +118,7 @@ fn a_jog_of_joint_4_into_its_lower_limit_stops_at_the_safety_threshold_and_joint
     let mut arm = Arm::new(&cfg);
     let lower = cfg.model.joints[3].lower;
     let safety = lower + 0.05;
-    let q1 = arm.q[0];
+    let q1 = arm.q()[0];
     let mut jog = vec![0.0; 7];
     jog[0] = 0.2;
     jog[3] = -0.3;
@@ -192,33 +130,33 @@ fn a_jog_of_joint_4_into_its_lower_limit_stops_at_the_safety_threshold_and_joint
         arm.tick();
         // Never more than one step's motion past the safety threshold.
         assert!(
-            arm.q[3] >= safety - 0.3 * DT - 1e-6,
+            arm.q()[3] >= safety - 0.3 * DT - 1e-6,
             "q4 {} at {}",
-            arm.q[3],
+            arm.q()[3],
             arm.t
         );
     }
     eprintln!(
         "jog: q4 {:.4} (safety threshold {safety:.4}), q1 moved {:.4}",
-        arm.q[3],
-        arm.q[0] - q1
+        arm.q()[3],
+        arm.q()[0] - q1
     );
-    assert!((arm.q[3] - safety).abs() < 5e-3, "q4 = {}", arm.q[3]);
+    assert!((arm.q()[3] - safety).abs() < 5e-3, "q4 = {}", arm.q()[3]);
     // Joint 1 went on: 3 s at 0.2 rad/s, less a 0.05 s ramp.
     assert!(
-        (arm.q[0] - q1 - 0.6).abs() < 0.02,
+        (arm.q()[0] - q1 - 0.6).abs() < 0.02,
         "q1 moved {}",
-        arm.q[0] - q1
+        arm.q()[0] - q1
     );
     assert!(arm.has(|e| matches!(e, Event::ServoStarted { jog: true })));
     assert_eq!(arm.c.drive(), Drive::Jog);
     assert!(arm.worst_step_ratio <= 1.0 + 1e-9);
     // After the timeout the jog decelerates and the joints hold.
     arm.run(1.0);
-    let held = arm.q.clone();
+    let held = arm.q().to_vec();
     arm.run(1.0);
     let moved = arm
-        .q
+        .q()
         .iter()
         .zip(&held)
         .map(|(a, b)| (a - b).abs())
@@ -358,7 +296,7 @@ fn jog_joint_4_down(arm: &mut Arm, cfg: &Config, ticks: usize) -> f64 {
         let t = arm.t;
         arm.c.jog(&jog, t).unwrap();
         arm.tick();
-        min_q4 = min_q4.min(arm.q[3]);
+        min_q4 = min_q4.min(arm.q()[3]);
     }
     assert!(
         arm.worst_step_ratio <= 1.0 + 1e-9,
@@ -401,9 +339,9 @@ fn a_low_acceleration_limit_is_accepted_and_still_stops_joint_4_at_its_safety_th
         "q4 reached {min_q4}, safety threshold {safety}"
     );
     assert!(
-        arm.q[3] - safety < 0.005,
+        arm.q()[3] - safety < 0.005,
         "the jog goes on to the threshold: q4 = {}",
-        arm.q[3]
+        arm.q()[3]
     );
     let e = cfg
         .with_parameters(

@@ -174,3 +174,110 @@ pub fn random_obstacle(
         }
     }
 }
+
+/// The tick of the tests' arms [s]: the Jaco² driver's 100 Hz.
+#[allow(dead_code)]
+pub const DT: f64 = 0.01;
+
+/// A kinematic arm under a controller at 100 Hz, as `setik simulate` runs one: the command
+/// integrated by [`setik::sim::Integrator`] (the URDF's limits, no lag or delay), the state
+/// measured every tick. Records the events with their times and the worst command change.
+#[allow(dead_code)]
+pub struct Arm {
+    /// The controller.
+    pub c: setik::controller::Controller,
+    arm: setik::sim::Integrator,
+    /// The last command [rad/s].
+    pub cmd: Vec<f64>,
+    /// The controller's time [s].
+    pub t: f64,
+    /// Every event so far, with its time.
+    pub events: Vec<(f64, setik::controller::Event)>,
+    /// Each tick's largest |Δq̇_i| over a_i·dt, worst so far (1 = at the limit).
+    pub worst_step_ratio: f64,
+    accel: Vec<f64>,
+}
+
+#[allow(dead_code)]
+impl Arm {
+    /// At Kinova's Home on `cfg`.
+    pub fn new(cfg: &setik::config::Config) -> Self {
+        Self::at(cfg, &setik::simulation::JACO2_HOME)
+    }
+
+    /// At `q0` on `cfg`: one state and one tick at t = 0.
+    pub fn at(cfg: &setik::config::Config, q0: &[f64]) -> Self {
+        let mut c = setik::controller::Controller::new(cfg).unwrap();
+        let arm = setik::sim::Integrator::new(
+            &cfg.model,
+            &cfg.params.velocity_limits,
+            q0,
+            setik::sim::IntegratorOptions::default(),
+        )
+        .unwrap();
+        let mut cmd = vec![0.0; q0.len()];
+        c.measurement(q0, 0.0).unwrap();
+        c.tick(0.0, &mut cmd);
+        let accel = cfg
+            .node
+            .max_joint_acceleration
+            .clone()
+            .unwrap_or(vec![f64::INFINITY; q0.len()]);
+        Self {
+            c,
+            arm,
+            cmd,
+            t: 0.0,
+            events: vec![],
+            worst_step_ratio: 0.0,
+            accel,
+        }
+    }
+
+    /// The configuration.
+    pub fn q(&self) -> &[f64] {
+        self.arm.q()
+    }
+
+    /// One tick: the last command over [`DT`], the state measured, the controller ticked.
+    pub fn tick(&mut self) -> Option<setik::controller::Event> {
+        self.arm.step(&self.cmd, DT);
+        self.t += DT;
+        self.c.measurement(self.arm.q(), self.t).unwrap();
+        let before = self.cmd.clone();
+        let event = self.c.tick(self.t, &mut self.cmd);
+        for ((c, b), a) in self.cmd.iter().zip(&before).zip(&self.accel) {
+            self.worst_step_ratio = self.worst_step_ratio.max((c - b).abs() / (a * DT));
+        }
+        if let Some(e) = &event {
+            self.events.push((self.t, e.clone()));
+        }
+        event
+    }
+
+    /// Tick for `seconds`; the events on the way.
+    pub fn run(&mut self, seconds: f64) -> Vec<setik::controller::Event> {
+        let ticks = (seconds / DT).round() as usize;
+        (0..ticks).filter_map(|_| self.tick()).collect()
+    }
+
+    /// The tip pose.
+    pub fn tip(&self) -> Isometry3<f64> {
+        self.c.output().tip
+    }
+
+    /// The tip position.
+    pub fn position(&self) -> Vector3<f64> {
+        self.tip().translation.vector
+    }
+
+    /// The fastest joint's command [rad/s].
+    pub fn fastest_joint(&self) -> f64 {
+        self.cmd.iter().map(|v| v.abs()).fold(0.0, f64::max)
+    }
+
+    /// Whether an event so far is one `f` names.
+    pub fn has(&self, f: impl Fn(&setik::controller::Event) -> bool) -> bool {
+        self.events.iter().any(|(_, e)| f(e))
+    }
+}
