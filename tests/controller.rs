@@ -3,48 +3,22 @@
 
 mod common;
 
-use common::{changed, prepared, started_controller};
+use common::{changed, prepared, Arm, DT};
 use setik::config::params::{Phase, Value};
 use setik::config::Config;
 use setik::controller::{Controller, Event};
 
-const DT: f64 = 0.01;
-
-/// A kinematic arm under the controller at 100 Hz: q += q̇·dt, measured every tick.
-struct Run {
-    c: Controller,
-    q: Vec<f64>,
-    cmd: Vec<f64>,
-    t: f64,
-}
-
-impl Run {
-    /// One tick; returns the largest change of a joint's command since the last one, and the
-    /// event.
-    fn tick(&mut self) -> (f64, Option<Event>) {
-        for (q, v) in self.q.iter_mut().zip(&self.cmd) {
-            *q += v * DT;
-        }
-        self.t += DT;
-        self.c.measurement(&self.q, self.t).unwrap();
-        let before = self.cmd.clone();
-        let e = self.c.tick(self.t, &mut self.cmd);
-        let jump = before
-            .iter()
-            .zip(&self.cmd)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
-        (jump, e)
-    }
+/// One tick of `arm`: the largest change of a joint's command since the last one, and the
+/// event.
+fn step(arm: &mut Arm) -> (f64, Option<Event>) {
+    let e = arm.tick();
+    (arm.c.command_change(), e)
 }
 
 /// 1 s along the started controller's path.
-fn moving(cfg: &Config) -> Run {
-    let (c, q, cmd) = started_controller(cfg);
-    let mut r = Run { c, q, cmd, t: 0.0 };
-    for _ in 0..100 {
-        r.tick();
-    }
+fn moving(cfg: &Config) -> Arm {
+    let mut r = Arm::started(cfg);
+    r.run(1.0);
     r
 }
 
@@ -52,7 +26,7 @@ fn moving(cfg: &Config) -> Run {
 /// to `next`, and the events of the second after it.
 fn switch_and_watch(cfg: &Config, next: &Config) -> (f64, f64, Vec<Event>) {
     let mut r = moving(cfg);
-    let calm = (0..20).map(|_| r.tick().0).fold(0.0, f64::max);
+    let calm = (0..20).map(|_| step(&mut r).0).fold(0.0, f64::max);
     assert!(r.c.switch(prepared(next)).unwrap().is_none());
     assert!(r.c.switching());
     let mut worst = 0.0f64;
@@ -60,7 +34,7 @@ fn switch_and_watch(cfg: &Config, next: &Config) -> (f64, f64, Vec<Event>) {
     // The switch's own effect shows in the first ticks (later, set-based activations make
     // their own, expected discontinuities, the same with or without a switch).
     for k in 0..100 {
-        let (j, e) = r.tick();
+        let (j, e) = step(&mut r);
         if k < 10 {
             worst = worst.max(j);
         }
@@ -121,7 +95,7 @@ fn the_switched_hierarchy_runs_and_the_goal_queue_carries_over() {
     r.c.switch(prepared(&next)).unwrap();
     let mut done = None;
     for _ in 0..1000 {
-        if let (_, Some(Event::PathDone { final_error_m, .. })) = r.tick() {
+        if let (_, Some(Event::PathDone { final_error_m, .. })) = step(&mut r) {
             done = Some(final_error_m);
             break;
         }

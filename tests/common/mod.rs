@@ -208,6 +208,25 @@ impl Arm {
     /// At `q0` on `cfg`: one state and one tick at t = 0.
     pub fn at(cfg: &setik::config::Config, q0: &[f64]) -> Self {
         let mut c = setik::controller::Controller::new(cfg).unwrap();
+        let mut cmd = vec![0.0; q0.len()];
+        c.measurement(q0, 0.0).unwrap();
+        c.tick(0.0, &mut cmd);
+        Self::with(cfg, c, q0, cmd)
+    }
+
+    /// [`started_controller`]'s: at Home, its waypoint queued.
+    pub fn started(cfg: &setik::config::Config) -> Self {
+        let (c, q, cmd) = started_controller(cfg);
+        Self::with(cfg, c, &q, cmd)
+    }
+
+    /// Controller `c` of `cfg`, ticked at t = 0 with the arm at `q0`, and its command `cmd`.
+    fn with(
+        cfg: &setik::config::Config,
+        c: setik::controller::Controller,
+        q0: &[f64],
+        cmd: Vec<f64>,
+    ) -> Self {
         let arm = setik::sim::Integrator::new(
             &cfg.model,
             &cfg.params.velocity_limits,
@@ -215,9 +234,6 @@ impl Arm {
             setik::sim::IntegratorOptions::default(),
         )
         .unwrap();
-        let mut cmd = vec![0.0; q0.len()];
-        c.measurement(q0, 0.0).unwrap();
-        c.tick(0.0, &mut cmd);
         let accel = cfg
             .node
             .max_joint_acceleration
