@@ -68,8 +68,9 @@
 //! The acceleration limit holds on every tick: the envelope never steps the command, and never
 //! yields. In 10⁴ random runs of the default at up to 0.3 m/s, and in 10⁴ among random
 //! obstacles near the paths, no safety threshold of any kind is passed, forced or not
-//! (`tests/safety_limits.rs`; README, "Safety thresholds under the acceleration limit"). A safety stop (stale or bad state, a solver error) is not limited: it is zero at
-//! once.
+//! (`tests/safety_limits.rs`; README, "Safety thresholds under the acceleration limit"). A
+//! safety stop (stale or bad state, a solver error, a command that is not finite) is not
+//! limited: it is zero at once.
 //!
 //! Allocation-free after [`CommandLimits::new`].
 
@@ -404,15 +405,12 @@ pub struct Excess {
     pub excess: f64,
     /// The level.
     pub level: usize,
-    /// That side's band |σ_a − σ_s|.
-    pub band: f64,
     /// σ − σ_s towards the side at the brake's end, as predicted (negative: past it).
     pub end: f64,
 }
 
 impl Excess {
-    /// How far past σ_s the command takes the level [σ units]: the excess counts from σ_s,
-    /// or from σ where σ is already past it.
+    /// How far past σ_s the brake's end is predicted to be [σ units]; 0 if not past.
     pub fn past(&self) -> f64 {
         (-self.end).max(0.0)
     }
@@ -426,18 +424,13 @@ impl Excess {
             e => e,
         };
         if excess > self.excess {
-            *self = Self {
-                excess,
-                level,
-                band: side.band,
-                end,
-            };
+            *self = Self { excess, level, end };
         }
     }
 }
 
 /// The side of every set-based level whose brake from `u` ends furthest below its floor, as
-/// (floor − σ at the end) / band, with its level and band: ≤ 0 when braking `u` uniformly from
+/// (floor − σ at the end) / band, with its level: ≤ 0 when braking `u` uniformly from
 /// now on keeps every safety threshold (module docs; [`Side::floor`]).
 ///
 /// Two tests, both of which the command must pass:
@@ -445,9 +438,10 @@ impl Excess {
 ///   every level (exact for a joint limit);
 /// - **the look-ahead**, for a curved level (a distance, the manipulability) whose tangent ends
 ///   within [`PROBE_WITHIN`] bands of σ_s: σ itself at the end of the brake's path,
-///   q + (T/2 + dt)·u ([`Solver::probe_ahead`]), must not be below the floor either. Along that short straight path σ is, to second order, a parabola: if it bends away
-///   from σ_s its tangent is below it and the first test holds the whole path; if it bends
-///   towards σ_s its lowest point is an end, and the second test holds it. Either way the brake
+///   q + (T/2 + dt)·u ([`Solver::probe_ahead`]), must not be below the floor either. Along
+///   that short straight path σ is, to second order, a parabola: if it bends away from σ_s
+///   its tangent is below it and the first test holds the whole path; if it bends towards
+///   σ_s its lowest point is an end, and the second test holds it. Either way the brake
 ///   of the next tick, a part of the same path, keeps it too, so the brake never has to be
 ///   refused (step 5) for a curved σ that the tangent alone saw too late.
 ///
@@ -458,7 +452,6 @@ pub fn worst_excess(solver: &mut Solver, u: &[f64], a: &[f64], dt: f64) -> Exces
     let mut worst = Excess {
         excess: f64::NEG_INFINITY,
         level: 0,
-        band: 1.0,
         end: f64::INFINITY,
     };
     let mut probe = false;

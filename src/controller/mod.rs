@@ -679,10 +679,7 @@ impl Controller {
             }
         };
         if let Err(e) = self.active.follow(&reference, q) {
-            self.status = Status::SolverError(e);
-            self.limited = Limited::stop(cmd, &self.last_cmd);
-            self.last_cmd.fill(0.0);
-            return None;
+            return self.solver_stop(e, cmd);
         }
         cmd.copy_from_slice(&self.active.out.qdot);
         let event = self.switch.blend(&reference, q, cmd, dt);
@@ -694,11 +691,7 @@ impl Controller {
         if cmd.iter().any(|v| !v.is_finite()) {
             // The solver's command was finite (it checks), so the limits made this: a defect,
             // stopped as a solver error is, never sent.
-            self.status = Status::SolverError(StepError::NonFiniteOutput);
-            cmd.fill(0.0);
-            self.limited = Limited::stop(cmd, &self.last_cmd);
-            self.last_cmd.fill(0.0);
-            return None;
+            return self.solver_stop(StepError::NonFiniteOutput, cmd);
         }
         self.braking = match (self.limited.braking, self.braking) {
             (Some(b), _) => Some(BrakingLatch::new(b, self.active.margin_to_safety(b.level))),
@@ -722,6 +715,16 @@ impl Controller {
             }
             _ => event,
         }
+    }
+
+    /// A solver error's tick: a safety stop with the error as the status, the command zero at
+    /// once.
+    fn solver_stop(&mut self, e: StepError, cmd: &mut [f64]) -> Option<Event> {
+        self.status = Status::SolverError(e);
+        cmd.fill(0.0);
+        self.limited = Limited::stop(cmd, &self.last_cmd);
+        self.last_cmd.fill(0.0);
+        None
     }
 
     /// A safety stop: zero at once, not within the acceleration limit; the servo references
