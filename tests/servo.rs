@@ -434,11 +434,12 @@ fn a_twist_into_a_singularity_is_held_by_the_manipulability_task() {
 
 /// Held at the boundary by the manipulability task, the tip goes no faster than the twist asks
 /// (it slides along the boundary by the twist's part tangential to it) and stops when the twist
-/// stops. With the paper's eq. (8) for the pose task it does not: the pose task's own velocity,
-/// damped at the singularity, is large along the direction that changes w; the manipulability
-/// task's projector takes that direction out only approximately (its gradient is not the pose
-/// Jacobian's singular vector), and what passes moves the tip sideways, faster than the twist
-/// and on after it stops. Compensated (`compensate_under_safety`, the Jaco² default), the pose
+/// stops. With the paper's eq. (8) for the pose task it does not stop: the pose task's own
+/// velocity, damped at the singularity, is large along the direction that changes w; the
+/// manipulability task's projector takes that direction out only approximately (its gradient is
+/// not the pose Jacobian's singular vector), and what passes moves the tip on after the twist
+/// stops (2.8 cm in 3 s; 4.2 cm, and 9.2 cm/s under the 6 cm/s twist, when the damping was one
+/// λ² on every direction). Compensated (`compensate_under_safety`, the Jaco² default), the pose
 /// task solves for what it can still do past the manipulability task.
 #[test]
 fn held_at_the_workspace_boundary_the_tip_follows_the_twist_and_stops_with_it() {
@@ -462,9 +463,13 @@ fn held_at_the_workspace_boundary_the_tip_follows_the_twist_and_stops_with_it() 
     );
     assert!(held.last_second < 0.001, "{} m", held.last_second);
     assert!(held.min_w > 0.005 - 2e-4, "w fell to {}", held.min_w);
-    // The mechanism, with the paper's composition.
-    assert!(nsb.max_speed > 1.3 * OUTWARD, "{} m/s", nsb.max_speed);
+    // The mechanism, with the paper's composition: the tip goes on, five times as far.
     assert!(nsb.after_stop > 0.02, "{} m", nsb.after_stop);
+    assert!(
+        nsb.after_stop > 4.0 * held.after_stop,
+        "{} m",
+        nsb.after_stop
+    );
 }
 
 /// A goal ends the servo command: no `servo_stopped` for it later, and the next twist starts

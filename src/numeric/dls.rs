@@ -1,19 +1,33 @@
 //! The singularity-robust (damped) inverse of one level, on the stack.
 //!
-//! For an m×n block J̃ (m ∈ {1, 3, 6}) the damped least-squares inverse is
-//! J̃# = J̃ᵀ (J̃ J̃ᵀ + λ² I)⁻¹ (Nakamura & Hanafusa 1986; Wampler 1986). The damping follows the
-//! smallest singular value σ_min of J̃ (Chiaverini 1997, "Singularity-robust task-priority
-//! redundancy resolution", and Maciejewski & Klein 1988):
+//! For an m×n block J̃ (m ≤ 8) with singular values σ_i and left singular vectors u_i (the
+//! eigenvectors of the m×m Gram matrix A = J̃J̃ᵀ, eigenvalues σ_i²), the inverse is
 //!
 //! ```text
-//!   λ² = 0                              if σ_min ≥ ε
-//!   λ² = (1 − (σ_min / ε)²) · λ_max²    otherwise
+//!   J̃# = J̃ᵀ (A + Σ_i λ_i² u_i u_iᵀ)⁻¹,   λ_i² = 0                          if σ_i ≥ ε
+//!                                        λ_i² = (1 − (σ_i / ε)²) · λ_max²    otherwise
 //! ```
 //!
-//! so away from singularities the inverse is the exact Moore–Penrose one (paper eq. 5) and near
-//! them λ rises smoothly to λ_max as σ_min falls to 0. σ_min² is the smallest eigenvalue of the
-//! m×m matrix J̃J̃ᵀ, computed on the stack. A floor of [`LAMBDA2_FLOOR`] keeps the Cholesky
-//! factorisation defined when λ_max = 0 and J̃ loses rank.
+//! so away from singularities it is the exact Moore–Penrose inverse (paper eq. 5), and near one
+//! each direction whose σ_i falls below ε is damped on its own, λ_i rising smoothly to λ_max as
+//! σ_i falls to 0: the damped least squares of Nakamura & Hanafusa (1986) and Wampler (1986),
+//! with the damping kept to the singular directions as in Chiaverini's singularity-robust
+//! task-priority inverse (1997, which damps the smallest) and Maciejewski & Klein's numerical
+//! filtering (1988).
+//!
+//! **Why per direction, not one λ² on all of A.** A lower task with one direction that depends
+//! exactly on a task above has σ = 0 there for as long as both are active: the orientation cone's
+//! row is a combination of the pose task's angular rows, and the clearance of a body on the hand
+//! one of its linear and angular rows. One λ² for all of A then damps every direction of the pose
+//! task by λ_max while the cone holds, and the compensation of what the cone does (its eq. 10
+//! tilt, by the least-norm joint motion, moves the tip) lost a fifth: under a twist that only
+//! turned the cup the tip drifted 12 cm (`tests/orientation_cone.rs`). Damped along the
+//! dependent direction alone, that direction (which J̃ᵀ annihilates) is all that is given up and
+//! the tip stays within 0.1 mm.
+//!
+//! The cost is an m×m symmetric eigen-decomposition, computed only when some σ_i < ε: a
+//! Cholesky factorisation of A − ε²I decides that first. A floor of [`LAMBDA2_FLOOR`] on every
+//! direction keeps the Cholesky factorisation defined when λ_max = 0 and J̃ loses rank.
 
 use nalgebra::{Const, Dim, Matrix1, SMatrix};
 
@@ -27,6 +41,8 @@ pub trait SmallSymmetric: Sized {
     fn det(&self) -> f64;
     /// Pseudo-inverse with every eigenvalue ≤ `tol` treated as zero.
     fn truncated_inverse(&self, tol: f64) -> Self;
+    /// For a Gram matrix A: A + Σ_i λ_i² u_i u_iᵀ (module docs), and the smallest σ_i.
+    fn damped_per_direction(&self, d: Damping) -> (Self, f64);
 }
 
 impl SmallSymmetric for Matrix1<f64> {
@@ -39,6 +55,10 @@ impl SmallSymmetric for Matrix1<f64> {
     fn truncated_inverse(&self, tol: f64) -> Self {
         let a = self[(0, 0)];
         Matrix1::new(if a > tol { 1.0 / a } else { 0.0 })
+    }
+    fn damped_per_direction(&self, d: Damping) -> (Self, f64) {
+        let sigma = self[(0, 0)].max(0.0).sqrt();
+        (Matrix1::new(self[(0, 0)] + lambda2_at(sigma, d)), sigma)
     }
 }
 
@@ -62,12 +82,28 @@ macro_rules! small_symmetric {
                 }
                 out
             }
+            fn damped_per_direction(&self, d: Damping) -> (Self, f64) {
+                let e = self.symmetric_eigen();
+                let mut out = *self;
+                let mut sigma_min = f64::INFINITY;
+                for (k, &l) in e.eigenvalues.iter().enumerate() {
+                    let sigma = l.max(0.0).sqrt();
+                    sigma_min = sigma_min.min(sigma);
+                    let l2 = lambda2_at(sigma, d);
+                    if l2 > 0.0 {
+                        let v = e.eigenvectors.column(k);
+                        out += v * v.transpose() * l2;
+                    }
+                }
+                (out, sigma_min)
+            }
         }
     )*};
 }
 small_symmetric!(2, 3, 4, 5, 6, 7, 8);
 
-/// Smallest λ² ever used, so that J̃J̃ᵀ + λ²I stays positive definite even with λ_max = 0.
+/// Smallest λ² ever used, on every direction, so that the damped Gram matrix stays positive
+/// definite even with λ_max = 0.
 pub const LAMBDA2_FLOOR: f64 = 1e-12;
 
 /// Damping parameters.
@@ -79,87 +115,82 @@ pub struct Damping {
     pub threshold: f64,
 }
 
-/// λ² for a Gram matrix A = J̃J̃ᵀ, and σ_min of J̃ — exact when it is below ε; reported as ε when
-/// it is at or above ε (the value then does not matter and its eigen-decomposition is skipped).
+/// λ_i² of a direction with singular value `sigma` (module docs).
 #[inline]
-pub fn damping_for<const M: usize>(a: &SMatrix<f64, M, M>, d: Damping) -> (f64, f64)
-where
-    SMatrix<f64, M, M>: SmallSymmetric,
-{
-    // Cheap test first: if A − ε²I is positive definite, σ_min > ε and no damping is needed,
-    // so the eigenvalues are only computed near a singularity.
-    if M > 1 && d.threshold > 0.0 {
-        let mut shifted = *a;
-        for i in 0..M {
-            shifted[(i, i)] -= d.threshold * d.threshold;
-        }
-        if shifted.cholesky().is_some() {
-            return (LAMBDA2_FLOOR, d.threshold);
-        }
-    }
-    let eig_min = smallest_eigenvalue(a);
-    let sigma_min = eig_min.max(0.0).sqrt();
-    let lambda2 = if sigma_min >= d.threshold || d.threshold <= 0.0 {
+pub fn lambda2_at(sigma: f64, d: Damping) -> f64 {
+    if sigma >= d.threshold || d.threshold <= 0.0 {
         0.0
     } else {
-        let r = sigma_min / d.threshold;
+        let r = sigma / d.threshold;
         (1.0 - r * r) * d.max * d.max
-    };
-    (lambda2.max(LAMBDA2_FLOOR), sigma_min)
+    }
 }
 
-/// The smallest eigenvalue of a symmetric positive semi-definite A, known to be below ε² here.
-///
-/// Inverse iteration on the Cholesky factor of A: near a singularity λ_min ≪ λ_2, so it converges
-/// in a few iterations (error ∝ (λ_min/λ_2)^2k) for ~M² flops each, against ~M³·10 for a full
-/// eigen-decomposition. If A is singular to working precision the answer is 0; if the iteration
-/// has not settled after [`INVERSE_ITERATIONS`] the full symmetric eigen-decomposition decides.
-fn smallest_eigenvalue<const M: usize>(a: &SMatrix<f64, M, M>) -> f64
+/// A level's Gram matrix A = J̃J̃ᵀ with its damping (module docs).
+#[derive(Debug, Clone, Copy)]
+pub struct Damped<const M: usize> {
+    /// A itself (the exact path inverts it truncated).
+    pub gram: SMatrix<f64, M, M>,
+    /// A + Σ λ_i² u_i u_iᵀ + [`LAMBDA2_FLOOR`]·I.
+    pub damped: SMatrix<f64, M, M>,
+    /// σ_min of J̃: exact when it is below ε; reported as ε when every σ_i is at or above ε
+    /// (the value then does not matter and the eigen-decomposition is skipped).
+    pub sigma_min: f64,
+    /// Whether some direction was damped (σ_min < ε).
+    pub any: bool,
+}
+
+impl<const M: usize> Damped<M>
 where
     SMatrix<f64, M, M>: SmallSymmetric,
 {
-    if M == 1 {
-        return a[(0, 0)];
-    }
-    let Some(chol) = a.cholesky() else {
-        return 0.0;
-    };
-    let trace = a.trace();
-    // A fixed start with distinct entries; exact orthogonality to the wanted eigenvector is
-    // broken by rounding, and the fallback covers slow convergence.
-    let mut v = SMatrix::<f64, M, 1>::from_fn(|i, _| 1.0 + 0.37 * i as f64);
-    v /= v.norm();
-    let mut mu = f64::INFINITY;
-    for _ in 0..INVERSE_ITERATIONS {
-        chol.solve_mut(&mut v);
-        let norm = v.norm();
-        if !(norm.is_finite() && norm > 0.0) {
-            return 0.0;
+    /// The damping of `a` under `d`.
+    #[inline]
+    pub fn new(a: SMatrix<f64, M, M>, d: Damping) -> Self {
+        // Cheap test first: if A − ε²I is positive definite, every σ_i > ε and no direction is
+        // damped, so the eigen-decomposition is only computed near a singularity.
+        if M > 1 && d.threshold > 0.0 {
+            let mut shifted = a;
+            for i in 0..M {
+                shifted[(i, i)] -= d.threshold * d.threshold;
+            }
+            if shifted.cholesky().is_some() {
+                return Self::undamped(a, d.threshold);
+            }
         }
-        v /= norm;
-        // Rayleigh quotient vᵀAv (an upper bound of λ_min that converges to it).
-        let next = (a * v).dot(&v);
-        // Converged, relatively, or to within round-off of the block's size (a rank-deficient
-        // block has several eigenvalues at ~0 and the quotient only wanders among them).
-        if (mu - next).abs() <= 1e-10 * next.abs() + 1e-14 * trace {
-            return next;
+        let (damped, sigma_min) = a.damped_per_direction(d);
+        Self {
+            gram: a,
+            any: sigma_min < d.threshold,
+            ..Self::undamped(damped, sigma_min)
         }
-        mu = next;
     }
-    a.min_eigenvalue()
-}
 
-/// Iterations of inverse iteration before falling back to the eigen-decomposition.
-pub const INVERSE_ITERATIONS: usize = 24;
+    /// `a` with no direction damped (every σ_i ≥ ε, known from an earlier [`Damped::new`] of the
+    /// same `a`), σ_min reported as `sigma_min`.
+    #[inline]
+    pub fn undamped(a: SMatrix<f64, M, M>, sigma_min: f64) -> Self {
+        let mut damped = a;
+        for i in 0..M {
+            damped[(i, i)] += LAMBDA2_FLOOR;
+        }
+        Self {
+            gram: a,
+            damped,
+            sigma_min,
+            any: false,
+        }
+    }
+}
 
 /// Relative tolerance of the exact path: eigenvalues of J̃J̃ᵀ below this fraction of tr(J Jᵀ)
 /// (singular values below 1e-6 of the block's size) are treated as zero.
 pub const EXACT_PATH_TOLERANCE: f64 = 1e-12;
 
-/// (J̃J̃ᵀ + λ²I)⁻¹ of one level, applied to M-vectors on the stack.
+/// The inverse of one level's damped Gram matrix, applied to M-vectors on the stack.
 #[derive(Debug, Clone)]
 pub enum GramInverse<const M: usize> {
-    /// Cholesky factor of J̃J̃ᵀ + λ²I: the damped inverse.
+    /// Cholesky factor of A + Σ λ_i² u_i u_iᵀ: the damped inverse.
     Damped(nalgebra::Cholesky<f64, Const<M>>),
     /// Truncated pseudo-inverse of J̃J̃ᵀ: the exact path (λ_max = 0). A floor λ² would turn the
     /// round-off left in a fully dependent block (J̃ ≈ 1e-12) back into an O(1) velocity that
@@ -171,22 +202,22 @@ impl<const M: usize> GramInverse<M>
 where
     SMatrix<f64, M, M>: SmallSymmetric,
 {
-    /// The inverse of level Gram matrix `a` with damping `lambda2` from [`damping_for`]; on the
-    /// exact path (`d.max == 0`) the truncated pseudo-inverse relative to `scale` = tr(J Jᵀ).
-    /// `None` only for a non-finite `a`.
-    pub fn new(a: SMatrix<f64, M, M>, lambda2: f64, d: Damping, scale: f64) -> Option<Self> {
-        if !a.iter().all(|v| v.is_finite()) {
+    /// The inverse of a level's damped Gram matrix; on the exact path (`d.max == 0`) the
+    /// truncated pseudo-inverse of A relative to `scale` = tr(J Jᵀ). `None` only for a
+    /// non-finite A.
+    pub fn new(a: &Damped<M>, d: Damping, scale: f64) -> Option<Self> {
+        if !a.gram.iter().all(|v| v.is_finite()) {
             return None;
         }
         if d.max == 0.0 {
-            return Some(Self::Truncated(a.truncated_inverse(
+            return Some(Self::Truncated(a.gram.truncated_inverse(
                 EXACT_PATH_TOLERANCE * scale.max(f64::MIN_POSITIVE),
             )));
         }
-        factor(a, lambda2).map(Self::Damped)
+        factor(a.damped).map(Self::Damped)
     }
 
-    /// v ← (J̃J̃ᵀ + λ²I)⁻¹ v.
+    /// v ← (A + Σ λ_i² u_i u_iᵀ)⁻¹ v.
     #[inline]
     pub fn solve_mut(&self, v: &mut SMatrix<f64, M, 1>) {
         match self {
@@ -196,18 +227,14 @@ where
     }
 }
 
-/// Factor A + λ²I. Returns `None` only if the matrix is not finite.
+/// Cholesky factor of a damped Gram matrix. Returns `None` only if the matrix is not finite.
 #[inline]
 pub fn factor<const M: usize>(
     mut a: SMatrix<f64, M, M>,
-    lambda2: f64,
 ) -> Option<nalgebra::Cholesky<f64, Const<M>>>
 where
     Const<M>: Dim,
 {
-    for i in 0..M {
-        a[(i, i)] += lambda2;
-    }
     a.cholesky().or_else(|| {
         // Rounding can leave a rank-deficient A with a tiny negative eigenvalue: damp it harder.
         let bump = 1e-9 * (1.0 + a.trace().abs());
@@ -231,45 +258,46 @@ mod tests {
     #[test]
     fn no_damping_away_from_singularity() {
         let a = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 0.25, 2.0)); // σ_min = 0.5
-        let (l2, s) = damping_for(&a, D);
-        assert_eq!(l2, LAMBDA2_FLOOR);
-        assert!(s >= D.threshold);
+        let d = Damped::new(a, D);
+        assert!(!d.any);
+        assert!(d.sigma_min >= D.threshold);
+        assert_eq!(d.damped, a + Matrix3::identity() * LAMBDA2_FLOOR);
     }
 
     #[test]
-    fn damping_rises_as_sigma_min_falls() {
+    fn damping_rises_as_sigma_min_falls_along_its_own_direction_only() {
         let mut last = 0.0;
         for s in [0.049, 0.03, 0.01, 0.001, 0.0] {
             let a = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, s * s, 4.0));
-            let (l2, _) = damping_for(&a, D);
+            let d = Damped::new(a, D);
+            assert!((d.sigma_min - s).abs() < 1e-12);
+            let l2 = d.damped[(1, 1)] - s * s - LAMBDA2_FLOOR;
             assert!(l2 > last, "λ² must grow as σ_min falls: {l2} after {last}");
             last = l2;
+            // The other directions are not damped.
+            assert!((d.damped[(0, 0)] - 1.0 - LAMBDA2_FLOOR).abs() < 1e-15);
+            assert!((d.damped[(2, 2)] - 4.0 - LAMBDA2_FLOOR).abs() < 1e-15);
         }
         assert!((last - 0.01).abs() < 1e-12, "λ reaches λ_max at σ_min = 0");
     }
 
     #[test]
-    fn inverse_iteration_matches_eigen_decomposition() {
-        // Near-singular Gram matrices J Jᵀ of random 6×7 blocks with one row nearly dependent.
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
-        for trial in 0..200 {
-            let mut j = nalgebra::SMatrix::<f64, 6, 7>::from_fn(|_, _| rnd());
-            let eps = 10f64.powi(-(trial % 8));
-            for c in 0..7 {
-                j[(5, c)] = j[(4, c)] + eps * j[(5, c)];
-            }
-            let a = j * j.transpose();
-            let exact = a.symmetric_eigenvalues().min().max(0.0);
-            let fast = smallest_eigenvalue(&a).max(0.0);
+    fn a_rotated_gram_matrix_is_damped_along_its_small_singular_directions() {
+        // A = R diag(2, 0.02², 0) Rᵀ: two directions below ε, each damped by its own λ_i².
+        let r = nalgebra::Rotation3::from_euler_angles(0.3, -0.7, 1.1).into_inner();
+        let sigma = [2.0f64.sqrt(), 0.02, 0.0];
+        let a = r
+            * Matrix3::from_diagonal(&nalgebra::Vector3::from_fn(|i, _| sigma[i] * sigma[i]))
+            * r.transpose();
+        let d = Damped::new(a, D);
+        assert!(d.any && d.sigma_min < 1e-7);
+        for (i, s) in sigma.iter().enumerate() {
+            let u = r.column(i);
+            let along = (u.transpose() * d.damped * u)[(0, 0)];
+            let want = s * s + lambda2_at(*s, D) + LAMBDA2_FLOOR;
             assert!(
-                (fast - exact).abs() <= 1e-8 * a.trace() + 1e-6 * exact,
-                "trial {trial}: inverse iteration {fast} vs eigen {exact}"
+                (along - want).abs() < 1e-12,
+                "direction {i}: {along} vs {want}"
             );
         }
     }
@@ -277,6 +305,6 @@ mod tests {
     #[test]
     fn factor_survives_rank_loss() {
         let a = Matrix3::from_element(1.0);
-        assert!(factor(a, 0.0).is_some());
+        assert!(factor(a).is_some());
     }
 }

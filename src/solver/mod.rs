@@ -56,8 +56,8 @@
 //! J_k# ẋ_k knows nothing of the task above it. At the workspace boundary J_pose is near
 //! singular, so its damped inverse puts a large velocity along the direction that changes w;
 //! the manipulability task's projector takes that direction out only approximately (∇w is not
-//! J_pose's singular vector), and what passes moves the tip sideways: 9 cm/s under a 6 cm/s
-//! twist, and 4 cm in the 3 s after the twist stopped (`tests/servo.rs`). Under a joint-limit
+//! J_pose's singular vector), and what passes moves the tip on: 2.8 cm in the 3 s after a
+//! 6 cm/s twist stopped (`tests/servo.rs`). Under a joint-limit
 //! task, eq. (8) drops the held joint's share of the pose task's velocity without making it up
 //! with the others. Compensated, the pose task solves for what it can still do past the safety
 //! tasks: at the boundary the tip goes no faster than the twist (5.2 cm/s) and stops with it
@@ -66,7 +66,9 @@
 //!
 //! # Inverses
 //! Every inverse — J_k# for q̇ (NSB), J̃_k# for q̇ (recursive) and J̃_k# in the projector update —
-//! is the damped one of [`dls`], with damping driven by that block's smallest singular value.
+//! is the damped one of [`dls`], J̃ᵀ(J̃J̃ᵀ + Λ)⁻¹ with Λ = Σ λ_i² u_i u_iᵀ damping each singular
+//! direction of the block whose σ_i is below ε on its own, so that a direction a lower task
+//! shares with one above (σ_i = 0 while both are active) costs the other directions nothing.
 //! Using the damped inverse in the projector too keeps P continuous when a lower task becomes
 //! dependent on the upper ones (J̃_k → 0), where a thresholded inverse would jump. With
 //! `damping.max = 0` every inverse is exact (up to [`dls::LAMBDA2_FLOOR`]) and P is an exact
@@ -230,7 +232,7 @@ struct LevelWs {
     jac: DMatrix<f64>,
     /// J̃_k = J_k P_{k−1} (m×n).
     jt: DMatrix<f64>,
-    /// (J̃J̃ᵀ + λ²I)⁻¹ J̃ (m×n).
+    /// (J̃J̃ᵀ + Λ)⁻¹ J̃ (m×n).
     x: DMatrix<f64>,
     /// σ̃ (first m entries).
     err: [f64; MAX_ROWS],
@@ -243,8 +245,9 @@ struct LevelWs {
     /// A set-based level's J at the previous step (1×n), for its curvature over a step
     /// ([`curvature_drift`]); NaN until there is one.
     prev_jac: DVector<f64>,
-    /// NSB: (λ², σ_min) of J_k itself, reused when J̃_k = J_k (P = I above it).
-    own_damping: (f64, f64),
+    /// NSB: σ_min of J_k itself if no direction of it needed damping, reused when J̃_k = J_k
+    /// (P = I above it); `None` if some did (its damping is then recomputed).
+    own_undamped: Option<f64>,
     /// tr(J_k J_kᵀ) this step: the scale of the exact path's truncation.
     scale: f64,
     /// This level's damping: its own, or the solver's.
@@ -400,7 +403,7 @@ impl Solver {
                 xdot: [0.0; MAX_ROWS],
                 own: DVector::zeros(n),
                 prev_jac: DVector::from_element(n, f64::NAN),
-                own_damping: (dls::LAMBDA2_FLOOR, f64::INFINITY),
+                own_undamped: None,
                 scale: 0.0,
                 damping: level.damping().unwrap_or(params.damping),
                 sigma_min: f64::NAN,
@@ -1007,13 +1010,12 @@ where
 {
     let damping = ws.damping;
     let jac = ws.jac.as_slice();
-    let a = gram::<M>(jac);
-    let (l2, sv) = dls::damping_for(&a, damping);
-    ws.own_damping = (l2, sv);
-    ws.scale = a.trace();
+    let a = dls::Damped::new(gram::<M>(jac), damping);
+    ws.own_undamped = (!a.any).then_some(a.sigma_min);
+    ws.scale = a.gram.trace();
     let own = ws.own.as_mut_slice();
     own.fill(0.0);
-    if let Some(ch) = dls::GramInverse::new(a, l2, damping, ws.scale) {
+    if let Some(ch) = dls::GramInverse::new(&a, damping, ws.scale) {
         let mut y = SVector::<f64, M>::from_column_slice(&ws.xdot[..M]);
         ch.solve_mut(&mut y);
         for (o, col) in own.iter_mut().zip(jac.chunks_exact(M)) {
@@ -1066,19 +1068,20 @@ where
         }
         jt_col.copy_from_slice(&acc);
     }
-    let a = gram::<M>(jt);
     let damping = ws.damping;
-    let (lambda2, sigma_min) = if f.p_is_identity && f.composition == Composition::Nsb {
-        // J̃ = J: its damping was computed with q̇_k this step.
-        ws.own_damping
-    } else {
-        dls::damping_for(&a, damping)
+    let a = match ws.own_undamped {
+        // J̃ = J, and computing q̇_k this step found no direction of it to damp.
+        Some(sigma_min) if f.p_is_identity && f.composition == Composition::Nsb => {
+            dls::Damped::undamped(gram::<M>(jt), sigma_min)
+        }
+        _ => dls::Damped::new(gram::<M>(jt), damping),
     };
+    let sigma_min = a.sigma_min;
     if f.composition == Composition::Recursive || ws.scale.is_nan() || ws.scale <= 0.0 {
         // tr(J Jᵀ), the scale of the exact path's truncation (NSB computed it with q̇_k).
         ws.scale = gram::<M>(jac).trace();
     }
-    let Some(chol) = dls::GramInverse::new(a, lambda2, damping, ws.scale) else {
+    let Some(chol) = dls::GramInverse::new(&a, damping, ws.scale) else {
         // Non-finite Jacobian: contribute nothing (the output check reports it).
         return 0.0;
     };
@@ -1086,7 +1089,7 @@ where
 
     match f.composition {
         Composition::Recursive => {
-            // q̇ += J̃ᵀ (J̃J̃ᵀ + λ²I)⁻¹ (ẋ − J q̇).
+            // q̇ += J̃ᵀ (J̃J̃ᵀ + Λ)⁻¹ (ẋ − J q̇).
             let mut y = SVector::<f64, M>::from_column_slice(&ws.xdot[..M]);
             for (j_col, q) in jac.chunks_exact(M).zip(qd.iter()) {
                 for i in 0..M {
@@ -1111,7 +1114,7 @@ where
     }
 
     if f.update_p {
-        // X = (J̃J̃ᵀ + λ²I)⁻¹ J̃, column by column; then P ← P − J̃ᵀ X (symmetric).
+        // X = (J̃J̃ᵀ + Λ)⁻¹ J̃, column by column; then P ← P − J̃ᵀ X (symmetric).
         let x = ws.x.as_mut_slice();
         for (x_col, jt_col) in x.chunks_exact_mut(M).zip(jt.chunks_exact(M)) {
             let mut col = SVector::<f64, M>::from_column_slice(jt_col);
