@@ -146,6 +146,10 @@ fn task_value(task: &Task, model: &Model, q: &[f64]) -> Sigma {
             1,
             manipulability::value(&d, t.rows()),
         )),
+        Task::OrientationCone(t) => Sigma::Vector(DVector::from_element(
+            1,
+            cone_angle(&(d.tip.rotation * t.axis().into_inner()), &t.direction()),
+        )),
         // Their values need obstacles: checked against finite differences in tests/collision.rs.
         Task::Distance(_) => panic!("distance tasks are checked in tests/collision.rs"),
     }
@@ -264,6 +268,85 @@ fn joint_task_is_a_unit_row() {
         e[(row, col)] = 1.0;
     }
     assert_eq!(j, e);
+}
+
+// --- Orientation cone -------------------------------------------------------------------------
+
+/// The angle between unit vectors `a` and `d` by Kahan's formula 2·atan2(|a − d|, |a + d|),
+/// written apart from the crate's atan2(|a × d|, a·d) and as exact at every angle.
+fn cone_angle(a: &Vector3<f64>, d: &Vector3<f64>) -> f64 {
+    2.0 * (a - d).norm().atan2((a + d).norm())
+}
+
+#[test]
+fn orientation_cone_row_matches_central_differences_of_the_angle() {
+    use nalgebra::Unit;
+    use setik::task::OrientationCone;
+    let mut checked = 0;
+    for (name, model, count) in models() {
+        let mut rng = SplitMix64(0xc0e ^ count as u64);
+        for _ in 0..count {
+            let q = common::random_q(&model, &mut rng);
+            // A random tool axis and direction each time, and the cup-upright pair.
+            let mut random_unit = || {
+                let v = Vector3::from_fn(|_, _| 2.0 * rng.next_f64() - 1.0);
+                Unit::new_normalize(v + Vector3::new(1e-3, 0.0, 0.0))
+            };
+            let pairs = [
+                (random_unit(), random_unit()),
+                (Vector3::z_axis(), Vector3::z_axis()),
+            ];
+            for (axis, direction) in pairs {
+                let task = Task::OrientationCone(OrientationCone::new(axis, direction));
+                let d = fk(&model, &q);
+                let theta = cone_angle(&(d.tip.rotation * axis.into_inner()), &direction);
+                // Away from the apex and its opposite, where θ is not differentiable and its
+                // curvature (≈ 1/θ) would dominate the differences.
+                if !(0.05..PI - 0.05).contains(&theta) {
+                    continue;
+                }
+                let (analytic, _) = task_jacobian(&task, &model, &q);
+                check(
+                    &format!("{name} {task:?}"),
+                    &analytic,
+                    &q,
+                    H,
+                    &|q| task_value(&task, &model, q),
+                    1e-8,
+                    0.0,
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(
+        checked > 800,
+        "only {checked} configurations away from the apex"
+    );
+}
+
+#[test]
+fn orientation_cone_is_the_tilt_alone_and_asks_nothing_at_its_apex() {
+    use nalgebra::Unit;
+    use setik::task::OrientationCone;
+    let model = common::jaco2();
+    let q = [0.3, 2.0, -0.4, 1.5, 0.7, 3.0, -1.0];
+    let d = fk(&model, &q);
+    let axis = Vector3::z_axis();
+    let a = d.tip.rotation * axis.into_inner();
+    // The direction 0.4 rad from the axis: the row is −ûᵀ J_ω, a unit tilt about û = â × d̂.
+    let tilt = Unit::new_normalize(a.cross(&Vector3::new(0.3, -0.2, 0.9)));
+    let direction = nalgebra::UnitQuaternion::from_axis_angle(&tilt, 0.4) * Unit::new_unchecked(a);
+    let cone = Task::OrientationCone(OrientationCone::new(axis, direction));
+    let (j, _) = task_jacobian(&cone, &model, &q);
+    let u = a.cross(&direction).normalize();
+    let j_omega = d.jacobian.fixed_rows::<3>(3);
+    let expected = -(u.transpose() * j_omega);
+    assert!((&j - DMatrix::from_row_slice(1, 7, expected.as_slice())).amax() < 1e-12);
+    // At the apex (the direction is the axis) the row is zero.
+    let apex = Task::OrientationCone(OrientationCone::new(axis, Unit::new_normalize(a)));
+    let (j, _) = task_jacobian(&apex, &model, &q);
+    assert_eq!(j, DMatrix::zeros(1, 7));
 }
 
 // --- Manipulability ---------------------------------------------------------------------------

@@ -94,8 +94,11 @@ struct Batch {
     penetrations: usize,
     /// Obstacles placed, over all runs.
     obstacles: usize,
-    /// Runs whose live obstacle task activated.
-    obstacle_activated: usize,
+    /// Level name → runs in which it activated.
+    activated: std::collections::BTreeMap<String, usize>,
+    /// Level name → the closest it came to its safety threshold over all runs [σ units]
+    /// (negative: past it).
+    closest_safety: std::collections::BTreeMap<String, f64>,
     /// The smallest true distance of the obstacle task's bodies to an obstacle [m].
     closest_obstacle: f64,
     /// Seeds of the first runs with an unforced pass, a pass forced by braking or a penetration, to look at
@@ -121,7 +124,13 @@ impl Batch {
         self.closest_physical = self.closest_physical.min(o.closest_physical);
         self.penetrations += o.penetrations;
         self.obstacles += o.obstacles;
-        self.obstacle_activated += o.obstacle_activated;
+        for (name, runs) in o.activated {
+            *self.activated.entry(name).or_insert(0) += runs;
+        }
+        for (name, m) in o.closest_safety {
+            let e = self.closest_safety.entry(name).or_insert(f64::INFINITY);
+            *e = e.min(m);
+        }
         self.closest_obstacle = self.closest_obstacle.min(o.closest_obstacle);
         self.seeds_to_look_at.extend(o.seeds_to_look_at);
         for (name, (runs, past, seed)) in o.passes {
@@ -262,8 +271,10 @@ fn rollouts_from(
         {
             batch.seeds_to_look_at.push(run_seed);
         }
+        for (name, count) in &s.activations {
+            *batch.activated.entry(name.clone()).or_insert(0) += usize::from(*count > 0);
+        }
         if obstacles {
-            batch.obstacle_activated += usize::from(s.activations["obstacles"] > 0);
             batch.closest_obstacle = batch.closest_obstacle.min(s.min_distance_m["obstacles"]);
         }
         batch.forced_above += usize::from(s.forced_passes > 0);
@@ -274,20 +285,28 @@ fn rollouts_from(
         batch.saturated_runs += usize::from(s.saturated_ticks > 0);
         batch.enveloped_runs += usize::from(s.envelope_ticks > 0);
         batch.worst_step_ratio = batch.worst_step_ratio.max(step_ratio);
-        for (name, past) in largest_passes(&rec, cfg) {
-            let e = batch.passes.entry(name).or_insert((0, 0.0, run_seed));
-            e.0 += 1;
-            if past > e.1 {
-                (e.1, e.2) = (past, run_seed);
+        for (name, margin, band) in closest_margins(&rec, cfg) {
+            let closest = batch
+                .closest_safety
+                .entry(name.clone())
+                .or_insert(f64::INFINITY);
+            *closest = closest.min(margin);
+            let past = -margin;
+            if past > 0.01 * band {
+                let e = batch.passes.entry(name).or_insert((0, 0.0, run_seed));
+                e.0 += 1;
+                if past > e.1 {
+                    (e.1, e.2) = (past, run_seed);
+                }
             }
         }
     }
     batch
 }
 
-/// Per set-based level, how far past its safety threshold the run went, where it went past by
-/// more than 1 % of its band: joints at the arm's q, the rest at the σ the controller saw.
-fn largest_passes(rec: &SimRecord, cfg: &Config) -> Vec<(String, f64)> {
+/// Per set-based level, the closest the run came to its safety threshold (negative: how far
+/// past it went) and its band: joints at the arm's q, the rest at the σ the controller saw.
+fn closest_margins(rec: &SimRecord, cfg: &Config) -> Vec<(String, f64, f64)> {
     let h = &cfg.hierarchy;
     h.safety_levels()
         .filter_map(|k| {
@@ -297,12 +316,12 @@ fn largest_passes(rec: &SimRecord, cfg: &Config) -> Vec<(String, f64)> {
                 Some(j) => format!("q.{}", cfg.model.joints[j].name),
                 None => format!("sigma.{}", l.name()),
             };
-            let past = rec
+            let margin = rec
                 .column(&col)?
                 .iter()
-                .map(|&v| -t.margin_to_safety(v))
-                .fold(f64::NEG_INFINITY, f64::max);
-            (past > 0.01 * t.band_width()).then(|| (l.name().to_string(), past))
+                .map(|&v| t.margin_to_safety(v))
+                .fold(f64::INFINITY, f64::min);
+            Some((l.name().to_string(), margin, t.band_width()))
         })
         .collect()
 }
@@ -330,10 +349,16 @@ fn random_rollouts_of_the_default_keep_every_safety_threshold_within_the_acceler
         (0.03, 0.3),
         false,
     );
+    held(&b);
+}
+
+/// What every batch without obstacles must show: no unforced pass, none forced by braking (none
+/// can be, from fair starts), any sample past σ_s by more than 1 % of its band forced by the
+/// tasks above, no physical limit passed, no solver error, the command within a·dt.
+fn held(b: &Batch) {
     println!("{b:#?}");
     assert_eq!(b.unforced, 0, "runs with an unforced pass: {b:#?}");
     assert_eq!(b.braking, 0, "runs with a pass forced by braking: {b:#?}");
-    // Any sample past σ_s by more than 1 % of its band was forced by the tasks above.
     assert!(b.passes.is_empty() || b.forced_above > 0, "{b:#?}");
     assert_eq!(b.physical, 0, "{b:#?}");
     assert_eq!(b.step_errors, 0, "{b:#?}");
@@ -553,7 +578,39 @@ fn random_rollouts_among_obstacles_near_the_path_keep_every_distance_threshold()
     assert_eq!(b.step_errors, 0, "{b:#?}");
     assert!(b.worst_step_ratio <= 1.0 + 1e-9, "{b:#?}");
     assert!(
-        b.obstacle_activated > 0,
+        b.activated.get("obstacles") > Some(&0),
         "some run must meet an obstacle: {b:#?}"
+    );
+}
+
+/// Issue 18's orientation cone under the acceleration limit: random closed-loop runs of
+/// `config/jaco2_cup_upright.yaml` (the cup kept within 0.5 rad of upright), from fair starts
+/// (the cone out of its band) to random poses, most of which tilt the cup past the cone and so
+/// end `goal_blocked`. No run takes θ past its safety threshold unforced, none is forced by
+/// braking, and the command keeps a·dt on every tick: the cone's approach is braked by the
+/// envelope's look-ahead (its σ is curved in q, as a distance's is).
+/// `SETIK_CONE_ROLLOUTS=10000` for the long run.
+#[test]
+fn random_rollouts_of_the_cup_upright_keep_the_orientation_cone() {
+    let cfg =
+        setik::config::load_path(&common::repo().join("config/jaco2_cup_upright.yaml")).unwrap();
+    let b = rollouts(
+        &cfg,
+        rollout_count("SETIK_CONE_ROLLOUTS", 1000),
+        18_000,
+        (0.03, 0.3),
+        false,
+    );
+    held(&b);
+    // The cone is met, in most runs, and held: θ never past 0.5 rad by more than the slack.
+    assert!(
+        b.activated.get("cup_upright") > Some(&(b.runs / 2)),
+        "the cone must be met: {b:#?}"
+    );
+    let closest = b.closest_safety["cup_upright"];
+    assert!(
+        closest > -1e-4 * 0.05,
+        "θ went {} rad past: {b:#?}",
+        -closest
     );
 }

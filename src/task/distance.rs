@@ -34,7 +34,7 @@
 
 use nalgebra::Vector3;
 
-use super::{Context, Kind, Rows, ScalarTarget, Shared, Target, TaskError};
+use super::{scalar_target_methods, Context, Kind, Rows, ScalarTarget, Shared, Target, TaskError};
 use crate::collision::{geometry, Body, Capsule, Contact, HalfSpace, Obstacle};
 use crate::model::{Data, Model};
 
@@ -431,17 +431,7 @@ impl Kind for Distance {
         }
     }
 
-    fn set_target(&mut self, target: Target, rate: &[f64]) -> Result<(), TaskError> {
-        self.target.set(self.type_name(), target, rate)
-    }
-
-    fn target(&self) -> Option<Target> {
-        self.target.get()
-    }
-
-    fn hold_current(&mut self) {
-        self.target.hold_current();
-    }
+    scalar_target_methods!();
 
     #[inline]
     fn evaluate(&mut self, ctx: &mut Context<'_>, out: &mut Rows<'_>) {

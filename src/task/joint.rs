@@ -3,8 +3,8 @@
 //! joint-limits entry). J is made of unit rows e_iᵀ, σ̃ = q_d − q.
 
 use super::{
-    check_joint, check_rate_len, wrong_target, Context, Kind, Rows, ScalarTarget, Target,
-    TaskError, MAX_ROWS,
+    check_joint, check_rate_len, scalar_target_methods, wrong_target, Context, Kind, Rows,
+    ScalarTarget, Target, TaskError, MAX_ROWS,
 };
 use crate::model::Model;
 
@@ -73,17 +73,7 @@ impl Kind for JointPosition {
         check_joint(self.joint, model)
     }
 
-    fn set_target(&mut self, target: Target, rate: &[f64]) -> Result<(), TaskError> {
-        self.target.set(self.type_name(), target, rate)
-    }
-
-    fn target(&self) -> Option<Target> {
-        self.target.get()
-    }
-
-    fn hold_current(&mut self) {
-        self.target.hold_current();
-    }
+    scalar_target_methods!();
 
     #[inline]
     fn evaluate(&mut self, ctx: &mut Context<'_>, out: &mut Rows<'_>) {

@@ -18,7 +18,7 @@
 
 use nalgebra::{Const, DVector, Dim, SMatrix, SVector};
 
-use super::{Context, Kind, Rows, ScalarTarget, Shared, Target, TaskError};
+use super::{scalar_target_methods, Context, Kind, Rows, ScalarTarget, Shared, Target, TaskError};
 use crate::model::{forward_kinematics, jacobian_derivative_column, Data, Model};
 use crate::numeric::dls::SmallSymmetric;
 
@@ -76,17 +76,7 @@ impl Kind for Manipulability {
             .reserve(self.rows, self.gradient, model.dof());
     }
 
-    fn set_target(&mut self, target: Target, rate: &[f64]) -> Result<(), TaskError> {
-        self.target.set(self.type_name(), target, rate)
-    }
-
-    fn target(&self) -> Option<Target> {
-        self.target.get()
-    }
-
-    fn hold_current(&mut self) {
-        self.target.hold_current();
-    }
+    scalar_target_methods!();
 
     #[inline]
     fn evaluate(&mut self, ctx: &mut Context<'_>, out: &mut Rows<'_>) {

@@ -9,6 +9,8 @@
 //! | [`JointPosition`] | `joint.rs` | q_i (also the joint-limit task) | 1 | unit row e_iᵀ | q_d |
 //! | [`JointPositions`] | `joint.rs` | (q_i, q_j, …), a joint-limit entry's twin | ≤ 8 | unit rows | (q_d,i, …) |
 //! | [`Manipulability`] | `manipulability.rs` | w = sqrt(det(J Jᵀ)) | 1 | ∂w/∂q | w_d |
+//! | [`Distance`] | `distance.rs` | the clearance of bodies from a plane, obstacles or each other | 1 | n̂ᵀ J_p at the witness points | d_d |
+//! | [`OrientationCone`] | `cone.rs` | θ, the angle of a tool axis from a base direction | 1 | −ûᵀ J_ω | θ_d |
 //!
 //! Frame tasks use the **plain geometric Jacobian** (as KDL, k and rapier), with the error
 //! e = [p_d − p; log(R_d Rᵀ)] ([`crate::spatial`]). Their finite-difference test therefore checks
@@ -37,6 +39,7 @@
 //! [`crate::Solver::shared_mut`]; the set-based role, the mode search and the composition take
 //! it as they take the joint limits, as a 1-row task with a value and thresholds.
 
+pub mod cone;
 pub mod distance;
 pub mod joint;
 pub mod manipulability;
@@ -44,6 +47,7 @@ pub mod orientation;
 pub mod pose;
 pub mod position;
 
+pub use cone::OrientationCone;
 pub use distance::Distance;
 pub use joint::{JointPosition, JointPositions};
 pub use manipulability::{Gradient, Manipulability, ManipulabilityRows};
@@ -292,6 +296,8 @@ pub enum Task {
     Manipulability(Manipulability),
     /// The clearance of bodies of the arm from a plane, obstacles or each other, 1 row.
     Distance(Distance),
+    /// The angle between a tool axis and a direction in the base frame, 1 row.
+    OrientationCone(OrientationCone),
 }
 
 /// The one `match` over the kinds: `each_kind!(task, t => expr)` evaluates `expr` with `t` bound
@@ -306,6 +312,7 @@ macro_rules! each_kind {
             Task::JointPositions($t) => $body,
             Task::Manipulability($t) => $body,
             Task::Distance($t) => $body,
+            Task::OrientationCone($t) => $body,
         }
     };
 }
@@ -508,6 +515,25 @@ impl ScalarTarget {
         out.rate[0] = self.rate;
     }
 }
+
+/// [`Kind`]'s `set_target`, `target` and `hold_current` of a one-row kind whose target is its
+/// `target: ScalarTarget` field.
+macro_rules! scalar_target_methods {
+    () => {
+        fn set_target(&mut self, target: Target, rate: &[f64]) -> Result<(), TaskError> {
+            self.target.set(self.type_name(), target, rate)
+        }
+
+        fn target(&self) -> Option<Target> {
+            self.target.get()
+        }
+
+        fn hold_current(&mut self) {
+            self.target.hold_current();
+        }
+    };
+}
+pub(crate) use scalar_target_methods;
 
 /// For the kinds' `set_target`: the error of a target of another kind.
 pub(crate) fn wrong_target(task: &'static str, takes: &'static str, got: &Target) -> TaskError {

@@ -12,6 +12,7 @@
 //! so the kinds found in the first step reach [`RawLevel`]'s `Deserialize` through a queue local
 //! to the thread and to the parse ([`KindQueue`]).
 
+mod cone;
 pub(crate) mod distance;
 mod frame;
 mod joint_limits;
@@ -30,6 +31,7 @@ use crate::model::Model;
 use crate::task::{Target, Task};
 use crate::ConfigError;
 
+pub(crate) use cone::RawOrientationCone;
 pub(crate) use distance::{RawObstacleDistance, RawPlane, RawSelfCollision};
 pub(crate) use frame::RawFrame;
 pub(crate) use joint_limits::RawJointLimits;
@@ -73,11 +75,12 @@ pub(crate) enum Kind {
     Plane,
     ObstacleDistance,
     SelfCollision,
+    OrientationCone,
 }
 
 impl Kind {
     /// Every kind, in the order the errors list them.
-    const ALL: [(&'static str, Kind); 9] = [
+    const ALL: [(&'static str, Kind); 10] = [
         ("position", Kind::Position),
         ("orientation", Kind::Orientation),
         ("pose", Kind::Pose),
@@ -87,6 +90,7 @@ impl Kind {
         ("plane", Kind::Plane),
         ("obstacle_distance", Kind::ObstacleDistance),
         ("self_collision", Kind::SelfCollision),
+        ("orientation_cone", Kind::OrientationCone),
     ];
 
     fn from_name(s: &str) -> Option<Kind> {
@@ -247,6 +251,7 @@ fn keys(kind: Kind) -> &'static [&'static str] {
         Kind::Plane => struct_fields::<RawPlane>(),
         Kind::ObstacleDistance => struct_fields::<RawObstacleDistance>(),
         Kind::SelfCollision => struct_fields::<RawSelfCollision>(),
+        Kind::OrientationCone => struct_fields::<RawOrientationCone>(),
     }
 }
 
@@ -291,6 +296,7 @@ pub(crate) enum RawLevel {
     Plane(RawPlane),
     ObstacleDistance(RawObstacleDistance),
     SelfCollision(RawSelfCollision),
+    OrientationCone(RawOrientationCone),
 }
 
 impl<'de> Deserialize<'de> for RawLevel {
@@ -310,6 +316,7 @@ impl<'de> Deserialize<'de> for RawLevel {
             Kind::Plane => Self::Plane(RawPlane::deserialize(d)?),
             Kind::ObstacleDistance => Self::ObstacleDistance(RawObstacleDistance::deserialize(d)?),
             Kind::SelfCollision => Self::SelfCollision(RawSelfCollision::deserialize(d)?),
+            Kind::OrientationCone => Self::OrientationCone(RawOrientationCone::deserialize(d)?),
         })
     }
 }
@@ -325,6 +332,7 @@ macro_rules! each_kind {
             RawLevel::Plane($l) => $body,
             RawLevel::ObstacleDistance($l) => $body,
             RawLevel::SelfCollision($l) => $body,
+            RawLevel::OrientationCone($l) => $body,
         }
     };
 }

@@ -1,35 +1,73 @@
-//! `joint_position` and `manipulability`: one-row tasks in any role. Set-based, with explicit
-//! thresholds (eqs. 10–12) and an optional twin; equality or optimization, with a desired value.
+//! `joint_position` and `manipulability`, and what every one-row kind shares (the orientation
+//! cone's file builds on it): one-row tasks in any role. Set-based, with explicit thresholds
+//! (eqs. 10–12) and an optional twin; equality or optimization, with a desired value.
 
-use super::{entry_common, raw_entry, Build, Entry, RawRole, Twin};
+use super::{Build, Entry, RawRole, Twin};
 use crate::config::fields::{built, err, finite, forbid, gains, positive, twin_gain, RawGain, R};
 use crate::hierarchy::{Level, Role};
 use crate::model::{forward_kinematics, Model};
 use crate::set_based::{Side, Thresholds};
 use crate::task::{manipulability, Gradient, ManipulabilityRows, Target, Task};
 
-raw_entry! {
+/// A one-row kind's raw struct: [`raw_entry!`] with the kind's own keys (each followed by a
+/// comma), then the keys every one-row kind shares (its role's part: desired value, thresholds,
+/// twin), read by [`scalar_of!`]. So those keys are written once, here.
+macro_rules! raw_scalar_entry {
+    ($(#[$meta:meta])* $name:ident { $($own:tt)* }) => {
+        crate::config::tasks::raw_entry! {
+            $(#[$meta])*
+            $name {
+                $($own)*
+                pub(crate) desired: Option<f64>,
+                pub(crate) physical_min: Option<f64>,
+                pub(crate) physical_max: Option<f64>,
+                pub(crate) safety_min: Option<f64>,
+                pub(crate) safety_max: Option<f64>,
+                pub(crate) activation_min: Option<f64>,
+                pub(crate) activation_max: Option<f64>,
+                pub(crate) activation_margin_rad: Option<f64>,
+                pub(crate) release_rate: Option<f64>,
+                #[serde(default)]
+                pub(crate) twin: bool,
+                pub(crate) twin_gain: Option<f64>,
+                pub(crate) twin_desired: Option<f64>,
+            }
+        }
+    };
+}
+pub(super) use raw_scalar_entry;
+
+/// [`Entry`]'s common part for a [`raw_scalar_entry!`] struct: [`entry_common!`] with the
+/// kind's own number keys `$field`s and the shared ones.
+macro_rules! scalar_entry_common {
+    ($($field:ident),* $(,)?) => {
+        crate::config::tasks::entry_common!(
+            $($field,)*
+            desired,
+            physical_min,
+            physical_max,
+            safety_min,
+            safety_max,
+            activation_min,
+            activation_max,
+            activation_margin_rad,
+            release_rate,
+            twin_gain,
+            twin_desired
+        );
+    };
+}
+pub(super) use scalar_entry_common;
+
+raw_scalar_entry! {
     /// A `joint_position` entry's keys.
     RawJointPosition {
         /// The joint's name.
         pub(crate) joint: Option<String>,
-        pub(crate) desired: Option<f64>,
-        pub(crate) physical_min: Option<f64>,
-        pub(crate) physical_max: Option<f64>,
-        pub(crate) safety_min: Option<f64>,
-        pub(crate) safety_max: Option<f64>,
-        pub(crate) activation_min: Option<f64>,
-        pub(crate) activation_max: Option<f64>,
-        pub(crate) activation_margin_rad: Option<f64>,
-        pub(crate) release_rate: Option<f64>,
-        #[serde(default)]
-        pub(crate) twin: bool,
-        pub(crate) twin_gain: Option<f64>,
-        pub(crate) twin_desired: Option<f64>,
     }
 }
 
-raw_entry! {
+raw_scalar_entry! {
     /// A `manipulability` entry's keys.
     RawManipulability {
         /// `pose` (6×n, default) or `position` (3×n).
@@ -37,35 +75,35 @@ raw_entry! {
         /// `analytic` (default) or `finite_difference` (the paper's Algorithm 1).
         pub(crate) gradient: Option<String>,
         pub(crate) finite_difference_step: Option<f64>,
-        pub(crate) desired: Option<f64>,
-        pub(crate) physical_min: Option<f64>,
-        pub(crate) physical_max: Option<f64>,
-        pub(crate) safety_min: Option<f64>,
-        pub(crate) safety_max: Option<f64>,
-        pub(crate) activation_min: Option<f64>,
-        pub(crate) activation_max: Option<f64>,
-        pub(crate) activation_margin_rad: Option<f64>,
-        pub(crate) release_rate: Option<f64>,
-        #[serde(default)]
-        pub(crate) twin: bool,
-        pub(crate) twin_gain: Option<f64>,
-        pub(crate) twin_desired: Option<f64>,
     }
 }
 
-/// The keys both kinds share: the role's part of the entry.
-struct Scalar<'a> {
-    name: &'a str,
-    role: RawRole,
-    gain: &'a Option<RawGain>,
-    desired: Option<f64>,
+/// Where a one-row task's σ lives.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Span {
+    /// The physical limits when the entry gives none (a joint's own, or 0 and ∞).
+    pub(super) physical: (f64, f64),
+    /// The smallest and largest value σ can take, for the twins' one-sided desired values
+    /// (§III: "greater than the maximum task value").
+    pub(super) range: (f64, f64),
+    /// The desired value of an equality or optimization entry that gives none; `None` holds the
+    /// value of the first step.
+    pub(super) desired: Option<f64>,
+}
+
+/// The keys every one-row kind shares: the role's part of the entry.
+pub(super) struct Scalar<'a> {
+    pub(super) name: &'a str,
+    pub(super) role: RawRole,
+    pub(super) gain: &'a Option<RawGain>,
+    pub(super) desired: Option<f64>,
     /// physical, safety, activation: min and max.
-    bounds: [Option<f64>; 6],
-    activation_margin_rad: Option<f64>,
-    release_rate: Option<f64>,
-    twin: bool,
-    twin_gain: Option<f64>,
-    twin_desired: Option<f64>,
+    pub(super) bounds: [Option<f64>; 6],
+    pub(super) activation_margin_rad: Option<f64>,
+    pub(super) release_rate: Option<f64>,
+    pub(super) twin: bool,
+    pub(super) twin_gain: Option<f64>,
+    pub(super) twin_desired: Option<f64>,
 }
 
 /// The names of [`Scalar::bounds`], in order.
@@ -78,10 +116,10 @@ const BOUNDS: [&str; 6] = [
     "activation_max",
 ];
 
-/// [`Scalar`] of a struct with the shared keys.
+/// [`Scalar`] of a [`raw_scalar_entry!`] struct.
 macro_rules! scalar_of {
     ($l:expr) => {
-        Scalar {
+        crate::config::tasks::scalar::Scalar {
             name: &$l.name,
             role: $l.role,
             gain: &$l.gain,
@@ -102,21 +140,10 @@ macro_rules! scalar_of {
         }
     };
 }
+pub(super) use scalar_of;
 
 impl Entry for RawJointPosition {
-    entry_common!(
-        desired,
-        physical_min,
-        physical_max,
-        safety_min,
-        safety_max,
-        activation_min,
-        activation_max,
-        activation_margin_rad,
-        release_rate,
-        twin_gain,
-        twin_desired
-    );
+    scalar_entry_common!();
 
     fn build(&self, b: &mut Build<'_>) -> R<()> {
         let Some(name) = &self.joint else {
@@ -129,25 +156,18 @@ impl Entry for RawJointPosition {
             .model
             .joint_index(name)
             .map_err(|m| err(format!("{}.joint", b.path), m))?;
-        scalar_of!(self).build(Task::joint_position(j), "joint_position", b)
+        let limits = (b.model.joints[j].lower, b.model.joints[j].upper);
+        let span = Span {
+            physical: limits,
+            range: limits,
+            desired: None,
+        };
+        scalar_of!(self).build(Task::joint_position(j), span, b)
     }
 }
 
 impl Entry for RawManipulability {
-    entry_common!(
-        finite_difference_step,
-        desired,
-        physical_min,
-        physical_max,
-        safety_min,
-        safety_max,
-        activation_min,
-        activation_max,
-        activation_margin_rad,
-        release_rate,
-        twin_gain,
-        twin_desired
-    );
+    scalar_entry_common!(finite_difference_step);
 
     fn build(&self, b: &mut Build<'_>) -> R<()> {
         let path = b.path;
@@ -187,16 +207,25 @@ impl Entry for RawManipulability {
                 ))
             }
         };
-        scalar_of!(self).build(Task::manipulability(rows, gradient), "manipulability", b)
+        // "Greater than the maximum value the arm can exhibit" (§III): 1.5 × the largest value
+        // over 4096 seeded configurations within the limits (the paper picks 1.2 for its Jaco²),
+        // also an optimization entry's default.
+        let max = 1.5 * sampled_max_manipulability(b.model, rows);
+        let span = Span {
+            physical: (0.0, f64::INFINITY),
+            range: (0.0, max),
+            desired: (self.role == RawRole::Optimization).then_some(max),
+        };
+        scalar_of!(self).build(Task::manipulability(rows, gradient), span, b)
     }
 }
 
 impl Scalar<'_> {
-    /// The level of `task` in the entry's role, and its twin.
-    fn build(&self, task: Task, kind: &str, b: &mut Build<'_>) -> R<()> {
+    /// The level of `task`, whose σ lives in `span`, in the entry's role, and its twin.
+    pub(super) fn build(&self, task: Task, span: Span, b: &mut Build<'_>) -> R<()> {
         let path = b.path;
         let gain = gains(self.gain, 1, 1.0, path, b.rate_hz)?[0];
-        let (tmin, tmax) = task_range(&task, b.model);
+        let (tmin, tmax) = span.range;
         let role_keys = |s: &Self| {
             let mut keys: Vec<(&str, bool)> = BOUNDS
                 .iter()
@@ -217,12 +246,7 @@ impl Scalar<'_> {
             forbid(path, &format!("an {role} task"), &role_keys(self))?;
             let desired = match self.desired {
                 Some(d) => Some(Target::Scalar(finite(d, &format!("{path}.desired"))?)),
-                // "Greater than the maximum value the arm can exhibit" (§III).
-                None if self.role == RawRole::Optimization && kind == "manipulability" => {
-                    Some(Target::Scalar(tmax))
-                }
-                // Hold the value of the first step.
-                None => None,
+                None => span.desired.map(Target::Scalar),
             };
             let r = if self.role == RawRole::Equality {
                 Role::Equality
@@ -241,7 +265,7 @@ impl Scalar<'_> {
             "a set-based task (its desired value is its safety threshold, eq. 10)",
             &[("desired", self.desired.is_some())],
         )?;
-        let t = self.thresholds(&task, b)?;
+        let t = self.thresholds(span, b)?;
         let k = b.levels.len();
         b.levels.push(built(
             Level::new(self.name, task, Role::SetBased(t), gain),
@@ -276,16 +300,10 @@ impl Scalar<'_> {
 
     /// A set-based entry's thresholds: each side from its safety threshold and its activation
     /// threshold or `activation_margin_rad`; the physical limits the joint's (or 0 and ∞).
-    fn thresholds(&self, task: &Task, b: &Build<'_>) -> R<Thresholds> {
+    fn thresholds(&self, span: Span, b: &Build<'_>) -> R<Thresholds> {
         let path = b.path;
         let [pmin, pmax, smin, smax, amin, amax] = self.bounds;
-        let (pmin_default, pmax_default) = match task {
-            Task::JointPosition(t) => {
-                let j = &b.model.joints[t.joint()];
-                (j.lower, j.upper)
-            }
-            _ => (0.0, f64::INFINITY),
-        };
+        let (pmin_default, pmax_default) = span.physical;
         let eps = self.activation_margin_rad;
         let side = |s: Option<f64>, a: Option<f64>, sign: f64, key: &str| -> R<Option<Side>> {
             match (s, a) {
@@ -320,22 +338,6 @@ impl Scalar<'_> {
         )
         .and_then(|t| t.with_release_rate(self.release_rate.unwrap_or(0.0)))
         .map_err(|m| err(path, m))
-    }
-}
-
-/// The smallest and largest value a scalar task can take, for the twins' one-sided desired values
-/// (§III: "greater than the maximum task value"). Joints: their physical limits (π beyond the
-/// safety side for continuous joints is not needed: a continuous joint's limits are explicit and
-/// two-sided). Manipulability: 0 and 1.5 × the largest value over 4096 seeded configurations
-/// within the limits, i.e. beyond anything the arm reaches (the paper picks 1.2 for its Jaco²).
-fn task_range(task: &Task, model: &Model) -> (f64, f64) {
-    match task {
-        Task::JointPosition(t) => {
-            let j = &model.joints[t.joint()];
-            (j.lower, j.upper)
-        }
-        Task::Manipulability(t) => (0.0, 1.5 * sampled_max_manipulability(model, t.rows())),
-        _ => (f64::NEG_INFINITY, f64::INFINITY),
     }
 }
 
