@@ -50,6 +50,7 @@
 //! [`blend`] and the command [`limits`]; [`Controller::tick`] chains them.
 
 mod blend;
+mod brake;
 mod events;
 pub mod forced;
 mod goals;

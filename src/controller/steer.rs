@@ -98,7 +98,7 @@ impl Steer {
         let lead = 0.5 * stop + dt;
         // The curved levels' bend along `cmd`'s brake path: σ there, less its tangent's
         // prediction (`limits::worst_excess`). It grows with the square of the lead.
-        let own_lead = 0.5 * super::limits::stop_time(cmd, a) + dt;
+        let own_lead = 0.5 * super::brake::stop_time(cmd, a) + dt;
         let probed = solver.has_curved();
         if probed {
             solver.probe_ahead(cmd, own_lead);
@@ -118,7 +118,7 @@ impl Steer {
             } else {
                 0.0
             };
-            for side in super::limits::sides(&row) {
+            for side in super::brake::sides(&row) {
                 if self.sides * n >= self.normal.len() {
                     break;
                 }
