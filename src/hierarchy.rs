@@ -101,14 +101,6 @@ pub enum LevelError {
     },
 }
 
-/// For `?` in setup code returning [`crate::Error`]; defined here so that `error.rs` stays a
-/// leaf that `model` can import.
-impl From<LevelError> for crate::Error {
-    fn from(e: LevelError) -> Self {
-        crate::Error::Invalid(e.to_string())
-    }
-}
-
 /// One level of the hierarchy: a task (with its target) in a role, its gains and its damping.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Level {

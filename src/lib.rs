@@ -60,8 +60,11 @@ pub mod spatial;
 pub mod task;
 pub mod trajectory;
 
-pub use error::{ConfigError, Error, ModelError, Result, StepError};
+pub use config::ConfigError;
+pub use error::{Error, Result};
 pub use hierarchy::{Hierarchy, Level, LevelError, Role};
+pub use model::ModelError;
 pub use model::{Data, Model};
 pub use solver::{Composition, Solver, SolverParams, StepOutput};
+pub use solver::{SolverError, StepError};
 pub use task::{Target, Task, TaskError};

@@ -10,9 +10,10 @@ use nalgebra::Isometry3;
 
 use crate::config::waypoints::WaypointFile;
 use crate::config::Config;
-use crate::controller::{Controller, Event, Status};
+use crate::controller::{Controller, Event, GoalError, Status};
 use crate::hierarchy::Role;
-use crate::sim::{Integrator, IntegratorOptions};
+use crate::sim::{Integrator, IntegratorError, IntegratorOptions};
+use crate::solver::StepError;
 use crate::task::Target;
 use crate::trajectory::{OnGoalFailure, Trajectory};
 use crate::{Error, Solver};
@@ -157,17 +158,63 @@ pub struct Summary {
     pub steps: usize,
 }
 
+/// Why a simulation cannot run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimulationError {
+    /// The configuration does not make a controller.
+    #[error(transparent)]
+    Setup(#[from] Error),
+    /// The waypoints are not in the chain's base frame.
+    #[error("waypoint frame {frame:?} is not the chain's base link {base:?}: positions must be given in the base frame")]
+    Frame {
+        /// The waypoint file's frame.
+        frame: String,
+        /// The chain's base link.
+        base: String,
+    },
+    /// `initial_q` is not one value per joint.
+    #[error("initial_q has {given} entries; the chain has {} joints: {}", .joints.len(), .joints.join(", "))]
+    InitialQ {
+        /// Entries given.
+        given: usize,
+        /// The chain's joints.
+        joints: Vec<String>,
+    },
+    /// The arm cannot start at `initial_q`.
+    #[error("initial_q: {0}")]
+    Start(#[from] IntegratorError),
+    /// The controller refused the simulated arm's state.
+    #[error("the simulated state at t = {t} s: {source}")]
+    State {
+        /// The time [s].
+        t: f64,
+        /// Why.
+        source: StepError,
+    },
+    /// The controller refused the waypoints.
+    #[error("the path: {0}")]
+    Path(#[from] GoalError),
+    /// `duration_s` not > 0.
+    #[error("duration {0} s: must be > 0")]
+    Duration(f64),
+}
+
 /// The start configuration: the file's `initial_q`, the Jaco² Home for a j2s7s300 chain, else
 /// the mid-point of each joint's limits (0 for continuous joints).
-pub fn initial_q(cfg: &Config, wp: &WaypointFile) -> Result<Vec<f64>, Error> {
+pub fn initial_q(cfg: &Config, wp: &WaypointFile) -> Result<Vec<f64>, SimulationError> {
     let n = cfg.model.dof();
     if let Some(q) = &wp.initial_q {
         if q.len() != n {
-            return Err(Error::Invalid(format!(
-                "initial_q has {} entries; the chain has {n} joints: {}",
-                q.len(),
-                cfg.model.joint_names().join(", ")
-            )));
+            return Err(SimulationError::InitialQ {
+                given: q.len(),
+                joints: cfg
+                    .model
+                    .joint_names()
+                    .iter()
+                    .map(|j| j.to_string())
+                    .collect(),
+            });
         }
         return Ok(q.clone());
     }
@@ -206,19 +253,19 @@ pub fn default_configuration(model: &crate::Model) -> Vec<f64> {
 /// fraction done (for a terminal bar).
 ///
 /// # Errors
-/// [`Error::Invalid`] if the waypoint frame is not the chain's base, `initial_q` does not fit,
+/// [`SimulationError`] if the waypoint frame is not the chain's base, `initial_q` does not fit,
 /// the hierarchy has no frame task to follow the path, or the options are invalid.
 pub fn simulate(
     cfg: &Config,
     wp: &WaypointFile,
     options: SimOptions,
     mut progress: impl FnMut(f64),
-) -> Result<SimRecord, Error> {
+) -> Result<SimRecord, SimulationError> {
     if wp.frame != cfg.model.base {
-        return Err(Error::Invalid(format!(
-            "waypoint frame {:?} is not the chain's base link {:?}: positions must be given in the base frame",
-            wp.frame, cfg.model.base
-        )));
+        return Err(SimulationError::Frame {
+            frame: wp.frame.clone(),
+            base: cfg.model.base.clone(),
+        });
     }
     // The waypoint file's trajectory bounds are the path's, as a node's would be its own.
     let mut cfg = cfg.clone();
@@ -238,8 +285,7 @@ pub fn simulate(
         &cfg.params.velocity_limits,
         &q0,
         options.integrator,
-    )
-    .map_err(|m| Error::Invalid(format!("initial_q: {m}")))?;
+    )?;
     let horizon = Horizon::new(cfg, wp, &q0, options)?;
     let mut rec = Recorder::new(cfg, controller.solver(), horizon.max_steps);
     let mut cmd = vec![0.0; cfg.model.dof()];
@@ -249,13 +295,11 @@ pub fn simulate(
         let t = step as f64 * dt;
         controller
             .measurement(arm.measured(), t)
-            .map_err(|e| Error::Invalid(format!("the simulated state at t = {t} s: {e}")))?;
+            .map_err(|source| SimulationError::State { t, source })?;
         let event = controller.tick(t, &mut cmd);
         if step == 0 {
             // After the first tick the controller knows the start pose, as a node does.
-            controller
-                .goal(&wp.waypoints, true)
-                .map_err(|e| Error::Invalid(format!("the path: {e}")))?;
+            controller.goal(&wp.waypoints, true)?;
         }
         rec.sample(t, &mut controller, &arm, &cmd, event);
         if horizon.over(step, t, rec.path_ended_at) {
@@ -292,12 +336,12 @@ impl Horizon {
         wp: &WaypointFile,
         q0: &[f64],
         options: SimOptions,
-    ) -> Result<Self, Error> {
+    ) -> Result<Self, SimulationError> {
         let dt = 1.0 / cfg.timing.rate_hz;
         let settle_s = options.settle_s.max(0.0);
         let fixed = match options.duration_s {
             Some(d) if d.is_finite() && d > 0.0 => Some((d / dt).ceil() as usize),
-            Some(d) => return Err(Error::Invalid(format!("duration {d} s: must be > 0"))),
+            Some(d) => return Err(SimulationError::Duration(d)),
             None => None,
         };
         let mut data = cfg.model.data();

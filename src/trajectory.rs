@@ -184,11 +184,11 @@ impl OnGoalFailure {
     ///
     /// # Errors
     /// The allowed names.
-    pub fn from_name(name: &str) -> Result<Self, crate::error::NotAllowed> {
+    pub fn from_name(name: &str) -> Result<Self, crate::config::NotAllowed> {
         Self::ALL
             .into_iter()
             .find(|v| v.name() == name)
-            .ok_or_else(|| crate::error::NotAllowed {
+            .ok_or_else(|| crate::config::NotAllowed {
                 given: name.to_string(),
                 allowed: "hold, skip, clear".into(),
             })

@@ -5,8 +5,8 @@
 use nalgebra::Vector3;
 use serde::Deserialize;
 
+use super::ConfigError;
 use crate::hierarchy::{Level, LevelError, MAX_ROWS};
-use crate::ConfigError;
 
 pub(crate) type R<T> = Result<T, ConfigError>;
 

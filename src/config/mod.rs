@@ -9,6 +9,7 @@
 //! The reference of every key is `config/README.md`.
 
 pub mod collision;
+mod error;
 mod fields;
 pub mod params;
 mod schema;
@@ -19,6 +20,7 @@ pub mod waypoints;
 use std::path::{Path, PathBuf};
 
 pub use collision::Collision;
+pub use error::{ConfigError, NotAllowed};
 pub use tasks::distance::DEFAULT_SMOOTHING;
 pub use tasks::sampled_max_manipulability;
 pub use validate::{SplitMix64, Timing};
@@ -26,7 +28,7 @@ pub use validate::{SplitMix64, Timing};
 use crate::hierarchy::Hierarchy;
 use crate::model::Model;
 use crate::solver::{Solver, SolverParams};
-use crate::{ConfigError, Error};
+use crate::Error;
 
 /// The embedded Jaco² default hierarchy (`config/jaco2_default.yaml`).
 pub const DEFAULT_CONFIG_YAML: &str = include_str!("../../config/jaco2_default.yaml");
@@ -122,7 +124,7 @@ impl OutputAdapter {
     ///
     /// # Errors
     /// The allowed values, naming the one given.
-    pub fn from_name(name: &str) -> Result<Self, crate::error::NotAllowed> {
+    pub fn from_name(name: &str) -> Result<Self, NotAllowed> {
         Self::ALL
             .iter()
             .find(|(a, _)| a.name() == name)
@@ -132,7 +134,7 @@ impl OutputAdapter {
                     .iter()
                     .map(|(a, what)| format!("{} ({what})", a.name()))
                     .collect();
-                crate::error::NotAllowed {
+                NotAllowed {
                     given: name.to_string(),
                     allowed: allowed.join(", "),
                 }
@@ -252,11 +254,11 @@ impl IdleNullSpace {
     ///
     /// # Errors
     /// The allowed names.
-    pub fn from_name(name: &str, speed: f64) -> Result<Self, crate::error::NotAllowed> {
+    pub fn from_name(name: &str, speed: f64) -> Result<Self, NotAllowed> {
         match name {
             "hold" => Ok(IdleNullSpace::Hold),
             "optimize" => Ok(IdleNullSpace::Optimize { speed }),
-            _ => Err(crate::error::NotAllowed {
+            _ => Err(NotAllowed {
                 given: name.to_string(),
                 allowed: "hold, optimize".into(),
             }),
@@ -278,11 +280,11 @@ impl Config {
     /// # Errors
     /// As [`Solver::new`] (cannot fail for a validated configuration in practice).
     pub fn solver(&self) -> Result<Solver, Error> {
-        Solver::new(
+        Ok(Solver::new(
             self.model.clone(),
             self.hierarchy.clone(),
             self.params.clone(),
-        )
+        )?)
     }
 }
 

@@ -150,6 +150,17 @@ impl Kind {
             Kind::DoubleArray => "double array",
         }
     }
+
+    /// "of type …", as a refusal says what a value must be.
+    fn of_type(self) -> &'static str {
+        match self {
+            Kind::Bool => "of type bool",
+            Kind::Integer => "of type integer",
+            Kind::Double => "of type double",
+            Kind::String => "of type string",
+            Kind::DoubleArray => "of type double array",
+        }
+    }
 }
 
 /// An inclusive range (rcl_interfaces FloatingPointRange / IntegerRange, step 0).
@@ -179,7 +190,7 @@ pub struct Descriptor {
 }
 
 /// A refused parameter: its name, the value and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 #[error("parameter {name} = {value}: {reason}")]
 pub struct ParamError {
     /// The parameter.
@@ -187,7 +198,83 @@ pub struct ParamError {
     /// The value asked for.
     pub value: String,
     /// What is wrong and what is allowed.
-    pub reason: String,
+    pub reason: Refusal,
+}
+
+/// Why a parameter change is refused: what is wrong and what is allowed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Refusal {
+    /// No parameter of that name.
+    #[error("unknown parameter; the parameters are: {}, velocity_limits.<joint>, tasks.<entry>.<field>", .known.join(", "))]
+    Unknown {
+        /// The global parameters.
+        known: Vec<String>,
+    },
+    /// `tasks.<entry>.…` for an entry the hierarchy does not have.
+    #[error("no task entry {entry:?}; the entries are: {}", .entries.join(", "))]
+    UnknownEntry {
+        /// The entry named.
+        entry: String,
+        /// The hierarchy's entries.
+        entries: Vec<String>,
+    },
+    /// `tasks.<entry>.<field>` for a field the entry does not have.
+    #[error("task entry {entry:?} has the fields: {}", .fields.join(", "))]
+    UnknownField {
+        /// The entry.
+        entry: String,
+        /// Its fields.
+        fields: Vec<String>,
+    },
+    /// A field the entry's kind does not have.
+    #[error("{field:?} is not a field of task entry {entry:?}")]
+    NotAField {
+        /// The entry.
+        entry: String,
+        /// The field named.
+        field: String,
+    },
+    /// A read-only parameter set while the node runs.
+    #[error("is read-only while the node runs: set it at start (--ros-args -p)")]
+    ReadOnly,
+    /// A parameter the configuration file's `node:` section fixes.
+    #[error("is fixed by the configuration file's node: section")]
+    FixedByFile,
+    /// A value of the wrong type.
+    #[error("must be {want}, not {got}")]
+    Type {
+        /// What it must be ("of type double", "a string", ...).
+        want: &'static str,
+        /// The type given.
+        got: &'static str,
+    },
+    /// A NaN or infinite number.
+    #[error("{0} is not a finite number")]
+    NonFinite(f64),
+    /// A number out of the parameter's range.
+    #[error("must be in [{0}, {1}]")]
+    Range(f64, f64),
+    /// An integer out of the parameter's range.
+    #[error("must be an integer in [{0}, {1}]")]
+    IntegerRange(i64, i64),
+    /// A name none of the allowed ones.
+    #[error(transparent)]
+    NotAllowed(#[from] super::NotAllowed),
+    /// The Kinova adapter for a chain of another number of joints.
+    #[error("kinova_joint_velocity carries exactly 7 joints; the configuration commands {0}")]
+    KinovaJoints(usize),
+    /// Another chain while the node runs.
+    #[error("its chain {next} is not the running one {running}: the robot cannot change while the node runs")]
+    ChainChanged {
+        /// The new file's chain, `base -> tip (joints)`.
+        next: String,
+        /// The running chain.
+        running: String,
+    },
+    /// The changed configuration (or the file switched to) does not validate.
+    #[error(transparent)]
+    Config(Box<crate::Error>),
 }
 
 /// When a change is made: read-only parameters and a different robot are allowed only at start.
@@ -265,7 +352,7 @@ struct Global {
 }
 
 /// Writes a checked value into the YAML copy, or into the node settings that have no YAML key.
-type Setter = fn(&mut RawConfig, &mut super::NodeConfig, &Value) -> Result<(), String>;
+type Setter = fn(&mut RawConfig, &mut super::NodeConfig, &Value) -> Result<(), Refusal>;
 
 /// A checked number (integers were made doubles by [`coerce`]).
 fn num(v: &Value) -> f64 {
@@ -273,24 +360,30 @@ fn num(v: &Value) -> f64 {
 }
 
 /// A checked string.
-fn text(v: &Value) -> Result<String, String> {
+fn text(v: &Value) -> Result<String, Refusal> {
     match v {
         Value::String(s) => Ok(s.clone()),
-        other => Err(format!("must be a string, not {}", other.kind().name())),
+        other => Err(Refusal::Type {
+            want: "a string",
+            got: other.kind().name(),
+        }),
     }
 }
 
 /// A checked bool.
-fn flag(v: &Value) -> Result<bool, String> {
+fn flag(v: &Value) -> Result<bool, Refusal> {
     match v {
         Value::Bool(b) => Ok(*b),
-        other => Err(format!("must be a bool, not {}", other.kind().name())),
+        other => Err(Refusal::Type {
+            want: "a bool",
+            got: other.kind().name(),
+        }),
     }
 }
 
 /// Fixed by the configuration file: refused while running (read-only), and at start too.
-fn fixed_by_file(_: &mut RawConfig, _: &mut super::NodeConfig, _: &Value) -> Result<(), String> {
-    Err("is fixed by the configuration file's node: section".into())
+fn fixed_by_file(_: &mut RawConfig, _: &mut super::NodeConfig, _: &Value) -> Result<(), Refusal> {
+    Err(Refusal::FixedByFile)
 }
 
 const fn global(
@@ -455,7 +548,10 @@ const GLOBALS: &[Global] = &[
                 r.node.max_joint_acceleration = (!a.is_empty()).then(|| a.clone());
                 Ok(())
             }
-            other => Err(format!("must be a double array, not {}", other.kind().name())),
+            other => Err(Refusal::Type {
+                want: "a double array",
+                got: other.kind().name(),
+            }),
         },
     ),
     global(
@@ -619,13 +715,10 @@ const GLOBALS: &[Global] = &[
 
 /// `output` at start (read-only while running): the adapter, and its own topic unless the
 /// file chose another.
-fn set_output(_: &mut RawConfig, node: &mut super::NodeConfig, v: &Value) -> Result<(), String> {
-    let next = super::OutputAdapter::from_name(&text(v)?).map_err(|e| e.to_string())?;
+fn set_output(_: &mut RawConfig, node: &mut super::NodeConfig, v: &Value) -> Result<(), Refusal> {
+    let next = super::OutputAdapter::from_name(&text(v)?)?;
     if next == super::OutputAdapter::KinovaJointVelocity && node.command_joints.len() != 7 {
-        return Err(format!(
-            "kinova_joint_velocity carries exactly 7 joints; the configuration commands {}",
-            node.command_joints.len()
-        ));
+        return Err(Refusal::KinovaJoints(node.command_joints.len()));
     }
     if node.command_topic == node.output.default_topic() {
         node.command_topic = next.default_topic().into();
@@ -799,7 +892,7 @@ impl Config {
         changes: &[(String, Value)],
         phase: Phase,
     ) -> Result<Config, ParamError> {
-        let refuse = |name: &str, value: &Value, reason: String| ParamError {
+        let refuse = |name: &str, value: &Value, reason: Refusal| ParamError {
             name: name.to_string(),
             value: value.to_string(),
             reason,
@@ -811,14 +904,14 @@ impl Config {
                 return Err(refuse(
                     name,
                     value,
-                    format!(
-                        "must be a string (a configuration file path), not {}",
-                        value.kind().name()
-                    ),
+                    Refusal::Type {
+                        want: "a string (a configuration file path)",
+                        got: value.kind().name(),
+                    },
                 ));
             };
             let next = super::load_path(&PathBuf::from(path))
-                .map_err(|e| refuse(name, value, e.to_string()))?;
+                .map_err(|e| refuse(name, value, Refusal::Config(Box::new(e))))?;
             if phase == Phase::Running {
                 let joints = |c: &Config| {
                     c.model
@@ -831,10 +924,19 @@ impl Config {
                     || next.model.tip != self.model.tip
                     || joints(&next) != joints(self)
                 {
-                    return Err(refuse(name, value, format!(
-                        "its chain {} -> {} ({}) is not the running one {} -> {} ({}): the robot cannot change while the node runs",
-                        next.model.base, next.model.tip, joints(&next).join(", "),
-                        self.model.base, self.model.tip, joints(self).join(", "))));
+                    let chain = |c: &Config| {
+                        format!(
+                            "{} -> {} ({})",
+                            c.model.base,
+                            c.model.tip,
+                            joints(c).join(", ")
+                        )
+                    };
+                    let why = Refusal::ChainChanged {
+                        next: chain(&next),
+                        running: chain(self),
+                    };
+                    return Err(refuse(name, value, why));
                 }
             }
             let mut next = next;
@@ -857,55 +959,32 @@ impl Config {
         let mut node = base.node.clone();
         for (name, value) in changes.iter().filter(|(n, _)| n != "hierarchy") {
             let Some(p) = table.iter().find(|p| &p.descriptor.name == name) else {
-                let known: Vec<&str> = table.iter().map(|p| p.descriptor.name.as_str()).collect();
-                let hint = if name.starts_with("tasks.") {
-                    let entry = name
-                        .trim_start_matches("tasks.")
-                        .split('.')
-                        .next()
-                        .unwrap_or("");
-                    let fields: Vec<&str> = known
-                        .iter()
-                        .filter_map(|k| k.strip_prefix(&format!("tasks.{entry}.")))
+                let known = table.iter().map(|p| p.descriptor.name.as_str());
+                let hint = if let Some(rest) = name.strip_prefix("tasks.") {
+                    let entry = rest.split('.').next().unwrap_or("").to_string();
+                    let prefix = format!("tasks.{entry}.");
+                    let fields: Vec<String> = known
+                        .filter_map(|k| k.strip_prefix(&prefix).map(str::to_string))
                         .collect();
                     if fields.is_empty() {
-                        let entries: Vec<&str> = base
-                            .origin
-                            .raw
-                            .hierarchy
-                            .iter()
-                            .map(|s| s.value.name())
-                            .collect();
-                        format!(
-                            "no task entry {entry:?}; the entries are: {}",
-                            entries.join(", ")
-                        )
+                        let hierarchy = &base.origin.raw.hierarchy;
+                        let entries = hierarchy.iter().map(|s| s.value.name().into()).collect();
+                        Refusal::UnknownEntry { entry, entries }
                     } else {
-                        format!("task entry {entry:?} has the fields: {}", fields.join(", "))
+                        Refusal::UnknownField { entry, fields }
                     }
                 } else {
-                    format!(
-                        "unknown parameter; the parameters are: {}",
-                        known
-                            .iter()
-                            .filter(
-                                |k| !k.starts_with("tasks.") && !k.starts_with("velocity_limits.")
-                            )
-                            .cloned()
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                            + ", velocity_limits.<joint>, tasks.<entry>.<field>"
-                    )
+                    let global =
+                        |k: &&str| !k.starts_with("tasks.") && !k.starts_with("velocity_limits.");
+                    Refusal::Unknown {
+                        known: known.filter(global).map(str::to_string).collect(),
+                    }
                 };
                 return Err(refuse(name, value, hint));
             };
             let d = &p.descriptor;
             if d.read_only && phase == Phase::Running {
-                return Err(refuse(
-                    name,
-                    value,
-                    "is read-only while the node runs: set it at start (--ros-args -p)".into(),
-                ));
+                return Err(refuse(name, value, Refusal::ReadOnly));
             }
             let value = coerce(d, value).map_err(|r| refuse(name, value, r))?;
             apply(&mut raw, &mut node, name, &value).map_err(|r| refuse(name, &value, r))?;
@@ -928,7 +1007,7 @@ impl Config {
             ParamError {
                 name,
                 value,
-                reason: e.to_string(),
+                reason: Refusal::Config(Box::new(e.into())),
             }
         })?;
         // Node settings that are not in the YAML (renames, remaps, sim time) carry over.
@@ -963,7 +1042,7 @@ fn keep_wiring(next: &mut super::NodeConfig, running: &super::NodeConfig, phase:
 const AT_MOST_RATE: &str = "at most rate_hz";
 
 /// Check the type and range; integers become doubles where a double is expected.
-fn coerce(d: &Descriptor, v: &Value) -> Result<Value, String> {
+fn coerce(d: &Descriptor, v: &Value) -> Result<Value, Refusal> {
     let v = match (d.kind, v) {
         (Kind::Double, Value::Integer(i)) => Value::Double(*i as f64),
         // A gain is one number for every row or one per row, whichever the file had.
@@ -976,24 +1055,21 @@ fn coerce(d: &Descriptor, v: &Value) -> Result<Value, String> {
         (Kind::DoubleArray, Value::Double(x)) => Value::DoubleArray(vec![*x]),
         (k, v) if k == v.kind() => v.clone(),
         (k, v) => {
-            return Err(format!(
-                "must be of type {}, not {}",
-                k.name(),
-                v.kind().name()
-            ))
+            return Err(Refusal::Type {
+                want: k.of_type(),
+                got: v.kind().name(),
+            })
         }
     };
-    let check = |x: f64| -> Result<(), String> {
+    let check = |x: f64| -> Result<(), Refusal> {
         if !x.is_finite() {
-            return Err(format!("{x} is not a finite number"));
+            return Err(Refusal::NonFinite(x));
         }
         match d.range {
             _ if d.constraints == AT_MOST_RATE => Ok(()),
-            Some(Range::Double(a, b)) if !(a..=b).contains(&x) => {
-                Err(format!("must be in [{a}, {b}]"))
-            }
+            Some(Range::Double(a, b)) if !(a..=b).contains(&x) => Err(Refusal::Range(a, b)),
             Some(Range::Integer(a, b)) if !(a as f64..=b as f64).contains(&x) => {
-                Err(format!("must be an integer in [{a}, {b}]"))
+                Err(Refusal::IntegerRange(a, b))
             }
             _ => Ok(()),
         }
@@ -1008,13 +1084,14 @@ fn coerce(d: &Descriptor, v: &Value) -> Result<Value, String> {
     Ok(v)
 }
 
-/// Write a checked value into the YAML copy (or the node settings).
+/// Write a checked value into the YAML copy (or the node settings). `name` is one of the
+/// parameters' (checked against the table before).
 fn apply(
     raw: &mut RawConfig,
     node: &mut super::NodeConfig,
     name: &str,
     v: &Value,
-) -> Result<(), String> {
+) -> Result<(), Refusal> {
     if let Some(g) = GLOBALS.iter().find(|g| g.name == name) {
         return (g.set)(raw, node, v);
     }
@@ -1023,22 +1100,31 @@ fn apply(
         raw.robot.velocity_limits.insert(joint.to_string(), num(v));
         return Ok(());
     }
-    let Some(rest) = name.strip_prefix("tasks.") else {
-        return Err("unknown parameter".into());
+    let unknown = || Refusal::Unknown {
+        known: GLOBALS.iter().map(|g| g.name.to_string()).collect(),
     };
-    let (entry, field) = rest
-        .rsplit_once('.')
-        .ok_or("not a tasks.<entry>.<field> name")?;
+    let (entry, field) = name
+        .strip_prefix("tasks.")
+        .and_then(|rest| rest.rsplit_once('.'))
+        .ok_or_else(unknown)?;
+    let entries: Vec<String> = raw
+        .hierarchy
+        .iter()
+        .map(|s| s.value.name().into())
+        .collect();
     let level = raw
         .hierarchy
         .iter_mut()
         .find(|s| s.value.name() == entry)
         .map(|s| &mut s.value)
-        .ok_or_else(|| format!("no task entry {entry:?}"))?;
-    task_field(level, field, v)
+        .ok_or_else(|| Refusal::UnknownEntry {
+            entry: entry.into(),
+            entries,
+        })?;
+    task_field(level, entry, field, v)
 }
 
-fn task_field(l: &mut RawLevel, field: &str, v: &Value) -> Result<(), String> {
+fn task_field(l: &mut RawLevel, name: &str, field: &str, v: &Value) -> Result<(), Refusal> {
     let entry = l.entry_mut();
     if field == "gain" {
         *entry.gain_mut() = Some(match v {
@@ -1047,9 +1133,10 @@ fn task_field(l: &mut RawLevel, field: &str, v: &Value) -> Result<(), String> {
         });
         return Ok(());
     }
-    let slot = entry
-        .number(field)
-        .ok_or_else(|| format!("{field:?} is not a field of this task entry"))?;
+    let slot = entry.number(field).ok_or_else(|| Refusal::NotAField {
+        entry: name.into(),
+        field: field.into(),
+    })?;
     *slot = v.as_f64();
     Ok(())
 }

@@ -18,8 +18,8 @@
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
+use super::ConfigError;
 use crate::trajectory::{Limits, Waypoint};
-use crate::ConfigError;
 
 /// A validated waypoint file.
 #[derive(Debug, Clone, PartialEq)]
@@ -54,31 +54,72 @@ struct RawWaypoint {
     hold_s: Option<f64>,
 }
 
+/// A position or a quaternion that is not one: the values given and what is allowed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum VectorError {
+    /// The wrong number of entries.
+    #[error("has {got} entries; {what}")]
+    Len {
+        /// Entries given.
+        got: usize,
+        /// What the value is.
+        what: &'static str,
+    },
+    /// A NaN or infinite entry.
+    #[error("{values:?} has the non-finite entry {entry}")]
+    NonFinite {
+        /// The values given.
+        values: Vec<f64>,
+        /// The first non-finite one.
+        entry: f64,
+    },
+    /// A quaternion of norm 0.
+    #[error("{values:?} is the zero quaternion; a rotation needs norm 1")]
+    ZeroQuaternion {
+        /// The values given.
+        values: Vec<f64>,
+    },
+    /// A quaternion whose norm is not 1.
+    #[error("{values:?} has norm {norm:.6}; a rotation quaternion must have norm 1 (±1e-3)")]
+    Norm {
+        /// The values given.
+        values: Vec<f64>,
+        /// Their norm.
+        norm: f64,
+    },
+}
+
+/// `v` has `len` entries, all finite.
+fn finite_entries(v: &[f64], len: usize, what: &'static str) -> Result<(), VectorError> {
+    if v.len() != len {
+        return Err(VectorError::Len { got: v.len(), what });
+    }
+    match v.iter().find(|x| !x.is_finite()) {
+        Some(&entry) => Err(VectorError::NonFinite {
+            values: v.to_vec(),
+            entry,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Check a quaternion given as `[x, y, z, w]`: four finite numbers of unit norm (±1e-3).
 ///
 /// # Errors
-/// A message naming the values and what is allowed.
-pub fn unit_quaternion_xyzw(v: &[f64]) -> Result<UnitQuaternion<f64>, String> {
-    if v.len() != 4 {
-        return Err(format!(
-            "has {} entries; a quaternion is [x, y, z, w]",
-            v.len()
-        ));
-    }
-    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        return Err(format!("{v:?} has the non-finite entry {x}"));
-    }
+/// [`VectorError`], naming the values and what is allowed.
+pub fn unit_quaternion_xyzw(v: &[f64]) -> Result<UnitQuaternion<f64>, VectorError> {
+    finite_entries(v, 4, "a quaternion is [x, y, z, w]")?;
     let q = Quaternion::new(v[3], v[0], v[1], v[2]);
     let n = q.norm();
     if n < 1e-9 {
-        return Err(format!(
-            "{v:?} is the zero quaternion; a rotation needs norm 1"
-        ));
+        return Err(VectorError::ZeroQuaternion { values: v.to_vec() });
     }
     if (n - 1.0).abs() > 1e-3 {
-        return Err(format!(
-            "{v:?} has norm {n:.6}; a rotation quaternion must have norm 1 (±1e-3)"
-        ));
+        return Err(VectorError::Norm {
+            values: v.to_vec(),
+            norm: n,
+        });
     }
     Ok(UnitQuaternion::from_quaternion(q))
 }
@@ -86,17 +127,9 @@ pub fn unit_quaternion_xyzw(v: &[f64]) -> Result<UnitQuaternion<f64>, String> {
 /// Check a position `[x, y, z]` of finite numbers.
 ///
 /// # Errors
-/// A message naming the values.
-pub fn position(v: &[f64]) -> Result<Vector3<f64>, String> {
-    if v.len() != 3 {
-        return Err(format!(
-            "has {} entries; a position is [x, y, z] in metres",
-            v.len()
-        ));
-    }
-    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        return Err(format!("{v:?} has the non-finite entry {x}"));
-    }
+/// [`VectorError`], naming the values.
+pub fn position(v: &[f64]) -> Result<Vector3<f64>, VectorError> {
+    finite_entries(v, 3, "a position is [x, y, z] in metres")?;
     Ok(Vector3::new(v[0], v[1], v[2]))
 }
 
@@ -151,9 +184,11 @@ impl WaypointFile {
             let at = |field: &str, m: String| {
                 wrap(ConfigError::at(format!("waypoints[{i}].{field}"), m))
             };
-            let p = position(&w.position).map_err(|m| at("position", m))?;
+            let p = position(&w.position).map_err(|m| at("position", m.to_string()))?;
             let o = match &w.orientation_xyzw {
-                Some(v) => Some(unit_quaternion_xyzw(v).map_err(|m| at("orientation_xyzw", m))?),
+                Some(v) => Some(
+                    unit_quaternion_xyzw(v).map_err(|m| at("orientation_xyzw", m.to_string()))?,
+                ),
                 None => None,
             };
             let hold_s = w.hold_s.unwrap_or(0.0);

@@ -1,7 +1,7 @@
 //! What a tick says: its status, its events, why the arm is held, what drives it; and the few
 //! events that wait for their tick.
 
-use crate::error::StepError;
+use crate::solver::StepError;
 
 /// Why the last command was what it was.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -68,9 +68,9 @@ pub use limits::{BrakingLatch, BrakingPass, CommandLimits, Limited};
 pub use prepared::{ControllerOptions, Prepared, JOG_LEVEL};
 
 use crate::config::Config;
-use crate::error::StepError;
 use crate::hierarchy::Role;
 use crate::servo::{TwistFrame, TwistReference};
+use crate::solver::StepError;
 use crate::trajectory::Waypoint;
 use crate::{Error, Solver, StepOutput};
 use blend::Switch;

@@ -10,10 +10,9 @@ use super::forced::ForcedLatches;
 use super::limits::{CommandLimits, Limited};
 use super::Drive;
 use crate::config::{Config, IdleNullSpace};
-use crate::error::StepError;
 use crate::hierarchy::Role;
 use crate::servo::JogReference;
-use crate::task::joint::JointPositions;
+use crate::solver::StepError;
 use crate::task::{Target, Task};
 use crate::trajectory::{GoalOptions, Limits};
 use crate::{Error, Level, Solver, StepOutput};
@@ -106,11 +105,10 @@ impl Prepared {
                 .map_or(1.0, |l| l.gain()[0]);
             let level = Level::new(
                 JOG_LEVEL,
-                Task::JointPositions(JointPositions::new((0..n).collect())),
+                Task::joint_positions((0..n).collect()),
                 Role::Equality,
                 gain,
-            )
-            .map_err(|e| Error::Invalid(e.to_string()))?;
+            )?;
             hierarchy.levels.push(level);
         }
         let mut solver = Solver::new(cfg.model.clone(), hierarchy, cfg.params.clone())?;
@@ -128,10 +126,7 @@ impl Prepared {
             .iter()
             .position(|l| matches!(l.role(), Role::Equality) && !l.task().is_scalar())
         else {
-            return Err(Error::Invalid(
-                "the hierarchy has no equality position/orientation/pose level for the goals"
-                    .into(),
-            ));
+            return Err(Error::NoOperationalTask);
         };
         Ok(Self {
             out: solver.output(),

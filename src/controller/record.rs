@@ -18,8 +18,8 @@ use std::sync::Arc;
 use super::{Controller, Event, Prepared};
 use crate::collision::{Obstacle, ObstacleSet};
 use crate::config::Config;
-use crate::error::StepError;
 use crate::servo::TwistFrame;
+use crate::solver::StepError;
 use crate::trajectory::Waypoint;
 use crate::Error;
 
@@ -206,15 +206,15 @@ impl Recording {
     /// configurations.
     ///
     /// # Errors
-    /// As [`Recording::replay`], and [`Error::Invalid`] for a chain of another number of joints.
+    /// As [`Recording::replay`], and [`Error::RecordingChain`] for a chain of another number of joints.
     pub fn replay_on(&self, cfg: &Config) -> Result<Result<Replayed, Mismatch>, Error> {
         let n = cfg.model.dof();
         if n != self.start.model.dof() {
-            return Err(Error::Invalid(format!(
-                "the recording is of a {}-joint chain; {} has {n} joints",
-                self.start.model.dof(),
-                cfg.source
-            )));
+            return Err(Error::RecordingChain {
+                recorded: self.start.model.dof(),
+                config: cfg.source.clone(),
+                joints: n,
+            });
         }
         let mut c = Controller::new(cfg)?;
         let mut cmd = vec![0.0; n];

@@ -3,8 +3,8 @@
 
 use super::prepared::Prepared;
 use super::Status;
-use crate::error::StepError;
 use crate::model::Model;
+use crate::solver::StepError;
 
 /// The estimated configuration and how fresh it is.
 #[derive(Debug)]

@@ -4,14 +4,14 @@
 //! Frames: every quantity is expressed in the chain's **base link** frame. Twists and Jacobian rows
 //! are `[linear; angular]`.
 
+mod error;
 mod kinematics;
 mod urdf;
 
+pub use error::ModelError;
 pub use kinematics::{forward_kinematics, jacobian_derivative_column};
 
 use nalgebra::{Isometry3, Matrix6xX, Unit, Vector3};
-
-use crate::ModelError;
 
 /// How a joint moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -4,8 +4,8 @@ use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
+use super::ModelError;
 use super::{ChainLink, Joint, JointKind, Model};
-use crate::ModelError;
 
 /// URDF `origin` (xyz + fixed-axis roll-pitch-yaw, R = Rz(y)·Ry(p)·Rx(r)) as an isometry.
 fn origin(pose: &urdf_rs::Pose) -> Isometry3<f64> {

@@ -22,7 +22,7 @@ use super::stats::{self, Histogram};
 use crate::collision::ObstacleSet;
 use crate::controller::record::Recording;
 use crate::controller::{Controller, Event, Prepared, ServoError, Status};
-use crate::StepError;
+use crate::solver::StepError;
 
 /// Why a goal is refused in sim time before the first clock message.
 const NO_CLOCK_YET: &str = "no /clock received yet: with use_sim_time the controller's time \

@@ -61,7 +61,7 @@ pub enum InputError {
     },
     /// A position that is not three finite numbers.
     #[error("position {0}")]
-    Position(String),
+    Position(#[from] crate::config::waypoints::VectorError),
     /// A quaternion with a NaN or infinite entry.
     #[error("orientation {xyzw:?} has the non-finite entry {entry}")]
     NonFiniteOrientation {

@@ -134,22 +134,89 @@ fn finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
+/// A marker of `~/obstacles` that is not an obstacle: which marker, and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("marker {ns}/{id}: {why}")]
+pub struct MarkerError {
+    /// The marker's namespace.
+    pub ns: String,
+    /// Its id.
+    pub id: i32,
+    /// What is wrong with it.
+    pub why: BadMarker,
+}
+
+/// What is wrong with a marker: its value and what is allowed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum BadMarker {
+    /// Not in the base frame.
+    #[error("frame_id {frame_id:?}; obstacles are given in the base frame {base:?} (or an empty frame_id)")]
+    Frame {
+        /// The header's frame_id.
+        frame_id: String,
+        /// The chain's base link.
+        base: String,
+    },
+    /// An action other than ADD/MODIFY, DELETE, DELETEALL.
+    #[error("action {0}; allowed are ADD/MODIFY (0), DELETE (2), DELETEALL (3)")]
+    Action(i32),
+    /// A NaN or infinite pose entry.
+    #[error("pose position {position:?} orientation {orientation:?} is not finite")]
+    Pose {
+        /// [x, y, z].
+        position: [f64; 3],
+        /// [x, y, z, w].
+        orientation: [f64; 4],
+    },
+    /// A size that is not a finite number > 0.
+    #[error("scale {0:?}; every size must be a finite number > 0 [m]")]
+    Scale([f64; 3]),
+    /// The zero quaternion on a shape whose orientation matters.
+    #[error("orientation [0, 0, 0, 0] is not a rotation (identity is [0, 0, 0, 1])")]
+    ZeroOrientation,
+    /// A sphere whose three sizes differ.
+    #[error(
+        "SPHERE with non-uniform scale {0:?}; a sphere's scale is its diameter on all three axes"
+    )]
+    SphereScale([f64; 3]),
+    /// An elliptic cylinder.
+    #[error("CYLINDER with scale.x {x} ≠ scale.y {y}: only circular cylinders (scale.x = scale.y = the diameter)")]
+    CylinderScale {
+        /// scale.x.
+        x: f64,
+        /// scale.y.
+        y: f64,
+    },
+    /// A marker type that is no obstacle shape.
+    #[error("type {0}; allowed obstacle types are CUBE (1), SPHERE (2), CYLINDER (3)")]
+    Type(i32),
+}
+
 /// The markers of one `~/obstacles` message as obstacle updates, or the first bad marker and
 /// why (the whole message is then refused).
 ///
 /// # Errors
-/// A text naming the marker (`ns/id`), its offending value and what is allowed.
-pub fn obstacle_updates(msg: &MarkerArray, base: &str) -> Result<Vec<Update>, String> {
-    msg.markers.iter().map(|m| update(m, base)).collect()
+/// [`MarkerError`], naming the marker (`ns/id`), its offending value and what is allowed.
+pub fn obstacle_updates(msg: &MarkerArray, base: &str) -> Result<Vec<Update>, MarkerError> {
+    msg.markers
+        .iter()
+        .map(|m| {
+            update(m, base).map_err(|why| MarkerError {
+                ns: m.ns.clone(),
+                id: m.id,
+                why,
+            })
+        })
+        .collect()
 }
 
-fn update(m: &Marker, base: &str) -> Result<Update, String> {
-    let key = format!("marker {}/{}", m.ns, m.id);
+fn update(m: &Marker, base: &str) -> Result<Update, BadMarker> {
     if !(m.header.frame_id.is_empty() || m.header.frame_id.trim_start_matches('/') == base) {
-        return Err(format!(
-            "{key}: frame_id {:?}; obstacles are given in the base frame {base:?} (or an empty frame_id)",
-            m.header.frame_id
-        ));
+        return Err(BadMarker::Frame {
+            frame_id: m.header.frame_id.clone(),
+            base: base.to_string(),
+        });
     }
     match m.action {
         DELETE => {
@@ -160,26 +227,20 @@ fn update(m: &Marker, base: &str) -> Result<Update, String> {
         }
         DELETEALL => return Ok(Update::DeleteAll),
         ADD => {}
-        other => {
-            return Err(format!(
-                "{key}: action {other}; allowed are ADD/MODIFY (0), DELETE (2), DELETEALL (3)"
-            ))
-        }
+        other => return Err(BadMarker::Action(other)),
     }
     let p = &m.pose.position;
     let o = &m.pose.orientation;
     if !finite(&[p.x, p.y, p.z, o.x, o.y, o.z, o.w]) {
-        return Err(format!(
-            "{key}: pose position [{}, {}, {}] orientation [{}, {}, {}, {}] is not finite",
-            p.x, p.y, p.z, o.x, o.y, o.z, o.w
-        ));
+        return Err(BadMarker::Pose {
+            position: [p.x, p.y, p.z],
+            orientation: [o.x, o.y, o.z, o.w],
+        });
     }
     let s = m.scale;
-    if !(finite(&[s.x, s.y, s.z]) && s.x > 0.0 && s.y > 0.0 && s.z > 0.0) {
-        return Err(format!(
-            "{key}: scale [{}, {}, {}]; every size must be a finite number > 0 [m]",
-            s.x, s.y, s.z
-        ));
+    let scale = [s.x, s.y, s.z];
+    if !(finite(&scale) && s.x > 0.0 && s.y > 0.0 && s.z > 0.0) {
+        return Err(BadMarker::Scale(scale));
     }
     let q = nalgebra::Quaternion::new(o.w, o.x, o.y, o.z);
     let rotation = if q.norm() > 1e-9 {
@@ -188,19 +249,14 @@ fn update(m: &Marker, base: &str) -> Result<Update, String> {
         // A sphere's orientation does not matter; rviz draws a zero quaternion as identity.
         UnitQuaternion::identity()
     } else {
-        return Err(format!(
-            "{key}: orientation [0, 0, 0, 0] is not a rotation (identity is [0, 0, 0, 1])"
-        ));
+        return Err(BadMarker::ZeroOrientation);
     };
     let center = Vector3::new(p.x, p.y, p.z);
     let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs());
     let obstacle = match m.marker_type {
         SPHERE => {
             if !(same(s.x, s.y) && same(s.x, s.z)) {
-                return Err(format!(
-                    "{key}: SPHERE with non-uniform scale [{}, {}, {}]; a sphere's scale is its diameter on all three axes",
-                    s.x, s.y, s.z
-                ));
+                return Err(BadMarker::SphereScale(scale));
             }
             Obstacle::Capsule(Capsule::sphere(center, s.x / 2.0))
         }
@@ -210,10 +266,7 @@ fn update(m: &Marker, base: &str) -> Result<Update, String> {
         }),
         CYLINDER => {
             if !same(s.x, s.y) {
-                return Err(format!(
-                    "{key}: CYLINDER with scale.x {} ≠ scale.y {}: only circular cylinders (scale.x = scale.y = the diameter)",
-                    s.x, s.y
-                ));
+                return Err(BadMarker::CylinderScale { x: s.x, y: s.y });
             }
             let axis = rotation * Vector3::z() * (s.z / 2.0);
             Obstacle::Capsule(Capsule {
@@ -222,11 +275,7 @@ fn update(m: &Marker, base: &str) -> Result<Update, String> {
                 radius: s.x / 2.0,
             })
         }
-        other => {
-            return Err(format!(
-                "{key}: type {other}; allowed obstacle types are CUBE (1), SPHERE (2), CYLINDER (3)"
-            ))
-        }
+        other => return Err(BadMarker::Type(other)),
     };
     Ok(Update::Put {
         ns: m.ns.clone(),
@@ -557,7 +606,7 @@ mod tests {
         }
     }
 
-    fn one(m: Marker) -> Result<Update, String> {
+    fn one(m: Marker) -> Result<Update, MarkerError> {
         obstacle_updates(&MarkerArray { markers: vec![m] }, BASE).map(|mut v| v.remove(0))
     }
 
@@ -622,7 +671,7 @@ mod tests {
 
     #[track_caller]
     fn refused(m: Marker, parts: &[&str]) {
-        let e = one(m).expect_err("refused");
+        let e = one(m).expect_err("refused").to_string();
         assert!(e.contains("marker scene/7"), "{e}");
         for p in parts {
             assert!(e.contains(p), "{p:?} not in {e}");

@@ -149,7 +149,7 @@ async fn run_with(
     let log = Logger::new(&node, &cfg.node.log_level);
     if cfg.node.lock_memory {
         if let Err(e) = super::realtime::lock_memory() {
-            log.warn(&e);
+            log.warn(&e.to_string());
         }
     }
     let events_topic = context.get_parameter_events_topic();
@@ -589,6 +589,7 @@ fn spawn_live_obstacles(
                 continue;
             }
             let applied = super::markers::obstacle_updates(&m, &base)
+                .map_err(|e| e.to_string())
                 .and_then(|u| table.apply(u).map_err(|e| e.to_string()));
             match applied {
                 Err(reason) => refuse(reason),
@@ -637,7 +638,7 @@ fn spawn_control(
         .spawn(move || {
             // At setup, before the loop: the warning allocates.
             if let Err(e) = super::realtime::set_fifo(priority) {
-                log.warn(&e);
+                log.warn(&e.to_string());
             }
             control.run()
         })
@@ -681,7 +682,7 @@ pub async fn publish_floor(
     // priority must not outlive the run.
     let loop_ = move || -> Result<_, RosError> {
         if let Err(e) = super::realtime::set_fifo(priority) {
-            log.warn(&e);
+            log.warn(&e.to_string());
         }
         let cpu = stats::CpuMeter::start();
         if from_loop {
@@ -718,7 +719,7 @@ type SetResult = ros2_client::parameters::raw::SetParametersResult;
 #[allow(clippy::type_complexity)]
 fn set_parameters(
     cfg: &Config,
-    changes: Vec<(String, Result<Value, String>)>,
+    changes: Vec<(String, Result<Value, super::params::UnsupportedValue>)>,
     atomically: bool,
 ) -> (
     Option<(Config, Box<Prepared>)>,

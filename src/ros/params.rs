@@ -86,11 +86,31 @@ fn exact<T: DeserializeOwned>(payload: &[u8]) -> Option<T> {
     (used <= payload.len() && payload.len() - used < 4).then_some(v)
 }
 
+/// A parameter request that is neither a bare request nor one after a 16-byte header.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("a {len}-byte payload that is neither a bare request nor one after a 16-byte header")]
+pub struct UndecodableRequest {
+    /// The payload's length [bytes].
+    pub len: usize,
+}
+
+/// A parameter value of a type no parameter here has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum UnsupportedValue {
+    /// NOT_SET: a request to delete the parameter.
+    #[error("has no value (NOT_SET): deleting parameters is not supported")]
+    NotSet,
+    /// A byte, bool, integer or string array, or an unknown type.
+    #[error("has the parameter type {0}, which no parameter here has (allowed: bool, integer, double, string, double array)")]
+    Type(u8),
+}
+
 /// Tell the format of a request and decode it.
 ///
 /// # Errors
-/// A message if it is neither a bare request nor a Cyclone-headed one.
-pub fn decode<T: DeserializeOwned>(payload: &[u8]) -> Result<(Format, T), String> {
+/// [`UndecodableRequest`] if it is neither a bare request nor a Cyclone-headed one.
+pub fn decode<T: DeserializeOwned>(payload: &[u8]) -> Result<(Format, T), UndecodableRequest> {
     if let Some(v) = exact::<T>(payload) {
         return Ok((Format::SampleIdentity, v));
     }
@@ -101,10 +121,7 @@ pub fn decode<T: DeserializeOwned>(payload: &[u8]) -> Result<(Format, T), String
             return Ok((Format::CycloneHeader(h), v));
         }
     }
-    Err(format!(
-        "a {}-byte payload that is neither a bare request nor one after a 16-byte header",
-        payload.len()
-    ))
+    Err(UndecodableRequest { len: payload.len() })
 }
 
 /// Encode a reply in `format`.
@@ -212,9 +229,9 @@ pub fn not_set() -> raw::ParameterValue {
 /// A wire value as ours.
 ///
 /// # Errors
-/// A message naming the type for types no parameter here has (byte, bool, integer and string
+/// [`UnsupportedValue`] for types no parameter here has (byte, bool, integer and string
 /// arrays, NOT_SET).
-pub fn from_raw(v: &raw::ParameterValue) -> Result<Value, String> {
+pub fn from_raw(v: &raw::ParameterValue) -> Result<Value, UnsupportedValue> {
     Ok(match v.ptype {
         1 => Value::Bool(v.boolean_value),
         2 => Value::Integer(v.int_value),
@@ -223,8 +240,8 @@ pub fn from_raw(v: &raw::ParameterValue) -> Result<Value, String> {
         8 => Value::DoubleArray(v.double_array.clone()),
         // An integer array for a double array (a YAML list of integers).
         7 => Value::DoubleArray(v.int_array.iter().map(|i| *i as f64).collect()),
-        0 => return Err("has no value (NOT_SET): deleting parameters is not supported".into()),
-        t => return Err(format!("has the parameter type {t}, which no parameter here has (allowed: bool, integer, double, string, double array)")),
+        0 => return Err(UnsupportedValue::NotSet),
+        t => return Err(UnsupportedValue::Type(t)),
     })
 }
 
@@ -285,7 +302,7 @@ pub enum Handled {
         /// The request's format, for the reply.
         format: Format,
         /// Each parameter with its value, or why its value has no parameter type here.
-        changes: Vec<(String, Result<Value, String>)>,
+        changes: Vec<(String, Result<Value, UnsupportedValue>)>,
         /// set_parameters_atomically: all or none.
         atomically: bool,
     },
@@ -295,12 +312,12 @@ pub enum Handled {
 /// a set request for the caller.
 ///
 /// # Errors
-/// The decoding error of a payload in neither format (it cannot be answered).
+/// [`UndecodableRequest`] for a payload in neither format (it cannot be answered).
 pub fn handle(
     service: Service,
     payload: &[u8],
     params: impl FnOnce() -> Vec<p::Parameter>,
-) -> Result<Handled, String> {
+) -> Result<Handled, UndecodableRequest> {
     let set = |format, ps: &[raw::Parameter], atomically| Handled::Set {
         format,
         changes: changes(ps),
@@ -369,7 +386,7 @@ pub fn handle(
     })
 }
 
-fn changes(ps: &[raw::Parameter]) -> Vec<(String, Result<Value, String>)> {
+fn changes(ps: &[raw::Parameter]) -> Vec<(String, Result<Value, UnsupportedValue>)> {
     ps.iter()
         .map(|x| (x.name.clone(), from_raw(&x.value)))
         .collect()

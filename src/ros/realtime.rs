@@ -86,36 +86,54 @@ pub fn pin_process(cpus: &[usize]) -> Result<(), RosError> {
     }
 }
 
+/// A real-time setting the OS refused: the setting, and the OS's reason. Only ever a warning:
+/// the node runs on without it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum RealtimeError {
+    /// SCHED_FIFO refused (or a priority outside 1–99).
+    #[error("thread_priority {priority}: SCHED_FIFO refused ({reason}); running with normal scheduling (allow it with an rtprio limit in /etc/security/limits.conf, or CAP_SYS_NICE)")]
+    Fifo {
+        /// The priority asked for.
+        priority: u8,
+        /// The OS's reason.
+        reason: String,
+    },
+    /// mlockall refused.
+    #[error("lock_memory: mlockall refused ({reason}); memory stays pageable (raise memlock in /etc/security/limits.conf)")]
+    LockMemory {
+        /// The OS's reason (usually RLIMIT_MEMLOCK).
+        reason: String,
+    },
+}
+
 /// Run the calling thread under SCHED_FIFO at `priority` (1–99; 0 leaves it alone).
 ///
 /// # Errors
-/// The OS's reason, for a warning: the thread then keeps its normal scheduling.
-pub fn set_fifo(priority: u8) -> Result<(), String> {
+/// [`RealtimeError::Fifo`], for a warning: the thread then keeps its normal scheduling.
+pub fn set_fifo(priority: u8) -> Result<(), RealtimeError> {
     if priority == 0 {
         return Ok(());
     }
-    let value = ThreadPriorityValue::try_from(priority).map_err(|e| e.to_string())?;
+    let refused = |reason: String| RealtimeError::Fifo { priority, reason };
+    let value = ThreadPriorityValue::try_from(priority).map_err(|e| refused(e.to_string()))?;
     set_thread_priority_and_policy(
         thread_native_id(),
         ThreadPriority::Crossplatform(value),
         ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
     )
-    .map_err(|e| {
-        format!(
-            "thread_priority {priority}: SCHED_FIFO refused ({e:?}); running with normal \
-             scheduling (allow it with an rtprio limit in /etc/security/limits.conf, or \
-             CAP_SYS_NICE)"
-        )
-    })
+    .map_err(|e| refused(format!("{e:?}")))
 }
 
 /// Lock all of the process's memory, now and to come (mlockall).
 ///
 /// # Errors
-/// The OS's reason, for a warning (usually RLIMIT_MEMLOCK).
-pub fn lock_memory() -> Result<(), String> {
+/// [`RealtimeError::LockMemory`], for a warning.
+pub fn lock_memory() -> Result<(), RealtimeError> {
     mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).map_err(|e| {
-        format!("lock_memory: mlockall refused ({e}); memory stays pageable (raise memlock in /etc/security/limits.conf)")
+        RealtimeError::LockMemory {
+            reason: e.to_string(),
+        }
     })
 }
 

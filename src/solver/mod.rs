@@ -74,18 +74,17 @@
 //! `damping.max = 0` every inverse is exact (up to [`dls::LAMBDA2_FLOOR`]) and P is an exact
 //! projector; the tests check idempotence and annihilation on that path.
 
+mod error;
 pub mod modes;
 mod probe;
 
 use nalgebra::{Const, DMatrix, DVector, Dim, Isometry3, SMatrix, SVector};
 
-use crate::error::StepError;
 use crate::hierarchy::{Hierarchy, LevelError, Role, MAX_ROWS};
 use crate::model::{forward_kinematics, Data, Model};
 use crate::numeric::dls;
 use crate::set_based::Band;
 use crate::task::{Context, Rows, Shared, Target};
-use crate::Error;
 
 /// Call `f::<M>(args)` for the level's row count m ∈ 1..=8 (the m×m inverse lives on the stack).
 macro_rules! dispatch_rows {
@@ -106,6 +105,7 @@ macro_rules! dispatch_rows {
 
 /// Re-exported: the solver's parameters name it.
 pub use crate::numeric::dls::Damping;
+pub use error::{SolverError, StepError};
 
 /// How the levels are combined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -349,49 +349,54 @@ impl Solver {
     /// what needs the model (a task's joint indices) and the parameters.
     ///
     /// # Errors
-    /// [`Error::Invalid`] if the hierarchy is empty, a level's task does not fit the model, a
+    /// [`SolverError`] if the hierarchy is empty, a level's task does not fit the model, a
     /// velocity limit is not positive, the damping is negative, or `max_in_band` exceeds
     /// [`modes::MAX_IN_BAND_LIMIT`].
-    pub fn new(model: Model, hierarchy: Hierarchy, params: SolverParams) -> Result<Self, Error> {
+    pub fn new(
+        model: Model,
+        hierarchy: Hierarchy,
+        params: SolverParams,
+    ) -> Result<Self, SolverError> {
         let n = model.dof();
         if hierarchy.levels.is_empty() {
-            return Err(Error::Invalid("the hierarchy has no level".into()));
+            return Err(SolverError::NoLevels);
         }
         if params.velocity_limits.len() != n {
-            return Err(Error::Invalid(format!(
-                "{} velocity limits given for {n} joints",
-                params.velocity_limits.len()
-            )));
+            return Err(SolverError::VelocityLimitCount {
+                given: params.velocity_limits.len(),
+                joints: n,
+            });
         }
         for (j, v) in params.velocity_limits.iter().enumerate() {
             if v.is_nan() || *v <= 0.0 {
-                return Err(Error::Invalid(format!(
-                    "velocity limit of joint {} is {v}; it must be > 0 (or inf for none)",
-                    model.joints[j].name
-                )));
+                return Err(SolverError::VelocityLimit {
+                    joint: model.joints[j].name.clone(),
+                    value: *v,
+                });
             }
         }
         if params.max_in_band > modes::MAX_IN_BAND_LIMIT {
-            return Err(Error::Invalid(format!(
-                "max_in_band = {}; at most {} (2^{} modes per step)",
-                params.max_in_band,
-                modes::MAX_IN_BAND_LIMIT,
-                modes::MAX_IN_BAND_LIMIT
-            )));
+            return Err(SolverError::MaxInBand {
+                given: params.max_in_band,
+                max: modes::MAX_IN_BAND_LIMIT,
+            });
         }
         let d = params.damping;
         if !(d.max >= 0.0 && d.max.is_finite() && d.threshold >= 0.0 && d.threshold.is_finite()) {
-            return Err(Error::Invalid(format!(
-                "damping max = {}, threshold = {}: both must be finite and ≥ 0",
-                d.max, d.threshold
-            )));
+            return Err(SolverError::Damping {
+                max: d.max,
+                threshold: d.threshold,
+            });
         }
         let mut levels = Vec::with_capacity(hierarchy.levels.len());
         for level in &hierarchy.levels {
             level
                 .task()
                 .check(&model)
-                .map_err(|e| Error::Invalid(format!("level {:?}: {e}", level.name())))?;
+                .map_err(|source| LevelError::Task {
+                    level: level.name().to_string(),
+                    source,
+                })?;
             let m = level.task().dim();
             levels.push(LevelWs {
                 m,

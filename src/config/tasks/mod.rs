@@ -26,10 +26,10 @@ use serde_saphyr::Spanned;
 
 use super::collision::Collision;
 use super::fields::{err, RawGain, R};
+use crate::config::ConfigError;
 use crate::hierarchy::Level;
 use crate::model::Model;
 use crate::task::{Target, Task};
-use crate::ConfigError;
 
 pub(crate) use cone::RawOrientationCone;
 pub(crate) use distance::{RawObstacleDistance, RawPlane, RawSelfCollision};
