@@ -184,11 +184,11 @@ impl OnGoalFailure {
     ///
     /// # Errors
     /// The allowed names.
-    pub fn from_name(name: &str) -> Result<Self, crate::config::NotAllowed> {
+    pub fn from_name(name: &str) -> Result<Self, crate::config::error::NotAllowed> {
         Self::ALL
             .into_iter()
             .find(|v| v.name() == name)
-            .ok_or_else(|| crate::config::NotAllowed {
+            .ok_or_else(|| crate::config::error::NotAllowed {
                 given: name.to_string(),
                 allowed: "hold, skip, clear".into(),
             })

@@ -52,3 +52,21 @@ pub struct NotAllowed {
     /// The allowed names, as a person reads them.
     pub allowed: String,
 }
+
+/// A YAML error of `source` as a [`ConfigError`]: serde-saphyr renders "error: line L column C:
+/// <message>" and a source snippet; the message is kept and the location carried in its fields.
+pub(crate) fn yaml_error(e: &serde_saphyr::Error, source: &str) -> ConfigError {
+    let rendered = e.to_string();
+    let first = rendered.lines().next().unwrap_or_default();
+    let mut message = first.strip_prefix("error: ").unwrap_or(first);
+    if let Some(rest) = message.strip_prefix("line ") {
+        if let Some((_, m)) = rest.split_once(": ") {
+            message = m;
+        }
+    }
+    let mut err = ConfigError::at("YAML", message).in_file(source);
+    if let Some(l) = e.location() {
+        err = err.at_line(l.line(), l.column());
+    }
+    err
+}

@@ -9,7 +9,7 @@
 //! The reference of every key is `config/README.md`.
 
 pub mod collision;
-mod error;
+pub mod error;
 mod fields;
 pub mod params;
 mod schema;
@@ -19,11 +19,13 @@ pub mod waypoints;
 
 use std::path::{Path, PathBuf};
 
+pub use crate::numeric::SplitMix64;
 pub use collision::Collision;
+pub(crate) use error::yaml_error;
 pub use error::{ConfigError, NotAllowed};
 pub use tasks::distance::DEFAULT_SMOOTHING;
 pub use tasks::sampled_max_manipulability;
-pub use validate::{SplitMix64, Timing};
+pub use validate::Timing;
 
 use crate::hierarchy::Hierarchy;
 use crate::model::Model;
@@ -349,24 +351,6 @@ pub(crate) fn parse_yaml<T: for<'de> serde::Deserialize<'de>>(
     source: &str,
 ) -> Result<T, ConfigError> {
     serde_saphyr::from_str(text).map_err(|e| yaml_error(&e, source))
-}
-
-/// A YAML error of `source` as a [`ConfigError`]: serde-saphyr renders "error: line L column C:
-/// <message>" and a source snippet; the message is kept and the location carried in its fields.
-pub(crate) fn yaml_error(e: &serde_saphyr::Error, source: &str) -> ConfigError {
-    let rendered = e.to_string();
-    let first = rendered.lines().next().unwrap_or_default();
-    let mut message = first.strip_prefix("error: ").unwrap_or(first);
-    if let Some(rest) = message.strip_prefix("line ") {
-        if let Some((_, m)) = rest.split_once(": ") {
-            message = m;
-        }
-    }
-    let mut err = ConfigError::at("YAML", message).in_file(source);
-    if let Some(l) = e.location() {
-        err = err.at_line(l.line(), l.column());
-    }
-    err
 }
 
 fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error> {

@@ -25,7 +25,8 @@ use ros2_client::{Context, MessageTypeName, QosProfile};
 use super::msg::*;
 use super::stats::Histogram;
 use super::{create, topic_name, RosError};
-use crate::config::{Config, OutputAdapter, SplitMix64};
+use crate::config::{Config, OutputAdapter};
+use crate::numeric::SplitMix64;
 use crate::sim::{Integrator, IntegratorOptions};
 
 /// How a received command is applied.

@@ -162,7 +162,11 @@ pub enum BadMarker {
     #[error("action {0}; allowed are ADD/MODIFY (0), DELETE (2), DELETEALL (3)")]
     Action(i32),
     /// A NaN or infinite pose entry.
-    #[error("pose position {position:?} orientation {orientation:?} is not finite")]
+    #[error(
+        "pose position [{}, {}, {}] orientation [{}, {}, {}, {}] is not finite",
+        .position[0], .position[1], .position[2],
+        .orientation[0], .orientation[1], .orientation[2], .orientation[3]
+    )]
     Pose {
         /// [x, y, z].
         position: [f64; 3],
@@ -170,14 +174,15 @@ pub enum BadMarker {
         orientation: [f64; 4],
     },
     /// A size that is not a finite number > 0.
-    #[error("scale {0:?}; every size must be a finite number > 0 [m]")]
+    #[error("scale [{}, {}, {}]; every size must be a finite number > 0 [m]", .0[0], .0[1], .0[2])]
     Scale([f64; 3]),
     /// The zero quaternion on a shape whose orientation matters.
     #[error("orientation [0, 0, 0, 0] is not a rotation (identity is [0, 0, 0, 1])")]
     ZeroOrientation,
     /// A sphere whose three sizes differ.
     #[error(
-        "SPHERE with non-uniform scale {0:?}; a sphere's scale is its diameter on all three axes"
+        "SPHERE with non-uniform scale [{}, {}, {}]; a sphere's scale is its diameter on all three axes",
+        .0[0], .0[1], .0[2]
     )]
     SphereScale([f64; 3]),
     /// An elliptic cylinder.

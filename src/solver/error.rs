@@ -1,10 +1,7 @@
-//! The solver's errors. Two kinds, for the reason mini-redis keeps boxed errors off its hot path:
-//! - [`SolverError`], from [`super::Solver::new`] at setup, may allocate and names the thing,
-//!   its value and what is allowed;
-//! - [`StepError`] is returned by the allocation-free [`super::Solver::step`], so it is `Copy`
-//!   and holds only numbers.
-
-use std::fmt;
+//! Why a solver cannot be built: [`SolverError`], from [`super::Solver::new`] at setup, which
+//! may allocate and names the thing, its value and what is allowed. The real-time step's
+//! [`super::StepError`] is apart (`step_error.rs`), for the reason mini-redis keeps boxed
+//! errors off its hot path, and because the model's `check_q` returns it: it imports nothing.
 
 use crate::hierarchy::LevelError;
 
@@ -51,40 +48,3 @@ pub enum SolverError {
     #[error(transparent)]
     Level(#[from] LevelError),
 }
-
-/// Errors of the real-time step. `Copy`, allocation-free; the caller publishes a zero command.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[non_exhaustive]
-pub enum StepError {
-    /// The joint position vector has the wrong length.
-    InputLen {
-        /// The model's number of joints.
-        expected: usize,
-        /// What was given.
-        got: usize,
-    },
-    /// Joint `joint` (index in the model) is NaN or infinite.
-    NonFinite {
-        /// Index of the joint in the model.
-        joint: usize,
-    },
-    /// A computed joint velocity was not finite (should not happen; reported rather than used).
-    NonFiniteOutput,
-}
-
-impl fmt::Display for StepError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            StepError::InputLen { expected, got } => write!(
-                f,
-                "joint position vector has {got} entries; the model has {expected} joints"
-            ),
-            StepError::NonFinite { joint } => {
-                write!(f, "joint position {joint} is NaN or infinite")
-            }
-            StepError::NonFiniteOutput => write!(f, "solver produced a non-finite joint velocity"),
-        }
-    }
-}
-
-impl std::error::Error for StepError {}

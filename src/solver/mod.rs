@@ -77,6 +77,7 @@
 mod error;
 pub mod modes;
 mod probe;
+mod step_error;
 
 use nalgebra::{Const, DMatrix, DVector, Dim, Isometry3, SMatrix, SVector};
 
@@ -105,7 +106,8 @@ macro_rules! dispatch_rows {
 
 /// Re-exported: the solver's parameters name it.
 pub use crate::numeric::dls::Damping;
-pub use error::{SolverError, StepError};
+pub use error::SolverError;
+pub use step_error::StepError;
 
 /// How the levels are combined.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

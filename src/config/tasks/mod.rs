@@ -198,7 +198,7 @@ pub(crate) fn parse<T: for<'de> Deserialize<'de>>(text: &str, source: &str) -> R
         non_finite_float_policy: serde_saphyr::NonFiniteFloatPolicy::PassThrough,
     };
     let headers: RawHeaders = serde_saphyr::from_str_with_options(text, skip_any)
-        .map_err(|e| super::yaml_error(&e, source))?;
+        .map_err(|e| super::error::yaml_error(&e, source))?;
     let kinds = headers.kinds().map_err(|e| e.in_file(source))?;
     let _queue = KindQueue::fill(&kinds);
     serde_saphyr::from_str(text).map_err(|e| {
@@ -218,7 +218,7 @@ pub(crate) fn parse<T: for<'de> Deserialize<'de>>(text: &str, source: &str) -> R
                     .at_line(location.line(), location.column());
             }
         }
-        super::yaml_error(&e, source)
+        super::error::yaml_error(&e, source)
     })
 }
 

@@ -345,7 +345,7 @@ impl Scalar<'_> {
 pub fn sampled_max_manipulability(model: &Model, rows: ManipulabilityRows) -> f64 {
     let mut data = model.data();
     let mut q = vec![0.0; model.dof()];
-    let mut rng = crate::config::SplitMix64(0x5e71_c0de);
+    let mut rng = crate::numeric::SplitMix64(0x5e71_c0de);
     let mut best: f64 = 0.0;
     for _ in 0..4096 {
         for (qi, j) in q.iter_mut().zip(&model.joints) {
