@@ -438,7 +438,7 @@ fn a_twist_into_a_singularity_is_held_by_the_manipulability_task() {
 /// velocity, damped at the singularity, is large along the direction that changes w; the
 /// manipulability task's projector takes that direction out only approximately (its gradient is
 /// not the pose Jacobian's singular vector), and what passes moves the tip on after the twist
-/// stops (2.8 cm in 3 s; 4.2 cm, and 9.2 cm/s under the 6 cm/s twist, when the damping was one
+/// stops (2.7 cm in 3 s; 4.2 cm, and 9.2 cm/s under the 6 cm/s twist, when the damping was one
 /// λ² on every direction). Compensated (`compensate_under_safety`, the Jaco² default), the pose
 /// task solves for what it can still do past the manipulability task.
 #[test]

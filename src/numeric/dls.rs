@@ -25,9 +25,18 @@
 //! dependent direction alone, that direction (which J̃ᵀ annihilates) is all that is given up and
 //! the tip stays within 0.1 mm.
 //!
-//! The cost is an m×m symmetric eigen-decomposition, computed only when some σ_i < ε: a
-//! Cholesky factorisation of A − ε²I decides that first. A floor of [`LAMBDA2_FLOOR`] on every
-//! direction keeps the Cholesky factorisation defined when λ_max = 0 and J̃ loses rank.
+//! **Where.** The solver damps per direction the equality levels, the operational task among
+//! them, which must keep tracking in every direction a task above leaves it, and damps the
+//! set-based and optimization levels as before, with one λ² on every direction. Those stand
+//! below few tasks or none, or (a twin below the 6-D pose task) have only directions with σ = 0
+//! that J̃ᵀ annihilates anyway; per direction, a twin's 2 zero directions of 3 cost a deflation
+//! round each, and the benchmark's steps 12–32 % more (`setik bench`).
+//!
+//! Per direction, the directions below ε are found by deflated inverse iteration
+//! ([`Damped::new`]), the full m×m eigen-decomposition only where that does not settle; a
+//! Cholesky factorisation of A − ε²I first decides whether any σ_i < ε at all. A floor of
+//! [`LAMBDA2_FLOOR`] on every direction keeps the Cholesky factorisation defined when
+//! λ_max = 0 and J̃ loses rank.
 
 use nalgebra::{Const, Dim, Matrix1, SMatrix};
 
@@ -145,20 +154,86 @@ where
     SMatrix<f64, M, M>: SmallSymmetric,
 {
     /// The damping of `a` under `d`.
+    ///
+    /// The directions below ε are found one at a time, smallest first, by **deflated inverse
+    /// iteration**: while A_k − ε²I is not positive definite (a Cholesky test: some direction
+    /// left is below ε), the smallest eigenpair (σ², u) of A_k is found by inverse iteration,
+    /// u is damped by its λ², and A_{k+1} = A_k + (ε² + tr A)·u uᵀ lifts it out of the way.
+    /// Away from singularities that is one Cholesky test, as before; with one direction below
+    /// ε (the usual case: one singular direction, or a row shared with a task above) a few
+    /// solves more; the full eigen-decomposition (8 µs for the 6-row pose task, against 1 µs)
+    /// only if inverse iteration does not settle (two nearly equal small σ).
     #[inline]
     pub fn new(a: SMatrix<f64, M, M>, d: Damping) -> Self {
-        // Cheap test first: if A − ε²I is positive definite, every σ_i > ε and no direction is
-        // damped, so the eigen-decomposition is only computed near a singularity.
-        if M > 1 && d.threshold > 0.0 {
+        Self::with(a, d, true)
+    }
+
+    /// One λ² = (1 − (σ_min/ε)²)λ_max² on every direction, as Nakamura & Hanafusa's damped
+    /// least squares: for the levels whose other directions no task below needs kept exact
+    /// (module docs, "Where").
+    #[inline]
+    pub fn uniform(a: SMatrix<f64, M, M>, d: Damping) -> Self {
+        Self::with(a, d, false)
+    }
+
+    #[inline]
+    fn with(a: SMatrix<f64, M, M>, d: Damping, per_direction: bool) -> Self {
+        if !per_direction && M > 1 && d.threshold > 0.0 {
+            let eps2 = d.threshold * d.threshold;
             let mut shifted = a;
             for i in 0..M {
-                shifted[(i, i)] -= d.threshold * d.threshold;
+                shifted[(i, i)] -= eps2;
             }
             if shifted.cholesky().is_some() {
                 return Self::undamped(a, d.threshold);
             }
+            let l = smallest_eigenpair(&a).map_or_else(|| a.min_eigenvalue(), |(l, _)| l);
+            let sigma_min = l.max(0.0).sqrt();
+            let mut damped = a;
+            for i in 0..M {
+                damped[(i, i)] += lambda2_at(sigma_min, d);
+            }
+            return Self {
+                gram: a,
+                any: sigma_min < d.threshold,
+                ..Self::undamped(damped, sigma_min)
+            };
         }
-        let (damped, sigma_min) = a.damped_per_direction(d);
+        if M == 1 || d.threshold <= 0.0 {
+            let (damped, sigma_min) = a.damped_per_direction(d);
+            return Self {
+                gram: a,
+                any: sigma_min < d.threshold,
+                ..Self::undamped(damped, sigma_min)
+            };
+        }
+        let eps2 = d.threshold * d.threshold;
+        let lift = eps2 + a.trace().abs();
+        let (mut rest, mut damped) = (a, a);
+        let mut sigma_min = d.threshold;
+        for _ in 0..M {
+            let mut shifted = rest;
+            for i in 0..M {
+                shifted[(i, i)] -= eps2;
+            }
+            if shifted.cholesky().is_some() {
+                break;
+            }
+            let Some((l, u)) = smallest_eigenpair(&rest) else {
+                // Not settled: the whole decomposition decides.
+                let (damped, sigma_min) = a.damped_per_direction(d);
+                return Self {
+                    gram: a,
+                    any: sigma_min < d.threshold,
+                    ..Self::undamped(damped, sigma_min)
+                };
+            };
+            let sigma = l.max(0.0).sqrt();
+            sigma_min = sigma_min.min(sigma);
+            let uu = u * u.transpose();
+            damped += uu * lambda2_at(sigma, d);
+            rest += uu * lift;
+        }
         Self {
             gram: a,
             any: sigma_min < d.threshold,
@@ -182,6 +257,48 @@ where
         }
     }
 }
+
+/// The smallest eigenvalue of a symmetric positive semi-definite A and its unit eigenvector, by
+/// inverse iteration on the Cholesky factor of A + δI (δ = 10⁻¹² tr A, so that a singular A
+/// factors): near a singularity λ_min ≪ λ_2 and it settles in a few iterations (error
+/// ∝ (λ_min/λ_2)^2k) of ~M² flops each. `None` if it has not settled after
+/// [`INVERSE_ITERATIONS`] (λ_min and λ_2 too close), or A is not finite.
+fn smallest_eigenpair<const M: usize>(a: &SMatrix<f64, M, M>) -> Option<(f64, SMatrix<f64, M, 1>)> {
+    let trace = a.trace();
+    let mut shifted = *a;
+    for i in 0..M {
+        shifted[(i, i)] += 1e-12 * trace.abs() + f64::MIN_POSITIVE;
+    }
+    let chol = shifted.cholesky()?;
+    // A fixed start with distinct entries; exact orthogonality to the wanted eigenvector is
+    // broken by rounding, and the caller's fallback covers slow convergence.
+    let mut v = SMatrix::<f64, M, 1>::from_fn(|i, _| 1.0 + 0.37 * i as f64);
+    v /= v.norm();
+    let mut mu = f64::INFINITY;
+    for _ in 0..INVERSE_ITERATIONS {
+        chol.solve_mut(&mut v);
+        let norm = v.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return None;
+        }
+        v /= norm;
+        // Rayleigh quotient vᵀAv (an upper bound of λ_min that converges to it).
+        let next = (a * v).dot(&v);
+        // Settled: the quotient, relatively or to within round-off of the block's size, and v
+        // an eigenvector to within 10⁻¹⁰ of the block's size (‖Av − μv‖). In a cluster of equal
+        // small eigenvalues (a rank-deficient block) v may still turn within the cluster: any
+        // vector of it is one, and the next rounds find the others.
+        let residual = (a * v - v * next).norm();
+        if (mu - next).abs() <= 1e-10 * next.abs() + 1e-14 * trace && residual <= 1e-10 * trace {
+            return Some((next, v));
+        }
+        mu = next;
+    }
+    None
+}
+
+/// Iterations of inverse iteration before the full eigen-decomposition decides.
+pub const INVERSE_ITERATIONS: usize = 24;
 
 /// Relative tolerance of the exact path: eigenvalues of J̃J̃ᵀ below this fraction of tr(J Jᵀ)
 /// (singular values below 1e-6 of the block's size) are treated as zero.
@@ -300,6 +417,51 @@ mod tests {
                 "direction {i}: {along} vs {want}"
             );
         }
+    }
+
+    #[test]
+    fn deflated_inverse_iteration_damps_as_the_full_decomposition() {
+        // Gram matrices J Jᵀ of random 6×7 blocks with 0 to 3 rows nearly or exactly dependent
+        // on the others (σ from 1e-7 to ε), and rank-deficient ones: the fast path's damped
+        // matrix is the full eigen-decomposition's.
+        let d = Damping {
+            max: 0.05,
+            threshold: 0.05,
+        };
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let mut damped_directions = 0;
+        for trial in 0..3000 {
+            let mut j = nalgebra::SMatrix::<f64, 6, 7>::from_fn(|_, _| rnd());
+            let dependent = trial % 4;
+            for r in 0..dependent {
+                let eps = [0.0, 1e-7, 1e-3, 0.01, 0.03, 0.2][(trial / 4 + r) % 6];
+                for c in 0..7 {
+                    j[(5 - r, c)] = j[(r, c)] * 0.7 + j[(1, c)] * 0.2 + eps * j[(5 - r, c)];
+                }
+            }
+            let a = j * j.transpose();
+            let fast = Damped::new(a, d);
+            let (full, sigma_min) = a.damped_per_direction(d);
+            let full = full + nalgebra::SMatrix::<f64, 6, 6>::identity() * LAMBDA2_FLOOR;
+            let err = (fast.damped - full).amax();
+            assert!(
+                err <= 1e-9 * (1.0 + a.amax()),
+                "trial {trial}: damped matrices differ by {err}\n{}{}",
+                fast.damped,
+                full
+            );
+            if sigma_min < d.threshold {
+                assert!((fast.sigma_min - sigma_min).abs() < 1e-6, "trial {trial}");
+                damped_directions += 1;
+            }
+        }
+        assert!(damped_directions > 1000, "{damped_directions}");
     }
 
     #[test]

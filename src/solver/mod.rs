@@ -56,7 +56,7 @@
 //! J_k# ẋ_k knows nothing of the task above it. At the workspace boundary J_pose is near
 //! singular, so its damped inverse puts a large velocity along the direction that changes w;
 //! the manipulability task's projector takes that direction out only approximately (∇w is not
-//! J_pose's singular vector), and what passes moves the tip on: 2.8 cm in the 3 s after a
+//! J_pose's singular vector), and what passes moves the tip on: 2.7 cm in the 3 s after a
 //! 6 cm/s twist stopped (`tests/servo.rs`). Under a joint-limit
 //! task, eq. (8) drops the held joint's share of the pose task's velocity without making it up
 //! with the others. Compensated, the pose task solves for what it can still do past the safety
@@ -282,6 +282,21 @@ impl Kind {
             Role::Equality => Kind::Equality,
             Role::SetBased(_) => Kind::SetBased,
             Role::Optimization { .. } => Kind::Optimization,
+        }
+    }
+
+    /// The damped Gram matrix of this level's block `a`: per singular direction for an
+    /// equality level, which must keep tracking in every direction the levels above leave it;
+    /// one λ² on all for the others ([`dls`], "Where").
+    #[inline]
+    fn damped<const M: usize>(self, a: SMatrix<f64, M, M>, d: Damping) -> dls::Damped<M>
+    where
+        SMatrix<f64, M, M>: dls::SmallSymmetric,
+    {
+        if self == Kind::Equality {
+            dls::Damped::new(a, d)
+        } else {
+            dls::Damped::uniform(a, d)
         }
     }
 
@@ -1017,7 +1032,7 @@ where
 {
     let damping = ws.damping;
     let jac = ws.jac.as_slice();
-    let a = dls::Damped::new(gram::<M>(jac), damping);
+    let a = ws.kind.damped(gram::<M>(jac), damping);
     ws.own_undamped = (!a.any).then_some(a.sigma_min);
     ws.scale = a.gram.trace();
     let own = ws.own.as_mut_slice();
@@ -1081,7 +1096,7 @@ where
         Some(sigma_min) if f.p_is_identity && f.composition == Composition::Nsb => {
             dls::Damped::undamped(gram::<M>(jt), sigma_min)
         }
-        _ => dls::Damped::new(gram::<M>(jt), damping),
+        _ => ws.kind.damped(gram::<M>(jt), damping),
     };
     let sigma_min = a.sigma_min;
     if f.composition == Composition::Recursive || ws.scale.is_nan() || ws.scale <= 0.0 {
