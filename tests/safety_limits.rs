@@ -604,8 +604,9 @@ fn random_rollouts_of_the_cup_upright_keep_the_orientation_cone() {
     held(&b);
     // The cone is met, in most runs, and held: θ never past 0.5 rad by more than 0.1 % of its
     // band (5·10⁻⁵ rad), a tenth of what counts as a pass. The envelope lets its prediction end
-    // 0.01 % of the band past (ENVELOPE_SLACK); the rest is the look-ahead's second-order error
-    // along a steered path (10⁴ runs: 6.1·10⁻⁶ rad, 0.012 %).
+    // 0.01 % of the band past (ENVELOPE_SLACK), and the look-ahead's second-order error along a
+    // steered path may add to it (10⁴ runs: 4.4·10⁻⁶ rad, 0.009 %; 6.1·10⁻⁶ when every level
+    // was damped per direction).
     assert!(
         b.activated.get("cup_upright") > Some(&(b.runs / 2)),
         "the cone must be met: {b:#?}"
