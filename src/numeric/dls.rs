@@ -161,8 +161,8 @@ where
     /// u is damped by its λ², and A_{k+1} = A_k + (ε² + tr A)·u uᵀ lifts it out of the way.
     /// Away from singularities that is one Cholesky test, as before; with one direction below
     /// ε (the usual case: one singular direction, or a row shared with a task above) a few
-    /// solves more; the full eigen-decomposition (8 µs for the 6-row pose task, against 1 µs)
-    /// only if inverse iteration does not settle (two nearly equal small σ).
+    /// solves more; the full eigen-decomposition only if inverse iteration does not settle
+    /// (two nearly equal small σ).
     #[inline]
     pub fn new(a: SMatrix<f64, M, M>, d: Damping) -> Self {
         Self::with(a, d, true)
@@ -178,13 +178,13 @@ where
 
     #[inline]
     fn with(a: SMatrix<f64, M, M>, d: Damping, per_direction: bool) -> Self {
-        if !per_direction && M > 1 && d.threshold > 0.0 {
-            let eps2 = d.threshold * d.threshold;
-            let mut shifted = a;
-            for i in 0..M {
-                shifted[(i, i)] -= eps2;
-            }
-            if shifted.cholesky().is_some() {
+        if M == 1 || d.threshold <= 0.0 {
+            let (damped, sigma_min) = a.damped_per_direction(d);
+            return Self::parts(a, damped, sigma_min, d);
+        }
+        let eps2 = d.threshold * d.threshold;
+        if !per_direction {
+            if above(&a, eps2) {
                 return Self::undamped(a, d.threshold);
             }
             let l = smallest_eigenpair(&a).map_or_else(|| a.min_eigenvalue(), |(l, _)| l);
@@ -193,40 +193,19 @@ where
             for i in 0..M {
                 damped[(i, i)] += lambda2_at(sigma_min, d);
             }
-            return Self {
-                gram: a,
-                any: sigma_min < d.threshold,
-                ..Self::undamped(damped, sigma_min)
-            };
+            return Self::parts(a, damped, sigma_min, d);
         }
-        if M == 1 || d.threshold <= 0.0 {
-            let (damped, sigma_min) = a.damped_per_direction(d);
-            return Self {
-                gram: a,
-                any: sigma_min < d.threshold,
-                ..Self::undamped(damped, sigma_min)
-            };
-        }
-        let eps2 = d.threshold * d.threshold;
         let lift = eps2 + a.trace().abs();
         let (mut rest, mut damped) = (a, a);
         let mut sigma_min = d.threshold;
         for _ in 0..M {
-            let mut shifted = rest;
-            for i in 0..M {
-                shifted[(i, i)] -= eps2;
-            }
-            if shifted.cholesky().is_some() {
+            if above(&rest, eps2) {
                 break;
             }
             let Some((l, u)) = smallest_eigenpair(&rest) else {
                 // Not settled: the whole decomposition decides.
                 let (damped, sigma_min) = a.damped_per_direction(d);
-                return Self {
-                    gram: a,
-                    any: sigma_min < d.threshold,
-                    ..Self::undamped(damped, sigma_min)
-                };
+                return Self::parts(a, damped, sigma_min, d);
             };
             let sigma = l.max(0.0).sqrt();
             sigma_min = sigma_min.min(sigma);
@@ -234,6 +213,17 @@ where
             damped += uu * lambda2_at(sigma, d);
             rest += uu * lift;
         }
+        Self::parts(a, damped, sigma_min, d)
+    }
+
+    /// Gram matrix `a` with its damped form `damped` (before the floor) and σ_min.
+    #[inline]
+    fn parts(
+        a: SMatrix<f64, M, M>,
+        damped: SMatrix<f64, M, M>,
+        sigma_min: f64,
+        d: Damping,
+    ) -> Self {
         Self {
             gram: a,
             any: sigma_min < d.threshold,
@@ -241,8 +231,8 @@ where
         }
     }
 
-    /// `a` with no direction damped (every σ_i ≥ ε, known from an earlier [`Damped::new`] of the
-    /// same `a`), σ_min reported as `sigma_min`.
+    /// `a` with no direction damped but the floor (every σ_i ≥ ε, known from an earlier
+    /// [`Damped::new`] of the same `a`), σ_min reported as `sigma_min`.
     #[inline]
     pub fn undamped(a: SMatrix<f64, M, M>, sigma_min: f64) -> Self {
         let mut damped = a;
@@ -299,6 +289,19 @@ fn smallest_eigenpair<const M: usize>(a: &SMatrix<f64, M, M>) -> Option<(f64, SM
 
 /// Iterations of inverse iteration before the full eigen-decomposition decides.
 pub const INVERSE_ITERATIONS: usize = 24;
+
+/// Whether A − ε²I is positive definite (a Cholesky test): every σ_i of the block above ε.
+#[inline]
+fn above<const M: usize>(a: &SMatrix<f64, M, M>, eps2: f64) -> bool
+where
+    Const<M>: Dim,
+{
+    let mut shifted = *a;
+    for i in 0..M {
+        shifted[(i, i)] -= eps2;
+    }
+    shifted.cholesky().is_some()
+}
 
 /// Relative tolerance of the exact path: eigenvalues of J̃J̃ᵀ below this fraction of tr(J Jᵀ)
 /// (singular values below 1e-6 of the block's size) are treated as zero.
