@@ -187,8 +187,7 @@ where
             if above(&a, eps2) {
                 return Self::undamped(a, d.threshold);
             }
-            let l = smallest_eigenpair(&a).map_or_else(|| a.min_eigenvalue(), |(l, _)| l);
-            let sigma_min = l.max(0.0).sqrt();
+            let sigma_min = smallest_eigenvalue(&a).max(0.0).sqrt();
             let mut damped = a;
             for i in 0..M {
                 damped[(i, i)] += lambda2_at(sigma_min, d);
@@ -231,10 +230,10 @@ where
         }
     }
 
-    /// `a` with no direction damped but the floor (every σ_i ≥ ε, known from an earlier
-    /// [`Damped::new`] of the same `a`), σ_min reported as `sigma_min`.
+    /// `a` with no direction damped but the floor (every σ_i ≥ ε), σ_min reported as
+    /// `sigma_min`.
     #[inline]
-    pub fn undamped(a: SMatrix<f64, M, M>, sigma_min: f64) -> Self {
+    fn undamped(a: SMatrix<f64, M, M>, sigma_min: f64) -> Self {
         let mut damped = a;
         for i in 0..M {
             damped[(i, i)] += LAMBDA2_FLOOR;
@@ -248,18 +247,46 @@ where
     }
 }
 
+/// The smallest eigenvalue of a symmetric positive semi-definite A, known to be below ε² here:
+/// all a uniformly damped level needs. A that does not factor is singular to working precision
+/// (λ_min = 0: a twin below the 6-D pose task has several such directions), which answers at
+/// the cost of one Cholesky attempt; else inverse iteration to a settled Rayleigh quotient,
+/// with no eigenvector test (a cluster of equal small eigenvalues gives the value as well as
+/// any vector of it would), and the full decomposition if it does not settle.
+fn smallest_eigenvalue<const M: usize>(a: &SMatrix<f64, M, M>) -> f64
+where
+    SMatrix<f64, M, M>: SmallSymmetric,
+{
+    let Some(chol) = a.cholesky() else {
+        return 0.0;
+    };
+    inverse_iteration(a, &chol, false).map_or_else(|| a.min_eigenvalue(), |(l, _)| l)
+}
+
 /// The smallest eigenvalue of a symmetric positive semi-definite A and its unit eigenvector, by
 /// inverse iteration on the Cholesky factor of A + δI (δ = 10⁻¹² tr A, so that a singular A
-/// factors): near a singularity λ_min ≪ λ_2 and it settles in a few iterations (error
-/// ∝ (λ_min/λ_2)^2k) of ~M² flops each. `None` if it has not settled after
-/// [`INVERSE_ITERATIONS`] (λ_min and λ_2 too close), or A is not finite.
+/// factors). `None` if it has not settled after [`INVERSE_ITERATIONS`] (λ_min and λ_2 too
+/// close), or A is not finite.
 fn smallest_eigenpair<const M: usize>(a: &SMatrix<f64, M, M>) -> Option<(f64, SMatrix<f64, M, 1>)> {
-    let trace = a.trace();
     let mut shifted = *a;
     for i in 0..M {
-        shifted[(i, i)] += 1e-12 * trace.abs() + f64::MIN_POSITIVE;
+        shifted[(i, i)] += 1e-12 * a.trace().abs() + f64::MIN_POSITIVE;
     }
-    let chol = shifted.cholesky()?;
+    inverse_iteration(a, &shifted.cholesky()?, true)
+}
+
+/// Inverse iteration for the smallest eigenpair of A, with `chol` the Cholesky factor of A (or
+/// of A slightly shifted): near a singularity λ_min ≪ λ_2 and it settles in a few iterations
+/// (error ∝ (λ_min/λ_2)^2k) of ~M² flops each, against ~M³·10 for a full decomposition. With
+/// `vector`, settled also needs v to be an eigenvector to within 10⁻¹⁰ of the block's size
+/// (‖Av − μv‖), as the deflation that lifts it out needs.
+#[inline]
+fn inverse_iteration<const M: usize>(
+    a: &SMatrix<f64, M, M>,
+    chol: &nalgebra::Cholesky<f64, Const<M>>,
+    vector: bool,
+) -> Option<(f64, SMatrix<f64, M, 1>)> {
+    let trace = a.trace();
     // A fixed start with distinct entries; exact orthogonality to the wanted eigenvector is
     // broken by rounding, and the caller's fallback covers slow convergence.
     let mut v = SMatrix::<f64, M, 1>::from_fn(|i, _| 1.0 + 0.37 * i as f64);
@@ -273,13 +300,14 @@ fn smallest_eigenpair<const M: usize>(a: &SMatrix<f64, M, M>) -> Option<(f64, SM
         }
         v /= norm;
         // Rayleigh quotient vᵀAv (an upper bound of λ_min that converges to it).
-        let next = (a * v).dot(&v);
-        // Settled: the quotient, relatively or to within round-off of the block's size, and v
-        // an eigenvector to within 10⁻¹⁰ of the block's size (‖Av − μv‖). In a cluster of equal
-        // small eigenvalues (a rank-deficient block) v may still turn within the cluster: any
-        // vector of it is one, and the next rounds find the others.
-        let residual = (a * v - v * next).norm();
-        if (mu - next).abs() <= 1e-10 * next.abs() + 1e-14 * trace && residual <= 1e-10 * trace {
+        let av = a * v;
+        let next = av.dot(&v);
+        // Settled: the quotient, relatively or to within round-off of the block's size. In a
+        // cluster of equal small eigenvalues (a rank-deficient block) v may still turn within
+        // the cluster: any vector of it is one, and the next rounds of deflation find the others.
+        if (mu - next).abs() <= 1e-10 * next.abs() + 1e-14 * trace
+            && (!vector || (av - v * next).norm() <= 1e-10 * trace)
+        {
             return Some((next, v));
         }
         mu = next;

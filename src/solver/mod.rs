@@ -247,9 +247,11 @@ struct LevelWs {
     /// A set-based level's J at the previous step (1×n), for its curvature over a step
     /// ([`curvature_drift`]); NaN until there is one.
     prev_jac: DVector<f64>,
-    /// NSB: σ_min of J_k itself if no direction of it needed damping, reused when J̃_k = J_k
-    /// (P = I above it); `None` if some did (its damping is then recomputed).
-    own_undamped: Option<f64>,
+    /// NSB: the damped Gram matrix of J_k found with q̇_k this step (its first m×m entries,
+    /// column-major, floor included) and its σ_min, reused when J̃_k = J_k (P = I above it), so
+    /// that a level near a singularity does not search its directions twice a step.
+    own_damped: [f64; MAX_ROWS * MAX_ROWS],
+    own_sigma_min: f64,
     /// tr(J_k J_kᵀ) this step: the scale of the exact path's truncation.
     scale: f64,
     /// This level's damping: its own, or the solver's.
@@ -425,7 +427,8 @@ impl Solver {
                 xdot: [0.0; MAX_ROWS],
                 own: DVector::zeros(n),
                 prev_jac: DVector::from_element(n, f64::NAN),
-                own_undamped: None,
+                own_damped: [0.0; MAX_ROWS * MAX_ROWS],
+                own_sigma_min: f64::NAN,
                 scale: 0.0,
                 damping: level.damping().unwrap_or(params.damping),
                 sigma_min: f64::NAN,
@@ -1033,7 +1036,8 @@ where
     let damping = ws.damping;
     let jac = ws.jac.as_slice();
     let a = ws.kind.damped(gram::<M>(jac), damping);
-    ws.own_undamped = (!a.any).then_some(a.sigma_min);
+    ws.own_damped[..M * M].copy_from_slice(a.damped.as_slice());
+    ws.own_sigma_min = a.sigma_min;
     ws.scale = a.gram.trace();
     let own = ws.own.as_mut_slice();
     own.fill(0.0);
@@ -1091,12 +1095,16 @@ where
         jt_col.copy_from_slice(&acc);
     }
     let damping = ws.damping;
-    let a = match ws.own_undamped {
-        // J̃ = J, and computing q̇_k this step found no direction of it to damp.
-        Some(sigma_min) if f.p_is_identity && f.composition == Composition::Nsb => {
-            dls::Damped::undamped(gram::<M>(jt), sigma_min)
+    let a = if f.p_is_identity && f.composition == Composition::Nsb {
+        // J̃ = J: computing q̇_k this step found its damping.
+        dls::Damped {
+            gram: gram::<M>(jt),
+            damped: SMatrix::<f64, M, M>::from_column_slice(&ws.own_damped[..M * M]),
+            sigma_min: ws.own_sigma_min,
+            any: ws.own_sigma_min < damping.threshold,
         }
-        _ => ws.kind.damped(gram::<M>(jt), damping),
+    } else {
+        ws.kind.damped(gram::<M>(jt), damping)
     };
     let sigma_min = a.sigma_min;
     if f.composition == Composition::Recursive || ws.scale.is_nan() || ws.scale <= 0.0 {
