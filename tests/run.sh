@@ -24,6 +24,8 @@ section "rclpy Jazzy (pip wheels) in ${ROS_VENV}"
   ros-jazzy-rclpy ros-jazzy-rmw-fastrtps-cpp ros-jazzy-std-msgs ros-jazzy-geometry-msgs \
   ros-jazzy-sensor-msgs ros-jazzy-rcl-interfaces ros-jazzy-diagnostic-msgs ros-jazzy-std-srvs \
   ros-jazzy-trajectory-msgs ros-jazzy-visualization-msgs ros-jazzy-rosgraph-msgs
+section "interface packages without a wheel (cartesian_control_msgs, tf2_msgs, control_msgs) into ${ROS_VENV}"
+bash tests/interfaces/build.sh "${ROS_VENV}"
 section "launch_scripts and peer: syntax"
 for f in launch_scripts/*.sh; do bash -n "$f"; done
 python3 - <<'PY'

@@ -27,6 +27,7 @@ import setik_rclpy  # noqa: E402
 
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from control_msgs.msg import JointJog  # noqa: E402 - built by tests/interfaces/build.sh
 from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
 from rcl_interfaces.msg import Log, ParameterEvent, ParameterType  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -602,6 +603,50 @@ def test_goal_blocked_names_the_elbow_task_over_rclpy():
             assert "task=joint_limits/j2s7s300_joint_4" in blocked[0], blocked
             assert after <= 5.5 + 1.8 + 1.0 + 1.0, after
             assert not any(e.data.startswith("waypoint_reached") for e in events), [e.data for e in events]
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
+
+
+def test_joint_jog_from_rclpy_holds_joint_4_at_its_threshold():
+    """control_msgs/JointJog from rclpy (the package built from its definition, as a user's
+    workspace builds it): joint 1 at 0.2 rad/s and joint 4 at -0.3 rad/s for 3 s at 100 Hz.
+    Joint 1 moves 0.6 rad less its ramps; joint 4 brakes to its safety threshold (lower limit
+    30 deg + 0.05 rad) within the acceleration limit and stays there; the others are held."""
+    d = DOMAINS.next()
+    loop = setik(d, "loopback")
+    node = setik(d, "run")
+    try:
+        with Client(d) as c:
+            events = c.collect(String, "/ik_controller/events")
+            states = c.collect(JointState, "/joint_states", qos_profile_sensor_data)
+            wait(lambda: len(states) > 10, 30, "/joint_states from the loopback")
+            jog = c.node.create_publisher(JointJog, "/ik_controller/delta_joint_cmds", 10)
+            wait_matched(jog, "the node's ~/delta_joint_cmds subscription")
+            q0 = list(states[-1].position[:7])
+            m = JointJog()
+            m.joint_names = [JOINTS[0], JOINTS[3]]
+            m.velocities = [0.2, -0.3]
+            t0 = time.time()
+            k = 0
+            n = len(states)
+            while time.time() < t0 + 3.0:
+                m.header.stamp = c.node.get_clock().now().to_msg()
+                jog.publish(m)
+                k += 1
+                time.sleep(max(0.0, t0 + k * 0.01 - time.time()))
+            time.sleep(1.0)
+            lowest = min(s.position[3] for s in states[n:])
+            q = states[-1].position[:7]
+            safety = 0.5236 + 0.05
+            print(f"    JointJog over rclpy: q1 moved {q[0] - q0[0]:.3f} rad; q4 {q[3]:.4f} "
+                  f"(safety threshold {safety:.4f}, lowest {lowest:.4f})")
+            assert 0.5 < q[0] - q0[0] < 0.65, q[0] - q0[0]
+            assert abs(q[3] - safety) < 5e-3 and lowest > safety - 0.01, (q[3], lowest)
+            assert all(abs(q[i] - q0[i]) < 0.02 for i in (1, 2, 4, 5, 6)), [q[i] - q0[i] for i in range(7)]
+            seen = [e.data for e in events]
+            assert any(e.startswith("servo_started mode=joint_jog") for e in seen), seen
+            assert any(e.startswith("servo_stopped") for e in seen), seen
     finally:
         assert node.stop() == 0
         assert loop.stop() == 0
