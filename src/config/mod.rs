@@ -14,6 +14,7 @@ mod fields;
 pub mod params;
 mod schema;
 mod tasks;
+pub mod tool;
 pub mod validate;
 pub mod waypoints;
 
@@ -357,19 +358,23 @@ fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error>
     let raw: schema::RawConfig = tasks::parse(text, source)?;
     let in_file = |e: ConfigError| Error::Config(e.in_file(source));
     let r = &raw.robot;
-    let (urdf_model, urdf_path) = match urdf {
-        UrdfSource::RelativeTo(dir) => {
-            let p = dir.join(&r.urdf);
-            let m = Model::from_urdf_file(&p, &r.base, &r.tip)
-                .map_err(|e| in_file(model_error_path(e)))?;
-            (m, Some(p))
-        }
-        UrdfSource::Text(t) => (
-            Model::from_urdf_str(t, &r.urdf, &r.base, &r.tip)
-                .map_err(|e| in_file(model_error_path(e)))?,
-            None,
-        ),
+    let urdf_path = match urdf {
+        UrdfSource::RelativeTo(dir) => Some(dir.join(&r.urdf)),
+        UrdfSource::Text(_) => None,
     };
+    // The chain from the base to `tip` (and, for a tool link, to that link).
+    let chain_to = |tip: &str| match &urdf {
+        UrdfSource::RelativeTo(dir) => Model::from_urdf_file(&dir.join(&r.urdf), &r.base, tip),
+        UrdfSource::Text(t) => Model::from_urdf_str(t, &r.urdf, &r.base, tip),
+    };
+    let urdf_model = chain_to(&r.tip).map_err(|e| in_file(model_error_path(e)))?;
+    let urdf_model = tool::attach(
+        urdf_model,
+        r.tool.as_ref(),
+        r.tool_link.as_deref(),
+        chain_to,
+    )
+    .map_err(in_file)?;
     from_raw(raw, urdf_model, source, urdf_path).map_err(in_file)
 }
 
@@ -384,7 +389,9 @@ pub(crate) fn from_raw(
     let r = &raw.robot;
     validate::apply_robot_overrides(&mut model, &r.velocity_limits, &r.position_limits)?;
     let (params, timing) = validate::solver_params(&model, &raw.solver)?;
-    let collision = collision::collision(&raw.collision, &raw.obstacles, &model)?;
+    let mut links = raw.collision.clone();
+    tool::merge_collision(r.tool.as_ref(), &mut links.links)?;
+    let collision = collision::collision(&links, &raw.obstacles, &model)?;
     let hierarchy = validate::hierarchy(&raw, &model, &collision, timing.rate_hz)?;
     let node = validate::node(&raw.node, &model)?;
     Ok(Config {
@@ -427,13 +434,31 @@ impl Config {
             .map_or("<embedded j2s7s300.urdf>".to_string(), |p| {
                 p.display().to_string()
             });
-        let _ = writeln!(
-            s,
-            "robot: {urdf}, chain {} -> {}, {} joints",
-            m.base,
-            m.tip,
-            m.dof()
-        );
+        let _ = match &m.tool {
+            None => writeln!(
+                s,
+                "robot: {urdf}, chain {} -> {}, {} joints",
+                m.base,
+                m.tip,
+                m.dof()
+            ),
+            Some(t) => {
+                let o = t.link_from_tool.translation.vector;
+                let (r, p, y) = t.link_from_tool.rotation.euler_angles();
+                writeln!(
+                    s,
+                    "robot: {urdf}, chain {} -> {}, {} joints; tool {:?} on {} at xyz [{:.4}, {:.4}, {:.4}] rpy [{r:.4}, {p:.4}, {y:.4}] (the operational point)",
+                    m.base,
+                    t.link,
+                    m.dof(),
+                    t.name,
+                    t.link,
+                    o.x,
+                    o.y,
+                    o.z
+                )
+            }
+        };
         for (j, joint) in m.joints.iter().enumerate() {
             let _ = writeln!(
                 s,

@@ -75,6 +75,10 @@ pub(crate) struct RawRobot {
     pub(crate) urdf: String,
     pub(crate) base: String,
     pub(crate) tip: String,
+    /// The operational point as an offset from the tip (a TCP).
+    pub(crate) tool: Option<super::tool::RawTool>,
+    /// ... or as a URDF link fixed below the tip.
+    pub(crate) tool_link: Option<String>,
     /// Per-joint velocity limit overrides [rad/s or m/s].
     #[serde(default)]
     pub(crate) velocity_limits: BTreeMap<String, f64>,

@@ -70,6 +70,22 @@ pub enum ModelError {
         /// What is wrong and what is allowed.
         message: String,
     },
+    /// A tool's name cannot be used.
+    #[error("tool {name:?} {why}")]
+    ToolName {
+        /// The name asked for.
+        name: String,
+        /// Why not.
+        why: &'static str,
+    },
+    /// A tool cannot be placed.
+    #[error("tool {name:?} {message}")]
+    InvalidTool {
+        /// The tool's name.
+        name: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
     /// The URDF tree is malformed (a link with two parents, a cycle).
     #[error("URDF tree: {0}")]
     Tree(String),

@@ -65,8 +65,24 @@ pub struct Model {
     /// Every link name of the URDF (for error messages and validation).
     pub links: Vec<String>,
     /// The links of the chain, base first, each placed on its moving frame (for geometry
-    /// attached to links, [`crate::collision`]).
+    /// attached to links, [`crate::collision`]); a tool is the last.
     pub chain_links: Vec<ChainLink>,
+    /// The tool the operational point is on, if there is one ([`Model::with_tool`]): `tip` is
+    /// then its name, and `last_from_tip` places it.
+    pub tool: Option<Tool>,
+}
+
+/// A tool frame (TCP): a fixed offset from the URDF's tip link, where the operational point
+/// is. Frame tasks, goals, twists in the tip frame and the published end-effector pose are all
+/// the tool's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tool {
+    /// The tool frame's name (a link of the URDF, or a name of its own).
+    pub name: String,
+    /// The URDF link the tool is fixed to (the configuration's `robot.tip`).
+    pub link: String,
+    /// The tool frame in that link's frame.
+    pub link_from_tool: Isometry3<f64>,
 }
 
 /// A link of the chain and where it sits: on frame `frame` of [`Data::frames`] (0 the base,
@@ -122,6 +138,89 @@ impl Model {
                 chain: format!("{} -> {}", self.base, self.tip),
                 links: self.chain_links.iter().map(|l| l.name.clone()).collect(),
             })
+    }
+
+    /// Put the operational point on a tool named `name`, fixed at `link_from_tool` in the tip
+    /// link's frame (MoveIt's TCP): `tip` becomes `name`, and the tool becomes a chain link, so
+    /// that collision bodies can be put on it.
+    ///
+    /// # Errors
+    /// [`ModelError::ToolName`] if `name` is already a link of the URDF (use that link as the
+    /// tool, [`Model::with_tool_link`]) or empty, [`ModelError::InvalidTool`] for a non-finite
+    /// offset.
+    pub fn with_tool(
+        mut self,
+        name: &str,
+        link_from_tool: Isometry3<f64>,
+    ) -> Result<Model, ModelError> {
+        if name.is_empty() || self.links.iter().any(|l| l == name) {
+            return Err(ModelError::ToolName {
+                name: name.to_string(),
+                why: if name.is_empty() {
+                    "is empty"
+                } else {
+                    "is already a link of the URDF (give it as robot.tool_link instead)"
+                },
+            });
+        }
+        let offset = link_from_tool.to_homogeneous();
+        if let Some(v) = offset.iter().find(|v| !v.is_finite()) {
+            return Err(ModelError::InvalidTool {
+                name: name.to_string(),
+                message: format!("its offset has a non-finite value {v}"),
+            });
+        }
+        self.last_from_tip *= link_from_tool;
+        self.chain_links.push(ChainLink {
+            name: name.to_string(),
+            frame: self.dof(),
+            frame_from_link: self.last_from_tip,
+        });
+        self.tool = Some(Tool {
+            name: name.to_string(),
+            link: std::mem::replace(&mut self.tip, name.to_string()),
+            link_from_tool,
+        });
+        Ok(self)
+    }
+
+    /// Put the operational point on the URDF link `name`, a fixed descendant of the tip (a
+    /// gripper's TCP link): as [`Model::with_tool`] with the URDF's own offset. `self` is the
+    /// chain to the tip and `to_tool` the chain from the same base to `name`.
+    ///
+    /// # Errors
+    /// [`ModelError::InvalidTool`] if a moving joint lies between the tip and `name`, or
+    /// `name` is not below the tip.
+    pub fn with_tool_link(self, to_tool: Model) -> Result<Model, ModelError> {
+        let below_tip = to_tool.chain_links.iter().position(|l| l.name == self.tip);
+        let moving_after = to_tool.dof() != self.dof();
+        match below_tip {
+            Some(_) if !moving_after => {}
+            _ => {
+                return Err(ModelError::InvalidTool {
+                    name: to_tool.tip.clone(),
+                    message: if moving_after {
+                        format!(
+                            "is not a fixed child of the tip {:?}: the chain to it has {} moving joints, the chain to the tip {}",
+                            self.tip,
+                            to_tool.dof(),
+                            self.dof()
+                        )
+                    } else {
+                        format!("is not below the tip {:?} in the URDF tree", self.tip)
+                    },
+                })
+            }
+        }
+        let link_from_tool = self.last_from_tip.inverse() * to_tool.last_from_tip;
+        Ok(Model {
+            tool: Some(Tool {
+                name: to_tool.tip.clone(),
+                link: self.tip,
+                link_from_tool,
+            }),
+            ..to_tool
+        })
     }
 
     /// Joint names in chain order.

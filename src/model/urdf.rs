@@ -112,6 +112,7 @@ pub(super) fn chain_from_str(
         last_from_tip: pending,
         links,
         chain_links,
+        tool: None,
     })
 }
 

@@ -152,7 +152,7 @@ pub fn goal_pose(frame_id: &str, pose: &Pose, base: &str) -> Result<Waypoint, In
     })
 }
 
-/// Validate a twist: its frame (the base link, the tip link, or empty for the base) and finite
+/// Validate a twist: its frame (the base link, the tip or tool frame, or empty for the base) and finite
 /// entries.
 ///
 /// # Errors
@@ -166,7 +166,9 @@ pub fn twist_command(m: &TwistStamped, base: &str, tip: &str) -> Result<Input, I
         _ => {
             return Err(InputError::Frame {
                 frame_id: frame_id.to_string(),
-                allowed: format!("neither the base link {base:?}, the tip link {tip:?} nor empty"),
+                allowed: format!(
+                    "neither the base link {base:?}, the tip (or tool) frame {tip:?} nor empty"
+                ),
             })
         }
     };

@@ -105,6 +105,10 @@ enum Command {
         /// Joint positions, comma separated, chain order [rad or m].
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         q: Vec<String>,
+        /// A tool frame on the tip: x,y,z,roll,pitch,yaw [m, rad] in the tip's frame (as
+        /// `robot.tool`); the pose and Jacobian are then the tool's.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        tool: Option<Vec<String>>,
         /// Print exactly one JSON object.
         #[arg(long)]
         json: bool,
@@ -259,8 +263,9 @@ fn run() -> anyhow::Result<()> {
             base,
             tip,
             q,
+            tool,
             json,
-        } => fk(&urdf, &base, &tip, &q, json)?,
+        } => fk(&urdf, &base, &tip, &q, tool.as_deref(), json)?,
         Command::Simulate {
             config,
             waypoints,
@@ -435,21 +440,23 @@ fn fk(
     base: &str,
     tip: &str,
     q: &[String],
+    tool: Option<&[String]>,
     json: bool,
 ) -> anyhow::Result<()> {
-    let model = setik::Model::from_urdf_file(urdf, base, tip)?;
-    let n = model.dof();
-    let mut values = Vec::with_capacity(q.len());
-    for (i, s) in q.iter().enumerate() {
-        let v: f64 = s
-            .trim()
-            .parse()
-            .with_context(|| format!("--q entry {i} ({s:?}) is not a number"))?;
-        if !v.is_finite() {
-            bail!("--q entry {i} is {v}: joint positions must be finite");
-        }
-        values.push(v);
+    let mut model = setik::Model::from_urdf_file(urdf, base, tip)?;
+    if let Some(t) = tool {
+        let v = finite_list("--tool", t, "tool offsets")?;
+        let [x, y, z, roll, pitch, yaw] = v[..] else {
+            bail!(
+                "--tool has {} values: give x,y,z,roll,pitch,yaw [m, rad] in the tip's frame",
+                v.len()
+            );
+        };
+        let offset = setik::config::tool::offset([x, y, z], [roll, pitch, yaw]);
+        model = model.with_tool(setik::config::tool::DEFAULT_TOOL_NAME, offset)?;
     }
+    let n = model.dof();
+    let values = finite_list("--q", q, "joint positions")?;
     if values.len() != n {
         bail!(
             "--q has {} values; the chain {base} -> {tip} has {n} joints: {}",
@@ -477,6 +484,14 @@ fn fk(
             "chain: {base} -> {tip} ({n} joints: {})",
             model.joint_names().join(", ")
         );
+        if let Some(t) = &model.tool {
+            let o = t.link_from_tool.translation.vector;
+            let (r, p, y) = t.link_from_tool.rotation.euler_angles();
+            println!(
+                "tool: {:?} on {} at xyz {:.6} {:.6} {:.6}, rpy {r:.6} {p:.6} {y:.6} (the pose below is the tool's)",
+                t.name, t.link, o.x, o.y, o.z
+            );
+        }
         println!("position [m]:          {:.6} {:.6} {:.6}", p.x, p.y, p.z);
         println!(
             "quaternion xyzw:       {:.6} {:.6} {:.6} {:.6}",
@@ -490,6 +505,22 @@ fn fk(
         }
     }
     Ok(())
+}
+
+/// Comma-separated numbers of the option `flag`, each finite.
+fn finite_list(flag: &str, items: &[String], what: &str) -> anyhow::Result<Vec<f64>> {
+    let mut values = Vec::with_capacity(items.len());
+    for (i, s) in items.iter().enumerate() {
+        let v: f64 = s
+            .trim()
+            .parse()
+            .with_context(|| format!("{flag} entry {i} ({s:?}) is not a number"))?;
+        if !v.is_finite() {
+            bail!("{flag} entry {i} is {v}: {what} must be finite");
+        }
+        values.push(v);
+    }
+    Ok(values)
 }
 
 fn main() -> ExitCode {
