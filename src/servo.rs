@@ -157,6 +157,45 @@ impl TwistReference {
         self.command = [0.0; 6];
     }
 
+    /// Aim at a pose target (`~/pose_target_cmds`): command the twist, in the base frame, that
+    /// takes σ_d to `target` and brings it to rest there within `limits` — along the line to
+    /// it at min(speed limit, the stopping speed at the distance left), and likewise about the
+    /// axis of the rotation left. [`TwistReference::step`] then ramps σ̇_d to it within the
+    /// acceleration limits, as for any twist.
+    ///
+    /// The stopping speed is the discrete one of a step `dt` at deceleration a:
+    /// v(d) = a·dt·(√(1/4 + 2d/(a·dt²)) − 1/2), the largest speed from which braking at a per
+    /// step ends at d = 0 (√(2ad) for dt → 0), and never more than d/dt, so the reference
+    /// stops on the target, not past it.
+    pub fn aim(&mut self, target: &Isometry3<f64>, limits: &TwistLimits, dt: f64) {
+        let stopping = |d: f64, v_max: f64, a: f64| {
+            if dt <= 0.0 || a <= 0.0 {
+                return 0.0;
+            }
+            let adt = a * dt;
+            // Nor more than the distance in one step (the formula's 2d/dt as d → 0).
+            (adt * ((0.25 + 2.0 * d / (adt * dt)).sqrt() - 0.5))
+                .min(d / dt)
+                .min(v_max)
+        };
+        let e = target.translation.vector - self.pose.translation.vector;
+        let d = e.norm();
+        let v = if d > 0.0 {
+            e * (stopping(d, limits.linear_speed, limits.linear_acceleration) / d)
+        } else {
+            Vector3::zeros()
+        };
+        let turn = (target.rotation * self.pose.rotation.inverse()).scaled_axis();
+        let theta = turn.norm();
+        let w = if theta > 0.0 {
+            turn * (stopping(theta, limits.angular_speed, limits.angular_acceleration) / theta)
+        } else {
+            Vector3::zeros()
+        };
+        self.command = [v.x, v.y, v.z, w.x, w.y, w.z];
+        self.frame = TwistFrame::Base;
+    }
+
     /// Advance by `dt` towards the command (`driving` false: towards rest), within `limits`;
     /// the step keeps σ_d within the lead of `tip` (see the module docs).
     pub fn step(&mut self, dt: f64, driving: bool, limits: &TwistLimits, tip: &Isometry3<f64>) {
@@ -356,6 +395,72 @@ mod tests {
             "{braking:?}"
         );
         assert_eq!(small, [0.105, -0.2, 0.0]);
+    }
+
+    #[test]
+    fn aimed_at_a_pose_target_the_reference_comes_to_rest_on_it_within_the_limits() {
+        let mut r = TwistReference::new(Isometry3::identity(), [0.0; 6]);
+        let target = Isometry3::from_parts(
+            Translation3::new(0.10, -0.04, 0.02),
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.3, 0.6)),
+        );
+        let dt = 0.01;
+        let (mut last, mut left, mut turn_left) = ([0.0; 6], f64::INFINITY, f64::INFINITY);
+        for _ in 0..400 {
+            r.aim(&target, &L, dt);
+            let tip = r.pose;
+            r.step(dt, true, &L, &tip);
+            let dv = Vector3::new(
+                r.twist[0] - last[0],
+                r.twist[1] - last[1],
+                r.twist[2] - last[2],
+            );
+            let dw = Vector3::new(
+                r.twist[3] - last[3],
+                r.twist[4] - last[4],
+                r.twist[5] - last[5],
+            );
+            assert!(dv.norm() <= L.linear_acceleration * dt + 1e-12, "{dv}");
+            assert!(dw.norm() <= L.angular_acceleration * dt + 1e-12, "{dw}");
+            let v = Vector3::new(r.twist[0], r.twist[1], r.twist[2]);
+            let w = Vector3::new(r.twist[3], r.twist[4], r.twist[5]);
+            assert!(v.norm() <= L.linear_speed + 1e-12 && w.norm() <= L.angular_speed + 1e-12);
+            // Never past the target: what is left only shrinks.
+            let d = (target.translation.vector - r.pose.translation.vector).norm();
+            let theta = target.rotation.angle_to(&r.pose.rotation);
+            assert!(
+                d <= left + 1e-12 && theta <= turn_left + 1e-12,
+                "{d} after {left}"
+            );
+            (last, left, turn_left) = (r.twist, d, theta);
+        }
+        assert!(
+            left < 1e-9 && turn_left < 1e-9,
+            "{left} m, {turn_left} rad left"
+        );
+        assert!(r.twist.iter().all(|v| v.abs() < 1e-9), "{:?}", r.twist);
+    }
+
+    #[test]
+    fn aimed_at_a_moving_target_the_reference_follows_it_at_its_speed() {
+        // A target moving at 3 cm/s along x: the reference catches up and follows at the
+        // target's speed, a stopping distance v²/2a (+ a step) behind.
+        let mut r = TwistReference::new(Isometry3::identity(), [0.0; 6]);
+        let dt = 0.01;
+        let v = 0.03;
+        for k in 1..=300 {
+            let target = Isometry3::translation(v * k as f64 * dt, 0.0, 0.0);
+            r.aim(&target, &L, dt);
+            let tip = r.pose;
+            r.step(dt, true, &L, &tip);
+        }
+        let lag = v * 3.0 - r.pose.translation.vector.x;
+        let expected = v * v / (2.0 * L.linear_acceleration);
+        assert!((r.twist[0] - v).abs() < 2e-3, "{}", r.twist[0]);
+        assert!(
+            lag > 0.0 && lag < expected + 2.0 * v * dt,
+            "lag {lag}, v²/2a {expected}"
+        );
     }
 
     #[test]

@@ -596,10 +596,10 @@ fn fuzz_parameter_service_requests_in_both_formats() {
     });
 }
 
-/// Servo commands of any value, in any order, into the controller on a kinematic arm: every
-/// command stays finite and within the velocity limits, and nothing panics. Each 9 bytes of an
-/// input are one command (a byte for the kind, eight for a value, NaN and inf included), one
-/// tick after it.
+/// Servo commands (twists, jogs, pose targets) of any value, in any order, into the controller
+/// on a kinematic arm: every command stays finite and within the velocity limits, and nothing
+/// panics. Each 9 bytes of an input are one command (a byte for the kind, eight for a value, NaN
+/// and inf included), one tick after it.
 #[test]
 fn fuzz_servo_commands_into_the_controller() {
     use setik::servo::TwistFrame;
@@ -620,6 +620,15 @@ fn fuzz_servo_commands_into_the_controller() {
             (3, 0.0),
         ]),
         script(&[(2, 1e300), (0, f64::NAN), (5, 0.0), (4, 0.0), (6, 0.1)]),
+        script(&[
+            (7, 0.05),
+            (7, 0.06),
+            (15, 1e300),
+            (0, 0.02),
+            (7, f64::NAN),
+            (2, 0.1),
+            (23, -0.1),
+        ]),
         script(&[
             (6, 0.05),
             (3, 0.0),
@@ -652,6 +661,12 @@ fn fuzz_servo_commands_into_the_controller() {
                 3 => drop(c.pause()),
                 4 => drop(c.resume()),
                 5 => drop(c.cancel()),
+                7 => {
+                    // A pose target `v` away along one axis (NaN, inf and 1e300 included).
+                    let mut target = c.output().tip;
+                    target.translation.vector[axis % 3] += v;
+                    drop(c.pose_target(target, t));
+                }
                 _ => {
                     let tip = c.output().tip.translation.vector;
                     let dx = if v.is_finite() {

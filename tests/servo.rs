@@ -89,7 +89,12 @@ fn a_base_frame_twist_moves_the_tip_10_cm_along_y_and_stops_within_timeout_and_d
         "{}",
         arm.worst_step_ratio
     );
-    assert!(arm.has(|e| matches!(e, Event::ServoStarted { jog: false })));
+    assert!(arm.has(|e| matches!(
+        e,
+        Event::ServoStarted {
+            drive: Drive::Twist
+        }
+    )));
     assert!(arm.has(|e| matches!(e, Event::ServoStopped { .. })));
     assert_eq!(arm.c.hold(), Hold::CommandTimeout);
     assert_eq!(arm.c.drive(), Drive::Twist);
@@ -148,7 +153,7 @@ fn a_jog_of_joint_4_into_its_lower_limit_stops_at_the_safety_threshold_and_joint
         "q1 moved {}",
         arm.q()[0] - q1
     );
-    assert!(arm.has(|e| matches!(e, Event::ServoStarted { jog: true })));
+    assert!(arm.has(|e| matches!(e, Event::ServoStarted { drive: Drive::Jog })));
     assert_eq!(arm.c.drive(), Drive::Jog);
     assert!(arm.worst_step_ratio <= 1.0 + 1e-9);
     // After the timeout the jog decelerates and the joints hold.
@@ -482,7 +487,9 @@ fn a_goal_ends_the_servo_command_and_every_input_between_two_ticks_has_its_event
     assert_eq!(
         arm.c
             .twist([0.0, 0.02, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base, t),
-        Ok(Some(Event::ServoStarted { jog: false }))
+        Ok(Some(Event::ServoStarted {
+            drive: Drive::Twist
+        }))
     );
     arm.tick();
     arm.go([0.0, 0.0, 0.02]);
@@ -534,5 +541,128 @@ fn a_twist_just_after_the_last_waypoint_finds_the_path_done() {
     assert!(matches!(e, Some(Event::PathDone { .. })), "{e:?}");
     arm.run(0.1);
     assert!(!arm.has(|e| matches!(e, Event::PathDropped { .. })));
-    assert!(arm.has(|e| matches!(e, Event::ServoStarted { jog: false })));
+    assert!(arm.has(|e| matches!(
+        e,
+        Event::ServoStarted {
+            drive: Drive::Twist
+        }
+    )));
+}
+
+/// A pose-target stream as a teleoperation device sends one (`~/pose_target_cmds`): the tip's
+/// targets move 8 cm along y at 4 cm/s while turning 0.3 rad about z, one every 10 ms. The tip
+/// follows as far behind as a reference that may stop on every target within the acceleration
+/// limit must be (v²/2a: 8 mm at 4 cm/s and the default 0.1 m/s², plus the tracking error), the
+/// command never steps past a·dt, and after
+/// the last target it comes to rest on it (< 1 mm) and holds, `servo_stopped` said.
+#[test]
+fn a_streamed_pose_target_is_followed_within_the_limits_and_held_when_it_stops() {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    arm.run(0.5);
+    let start = arm.tip();
+    let (speed, turn_rate, seconds) = (0.04, 0.15, 2.0);
+    let mut worst_lag: f64 = 0.0;
+    let mut target = start;
+    let steps = (seconds / DT).round() as usize;
+    for k in 1..=steps {
+        let s = k as f64 * DT;
+        target = Isometry3::from_parts(
+            (start.translation.vector + Vector3::new(0.0, speed * s, 0.0)).into(),
+            nalgebra::UnitQuaternion::from_scaled_axis(Vector3::z() * turn_rate * s)
+                * start.rotation,
+        );
+        if let Some(e) = arm.c.pose_target(target, arm.t).unwrap() {
+            arm.events.push((arm.t, e));
+        }
+        arm.tick();
+        if s > 1.0 {
+            worst_lag = worst_lag.max((target.translation.vector - arm.position()).norm());
+        }
+    }
+    arm.run(1.5);
+    let rest = (target.translation.vector - arm.position()).norm();
+    let turn = target.rotation.angle_to(&arm.tip().rotation);
+    let (v, w) = arm.tip_speed();
+    eprintln!(
+        "pose target stream: worst lag {:.2} mm once moving, {:.3} mm and {:.4} rad from the last target at rest, worst command step {:.3} of a·dt",
+        worst_lag * 1e3,
+        rest * 1e3,
+        turn,
+        arm.worst_step_ratio
+    );
+    let a = cfg.node.limits.linear_acceleration;
+    assert!(
+        worst_lag < speed * speed / (2.0 * a) + 0.004,
+        "lag {worst_lag} m"
+    );
+    assert!(
+        rest < 1e-3 && turn < 5e-3,
+        "{rest} m, {turn} rad from the last target"
+    );
+    assert!(v < 1e-4 && w < 1e-3, "still moving: {v} m/s, {w} rad/s");
+    assert!(
+        arm.worst_step_ratio <= 1.0 + 1e-9,
+        "{}",
+        arm.worst_step_ratio
+    );
+    assert!(arm.has(|e| matches!(
+        e,
+        Event::ServoStarted {
+            drive: Drive::PoseTarget
+        }
+    )));
+    assert!(arm.has(|e| matches!(e, Event::ServoStopped { .. })));
+    assert_eq!(arm.c.hold(), Hold::CommandTimeout);
+    assert_eq!(arm.c.drive(), Drive::PoseTarget);
+}
+
+/// A pose target takes over from a running path (dropped, with its event) and a twist from a
+/// pose target, each from where the reference is: no step in the command. Bad targets are
+/// refused with nothing changed.
+#[test]
+fn a_pose_target_takes_over_from_a_path_and_a_twist_from_it() {
+    let cfg = setik::config::load_default().unwrap();
+    let mut arm = Arm::new(&cfg);
+    arm.go([0.0, 0.10, 0.0]);
+    arm.run(1.0);
+    let here = arm.tip();
+    let target = Isometry3::from_parts(
+        (here.translation.vector + Vector3::new(0.0, 0.0, 0.03)).into(),
+        here.rotation,
+    );
+    let e = arm.c.pose_target(target, arm.t).unwrap();
+    assert!(matches!(e, Some(Event::PathDropped { .. })), "{e:?}");
+    arm.tick();
+    assert!(arm.has(|e| matches!(
+        e,
+        Event::ServoStarted {
+            drive: Drive::PoseTarget
+        }
+    )));
+    for _ in 0..150 {
+        arm.c.pose_target(target, arm.t).unwrap();
+        arm.tick();
+    }
+    let off = (target.translation.vector - arm.position()).norm();
+    assert!(off < 1e-3, "{off} m from the target after 1.5 s");
+    let t = arm.t;
+    arm.c
+        .twist([0.0, 0.0, -0.02, 0.0, 0.0, 0.0], TwistFrame::Base, t)
+        .unwrap();
+    assert_eq!(arm.c.drive(), Drive::Twist);
+    arm.twist_for([0.0, 0.0, -0.02, 0.0, 0.0, 0.0], TwistFrame::Base, 0.5);
+    assert!(
+        arm.worst_step_ratio <= 1.0 + 1e-9,
+        "{}",
+        arm.worst_step_ratio
+    );
+    let mut bad = target;
+    bad.translation.vector.x = f64::NAN;
+    let t = arm.t;
+    assert!(matches!(
+        arm.c.pose_target(bad, t),
+        Err(ServoError::NonFinite { index: 0, .. })
+    ));
+    assert_eq!(arm.c.drive(), Drive::Twist);
 }

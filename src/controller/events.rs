@@ -53,17 +53,17 @@ pub enum Event {
         /// Distance from the tip to the waypoint [m].
         error_m: f64,
     },
-    /// A servo command started driving (`jog`: a joint jog, else a twist).
+    /// A servo command started driving: a twist, a joint jog or a pose target.
     ServoStarted {
-        /// A joint jog.
-        jog: bool,
+        /// What it drives.
+        drive: Drive,
     },
     /// No servo command for `incoming_command_timeout`: the reference decelerates to rest.
     ServoStopped {
         /// The timeout [s].
         timeout_s: f64,
     },
-    /// A servo command took over from a running path, which is dropped.
+    /// A servo command or a pose target took over from a running path, which is dropped.
     PathDropped {
         /// The waypoint that was being approached.
         index: usize,
@@ -109,8 +109,7 @@ impl Event {
             Event::GoalTimeout { index, error_m } => {
                 format!("goal_timeout index={index} error_m={error_m:.6}")
             }
-            Event::ServoStarted { jog: true } => "servo_started mode=joint_jog".to_string(),
-            Event::ServoStarted { jog: false } => "servo_started mode=twist".to_string(),
+            Event::ServoStarted { drive } => format!("servo_started mode={}", drive.name()),
             Event::ServoStopped { timeout_s } => format!(
                 "servo_stopped reason=no command for incoming_command_timeout={timeout_s}s; decelerating to rest"
             ),
@@ -160,6 +159,9 @@ pub enum Drive {
     Twist,
     /// A joint jog ([`Controller::jog`]).
     Jog,
+    /// A stream of pose targets ([`Controller::pose_target`]): the twist reference aimed at
+    /// the latest.
+    PoseTarget,
 }
 
 impl Drive {
@@ -169,6 +171,7 @@ impl Drive {
             Drive::Path => "path",
             Drive::Twist => "twist",
             Drive::Jog => "joint_jog",
+            Drive::PoseTarget => "pose_target",
         }
     }
 }

@@ -296,7 +296,7 @@ impl Controller {
     pub fn desired_pose(&mut self) -> Isometry3<f64> {
         match self.drive {
             Drive::Path => self.goals.desired_pose(),
-            Drive::Twist => self.servo.twist.pose,
+            Drive::Twist | Drive::PoseTarget => self.servo.twist.pose,
             Drive::Jog => self.active.out.tip,
         }
     }
@@ -326,7 +326,9 @@ impl Controller {
         }
         match (self.drive, self.goals.blocked_by()) {
             (Drive::Path, Some(level)) if self.goals.active() => Hold::Blocked { level },
-            (Drive::Twist | Drive::Jog, _) if self.servo.timed_out => Hold::CommandTimeout,
+            (Drive::Twist | Drive::Jog | Drive::PoseTarget, _) if self.servo.timed_out => {
+                Hold::CommandTimeout
+            }
             _ => Hold::None,
         }
     }
@@ -404,7 +406,7 @@ impl Controller {
         // A goal takes over from servoing, from where the reference is.
         if self.drive != Drive::Path {
             let here = match self.drive {
-                Drive::Twist => self.servo.twist.pose,
+                Drive::Twist | Drive::PoseTarget => self.servo.twist.pose,
                 _ => self.active.out.tip,
             };
             self.set_drive(Drive::Path);
@@ -443,7 +445,7 @@ impl Controller {
         }
         match self.drive {
             Drive::Path => self.goals.active() && !self.goals.held_after_failure(),
-            Drive::Twist | Drive::Jog => self.servo.driving,
+            Drive::Twist | Drive::Jog | Drive::PoseTarget => self.servo.driving,
         }
     }
 
@@ -462,8 +464,9 @@ impl Controller {
     }
 
     /// Mark a servo command taken at `t`: [`Event::ServoStarted`] if it was not driving.
-    fn servo_taken(&mut self, t: f64, jog: bool, dropped: Option<Event>) -> Option<Event> {
-        let started = self.servo.taken(t).then_some(Event::ServoStarted { jog });
+    fn servo_taken(&mut self, t: f64, dropped: Option<Event>) -> Option<Event> {
+        let drive = self.drive;
+        let started = self.servo.taken(t).then_some(Event::ServoStarted { drive });
         // The path event first; the start follows at the next tick.
         match (dropped, started) {
             (Some(d), s) => {
@@ -491,9 +494,41 @@ impl Controller {
     ) -> Result<Option<Event>, ServoError> {
         self.note(&[], |_| Input::Twist { twist, frame, t });
         self.servo_allowed(&twist)?;
+        let dropped = self.onto_twist_reference(Drive::Twist);
+        self.servo.twist.command(twist, frame);
+        Ok(self.servo_taken(t, dropped))
+    }
+
+    /// A pose target at controller time `t` (`~/pose_target_cmds`): the latest wins, no queue.
+    /// The twist reference is aimed at it and moves there within the speed and acceleration
+    /// limits ([`TwistReference::aim`]), coming to rest on it; with no new target for
+    /// `incoming_command_timeout` it decelerates to rest and holds, as a twist does. It takes
+    /// over from a running path (dropped), a twist or a jog, from where the reference is.
+    /// Allocation-free.
+    ///
+    /// # Errors
+    /// As [`Controller::twist`]; nothing changes.
+    pub fn pose_target(
+        &mut self,
+        target: Isometry3<f64>,
+        t: f64,
+    ) -> Result<Option<Event>, ServoError> {
+        self.note(&[], |_| Input::PoseTarget { target, t });
+        let p = target.translation.vector;
+        let r = target.rotation.quaternion().coords;
+        self.servo_allowed(&[p.x, p.y, p.z, r.x, r.y, r.z, r.w])?;
+        let dropped = self.onto_twist_reference(Drive::PoseTarget);
+        self.servo.target = target;
+        Ok(self.servo_taken(t, dropped))
+    }
+
+    /// Make `drive` (a twist or a pose target) drive the twist reference, which goes on from
+    /// where the one before left it: a path's sample (the path is dropped: its event), the
+    /// other's reference, or the tip after a jog.
+    fn onto_twist_reference(&mut self, drive: Drive) -> Option<Event> {
         let mut dropped = None;
         match self.drive {
-            Drive::Twist => {}
+            Drive::Twist | Drive::PoseTarget => {}
             Drive::Path => {
                 let (pose, v, event) = self.goals.drop_path(&self.active.out.tip);
                 self.servo.twist = TwistReference::new(pose, v);
@@ -504,9 +539,13 @@ impl Controller {
                 self.servo.driving = false;
             }
         }
-        self.set_drive(Drive::Twist);
-        self.servo.twist.command(twist, frame);
-        Ok(self.servo_taken(t, false, dropped))
+        if self.drive != drive {
+            // A new kind of command: a start event, and a twist starts from no command.
+            self.servo.twist.stop();
+            self.servo.driving = false;
+        }
+        self.set_drive(drive);
+        dropped
     }
 
     /// A joint jog at controller time `t`: one velocity per model joint [rad/s or m/s], 0 for
@@ -548,7 +587,7 @@ impl Controller {
             self.set_drive(Drive::Jog);
         }
         self.servo.jog.command(velocities);
-        Ok(self.servo_taken(t, true, dropped))
+        Ok(self.servo_taken(t, dropped))
     }
 
     /// Pause: the path's clock slows to a stop within the path's acceleration, a servo
@@ -591,8 +630,12 @@ impl Controller {
                 self.servo.twist = TwistReference::new(pose, v);
                 self.set_drive(Drive::Twist);
             }
-            Drive::Twist => self.servo.twist.stop(),
+            Drive::Twist | Drive::PoseTarget => self.servo.twist.stop(),
             Drive::Jog => self.servo.jog.stop(),
+        }
+        if self.drive == Drive::PoseTarget {
+            // The reference decelerates to rest from where it is, not on to the target.
+            self.set_drive(Drive::Twist);
         }
         self.servo.twist.stop();
         self.servo.driving = false;
@@ -663,6 +706,14 @@ impl Controller {
             }
             Drive::Twist => {
                 let s = &mut self.servo;
+                s.twist.step(dt, s.driving, &options.limits, &tip);
+                Reference::Pose(s.twist.pose, s.twist.feedforward)
+            }
+            Drive::PoseTarget => {
+                let s = &mut self.servo;
+                if s.driving {
+                    s.twist.aim(&s.target, &options.limits, dt);
+                }
                 s.twist.step(dt, s.driving, &options.limits, &tip);
                 Reference::Pose(s.twist.pose, s.twist.feedforward)
             }

@@ -52,6 +52,13 @@ pub enum Input {
         /// Its time [s].
         t: f64,
     },
+    /// [`Controller::pose_target`].
+    PoseTarget {
+        /// The target, in the base frame.
+        target: nalgebra::Isometry3<f64>,
+        /// Its time [s].
+        t: f64,
+    },
     /// [`Controller::jog`]: velocities at `at..at + len` of the value store.
     Jog {
         /// Its time [s].
@@ -229,6 +236,9 @@ impl Recording {
                 }
                 Input::Twist { twist, frame, t } => {
                     let _ = c.twist(*twist, *frame, *t);
+                }
+                Input::PoseTarget { target, t } => {
+                    let _ = c.pose_target(*target, *t);
                 }
                 Input::Jog { t, at, len } => {
                     let _ = c.jog(self.values(*at, *len), *t);

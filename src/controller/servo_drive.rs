@@ -11,6 +11,8 @@ use crate::servo::{JogReference, TwistReference};
 pub(super) struct ServoDrive {
     pub(super) twist: TwistReference,
     pub(super) jog: JogReference,
+    /// The latest pose target ([`super::Drive::PoseTarget`]).
+    pub(super) target: Isometry3<f64>,
     /// A servo command drives (it has not timed out, been cancelled or paused).
     pub(super) driving: bool,
     /// Controller time of the last servo command [s].
@@ -24,6 +26,7 @@ impl ServoDrive {
         Self {
             twist: TwistReference::new(Isometry3::identity(), [0.0; 6]),
             jog: JogReference::new(n),
+            target: Isometry3::identity(),
             driving: false,
             at: f64::NEG_INFINITY,
             timed_out: false,

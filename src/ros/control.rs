@@ -270,6 +270,7 @@ impl ControlLoop {
                 return;
             }
             Input::Twist { twist, frame } => c.twist(twist, frame, t),
+            Input::PoseTarget { target } => c.pose_target(target, t),
             Input::Jog { velocities } => c.jog(&velocities[..self.n], t),
             // Their events come from the next tick (a second pause has none: the service
             // answered it).

@@ -1,5 +1,6 @@
 //! What the node reads besides joint states: goals (`~/waypoint`, `~/path`), servo commands
-//! (`~/delta_twist_cmds`, `~/delta_joint_cmds`) and the pause/resume/cancel services. Each is
+//! (`~/delta_twist_cmds`, `~/delta_joint_cmds`, `~/pose_target_cmds`) and the
+//! pause/resume/cancel services. Each is
 //! parsed and validated on tokio, into an [`Input`] for the control thread; a refusal goes to
 //! `~/events` with the reason, and nothing queued changes.
 
@@ -32,6 +33,11 @@ pub enum Input {
         twist: [f64; 6],
         /// Its frame.
         frame: TwistFrame,
+    },
+    /// A pose target in the base frame (`~/pose_target_cmds`): the latest wins.
+    PoseTarget {
+        /// The target.
+        target: nalgebra::Isometry3<f64>,
     },
     /// A jog: one velocity per model joint (0 for those not named).
     Jog {
@@ -149,6 +155,19 @@ pub fn goal_pose(frame_id: &str, pose: &Pose, base: &str) -> Result<Waypoint, In
         position,
         orientation: Some(UnitQuaternion::from_quaternion(quat)),
         hold_s: 0.0,
+    })
+}
+
+/// Validate a pose target as a goal pose ([`goal_pose`]: frame, finite, a non-zero
+/// quaternion).
+///
+/// # Errors
+/// [`InputError`] naming the field and the value.
+pub fn pose_target_command(frame_id: &str, pose: &Pose, base: &str) -> Result<Input, InputError> {
+    let w = goal_pose(frame_id, pose, base)?;
+    let rotation = w.orientation.unwrap_or_else(UnitQuaternion::identity);
+    Ok(Input::PoseTarget {
+        target: nalgebra::Isometry3::from_parts(w.position.into(), rotation),
     })
 }
 

@@ -274,6 +274,7 @@ struct InputSubscriptions {
     path: Subscription<PoseArray>,
     twist: Subscription<TwistStamped>,
     jog: Subscription<JointJog>,
+    pose_target: Subscription<PoseStamped>,
 }
 
 impl Subscriptions {
@@ -319,6 +320,13 @@ impl Subscriptions {
                     cfg,
                     "~/delta_joint_cmds",
                     ("control_msgs", "JointJog"),
+                    &sensor,
+                )?,
+                pose_target: subscribe(
+                    node,
+                    cfg,
+                    "~/pose_target_cmds",
+                    ("geometry_msgs", "PoseStamped"),
                     &sensor,
                 )?,
             },
@@ -499,6 +507,17 @@ fn spawn_input_readers(
                     replace: true,
                 })
             },
+        );
+    }
+    {
+        let base = base.clone();
+        inputs::spawn_reader(
+            subs.pose_target,
+            "~/pose_target_cmds",
+            "servo_rejected",
+            input_tx.clone(),
+            refuse(),
+            move |m: &PoseStamped| inputs::pose_target_command(&m.header.frame_id, &m.pose, &base),
         );
     }
     let tip = cfg.model.tip.clone();

@@ -151,6 +151,7 @@ def test_node_topics_and_services_in_the_rclpy_graph():
                 "/ik_controller/path": "geometry_msgs/msg/PoseArray",
                 "/ik_controller/delta_twist_cmds": "geometry_msgs/msg/TwistStamped",
                 "/ik_controller/delta_joint_cmds": "control_msgs/msg/JointJog",
+                "/ik_controller/pose_target_cmds": "geometry_msgs/msg/PoseStamped",
                 "/ik_controller/ee_pose": "geometry_msgs/msg/PoseStamped",
                 "/ik_controller/events": "std_msgs/msg/String",
                 "/forward_velocity_controller/commands": "std_msgs/msg/Float64MultiArray",
@@ -646,6 +647,56 @@ def test_joint_jog_from_rclpy_holds_joint_4_at_its_threshold():
             assert all(abs(q[i] - q0[i]) < 0.02 for i in (1, 2, 4, 5, 6)), [q[i] - q0[i] for i in range(7)]
             seen = [e.data for e in events]
             assert any(e.startswith("servo_started mode=joint_jog") for e in seen), seen
+            assert any(e.startswith("servo_stopped") for e in seen), seen
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
+
+
+def test_pose_targets_streamed_at_100_hz_are_followed():
+    """~/pose_target_cmds from rclpy at 100 Hz (a teleoperation device): targets moving 8 cm
+    along y at 4 cm/s. The tip follows within v^2/2a (8 mm at the default 0.1 m/s^2) + 8 mm
+    (0.2 s at 4 cm/s: the wire both ways, the status rate of ~/ee_pose, the loop's tracking)
+    of the latest target sent, comes to rest on the last one
+    (< 2 mm) and holds; servo_started mode=pose_target and servo_stopped are said."""
+    d = DOMAINS.next()
+    loop = setik(d, "loopback")
+    node = setik(d, "run")
+    try:
+        with Client(d) as c:
+            events = c.collect(String, "/ik_controller/events")
+            ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
+            wait(lambda: ee, 30, "ee_pose")
+            pub = c.node.create_publisher(PoseStamped, "/ik_controller/pose_target_cmds", qos_profile_sensor_data)
+            wait_matched(pub, "the node's ~/pose_target_cmds subscription")
+            start = copy.deepcopy(ee[-1])
+            m = copy.deepcopy(start)
+            sent = []
+            lags = []
+            t0 = time.time()
+            k = 0
+            while time.time() < t0 + 2.0:
+                k += 1
+                m.pose.position.y = start.pose.position.y + 0.04 * min(k * 0.01, 2.0)
+                m.header.stamp = c.node.get_clock().now().to_msg()
+                pub.publish(m)
+                sent.append(position(m))
+                if time.time() > t0 + 1.0:
+                    lags.append(distance(position(ee[-1]), sent[-1]))
+                time.sleep(max(0.0, t0 + k * 0.01 - time.time()))
+            time.sleep(2.0)
+            rest = distance(position(ee[-1]), sent[-1])
+            a = position(ee[-1])
+            time.sleep(0.5)
+            held = distance(position(ee[-1]), a)
+            worst = max(lags)
+            print(f"    pose targets at 100 Hz over rclpy: {len(sent)} sent; worst lag {worst * 1000:.1f} mm once moving, "
+                  f"median {sorted(lags)[len(lags) // 2] * 1000:.1f} mm; at rest {rest * 1000:.2f} mm from the last; "
+                  f"moved {held * 1000:.3f} mm in 0.5 s after")
+            assert worst < 0.008 + 0.008, worst
+            assert rest < 0.002 and held < 0.5e-3, (rest, held)
+            seen = [e.data for e in events]
+            assert any(e.startswith("servo_started mode=pose_target") for e in seen), seen
             assert any(e.startswith("servo_stopped") for e in seen), seen
     finally:
         assert node.stop() == 0
