@@ -67,6 +67,9 @@ pub struct Config {
 pub(crate) struct Origin {
     pub(crate) raw: schema::RawConfig,
     pub(crate) urdf_model: Model,
+    /// The URDF text received on `robot.urdf_topic`, for a configuration that takes it from
+    /// there (a switch to another such file at run time uses it too).
+    pub(crate) urdf_text: Option<std::sync::Arc<str>>,
 }
 
 impl NodeConfig {
@@ -293,10 +296,19 @@ impl Config {
 
 /// Where the URDF of a configuration comes from.
 enum UrdfSource<'a> {
-    /// A path relative to this directory.
-    RelativeTo(&'a Path),
+    /// `robot.urdf`, a path relative to this directory; or, for a configuration with
+    /// `robot.urdf_topic`, the text received there, if it has been.
+    RelativeTo(&'a Path, Option<&'a str>),
     /// Given text (the embedded default).
     Text(&'a str),
+}
+
+/// A configuration file's text.
+fn read(path: &Path) -> Result<String, Error> {
+    std::fs::read_to_string(path).map_err(|e| Error::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
 }
 
 /// Load and validate a configuration file.
@@ -305,16 +317,39 @@ enum UrdfSource<'a> {
 /// [`Error::Io`] for an unreadable file; [`Error::Config`] with the file, the YAML path or
 /// line/column, the value and what is allowed.
 pub fn load_path(path: &Path) -> Result<Config, Error> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })?;
+    let text = read(path)?;
     let dir = path.parent().unwrap_or(Path::new("."));
     load(
         &text,
         &path.display().to_string(),
-        UrdfSource::RelativeTo(dir),
+        UrdfSource::RelativeTo(dir, None),
     )
+}
+
+/// [`load_path`] for a configuration that may take its URDF from `robot.urdf_topic`: `urdf` is
+/// the text received there (a file's `robot.urdf` is read as by [`load_path`]).
+///
+/// # Errors
+/// As [`load_path`].
+pub fn load_path_with_urdf(path: &Path, urdf: &str) -> Result<Config, Error> {
+    let text = read(path)?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    load(
+        &text,
+        &path.display().to_string(),
+        UrdfSource::RelativeTo(dir, Some(urdf)),
+    )
+}
+
+/// The `robot.urdf_topic` of a configuration file, if it takes its URDF from a topic (the
+/// file is parsed, not validated against a URDF).
+///
+/// # Errors
+/// As [`load_path`], for what parsing finds.
+pub fn urdf_topic(path: &Path) -> Result<Option<String>, Error> {
+    let text = read(path)?;
+    let raw: schema::RawConfig = tasks::parse(&text, &path.display().to_string())?;
+    Ok(raw.robot.urdf_topic)
 }
 
 /// Load a configuration from YAML text; the URDF path is relative to `dir`.
@@ -322,7 +357,7 @@ pub fn load_path(path: &Path) -> Result<Config, Error> {
 /// # Errors
 /// As [`load_path`].
 pub fn load_str(text: &str, source: &str, dir: &Path) -> Result<Config, Error> {
-    load(text, source, UrdfSource::RelativeTo(dir))
+    load(text, source, UrdfSource::RelativeTo(dir, None))
 }
 
 /// The embedded Jaco² default: needs no file.
@@ -358,14 +393,11 @@ fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error>
     let raw: schema::RawConfig = tasks::parse(text, source)?;
     let in_file = |e: ConfigError| Error::Config(e.in_file(source));
     let r = &raw.robot;
-    let urdf_path = match urdf {
-        UrdfSource::RelativeTo(dir) => Some(dir.join(&r.urdf)),
-        UrdfSource::Text(_) => None,
-    };
+    let (urdf, urdf_path) = urdf_of(r, urdf).map_err(in_file)?;
     // The chain from the base to `tip` (and, for a tool link, to that link).
     let chain_to = |tip: &str| match &urdf {
-        UrdfSource::RelativeTo(dir) => Model::from_urdf_file(&dir.join(&r.urdf), &r.base, tip),
-        UrdfSource::Text(t) => Model::from_urdf_str(t, &r.urdf, &r.base, tip),
+        Urdf::File(p) => Model::from_urdf_file(p, &r.base, tip),
+        Urdf::Text(name, t) => Model::from_urdf_str(t, name, &r.base, tip),
     };
     let urdf_model = chain_to(&r.tip).map_err(|e| in_file(model_error_path(e)))?;
     let urdf_model = tool::attach(
@@ -375,13 +407,55 @@ fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error>
         chain_to,
     )
     .map_err(in_file)?;
-    from_raw(raw, urdf_model, source, urdf_path).map_err(in_file)
+    let urdf_text = match urdf {
+        Urdf::Text(_, t) if raw.robot.urdf_topic.is_some() => Some(std::sync::Arc::from(t)),
+        _ => None,
+    };
+    from_raw(raw, (urdf_model, urdf_text), source, urdf_path).map_err(in_file)
+}
+
+/// A configuration's URDF, resolved: a file, or text with the name its errors give it.
+enum Urdf<'a> {
+    File(PathBuf),
+    Text(&'a str, &'a str),
+}
+
+/// Where `robot` says the URDF is, given what `source` has: exactly one of `urdf` and
+/// `urdf_topic`; a topic's text only once it has been received. The resolved file path too.
+fn urdf_of<'a>(
+    r: &'a schema::RawRobot,
+    source: UrdfSource<'a>,
+) -> Result<(Urdf<'a>, Option<PathBuf>), ConfigError> {
+    match (source, &r.urdf, &r.urdf_topic) {
+        (_, Some(_), Some(_)) => Err(ConfigError::at(
+            "robot",
+            "both urdf and urdf_topic are given: give one (urdf: a file; urdf_topic: the topic that publishes it)",
+        )),
+        (_, None, None) => Err(ConfigError::at(
+            "robot",
+            "no URDF: give urdf (a file, relative to this one) or urdf_topic (e.g. /robot_description)",
+        )),
+        (UrdfSource::RelativeTo(_, None), None, Some(topic)) => Err(ConfigError::at(
+            "robot.urdf_topic",
+            format!("this configuration takes its URDF from the topic {topic:?}: `setik run` waits for it there; the other commands need robot.urdf (a file)"),
+        )),
+        (UrdfSource::RelativeTo(_, Some(text)), None, Some(topic)) => {
+            Ok((Urdf::Text(topic, text), None))
+        }
+        (UrdfSource::RelativeTo(dir, _), Some(f), None) => {
+            let p = dir.join(f);
+            Ok((Urdf::File(p.clone()), Some(p)))
+        }
+        (UrdfSource::Text(t), Some(name), None) | (UrdfSource::Text(t), None, Some(name)) => {
+            Ok((Urdf::Text(name, t), None))
+        }
+    }
 }
 
 /// Validate parsed YAML against its URDF chain: everything after parsing.
 pub(crate) fn from_raw(
     raw: schema::RawConfig,
-    urdf_model: Model,
+    (urdf_model, urdf_text): (Model, Option<std::sync::Arc<str>>),
     source: &str,
     urdf_path: Option<PathBuf>,
 ) -> Result<Config, ConfigError> {
@@ -403,7 +477,11 @@ pub(crate) fn from_raw(
         hierarchy,
         params,
         timing,
-        origin: std::sync::Arc::new(Origin { raw, urdf_model }),
+        origin: std::sync::Arc::new(Origin {
+            raw,
+            urdf_model,
+            urdf_text,
+        }),
     })
 }
 
@@ -428,12 +506,11 @@ impl Config {
         let m = &self.model;
         let mut s = String::new();
         let _ = writeln!(s, "config: {}", self.source);
-        let urdf = self
-            .urdf_path
-            .as_ref()
-            .map_or("<embedded j2s7s300.urdf>".to_string(), |p| {
-                p.display().to_string()
-            });
+        let urdf = match (&self.urdf_path, &self.origin.raw.robot.urdf_topic) {
+            (Some(p), _) => p.display().to_string(),
+            (None, Some(topic)) => format!("URDF from {topic}"),
+            (None, None) => "<embedded j2s7s300.urdf>".to_string(),
+        };
         let _ = match &m.tool {
             None => writeln!(
                 s,

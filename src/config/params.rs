@@ -910,8 +910,13 @@ impl Config {
                     },
                 ));
             };
-            let next = super::load_path(&PathBuf::from(path))
-                .map_err(|e| refuse(name, value, Refusal::Config(Box::new(e))))?;
+            // A file that takes its URDF from the topic uses the one received there.
+            let path = PathBuf::from(path);
+            let next = match self.origin.urdf_text.as_deref() {
+                Some(urdf) => super::load_path_with_urdf(&path, urdf),
+                None => super::load_path(&path),
+            }
+            .map_err(|e| refuse(name, value, Refusal::Config(Box::new(e))))?;
             if phase == Phase::Running {
                 let joints = |c: &Config| {
                     c.model
@@ -994,7 +999,10 @@ impl Config {
         }
         let mut next = from_raw(
             raw,
-            base.origin.urdf_model.clone(),
+            (
+                base.origin.urdf_model.clone(),
+                base.origin.urdf_text.clone(),
+            ),
             &base.source,
             base.urdf_path.clone(),
         )

@@ -72,7 +72,10 @@ pub(crate) struct RawNode {
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawRobot {
     /// URDF path, relative to the configuration file.
-    pub(crate) urdf: String,
+    pub(crate) urdf: Option<String>,
+    /// ... or the topic that publishes it (std_msgs/String, transient local), as
+    /// robot_state_publisher's `/robot_description`.
+    pub(crate) urdf_topic: Option<String>,
     pub(crate) base: String,
     pub(crate) tip: String,
     /// The operational point as an offset from the tip (a TCP).

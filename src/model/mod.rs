@@ -32,7 +32,7 @@ impl JointKind {
 }
 
 /// One moving joint of the chain.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Joint {
     /// URDF joint name.
     pub name: String,

@@ -36,6 +36,7 @@ pub mod params;
 mod protocol;
 pub mod publishers;
 pub mod realtime;
+pub mod robot_description;
 pub mod stats;
 
 use std::net::{IpAddr, Ipv4Addr};

@@ -147,6 +147,7 @@ async fn run_with(
     let mut node = super::spawn_node(&context, &cfg.node.namespace, &cfg.node.name, true)?;
     let subscriptions = Subscriptions::new(&mut node, &cfg)?;
     let log = Logger::new(&node, &cfg.node.log_level);
+    super::robot_description::watch(&mut node, &cfg, log.clone())?;
     if cfg.node.lock_memory {
         if let Err(e) = super::realtime::lock_memory() {
             log.warn(&e.to_string());

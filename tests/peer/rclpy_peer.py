@@ -703,6 +703,59 @@ def test_pose_targets_streamed_at_100_hz_are_followed():
         assert loop.stop() == 0
 
 
+def test_setik_takes_its_urdf_from_robot_description():
+    """robot.urdf_topic: /robot_description, published from rclpy as robot_state_publisher does
+    (std_msgs/String, reliable, transient local). A URDF that does not parse is refused on
+    /rosout and the node waits; a good one starts it (ee_pose flows); a republished URDF is
+    reported and ignored, saying whether it is the same chain."""
+    import tempfile
+    d = DOMAINS.next()
+    tmp = tempfile.mkdtemp(prefix="setik-robot-description-")
+    cfg = os.path.join(tmp, "from_topic.yaml")
+    with open(os.path.join(ROOT, "config", "jaco2_default.yaml")) as f:
+        yaml = f.read().replace("  urdf: ../urdf/j2s7s300.urdf", "  urdf_topic: /robot_description #", 1)
+    with open(cfg, "w") as f:
+        f.write(yaml)
+    with open(os.path.join(ROOT, "urdf", "j2s7s300.urdf")) as f:
+        urdf = f.read()
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    with Client(d) as c:
+        rosout = c.collect(Log, "/rosout", ROSOUT)
+        ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
+        pub = c.node.create_publisher(String, "/robot_description", latched)
+        pub.publish(String(data="<robot name="))
+        loop = setik(d, "loopback")
+        node = setik(d, "run", cfg)
+        try:
+            def said(text):
+                return [m.msg for m in rosout if m.name == "ik_controller" and text in m.msg]
+            refused = wait(lambda: said("refused"), 30, "the bad URDF refused on /rosout")
+            print(f"    /rosout: {refused[0][:110]}...")
+            assert "/robot_description" in refused[0] and "waiting for another" in refused[0], refused
+            time.sleep(1.0)
+            assert not ee, "the node published ee_pose before it had a URDF"
+            t0 = time.time()
+            pub.publish(String(data=urdf))
+            wait(lambda: ee, 30, "ee_pose once the URDF came")
+            print(f"    started {time.time() - t0:.2f} s after the URDF was published")
+            assert said("chain j2s7s300_link_base -> j2s7s300_end_effector, 7 joints"), [m.msg for m in rosout]
+            pub.publish(String(data=urdf + "<!-- republished -->\n"))
+            same = wait(lambda: said("republished"), 10, "the republished URDF reported")
+            assert "the same chain" in same[-1], same
+            faster = urdf.replace('velocity="0.6283185307179586"', 'velocity="1.0"', 1)
+            assert faster != urdf
+            n = len(said("republished"))
+            pub.publish(String(data=faster))
+            other = wait(lambda: said("republished")[n:], 10, "the changed URDF reported")
+            print(f"    /rosout: {other[0]}")
+            assert "a different chain: ignored; restart setik" in other[0], other
+            time.sleep(0.5)
+            assert ee and time.time() - t0 > 0, "ee_pose stopped"
+        finally:
+            assert node.stop() == 0
+            assert loop.stop() == 0
+
+
 if __name__ == "__main__":
     print(f"rclpy on {rclpy.utilities.get_rmw_implementation_identifier()}", flush=True)
     sys.exit(run_tests(globals()))

@@ -253,6 +253,17 @@ fn run() -> anyhow::Result<()> {
     let cli = Cli::parse_from(argv);
     match cli.command {
         Command::Check { config } => {
+            if let Some(path) = &config {
+                if let Some(topic) = setik::config::urdf_topic(path)? {
+                    println!(
+                        "config: {}\nrobot: URDF from {topic}: every key, type and task kind parses; \
+                         the rest (links, joints, thresholds, collision bodies, the solver) needs \
+                         the chain and is checked when `setik run` receives it",
+                        path.display()
+                    );
+                    return Ok(());
+                }
+            }
             let cfg = load(config.as_ref())?;
             // Building the solver checks what validation cannot (e.g. target types).
             cfg.solver()?;
@@ -293,16 +304,29 @@ fn run() -> anyhow::Result<()> {
         Command::Reproduce { out, no_plots } => simulate::reproduce(&out, !no_plots)?,
         Command::Run { config } => {
             let args = setik::ros::args::RosArgs::parse(&ros_args, "ik_controller")?;
-            let mut cfg = load(config.as_ref())?;
-            setik::ros::args::apply(&mut cfg, &args)?;
+            let urdf_topic = match &config {
+                Some(p) => setik::config::urdf_topic(p)?,
+                None => None,
+            };
             let network = setik::ros::Network::from_env()?;
             runtime()?.block_on(async move {
                 let context = setik::ros::context(network)?;
+                let mut cfg = match (urdf_topic, &config) {
+                    (Some(topic), Some(path)) => {
+                        let Some(cfg) = wait_for_urdf(&context, &args, &topic, path).await? else {
+                            return Ok(());
+                        };
+                        cfg
+                    }
+                    _ => load(config.as_ref())?,
+                };
+                setik::ros::args::apply(&mut cfg, &args)?;
                 eprintln!(
                     "setik: {} on domain {}, discovery range {:?}",
                     cfg.node.name, network.domain_id, network.range
                 );
-                setik::ros::node::run_process(cfg, context, setik::ros::shutdown_signal()).await
+                setik::ros::node::run_process(cfg, context, setik::ros::shutdown_signal()).await?;
+                anyhow::Ok(())
             })?;
         }
         Command::Loopback {
@@ -433,6 +457,28 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .worker_threads(2)
         .enable_all()
         .build()?)
+}
+
+/// `setik run` of a configuration with `robot.urdf_topic`: the configuration once its URDF has
+/// come (`None` on a shutdown before), waited for by a node of the name the node will have.
+async fn wait_for_urdf(
+    context: &ros2_client::Context,
+    args: &setik::ros::args::RosArgs,
+    topic: &str,
+    path: &std::path::Path,
+) -> anyhow::Result<Option<setik::config::Config>> {
+    let name = args.node_name.as_deref().unwrap_or("ik_controller");
+    let namespace = args.namespace.as_deref().unwrap_or("");
+    let mut node = setik::ros::spawn_node(context, namespace, name, true)?;
+    let topic = args.remap(topic).to_string();
+    let cfg = setik::ros::robot_description::wait_for_config(
+        &mut node,
+        &topic,
+        |urdf| setik::config::load_path_with_urdf(path, urdf),
+        setik::ros::shutdown_signal(),
+    )
+    .await?;
+    Ok(cfg)
 }
 
 fn fk(
