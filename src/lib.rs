@@ -24,6 +24,7 @@
 //! - [`config`]: YAML → validated [`config::Config`] (model, hierarchy, parameters), and the
 //!   waypoint file format ([`config::waypoints`]).
 //! - [`trajectory`]: waypoints and speed limits → σ_d(t), σ̇_d(t) for the operational task.
+//! - [`frames`]: a tf2-like transform buffer, for goals and obstacles given in other frames.
 //!
 //! ## Glossary (the paper's vocabulary)
 //! - **σ, σ_d, σ̃ = σ_d − σ**: task value, desired value, error. **J** = ∂σ/∂q (eq. 1).
@@ -47,6 +48,7 @@ pub mod collision;
 pub mod config;
 pub mod controller;
 pub mod error;
+pub mod frames;
 pub mod hierarchy;
 pub mod model;
 pub mod numeric;

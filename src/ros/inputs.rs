@@ -65,6 +65,9 @@ pub enum InputError {
         /// The frames it may be in, as a sentence's end.
         allowed: String,
     },
+    /// A frame TF cannot place in the base (boxed: the rest of the enum is small).
+    #[error(transparent)]
+    Transform(Box<super::tf::TransformError>),
     /// A position that is not three finite numbers.
     #[error("position {0}")]
     Position(#[from] crate::config::waypoints::VectorError),
@@ -158,13 +161,57 @@ pub fn goal_pose(frame_id: &str, pose: &Pose, base: &str) -> Result<Waypoint, In
     })
 }
 
+impl From<super::tf::TransformError> for InputError {
+    fn from(e: super::tf::TransformError) -> Self {
+        InputError::Transform(Box::new(e))
+    }
+}
+
+impl InputError {
+    /// A transform later than the newest TF has: it may yet come ([`super::tf`]).
+    pub fn may_come(&self) -> bool {
+        match self {
+            InputError::Transform(e) => e.may_come(),
+            InputError::PathPose { error, .. } => error.may_come(),
+            _ => false,
+        }
+    }
+}
+
+/// Validate a goal pose in any frame TF connects to the base ([`goal_pose`]'s checks, then the
+/// transform at `stamp`: zero the latest).
+///
+/// # Errors
+/// [`InputError`] naming the field and the value, or the frame and what TF has.
+pub fn goal_pose_in(
+    frames: &super::tf::Resolver,
+    frame_id: &str,
+    stamp: &super::msg::Time,
+    pose: &Pose,
+) -> Result<Waypoint, InputError> {
+    let w = goal_pose("", pose, frames.base())?;
+    Ok(match frames.base_from(frame_id, stamp)? {
+        None => w,
+        Some(base_from_frame) => Waypoint {
+            position: base_from_frame.transform_point(&w.position.into()).coords,
+            orientation: w.orientation.map(|q| base_from_frame.rotation * q),
+            hold_s: w.hold_s,
+        },
+    })
+}
+
 /// Validate a pose target as a goal pose ([`goal_pose`]: frame, finite, a non-zero
 /// quaternion).
 ///
 /// # Errors
 /// [`InputError`] naming the field and the value.
-pub fn pose_target_command(frame_id: &str, pose: &Pose, base: &str) -> Result<Input, InputError> {
-    let w = goal_pose(frame_id, pose, base)?;
+pub fn pose_target_command(
+    frames: &super::tf::Resolver,
+    frame_id: &str,
+    stamp: &super::msg::Time,
+    pose: &Pose,
+) -> Result<Input, InputError> {
+    let w = goal_pose_in(frames, frame_id, stamp, pose)?;
     let rotation = w.orientation.unwrap_or_else(UnitQuaternion::identity);
     Ok(Input::PoseTarget {
         target: nalgebra::Isometry3::from_parts(w.position.into(), rotation),
@@ -266,7 +313,17 @@ pub(crate) fn spawn_reader<M>(
         let mut stream = std::pin::pin!(sub.async_stream());
         while let Some(r) = stream.next().await {
             let Ok((m, _)) = r else { continue };
-            match parse(&m) {
+            let mut parsed = parse(&m);
+            // A frame stamped after the newest transform: wait a little for it, as a tf2
+            // MessageFilter would (the inputs behind it wait too: they keep their order).
+            let waited = std::time::Instant::now();
+            while parsed.as_ref().is_err_and(InputError::may_come)
+                && waited.elapsed() < super::tf::WAIT_FOR_TRANSFORM
+            {
+                tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+                parsed = parse(&m);
+            }
+            match parsed {
                 Ok(input) => {
                     // Bounded, so that the control thread never frees a channel block: a
                     // reader that outruns it loses messages, and says so.

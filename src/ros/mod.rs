@@ -38,6 +38,7 @@ pub mod publishers;
 pub mod realtime;
 pub mod robot_description;
 pub mod stats;
+pub mod tf;
 
 use std::net::{IpAddr, Ipv4Addr};
 

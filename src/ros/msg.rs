@@ -352,3 +352,33 @@ pub struct TriggerResponse {
     /// What happened.
     pub message: String,
 }
+
+/// [geometry_msgs/msg/Transform](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/Transform.msg)
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Transform {
+    /// Translation [m].
+    pub translation: Vector3Msg,
+    /// Rotation.
+    pub rotation: Quaternion,
+}
+
+/// [geometry_msgs/msg/TransformStamped](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/TransformStamped.msg):
+/// `child_frame_id` placed in `header.frame_id`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransformStamped {
+    /// The parent frame and the stamp.
+    pub header: Header,
+    /// The child frame.
+    pub child_frame_id: String,
+    /// The child in the parent.
+    pub transform: Transform,
+}
+
+/// [tf2_msgs/msg/TFMessage](https://github.com/ros2/geometry2/blob/rolling/tf2_msgs/msg/TFMessage.msg):
+/// what `/tf` and `/tf_static` carry.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TfMessage {
+    /// Transforms.
+    pub transforms: Vec<TransformStamped>,
+}
+impl ros2_client::Message for TfMessage {}

@@ -186,7 +186,14 @@ async fn run_with(
     let latest = Arc::new(Mutex::new(Latest::none()));
     let index = joint_index(&cfg);
     spawn_joint_states(subscriptions.joint_states, latest.clone(), index.clone());
-    spawn_input_readers(subscriptions.inputs, &cfg, &index, &input_tx, &out_tx);
+    let frames = super::tf::Resolver::new(&cfg.model.base);
+    super::tf::spawn_listener(&mut node, &frames, log.clone())?;
+    spawn_input_readers(
+        subscriptions.inputs,
+        &cfg,
+        &frames,
+        (&index, &input_tx, &out_tx),
+    );
     spawn_trigger_services(&mut node, &input_tx)?;
     spawn_live_obstacles(
         subscriptions.obstacles,
@@ -455,9 +462,12 @@ fn spawn_joint_states(
 fn spawn_input_readers(
     subs: InputSubscriptions,
     cfg: &Config,
-    index: &HashMap<String, usize>,
-    input_tx: &SyncSender<Input>,
-    out_tx: &SyncSender<Out>,
+    frames: &super::tf::Resolver,
+    (index, input_tx, out_tx): (
+        &HashMap<String, usize>,
+        &SyncSender<Input>,
+        &SyncSender<Out>,
+    ),
 ) {
     // A refusal's text goes to `~/events` through the publisher thread, never waiting.
     let refuse = || {
@@ -468,7 +478,7 @@ fn spawn_input_readers(
     };
     let base = cfg.model.base.clone();
     {
-        let base = base.clone();
+        let frames = frames.clone();
         inputs::spawn_reader(
             subs.waypoint,
             "~/waypoint",
@@ -476,15 +486,21 @@ fn spawn_input_readers(
             input_tx.clone(),
             refuse(),
             move |m: &PoseStamped| {
+                let h = &m.header;
                 Ok(Input::Goal {
-                    waypoints: vec![goal_pose(&m.header.frame_id, &m.pose, &base)?],
+                    waypoints: vec![inputs::goal_pose_in(
+                        &frames,
+                        &h.frame_id,
+                        &h.stamp,
+                        &m.pose,
+                    )?],
                     replace: false,
                 })
             },
         );
     }
     {
-        let base = base.clone();
+        let frames = frames.clone();
         inputs::spawn_reader(
             subs.path,
             "~/path",
@@ -497,9 +513,12 @@ fn spawn_input_readers(
                     .iter()
                     .enumerate()
                     .map(|(index, p)| {
-                        goal_pose(&m.header.frame_id, p, &base).map_err(|e| InputError::PathPose {
-                            index,
-                            error: Box::new(e),
+                        let h = &m.header;
+                        inputs::goal_pose_in(&frames, &h.frame_id, &h.stamp, p).map_err(|e| {
+                            InputError::PathPose {
+                                index,
+                                error: Box::new(e),
+                            }
                         })
                     })
                     .collect::<Result<Vec<_>, _>>()?;
@@ -511,14 +530,17 @@ fn spawn_input_readers(
         );
     }
     {
-        let base = base.clone();
+        let frames = frames.clone();
         inputs::spawn_reader(
             subs.pose_target,
             "~/pose_target_cmds",
             "servo_rejected",
             input_tx.clone(),
             refuse(),
-            move |m: &PoseStamped| inputs::pose_target_command(&m.header.frame_id, &m.pose, &base),
+            move |m: &PoseStamped| {
+                let h = &m.header;
+                inputs::pose_target_command(&frames, &h.frame_id, &h.stamp, &m.pose)
+            },
         );
     }
     let tip = cfg.model.tip.clone();

@@ -36,6 +36,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
+from tf2_msgs.msg import TFMessage  # noqa: E402 - built by tests/interfaces/build.sh
+from geometry_msgs.msg import TransformStamped  # noqa: E402
 
 PYTHON = sys.executable
 SCRIPTS = os.path.join(ROOT, "launch_scripts")
@@ -754,6 +756,80 @@ def test_setik_takes_its_urdf_from_robot_description():
         finally:
             assert node.stop() == 0
             assert loop.stop() == 0
+
+
+def test_a_waypoint_in_a_frame_from_tf_static_is_reached_where_tf_puts_it():
+    """A camera frame on /tf_static (transient local, as tf2's static broadcaster; tf2_ros has
+    no wheel, so a TFMessage publisher plays it): 0.3 m out, 0.6 m up, turned 90 deg about z. A
+    waypoint given in the camera frame is reached where TF places it in the base frame (within
+    the 2 mm arrival tolerance); an unknown frame is refused naming the frames known, and a
+    stamp later than every transform is refused after the wait, as tf2 will not extrapolate."""
+    import math
+    d = DOMAINS.next()
+    loop = setik(d, "loopback")
+    node = setik(d, "run")
+    try:
+        with Client(d) as c:
+            events = c.collect(String, "/ik_controller/events")
+            ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
+            wait(lambda: ee, 30, "ee_pose")
+            latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            tf_static = c.node.create_publisher(TFMessage, "/tf_static", latched)
+            t = TransformStamped()
+            t.header.frame_id = BASE
+            t.child_frame_id = "camera"
+            t.transform.translation.x, t.transform.translation.z = 0.3, 0.6
+            t.transform.rotation.z, t.transform.rotation.w = math.sin(math.pi / 4), math.cos(math.pi / 4)
+            tf_static.publish(TFMessage(transforms=[t]))
+            wp = c.node.create_publisher(PoseStamped, "/ik_controller/waypoint", 10)
+            wait_matched(wp, "the node's ~/waypoint subscription")
+            here = position(ee[-1])
+            want = (here[0], here[1] + 0.03, here[2] - 0.02)
+            # The same point in the camera frame: p_cam = R_z(-90 deg) (p_base - (0.3, 0, 0.6)).
+            dx, dy, dz = want[0] - 0.3, want[1], want[2] - 0.6
+            goal = copy.deepcopy(ee[-1])
+            goal.header.frame_id = "camera"
+            goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = dy, -dx, dz
+            # The orientation too: the tip's, in the camera frame (R_z(-90) q).
+            o = goal.pose.orientation
+            qz, qw = -math.sin(math.pi / 4), math.cos(math.pi / 4)
+            o.x, o.y, o.z, o.w = (qw * o.x - qz * o.y, qw * o.y + qz * o.x, qw * o.z + qz * o.w, qw * o.w - qz * o.z)
+            n = len(events)
+            wp.publish(goal)
+            got = wait(lambda: [e.data for e in events[n:] if e.data.startswith(("waypoint_reached", "goal_"))],
+                       20, "the camera-frame waypoint's outcome")
+            assert got[0].startswith("waypoint_reached"), got
+            time.sleep(0.5)
+            off = distance(position(ee[-1]), want)
+            print(f"    waypoint in the camera frame: reached, the tip {off * 1000:.2f} mm from where TF puts it")
+            assert off < 0.002, off
+            unknown = copy.deepcopy(goal)
+            unknown.header.frame_id = "nowhere"
+            n = len(events)
+            wp.publish(unknown)
+            rej = wait(lambda: [e.data for e in events[n:] if e.data.startswith("goal_rejected")], 5, "goal_rejected")
+            assert '"nowhere" is not known' in rej[0] and "camera" in rej[0], rej
+            late = copy.deepcopy(goal)
+            # /tf_static holds at every time; a frame on /tf does not: a stamp past its newest.
+            tf = c.node.create_publisher(TFMessage, "/tf", 100)
+            moving = copy.deepcopy(t)
+            moving.child_frame_id = "moving_camera"
+            moving.header.stamp.sec = 1000
+            wait(lambda: tf.get_subscription_count() > 0, 10, "the node's /tf subscription")
+            time.sleep(setik_rclpy.DISCOVERY_SETTLE_S)
+            tf.publish(TFMessage(transforms=[moving]))
+            time.sleep(0.3)
+            late.header.frame_id = "moving_camera"
+            late.header.stamp.sec = 2000
+            n = len(events)
+            wp.publish(late)
+            rej = wait(lambda: [e.data for e in events[n:] if e.data.startswith("goal_rejected")], 5, "goal_rejected")
+            print(f"    {rej[0][:160]}")
+            assert "does not extrapolate" in rej[0], rej
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
 
 
 if __name__ == "__main__":

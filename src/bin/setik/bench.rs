@@ -29,6 +29,10 @@ pub(crate) struct Report {
     controller: Scenario,
     /// The same at full speed towards far poses, where the braking envelope works.
     controller_fast: Scenario,
+    /// A goal given in a frame three transforms from the base (static, stamped, static),
+    /// validated and resolved as the node's `~/waypoint` reader does: its cost off the control
+    /// thread.
+    tf_goal: Scenario,
 }
 
 fn percentile(sorted: &[u64], p: f64) -> u64 {
@@ -85,6 +89,7 @@ impl Report {
         top["scenarios"] = serde_json::Value::Object(sc);
         top["controller_tick"] = self.controller.json();
         top["controller_tick_fast"] = self.controller_fast.json();
+        top["tf_goal"] = self.tf_goal.json();
         top
     }
     pub(crate) fn to_text(&self) -> String {
@@ -96,6 +101,8 @@ impl Report {
         out += "setik bench: Controller::measurement + Controller::tick (watchdog, reference, step, acceleration limit, braking envelope, goal outcomes), closed loop along waypoints\n";
         out += &self.controller.line();
         out += &self.controller_fast.line();
+        out += "setik bench: a ~/waypoint in a frame 3 transforms from the base, resolved through TF (the input reader, off the control thread)\n";
+        out += &self.tf_goal.line();
         out
     }
 }
@@ -312,7 +319,63 @@ pub(crate) fn run(cfg: &Config, steps: usize) -> Result<Report> {
         scenarios,
         controller,
         controller_fast,
+        tf_goal: tf_goal(&cfg.model.base, steps),
     })
+}
+
+/// [`Report::tf_goal`]: base → map (static) → odom (stamped at 100 Hz over the last 10 s) →
+/// camera (static), a goal in `camera` stamped between two of odom's stamps (interpolated).
+fn tf_goal(base: &str, steps: usize) -> Scenario {
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+    use setik::ros::msg::{Point, Pose, Quaternion, Time};
+    let frames = setik::ros::tf::Resolver::new(base);
+    {
+        let mut b = frames.buffer().lock().unwrap();
+        let turn = |yaw: f64| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+        let at =
+            |x: f64, yaw: f64| Isometry3::from_parts(Translation3::new(x, 0.1, 0.2), turn(yaw));
+        b.set(base, "map", at(1.0, 0.3), None).unwrap();
+        for k in 0..1000 {
+            b.set(
+                "map",
+                "odom",
+                at(0.001 * k as f64, 0.0005 * k as f64),
+                Some(100.0 + 0.01 * k as f64),
+            )
+            .unwrap();
+        }
+        b.set("odom", "camera", at(0.05, -1.2), None).unwrap();
+    }
+    let pose = Pose {
+        position: Point {
+            x: 0.1,
+            y: 0.2,
+            z: 0.3,
+        },
+        orientation: Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        },
+    };
+    let mut ns = Vec::with_capacity(steps);
+    let before = crate::allocations();
+    for i in 0..steps {
+        let stamp = Time::from_secs_f64(100.005 + 0.01 * (i % 990) as f64);
+        let t0 = Instant::now();
+        let w = setik::ros::inputs::goal_pose_in(&frames, "camera", &stamp, &pose);
+        let dt = t0.elapsed();
+        std::hint::black_box(&w);
+        ns.push(dt.as_nanos() as u64);
+    }
+    Scenario {
+        name: "tf_goal",
+        ns,
+        allocations: crate::allocations() - before,
+        modes_tried: 0,
+        in_band: 0,
+    }
 }
 
 /// Where the controller scenarios send the tip.
