@@ -235,7 +235,9 @@ impl Buffer {
             target.trim_start_matches('/'),
             source.trim_start_matches('/'),
         );
-        let (t, s) = (self.known(target)?, self.known(source)?);
+        // The source first: it is the one a caller gave.
+        let s = self.known(source)?;
+        let t = self.known(target)?;
         let (up_s, up_t) = (self.path_up(s), self.path_up(t));
         let (root_s, root_t) = (*up_s.last().unwrap_or(&s), *up_t.last().unwrap_or(&t));
         if root_s != root_t {

@@ -493,6 +493,7 @@ fn fuzz_subscribed_messages() {
             },
         },
     };
+    let frames = setik::ros::tf::Resolver::new(base);
     fuzz(
         "twist_stamped",
         &[
@@ -503,7 +504,7 @@ fn fuzz_subscribed_messages() {
         &[],
         |b| {
             decode::<TwistStamped>(b)
-                .is_some_and(|m| setik::ros::inputs::twist_command(&m, base, tip).is_ok())
+                .is_some_and(|m| setik::ros::inputs::twist_command(&m, &frames, tip).is_ok())
         },
     );
     let index: std::collections::HashMap<String, usize> = model

@@ -223,23 +223,13 @@ pub fn pose_target_command(
 ///
 /// # Errors
 /// [`InputError`] naming the field and the value.
-pub fn twist_command(m: &TwistStamped, base: &str, tip: &str) -> Result<Input, InputError> {
-    let frame_id = m.header.frame_id.as_str();
-    let frame = match frame_id.trim_start_matches('/') {
-        "" => TwistFrame::Base,
-        f if f == base => TwistFrame::Base,
-        f if f == tip => TwistFrame::Tip,
-        _ => {
-            return Err(InputError::Frame {
-                frame_id: frame_id.to_string(),
-                allowed: format!(
-                    "neither the base link {base:?}, the tip (or tool) frame {tip:?} nor empty"
-                ),
-            })
-        }
-    };
+pub fn twist_command(
+    m: &TwistStamped,
+    frames: &super::tf::Resolver,
+    tip: &str,
+) -> Result<Input, InputError> {
     let (l, a) = (m.twist.linear, m.twist.angular);
-    let twist = [l.x, l.y, l.z, a.x, a.y, a.z];
+    let mut twist = [l.x, l.y, l.z, a.x, a.y, a.z];
     const NAMES: [&str; 6] = [
         "linear.x",
         "linear.y",
@@ -251,7 +241,24 @@ pub fn twist_command(m: &TwistStamped, base: &str, tip: &str) -> Result<Input, I
     if let Some((field, &value)) = NAMES.iter().zip(&twist).find(|(_, v)| !v.is_finite()) {
         return Err(InputError::NonFiniteTwist { field, value });
     }
-    Ok(Input::Twist { twist, frame })
+    let frame_id = m.header.frame_id.as_str();
+    if frame_id.trim_start_matches('/') == tip {
+        return Ok(Input::Twist {
+            twist,
+            frame: TwistFrame::Tip,
+        });
+    }
+    // Any other frame through TF, at the latest transform (as MoveIt Servo): its axes turned
+    // into the base's. The base and an empty frame need none.
+    if let Some(t) = frames.base_from(frame_id, &super::msg::Time::default())? {
+        let v = t.rotation * nalgebra::Vector3::new(l.x, l.y, l.z);
+        let w = t.rotation * nalgebra::Vector3::new(a.x, a.y, a.z);
+        twist = [v.x, v.y, v.z, w.x, w.y, w.z];
+    }
+    Ok(Input::Twist {
+        twist,
+        frame: TwistFrame::Base,
+    })
 }
 
 /// Validate a joint jog against the model's joints (`index`: name → model index): known,
@@ -359,7 +366,8 @@ mod tests {
 
     #[test]
     fn twists_are_refused_with_the_field_or_the_frame() {
-        let ok = twist_command(&twist("tip", 0.1), "base", "tip").unwrap();
+        let frames = super::super::tf::Resolver::new("base");
+        let ok = twist_command(&twist("tip", 0.1), &frames, "tip").unwrap();
         assert!(matches!(
             ok,
             Input::Twist {
@@ -368,13 +376,13 @@ mod tests {
             }
         ));
         assert!(matches!(
-            twist_command(&twist("", 0.1), "base", "tip").unwrap(),
+            twist_command(&twist("", 0.1), &frames, "tip").unwrap(),
             Input::Twist {
                 frame: TwistFrame::Base,
                 ..
             }
         ));
-        let e = twist_command(&twist("base", f64::NAN), "base", "tip").unwrap_err();
+        let e = twist_command(&twist("base", f64::NAN), &frames, "tip").unwrap_err();
         assert!(matches!(
             e,
             InputError::NonFiniteTwist {
@@ -384,10 +392,33 @@ mod tests {
         ));
         let e = e.to_string();
         assert!(e.contains("twist.linear.x is NaN"), "{e}");
-        let e = twist_command(&twist("world", 0.1), "base", "tip")
+        let e = twist_command(&twist("world", 0.1), &frames, "tip")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("\"world\"") && e.contains("\"tip\""), "{e}");
+        assert!(
+            e.contains("\"world\" is not known") && e.contains("\"base\""),
+            "{e}"
+        );
+        // A frame TF knows: the twist's axes turned into the base's (a camera turned 90° about
+        // z: its x is the base's y).
+        frames
+            .buffer()
+            .lock()
+            .unwrap()
+            .set(
+                "base",
+                "camera",
+                nalgebra::Isometry3::rotation(nalgebra::Vector3::z() * std::f64::consts::FRAC_PI_2),
+                None,
+            )
+            .unwrap();
+        let Input::Twist { twist: t, frame } =
+            twist_command(&twist("camera", 0.1), &frames, "tip").unwrap()
+        else {
+            panic!()
+        };
+        assert_eq!(frame, TwistFrame::Base);
+        assert!(t[0].abs() < 1e-12 && (t[1] - 0.1).abs() < 1e-12, "{t:?}");
     }
 
     #[test]

@@ -10,7 +10,8 @@
 //!   caps reach one radius beyond its ends (conservative, and a capsule's distance is exact
 //!   and cheap).
 //! - ADD/MODIFY put, DELETE removes, DELETEALL clears the live set (not the YAML obstacles).
-//! - `header.frame_id` is the chain's base link or empty.
+//! - `header.frame_id` is any frame the caller can place in the base (the node: through TF,
+//!   [`super::tf`]); empty is the base.
 //!
 //! A message is applied all or nothing: one bad marker refuses the whole array, with the
 //! marker and the reason on `~/events`, and the previous set stays.
@@ -150,14 +151,9 @@ pub struct MarkerError {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum BadMarker {
-    /// Not in the base frame.
-    #[error("frame_id {frame_id:?}; obstacles are given in the base frame {base:?} (or an empty frame_id)")]
-    Frame {
-        /// The header's frame_id.
-        frame_id: String,
-        /// The chain's base link.
-        base: String,
-    },
+    /// A frame that cannot be placed in the base.
+    #[error("{0}")]
+    Frame(String),
     /// An action other than ADD/MODIFY, DELETE, DELETEALL.
     #[error("action {0}; allowed are ADD/MODIFY (0), DELETE (2), DELETEALL (3)")]
     Action(i32),
@@ -203,11 +199,14 @@ pub enum BadMarker {
 ///
 /// # Errors
 /// [`MarkerError`], naming the marker (`ns/id`), its offending value and what is allowed.
-pub fn obstacle_updates(msg: &MarkerArray, base: &str) -> Result<Vec<Update>, MarkerError> {
+pub fn obstacle_updates(
+    msg: &MarkerArray,
+    place: impl Fn(&Header) -> Result<Option<Isometry3<f64>>, String>,
+) -> Result<Vec<Update>, MarkerError> {
     msg.markers
         .iter()
         .map(|m| {
-            update(m, base).map_err(|why| MarkerError {
+            update(m, &place).map_err(|why| MarkerError {
                 ns: m.ns.clone(),
                 id: m.id,
                 why,
@@ -216,13 +215,25 @@ pub fn obstacle_updates(msg: &MarkerArray, base: &str) -> Result<Vec<Update>, Ma
         .collect()
 }
 
-fn update(m: &Marker, base: &str) -> Result<Update, BadMarker> {
-    if !(m.header.frame_id.is_empty() || m.header.frame_id.trim_start_matches('/') == base) {
-        return Err(BadMarker::Frame {
-            frame_id: m.header.frame_id.clone(),
-            base: base.to_string(),
-        });
+/// `place` for markers given in the base frame only (or an empty frame_id).
+pub fn base_only(base: &str) -> impl Fn(&Header) -> Result<Option<Isometry3<f64>>, String> + '_ {
+    move |h: &Header| {
+        let f = h.frame_id.trim_start_matches('/');
+        if f.is_empty() || f == base {
+            Ok(None)
+        } else {
+            Err(format!(
+                "frame_id {:?}; obstacles are given in the base frame {base:?} (or an empty frame_id)",
+                h.frame_id
+            ))
+        }
     }
+}
+
+fn update(
+    m: &Marker,
+    place: &impl Fn(&Header) -> Result<Option<Isometry3<f64>>, String>,
+) -> Result<Update, BadMarker> {
     match m.action {
         DELETE => {
             return Ok(Update::Delete {
@@ -234,6 +245,7 @@ fn update(m: &Marker, base: &str) -> Result<Update, BadMarker> {
         ADD => {}
         other => return Err(BadMarker::Action(other)),
     }
+    let base_from_marker = place(&m.header).map_err(BadMarker::Frame)?;
     let p = &m.pose.position;
     let o = &m.pose.orientation;
     if !finite(&[p.x, p.y, p.z, o.x, o.y, o.z, o.w]) {
@@ -256,7 +268,15 @@ fn update(m: &Marker, base: &str) -> Result<Update, BadMarker> {
     } else {
         return Err(BadMarker::ZeroOrientation);
     };
-    let center = Vector3::new(p.x, p.y, p.z);
+    // In the base frame.
+    let (center, rotation) = match base_from_marker {
+        None => (Vector3::new(p.x, p.y, p.z), rotation),
+        Some(t) => (
+            t.transform_point(&nalgebra::Point3::new(p.x, p.y, p.z))
+                .coords,
+            t.rotation * rotation,
+        ),
+    };
     let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs());
     let obstacle = match m.marker_type {
         SPHERE => {
@@ -612,7 +632,8 @@ mod tests {
     }
 
     fn one(m: Marker) -> Result<Update, MarkerError> {
-        obstacle_updates(&MarkerArray { markers: vec![m] }, BASE).map(|mut v| v.remove(0))
+        obstacle_updates(&MarkerArray { markers: vec![m] }, base_only(BASE))
+            .map(|mut v| v.remove(0))
     }
 
     fn put(m: Marker) -> Obstacle {
@@ -712,7 +733,7 @@ mod tests {
             &MarkerArray {
                 markers: vec![good, bad]
             },
-            BASE
+            base_only(BASE)
         )
         .is_err());
     }

@@ -198,9 +198,9 @@ async fn run_with(
     spawn_live_obstacles(
         subscriptions.obstacles,
         &cfg,
+        &frames,
         live,
-        obstacles_tx,
-        out_tx.clone(),
+        (obstacles_tx, out_tx.clone()),
     );
     let sim_clock = subscriptions.clock.map(spawn_sim_clock);
 
@@ -476,7 +476,6 @@ fn spawn_input_readers(
             let _ = out_tx.try_send(Out::Text(text));
         }
     };
-    let base = cfg.model.base.clone();
     {
         let frames = frames.clone();
         inputs::spawn_reader(
@@ -544,13 +543,14 @@ fn spawn_input_readers(
         );
     }
     let tip = cfg.model.tip.clone();
+    let frames = frames.clone();
     inputs::spawn_reader(
         subs.twist,
         "~/delta_twist_cmds",
         "servo_rejected",
         input_tx.clone(),
         refuse(),
-        move |m: &TwistStamped| inputs::twist_command(m, &base, &tip),
+        move |m: &TwistStamped| inputs::twist_command(m, &frames, &tip),
     );
     let index = index.clone();
     inputs::spawn_reader(
@@ -609,11 +609,11 @@ fn spawn_trigger_services(
 fn spawn_live_obstacles(
     sub: Subscription<MarkerArray>,
     cfg: &Config,
+    frames: &super::tf::Resolver,
     live: LiveObstacles,
-    obstacles_tx: mpsc::Sender<Box<ObstacleSet>>,
-    out_tx: SyncSender<Out>,
+    (obstacles_tx, out_tx): (mpsc::Sender<Box<ObstacleSet>>, SyncSender<Out>),
 ) {
-    let base = cfg.model.base.clone();
+    let frames = frames.clone();
     let max = cfg.collision.max_obstacles;
     let uses_live = cfg.hierarchy.takes_live_obstacles();
     tokio::spawn(async move {
@@ -630,7 +630,17 @@ fn spawn_live_obstacles(
                 refuse("no obstacle_distance task with live obstacles in the hierarchy".into());
                 continue;
             }
-            let applied = super::markers::obstacle_updates(&m, &base)
+            for marker in &m.markers {
+                frames
+                    .settle(&marker.header.frame_id, &marker.header.stamp)
+                    .await;
+            }
+            let place = |h: &super::msg::Header| {
+                frames
+                    .base_from(&h.frame_id, &h.stamp)
+                    .map_err(|e| e.to_string())
+            };
+            let applied = super::markers::obstacle_updates(&m, place)
                 .map_err(|e| e.to_string())
                 .and_then(|u| table.apply(u).map_err(|e| e.to_string()));
             match applied {

@@ -96,6 +96,19 @@ impl Resolver {
     }
 }
 
+impl Resolver {
+    /// Wait up to [`WAIT_FOR_TRANSFORM`] while `frame_id` at `stamp` is later than the newest
+    /// transform (for readers that resolve inside a synchronous step afterwards).
+    pub async fn settle(&self, frame_id: &str, stamp: &Time) {
+        let waited = std::time::Instant::now();
+        while self.base_from(frame_id, stamp).is_err_and(|e| e.may_come())
+            && waited.elapsed() < WAIT_FOR_TRANSFORM
+        {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    }
+}
+
 /// Subscribe `/tf` and `/tf_static` (tf2's QoS: reliable; `/tf_static` transient local, so
 /// that a late node gets every static transform) and keep `resolver`'s buffer up to date on
 /// tokio. A transform the buffer refuses is logged, once a second at most.

@@ -35,6 +35,7 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from tf2_msgs.msg import TFMessage  # noqa: E402 - built by tests/interfaces/build.sh
 from geometry_msgs.msg import TransformStamped  # noqa: E402
@@ -763,7 +764,9 @@ def test_a_waypoint_in_a_frame_from_tf_static_is_reached_where_tf_puts_it():
     no wheel, so a TFMessage publisher plays it): 0.3 m out, 0.6 m up, turned 90 deg about z. A
     waypoint given in the camera frame is reached where TF places it in the base frame (within
     the 2 mm arrival tolerance); an unknown frame is refused naming the frames known, and a
-    stamp later than every transform is refused after the wait, as tf2 will not extrapolate."""
+    stamp later than every transform is refused after the wait, as tf2 will not extrapolate.
+    An obstacle marker in the camera frame is drawn where TF puts it, and a twist along the
+    camera's x moves the tip along the base's y."""
     import math
     d = DOMAINS.next()
     loop = setik(d, "loopback")
@@ -827,6 +830,49 @@ def test_a_waypoint_in_a_frame_from_tf_static_is_reached_where_tf_puts_it():
             rej = wait(lambda: [e.data for e in events[n:] if e.data.startswith("goal_rejected")], 5, "goal_rejected")
             print(f"    {rej[0][:160]}")
             assert "does not extrapolate" in rej[0], rej
+
+            # An obstacle in the camera frame: drawn on ~/markers where TF puts it.
+            drawn = c.collect(MarkerArray, "/ik_controller/markers")
+            obstacles = c.node.create_publisher(MarkerArray, "/ik_controller/obstacles", 10)
+            wait_matched(obstacles, "the node's ~/obstacles subscription")
+            ball = Marker()
+            ball.header.frame_id = "camera"
+            ball.ns, ball.id, ball.type, ball.action = "seen", 1, Marker.SPHERE, Marker.ADD
+            ball.pose.position.x, ball.pose.position.y, ball.pose.position.z = 0.4, -0.1, 0.2
+            ball.pose.orientation.w = 1.0
+            ball.scale.x = ball.scale.y = ball.scale.z = 0.1
+            n = len(events)
+            obstacles.publish(MarkerArray(markers=[ball]))
+            got = wait(lambda: [e.data for e in events[n:] if e.data.startswith("obstacles_")], 5, "obstacles_updated")
+            assert got[0] == "obstacles_updated count=1", got
+            # camera (x, y, z) is base (0.3 - y, x, 0.6 + z).
+            want_ball = (0.3 + 0.1, 0.4, 0.8)
+
+            def ball_drawn():
+                return [m for a in drawn[-3:] for m in a.markers if m.ns == "setik/live_obstacles"]
+            shown = wait(ball_drawn, 5, "the live obstacle on ~/markers")
+            off = distance(position(shown[-1]), want_ball)
+            print(f"    obstacle in the camera frame drawn {off * 1000:.3f} mm from where TF puts it")
+            assert off < 1e-6, (position(shown[-1]), want_ball)
+
+            # A twist in the camera frame: its x is the base's y.
+            twist = c.node.create_publisher(TwistStamped, "/ik_controller/delta_twist_cmds", 10)
+            wait_matched(twist, "the node's ~/delta_twist_cmds subscription")
+            p0 = position(ee[-1])
+            m = TwistStamped()
+            m.header.frame_id = "camera"
+            m.twist.linear.x = 0.04
+            t0 = time.time()
+            k = 0
+            while time.time() < t0 + 1.0:
+                twist.publish(m)
+                k += 1
+                time.sleep(max(0.0, t0 + k * 0.01 - time.time()))
+            time.sleep(1.0)
+            p1 = position(ee[-1])
+            moved = [b - a for a, b in zip(p0, p1)]
+            print(f"    twist along the camera's x: the tip moved {[round(v * 1000, 1) for v in moved]} mm in the base")
+            assert moved[1] > 0.02 and abs(moved[0]) < 0.005 and abs(moved[2]) < 0.005, moved
     finally:
         assert node.stop() == 0
         assert loop.stop() == 0
