@@ -269,6 +269,17 @@ impl Buffer {
         Ok(common_from_target.inverse() * common_from_source)
     }
 
+    /// The frames `frame` hangs from, nearest first (empty for an unknown frame or a root).
+    pub fn ancestors(&self, frame: &str) -> Vec<&str> {
+        let Some(&f) = self.index.get(frame.trim_start_matches('/')) else {
+            return Vec::new();
+        };
+        self.path_up(f)[1..]
+            .iter()
+            .map(|&i| self.frames[i].name.as_str())
+            .collect()
+    }
+
     fn known(&self, name: &str) -> Result<usize, FrameError> {
         self.index
             .get(name)
@@ -388,6 +399,8 @@ mod tests {
         // The inverse lookup is the inverse.
         let back = b.lookup("camera", "base", 100.0).unwrap();
         assert!(close(&back, &got.inverse()));
+        assert_eq!(b.ancestors("camera"), ["mount", "map"]);
+        assert!(b.ancestors("map").is_empty() && b.ancestors("nowhere").is_empty());
         // A frame in itself is the identity.
         assert!(close(
             &b.lookup("camera", "camera", 0.0).unwrap(),

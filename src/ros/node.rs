@@ -186,7 +186,7 @@ async fn run_with(
     let latest = Arc::new(Mutex::new(Latest::none()));
     let index = joint_index(&cfg);
     spawn_joint_states(subscriptions.joint_states, latest.clone(), index.clone());
-    let frames = super::tf::Resolver::new(&cfg.model.base);
+    let frames = super::tf::Resolver::new(&cfg.model.base).with_arm(&cfg.model, latest.clone());
     super::tf::spawn_listener(&mut node, &frames, log.clone())?;
     spawn_input_readers(
         subscriptions.inputs,

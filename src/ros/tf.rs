@@ -14,17 +14,29 @@ use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternio
 use ros2_client::{MessageTypeName, Node, QosProfile};
 
 use super::msg::{TfMessage, Time};
+use super::protocol::{Latest, MAX_JOINTS};
 use super::{topic_name, Logger, RosError};
 use crate::frames::{Buffer, FrameError};
+use crate::model::Model;
 
 /// How long a goal stamped after the newest transform waits for it before it is refused.
 pub const WAIT_FOR_TRANSFORM: Duration = Duration::from_millis(100);
 
-/// Resolves a frame to the chain's base frame through the TF buffer.
+/// Resolves a frame to the chain's base frame: the arm's own links (and tool) from its
+/// kinematics at the latest joint state, everything else through the TF buffer, and a frame
+/// TF hangs from one of the arm's links (a wrist camera) through both.
 #[derive(Debug, Clone)]
 pub struct Resolver {
     base: String,
     tf: Arc<Mutex<Buffer>>,
+    arm: Option<Arc<Arm>>,
+}
+
+/// The arm whose links the resolver places itself.
+#[derive(Debug)]
+struct Arm {
+    model: Model,
+    latest: Arc<Mutex<Latest>>,
 }
 
 /// A frame that cannot be resolved to the base (the text after `reason=`).
@@ -53,7 +65,19 @@ impl Resolver {
         Self {
             base: base.to_string(),
             tf: Arc::new(Mutex::new(Buffer::default())),
+            arm: None,
         }
+    }
+
+    /// Place the links of `model`'s chain (and its tool) from its kinematics at the joint
+    /// state in `latest`, not from `/tf`: robot_state_publisher's transforms of them come
+    /// later, and from a state setik may not have used.
+    pub(super) fn with_arm(mut self, model: &Model, latest: Arc<Mutex<Latest>>) -> Self {
+        self.arm = Some(Arc::new(Arm {
+            model: model.clone(),
+            latest,
+        }));
+        self
     }
 
     /// The base link.
@@ -92,7 +116,53 @@ impl Resolver {
                 known: Vec::new(),
             })
         })?;
-        tf.lookup(&self.base, frame, t).map(Some).map_err(error)
+        let Some(arm) = &self.arm else {
+            return tf.lookup(&self.base, frame, t).map(Some).map_err(error);
+        };
+        // The frame itself or its nearest TF ancestor on the arm.
+        let on_arm = std::iter::once(frame)
+            .chain(tf.ancestors(frame))
+            .find(|f| arm.model.chain_link(f).is_ok());
+        let Some(link) = on_arm else {
+            return tf.lookup(&self.base, frame, t).map(Some).map_err(error);
+        };
+        let link_from_frame = if link == frame {
+            Isometry3::identity()
+        } else {
+            tf.lookup(link, frame, t).map_err(error)?
+        };
+        let base_from_link = arm.place(link).map_err(error)?;
+        Ok(Some(base_from_link * link_from_frame))
+    }
+}
+
+impl Arm {
+    /// The chain link `link` in the base at the latest joint state.
+    fn place(&self, link: &str) -> Result<Isometry3<f64>, FrameError> {
+        let n = self.model.dof();
+        let q = self
+            .latest
+            .lock()
+            .map(|l| l.q)
+            .unwrap_or([f64::NAN; MAX_JOINTS]);
+        if q[..n].iter().any(|v| !v.is_finite()) {
+            return Err(FrameError::Refused {
+                child: link.to_string(),
+                parent: self.model.base.clone(),
+                reason: "no joint state received yet: the arm's links are placed from it".into(),
+            });
+        }
+        let l = self
+            .model
+            .chain_link(link)
+            .map_err(|e| FrameError::Refused {
+                child: link.to_string(),
+                parent: self.model.base.clone(),
+                reason: e.to_string(),
+            })?;
+        let mut data = self.model.data();
+        crate::model::forward_kinematics(&self.model, &mut data, &q[..n]);
+        Ok(data.frames[l.frame] * l.frame_from_link)
     }
 }
 
@@ -183,4 +253,75 @@ fn insert(tf: &Mutex<Buffer>, m: &TfMessage, stamped: bool) -> Option<FrameError
         }
     }
     first
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HOME: [f64; 7] = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88];
+
+    fn arm(q: Option<&[f64]>) -> (Resolver, Model) {
+        let cfg = crate::config::load_default().unwrap();
+        let mut latest = Latest::none();
+        if let Some(q) = q {
+            latest.q[..q.len()].copy_from_slice(q);
+        }
+        let r = Resolver::new(&cfg.model.base).with_arm(&cfg.model, Arc::new(Mutex::new(latest)));
+        (r, cfg.model)
+    }
+
+    fn close(a: &Isometry3<f64>, b: &Isometry3<f64>) -> bool {
+        (a.to_homogeneous() - b.to_homogeneous()).amax() < 1e-12
+    }
+
+    /// The arm's links come from its kinematics at the latest state (not from /tf), and a
+    /// frame TF hangs from one of them (a wrist camera) through both.
+    #[test]
+    fn arm_links_and_frames_on_them_are_placed_from_the_kinematics() {
+        let (r, model) = arm(Some(&HOME));
+        let mut data = model.data();
+        crate::model::forward_kinematics(&model, &mut data, &HOME);
+        let link7 = model.chain_link("j2s7s300_link_7").unwrap();
+        let base_from_link7 = data.frames[link7.frame] * link7.frame_from_link;
+        let zero = Time::default();
+        let got = r.base_from("j2s7s300_link_7", &zero).unwrap().unwrap();
+        assert!(close(&got, &base_from_link7), "{got}");
+        // The tip (end effector) too.
+        let tip = r
+            .base_from("j2s7s300_end_effector", &zero)
+            .unwrap()
+            .unwrap();
+        assert!(close(&tip, &data.tip));
+        // A stale /tf of link 7 (robot_state_publisher at another state) does not win.
+        let cam = Isometry3::translation(0.0, 0.05, -0.1);
+        {
+            let mut b = r.buffer().lock().unwrap();
+            b.set(
+                "j2s7s300_link_base",
+                "j2s7s300_link_7",
+                Isometry3::identity(),
+                None,
+            )
+            .unwrap();
+            b.set("j2s7s300_link_7", "wrist_camera", cam, None).unwrap();
+        }
+        let got = r.base_from("j2s7s300_link_7", &zero).unwrap().unwrap();
+        assert!(close(&got, &base_from_link7));
+        let got = r.base_from("wrist_camera", &zero).unwrap().unwrap();
+        assert!(close(&got, &(base_from_link7 * cam)), "{got}");
+    }
+
+    #[test]
+    fn arm_links_wait_for_a_joint_state() {
+        let (r, _) = arm(None);
+        let e = r
+            .base_from("j2s7s300_link_4", &Time::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("j2s7s300_link_4") && e.contains("no joint state received yet"),
+            "{e}"
+        );
+    }
 }
