@@ -1442,7 +1442,7 @@ def test_bad_servo_commands_are_refused_with_the_reason_and_the_path_goes_on():
         bad = [
             (twist, twist_msg((float("nan"), 0.0, 0.0)), "twist.linear.x is NaN"),
             (twist, twist_msg((0.0, 0.0, float("inf"))), "twist.linear.z is inf"),
-            (twist, twist_msg((0.01, 0.0, 0.0), frame="world"), 'frame_id "world" is neither the base link'),
+            (twist, twist_msg((0.01, 0.0, 0.0), frame="world"), 'frame_id "world" cannot be placed in the base link'),
             (jog, M.JointJog(joint_names=["j2s7s300_joint_9"], velocities=[0.1]), 'unknown joint "j2s7s300_joint_9"'),
             (jog, M.JointJog(joint_names=JOINTS[:2], velocities=[0.1]), "2 joint_names and 1 velocities"),
         ]
