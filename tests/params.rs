@@ -322,9 +322,12 @@ fn hierarchy_switches_to_a_file_of_the_same_chain_only() {
         Value::DoubleArray(vec![3.0; 3])
     );
 
-    // A broken file: refused with the file's own error (path and what is wrong).
+    // A broken file: refused with the file's own error (path and what is wrong). The test's
+    // own directory is listed as node.hierarchy_dirs would list it.
     let dir = std::env::temp_dir().join(format!("setik_params_test_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
+    let mut cfg = cfg;
+    cfg.node.hierarchy_dirs.push(dir.clone());
     let broken = dir.join("broken.yaml");
     let text = std::fs::read_to_string(&case1)
         .unwrap()
@@ -443,4 +446,86 @@ fn real_time_settings_are_start_parameters() {
     assert!(d.read_only);
     assert_eq!(d.kind, Kind::Integer);
     assert!(matches!(d.range, Some(Range::Integer(0, 99))));
+}
+
+/// No file-read oracle: while the node runs, `hierarchy` reads only inside the start
+/// configuration's directory and its `node.hierarchy_dirs`, and the URDF a file names likewise;
+/// a file outside is refused before it is opened, with nothing of it in the answer. At start
+/// the operator's choice is free.
+#[test]
+fn a_run_time_hierarchy_reads_only_inside_the_allowed_directories() {
+    let dir = std::env::temp_dir().join(format!("setik_allowed_test_{}", std::process::id()));
+    let extra = dir.join("extra");
+    std::fs::create_dir_all(&extra).unwrap();
+    let urdf = common::repo().join("urdf/j2s7s300.urdf");
+    let default = std::fs::read_to_string(common::repo().join("config/jaco2_default.yaml"))
+        .unwrap()
+        .replace("../urdf/j2s7s300.urdf", &urdf.display().to_string());
+    let start = dir.join("start.yaml");
+    std::fs::write(
+        &start,
+        default.replace("\nnode:\n", "\nnode:\n  hierarchy_dirs: [extra]\n"),
+    )
+    .unwrap();
+    let cfg = setik::config::load_path(&start).unwrap();
+    // The start file's directory, its URDF's, and the listed one (relative to the file).
+    assert_eq!(
+        cfg.node.hierarchy_dirs,
+        [dir.clone(), common::repo().join("urdf"), dir.join("extra")]
+    );
+    // Inside: beside the start file, in a listed directory, and by bare name.
+    std::fs::write(extra.join("other.yaml"), &default).unwrap();
+    assert!(set(
+        &cfg,
+        "hierarchy",
+        Value::String(extra.join("other.yaml").display().to_string())
+    )
+    .is_ok());
+    assert!(set(&cfg, "hierarchy", Value::String("other.yaml".into())).is_ok());
+    // Outside: refused naming the allowed directories, never quoting the file.
+    for secret in ["/etc/passwd", "/proc/self/environ"] {
+        let e = set(&cfg, "hierarchy", Value::String(secret.into()))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("outside the directories") && e.contains(&dir.display().to_string()),
+            "{e}"
+        );
+        assert!(!e.contains("root:") && !e.contains("PATH="), "{e}");
+    }
+    let up = format!("{}/../../etc/passwd", extra.display());
+    assert!(set(&cfg, "hierarchy", Value::String(up)).is_err());
+    // A file inside whose robot.urdf leads outside: refused before the URDF is read.
+    std::fs::write(
+        extra.join("sneaky.yaml"),
+        default.replace(&urdf.display().to_string(), "/etc/passwd"),
+    )
+    .unwrap();
+    let e = set(&cfg, "hierarchy", Value::String("sneaky.yaml".into()))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("\"/etc/passwd\" is outside"), "{e}");
+    // hierarchy_dirs itself cannot be widened by a switch: the running ones stay.
+    std::fs::write(
+        extra.join("wider.yaml"),
+        default.replace("\nnode:\n", "\nnode:\n  hierarchy_dirs: [/etc]\n"),
+    )
+    .unwrap();
+    let next = set(&cfg, "hierarchy", Value::String("wider.yaml".into())).unwrap();
+    assert_eq!(next.node.hierarchy_dirs, cfg.node.hierarchy_dirs);
+    // At start, what the operator gives is exempt.
+    assert!(cfg
+        .with_parameters(
+            &[(
+                "hierarchy".into(),
+                Value::String(
+                    common::repo()
+                        .join("config/case1_joint_limits_opt.yaml")
+                        .display()
+                        .to_string()
+                )
+            )],
+            Phase::Start
+        )
+        .is_ok());
 }

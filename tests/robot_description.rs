@@ -74,7 +74,23 @@ fn a_topic_configuration_loads_from_the_received_urdf_and_names_the_topic() {
         .unwrap();
     assert_eq!(next.timing.rate_hz, 50.0);
     assert_eq!(next.model.joints, cfg.model.joints);
-    // ... while a configuration from a file cannot switch to it (no URDF was received).
+    // ... while a configuration from a file cannot switch to it (no URDF was received), its
+    // directory allowed or not.
+    let outside = file
+        .with_parameters(
+            &[(
+                "hierarchy".to_string(),
+                Value::String(other.display().to_string()),
+            )],
+            Phase::Running,
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(outside.contains("outside the directories"), "{outside}");
+    let mut file = file;
+    file.node
+        .hierarchy_dirs
+        .push(other.parent().unwrap().to_path_buf());
     let e = file
         .with_parameters(
             &[(

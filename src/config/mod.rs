@@ -8,6 +8,7 @@
 //!
 //! The reference of every key is `config/README.md`.
 
+pub mod allowed;
 pub mod collision;
 pub mod error;
 mod fields;
@@ -223,6 +224,10 @@ pub struct NodeConfig {
     pub cpu_affinity: Vec<usize>,
     /// Lock the node's memory (mlockall) at start, so the loop never waits on a page fault.
     pub lock_memory: bool,
+    /// The directories a `hierarchy` set while the node runs may read a configuration from
+    /// ([`allowed`]): the start configuration's own, then its `node.hierarchy_dirs`. Kept from
+    /// the start configuration at every run-time switch.
+    pub hierarchy_dirs: Vec<PathBuf>,
 }
 
 /// What the optimization levels do while nothing drives the arm (`idle_null_space`). Driving
@@ -352,6 +357,17 @@ pub fn urdf_topic(path: &Path) -> Result<Option<String>, Error> {
     Ok(raw.robot.urdf_topic)
 }
 
+/// The URDF file a configuration file names (`robot.urdf`, relative to it), if it names one.
+///
+/// # Errors
+/// As [`urdf_topic`].
+pub(crate) fn urdf_file(path: &Path) -> Result<Option<PathBuf>, Error> {
+    let text = read(path)?;
+    let raw: schema::RawConfig = tasks::parse(&text, &path.display().to_string())?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    Ok(raw.robot.urdf.map(|u| dir.join(u)))
+}
+
 /// Load a configuration from YAML text; the URDF path is relative to `dir`.
 ///
 /// # Errors
@@ -391,6 +407,10 @@ pub(crate) fn parse_yaml<T: for<'de> serde::Deserialize<'de>>(
 
 fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error> {
     let raw: schema::RawConfig = tasks::parse(text, source)?;
+    let dir = match urdf {
+        UrdfSource::RelativeTo(d, _) => Some(d),
+        UrdfSource::Text(_) => None,
+    };
     let in_file = |e: ConfigError| Error::Config(e.in_file(source));
     let r = &raw.robot;
     let (urdf, urdf_path) = urdf_of(r, urdf).map_err(in_file)?;
@@ -411,7 +431,26 @@ fn load(text: &str, source: &str, urdf: UrdfSource<'_>) -> Result<Config, Error>
         Urdf::Text(_, t) if raw.robot.urdf_topic.is_some() => Some(std::sync::Arc::from(t)),
         _ => None,
     };
-    from_raw(raw, (urdf_model, urdf_text), source, urdf_path).map_err(in_file)
+    let mut cfg = from_raw(raw, (urdf_model, urdf_text), source, urdf_path).map_err(in_file)?;
+    // The start configuration's directory and its URDF's; for the embedded default the
+    // package's config/ and urdf/ ([`allowed`]).
+    let (own, listed_from) = match dir {
+        Some(d) => {
+            let urdf_dir = cfg.urdf_path.as_ref().and_then(|p| p.parent());
+            let own = std::iter::once(d)
+                .chain(urdf_dir)
+                .map(Path::to_path_buf)
+                .collect();
+            (own, d.to_path_buf())
+        }
+        None => (allowed::default_dirs(), PathBuf::from(".")),
+    };
+    let listed = std::mem::take(&mut cfg.node.hierarchy_dirs);
+    cfg.node.hierarchy_dirs = own
+        .into_iter()
+        .chain(listed.into_iter().map(|d| listed_from.join(d)))
+        .collect();
+    Ok(cfg)
 }
 
 /// A configuration's URDF, resolved: a file, or text with the name its errors give it.

@@ -235,6 +235,9 @@ pub enum Refusal {
         /// The field named.
         field: String,
     },
+    /// A file outside the directories a run-time switch may read.
+    #[error(transparent)]
+    Outside(#[from] super::allowed::Outside),
     /// A read-only parameter set while the node runs.
     #[error("is read-only while the node runs: set it at start (--ros-args -p)")]
     ReadOnly,
@@ -910,8 +913,22 @@ impl Config {
                     },
                 ));
             };
+            // While running, only inside the allowed directories, checked before the file is
+            // opened; and the URDF it names likewise, before that is ([`super::allowed`]).
+            let path = match phase {
+                Phase::Start => PathBuf::from(path),
+                Phase::Running => {
+                    let dirs = &self.node.hierarchy_dirs;
+                    let path = super::allowed::resolve(path, dirs)
+                        .map_err(|e| refuse(name, value, e.into()))?;
+                    if let Ok(Some(urdf)) = super::urdf_file(&path) {
+                        super::allowed::resolve(&urdf.to_string_lossy(), dirs)
+                            .map_err(|e| refuse(name, value, e.into()))?;
+                    }
+                    path
+                }
+            };
             // A file that takes its URDF from the topic uses the one received there.
-            let path = PathBuf::from(path);
             let next = match self.origin.urdf_text.as_deref() {
                 Some(urdf) => super::load_path_with_urdf(&path, urdf),
                 None => super::load_path(&path),

@@ -66,6 +66,8 @@ pub(crate) struct RawNode {
     pub(crate) cpu_affinity: Option<Vec<i64>>,
     /// Lock the node's memory (mlockall) so the loop never waits on a page fault.
     pub(crate) lock_memory: Option<bool>,
+    /// More directories a `hierarchy` set at run time may read from (relative to this file).
+    pub(crate) hierarchy_dirs: Option<Vec<String>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

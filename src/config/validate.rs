@@ -265,7 +265,15 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
         thread_priority,
         cpu_affinity,
         lock_memory: n.lock_memory.unwrap_or(false),
+        hierarchy_dirs: listed_dirs(n),
     })
+}
+
+/// `node.hierarchy_dirs` as written; the loader, which knows where the file is, makes them
+/// absolute and puts the configuration's own directories first ([`super::allowed`]).
+fn listed_dirs(n: &super::schema::RawNode) -> Vec<std::path::PathBuf> {
+    let dirs = n.hierarchy_dirs.iter().flatten();
+    dirs.map(std::path::PathBuf::from).collect()
 }
 
 /// `node.max_joint_acceleration`: one finite value > 0 per joint of the chain, or one for all.

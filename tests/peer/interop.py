@@ -725,8 +725,14 @@ def test_hierarchy_switch_under_motion_without_a_jump():
     broken = os.path.join("/tmp", f"setik_broken_{d}.yaml")
     with open(broken, "w") as f:
         f.write(text.replace("role: equality", "role: mandatory"))
+    # A run-time switch reads only inside the start configuration's directory and its
+    # node.hierarchy_dirs: start from a copy of the default beside the files above, listing the
+    # checkout's config/ to switch back to.
+    start = os.path.join("/tmp", f"setik_start_{d}.yaml")
+    with open(start, "w") as f:
+        f.write(setik_common.with_node_keys(text, f"  hierarchy_dirs: [{os.path.join(ROOT, 'config')}]\n"))
     loop = Setik(d, "loopback")
-    node = Setik(d, "run", default)
+    node = Setik(d, "run", start)
     try:
         peer = Peer(d)
         ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)

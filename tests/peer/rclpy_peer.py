@@ -236,6 +236,11 @@ def test_parameters_through_async_parameter_client():
     other = os.path.join("/tmp", f"setik_rclpy_other_{d}.yaml")
     with open(other, "w") as f:
         f.write(text.replace("twin_gain: 0.5", "twin_gain: 1.0"))
+    # A run-time switch reads only beside the start configuration (or in its
+    # node.hierarchy_dirs): start from a copy of the default in the same directory.
+    default = os.path.join("/tmp", f"setik_rclpy_start_{d}.yaml")
+    with open(default, "w") as f:
+        f.write(text)
     node = setik(d, "run", default, "--ros-args", "--log-level", "info")
     try:
         with Client(d) as c:
@@ -292,6 +297,12 @@ def test_parameters_through_async_parameter_client():
                 wait(lambda: any(e.data == "hierarchy_switched" for e in events), 10, "hierarchy_switched on ~/events")
                 got = future_result(p.get_parameters(["hierarchy", "tasks.joint_limits.twin_gain"]), 10, "get").values
                 assert got[0].string_value == other and got[1].double_value == 1.0, got
+                # No file-read oracle: a file outside the allowed directories is refused before
+                # it is opened, and nothing of it is in the answer.
+                for secret in ("/etc/passwd", "/proc/self/environ", os.path.join(os.path.dirname(other), "..", "etc", "passwd")):
+                    (r,) = future_result(p.set_parameters([Parameter("hierarchy", value=secret)]), 10, "oracle").results
+                    assert not r.successful and "outside the directories" in r.reason, r.reason
+                    assert "root:x" not in r.reason and "PATH=" not in r.reason, r.reason
                 # /rosout: the accepted and the refused changes, from the node.
                 wait(lambda: any(m.level == Log.INFO and "parameters set: damping" in m.msg for m in rosout), 5,
                      "the info record of the damping change on /rosout")
