@@ -61,46 +61,24 @@ fn a_topic_configuration_loads_from_the_received_urdf_and_names_the_topic() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("URDF /robot_description"), "{e}");
+    let switch = |c: &setik::config::Config| {
+        let to = Value::String(other.display().to_string());
+        c.with_parameters(&[("hierarchy".to_string(), to)], Phase::Running)
+    };
     // A switch at run time to another file that takes the URDF from the topic uses the one
     // received: the chain is the same, the solver's rate the new file's.
-    let next = cfg
-        .with_parameters(
-            &[(
-                "hierarchy".to_string(),
-                Value::String(other.display().to_string()),
-            )],
-            Phase::Running,
-        )
-        .unwrap();
+    let next = switch(&cfg).unwrap();
     assert_eq!(next.timing.rate_hz, 50.0);
     assert_eq!(next.model.joints, cfg.model.joints);
     // ... while a configuration from a file cannot switch to it (no URDF was received), its
     // directory allowed or not.
-    let outside = file
-        .with_parameters(
-            &[(
-                "hierarchy".to_string(),
-                Value::String(other.display().to_string()),
-            )],
-            Phase::Running,
-        )
-        .unwrap_err()
-        .to_string();
+    let outside = switch(&file).unwrap_err().to_string();
     assert!(outside.contains("outside the directories"), "{outside}");
     let mut file = file;
     file.node
         .hierarchy_dirs
         .push(other.parent().unwrap().to_path_buf());
-    let e = file
-        .with_parameters(
-            &[(
-                "hierarchy".to_string(),
-                Value::String(other.display().to_string()),
-            )],
-            Phase::Running,
-        )
-        .unwrap_err()
-        .to_string();
+    let e = switch(&file).unwrap_err().to_string();
     assert!(e.contains("robot.urdf_topic"), "{e}");
 }
 

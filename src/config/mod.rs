@@ -352,9 +352,14 @@ pub fn load_path_with_urdf(path: &Path, urdf: &str) -> Result<Config, Error> {
 /// # Errors
 /// As [`load_path`], for what parsing finds.
 pub fn urdf_topic(path: &Path) -> Result<Option<String>, Error> {
+    Ok(raw_robot(path)?.urdf_topic)
+}
+
+/// The `robot:` section of a configuration file, parsed but not validated.
+fn raw_robot(path: &Path) -> Result<schema::RawRobot, Error> {
     let text = read(path)?;
     let raw: schema::RawConfig = tasks::parse(&text, &path.display().to_string())?;
-    Ok(raw.robot.urdf_topic)
+    Ok(raw.robot)
 }
 
 /// The URDF file a configuration file names (`robot.urdf`, relative to it), if it names one.
@@ -362,10 +367,8 @@ pub fn urdf_topic(path: &Path) -> Result<Option<String>, Error> {
 /// # Errors
 /// As [`urdf_topic`].
 pub(crate) fn urdf_file(path: &Path) -> Result<Option<PathBuf>, Error> {
-    let text = read(path)?;
-    let raw: schema::RawConfig = tasks::parse(&text, &path.display().to_string())?;
     let dir = path.parent().unwrap_or(Path::new("."));
-    Ok(raw.robot.urdf.map(|u| dir.join(u)))
+    Ok(raw_robot(path)?.urdf.map(|u| dir.join(u)))
 }
 
 /// Load a configuration from YAML text; the URDF path is relative to `dir`.
