@@ -14,6 +14,11 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
+pub mod timed;
+
+use timed::Cubic;
+pub use timed::{Excess, TimedOptions, TimedPoint, Tolerance};
+
 /// One waypoint.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Waypoint {
@@ -87,16 +92,28 @@ impl Scaling {
     }
 }
 
-/// One straight segment, then a hold.
+/// How a segment goes from its start to its end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Shape {
+    /// A waypoint's: a straight line and one rotation axis along a trapezoidal s(t), at rest
+    /// at both ends.
+    Straight {
+        /// Unit rotation axis of `to.rotation * from.rotation⁻¹` (base frame) times its angle.
+        rotation: Vector3<f64>,
+        scaling: Scaling,
+    },
+    /// A timed point's: passed through ([`timed`]).
+    Cubic(Cubic),
+}
+
+/// One segment, then a hold.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Segment {
     /// Absolute start time [s].
     t0: f64,
     from: Isometry3<f64>,
     to: Isometry3<f64>,
-    /// Unit rotation axis of `to.rotation * from.rotation⁻¹` (base frame) times its angle.
-    rotation: Vector3<f64>,
-    scaling: Scaling,
+    shape: Shape,
     /// Hold at `to` after arrival [s].
     hold_s: f64,
     /// The waypoint gave an orientation (else only its position is a goal).
@@ -104,8 +121,34 @@ struct Segment {
 }
 
 impl Segment {
+    fn duration(&self) -> f64 {
+        match &self.shape {
+            Shape::Straight { scaling, .. } => scaling.duration,
+            Shape::Cubic(c) => c.duration,
+        }
+    }
+
     fn end(&self) -> f64 {
-        self.t0 + self.scaling.duration + self.hold_s
+        self.t0 + self.duration() + self.hold_s
+    }
+
+    /// Pose and twist at absolute time `t`.
+    fn at(&self, t: f64) -> (Isometry3<f64>, [f64; 6]) {
+        match &self.shape {
+            Shape::Straight { rotation, scaling } => {
+                let (s, sdot) = scaling.at(t - self.t0);
+                let dp = self.to.translation.vector - self.from.translation.vector;
+                let p = self.from.translation.vector + dp * s;
+                let r = UnitQuaternion::from_scaled_axis(rotation * s) * self.from.rotation;
+                let v = dp * sdot;
+                let w = rotation * sdot;
+                (
+                    Isometry3::from_parts(Translation3::from(p), r),
+                    [v.x, v.y, v.z, w.x, w.y, w.z],
+                )
+            }
+            Shape::Cubic(c) => c.at(&self.from, t - self.t0),
+        }
     }
 }
 
@@ -257,11 +300,7 @@ impl Trajectory {
         let rotation_to = w.orientation.unwrap_or(from.rotation);
         let to = Isometry3::from_parts(Translation3::from(w.position), rotation_to);
         let d = (to.translation.vector - from.translation.vector).norm();
-        let mut rel = to.rotation * from.rotation.inverse();
-        if rel.w < 0.0 {
-            rel = UnitQuaternion::new_unchecked(-rel.into_inner());
-        }
-        let rotation = rel.scaled_axis();
+        let rotation = timed::rotation_between(&from.rotation, &to.rotation);
         let theta = rotation.norm();
         let l = &self.limits;
         let ratio = |limit: f64, amount: f64| {
@@ -282,8 +321,10 @@ impl Trajectory {
             t0,
             from,
             to,
-            rotation,
-            scaling: Scaling::new(v, a),
+            shape: Shape::Straight {
+                rotation,
+                scaling: Scaling::new(v, a),
+            },
             hold_s: w.hold_s,
             oriented: w.orientation.is_some(),
         });
@@ -303,7 +344,7 @@ impl Trajectory {
         let k = index.checked_sub(self.first_index)?;
         let seg = self.segments.get(k)?;
         Some(Arrival {
-            time: seg.t0 + seg.scaling.duration,
+            time: seg.t0 + seg.duration(),
             pose: seg.to,
             oriented: seg.oriented,
             last: k + 1 == self.segments.len(),
@@ -358,19 +399,71 @@ impl Trajectory {
         }
         let k = self.cursor;
         let seg = &self.segments[k];
-        let (s, sdot) = seg.scaling.at(t - seg.t0);
-        let dp = seg.to.translation.vector - seg.from.translation.vector;
-        let p = seg.from.translation.vector + dp * s;
-        let r = UnitQuaternion::from_scaled_axis(seg.rotation * s) * seg.from.rotation;
-        let v = dp * sdot;
-        let w = seg.rotation * sdot;
+        let (pose, twist) = seg.at(t);
         let last = k + 1 == self.segments.len();
         Sample {
-            pose: Isometry3::from_parts(Translation3::from(p), r),
-            twist: [v.x, v.y, v.z, w.x, w.y, w.z],
+            pose,
+            twist,
             waypoint: Some(self.first_index + k),
-            done: last && t >= seg.t0 + seg.scaling.duration,
+            done: last && t >= seg.t0 + seg.duration(),
         }
+    }
+
+    /// Append the timed points after `from` (the path's current end, which the caller has
+    /// made the reference's pose with [`Trajectory::replace`]), the first segment starting at
+    /// `t0`: cubic segments through them ([`timed`]), only the last stopped at. At most the
+    /// capacity given at construction is kept without reallocating.
+    pub fn push_timed(&mut self, points: &[TimedPoint], t0: f64) {
+        let from = self.final_pose();
+        let mut start = from;
+        let mut prev_t = 0.0;
+        for (i, p) in points.iter().enumerate() {
+            let v0 = timed::knot_velocity(&from, points, i);
+            let v1 = timed::knot_velocity(&from, points, i + 1);
+            self.segments.push(Segment {
+                t0: t0 + prev_t,
+                from: start,
+                to: p.pose,
+                shape: Shape::Cubic(Cubic::new(&start, &p.pose, &v0, &v1, p.time_s - prev_t)),
+                hold_s: 0.0,
+                oriented: true,
+            });
+            start = p.pose;
+            prev_t = p.time_s;
+        }
+    }
+
+    /// Check the timed segment `k` of the current path (counted from [`Trajectory::first_index`])
+    /// against the speed and acceleration bounds. A straight segment is timed by the bounds
+    /// and always passes. Allocation-free.
+    ///
+    /// # Errors
+    /// The first bound it asks more than.
+    pub fn check_segment(&self, k: usize) -> Result<(), Excess> {
+        match self.segments.get(k) {
+            Some(Segment {
+                from,
+                shape: Shape::Cubic(c),
+                ..
+            }) => c.check(from, &self.limits, k),
+            _ => Ok(()),
+        }
+    }
+
+    /// A timed trajectory from `start` through `points` at t = 0, checked segment by segment
+    /// against `limits` (off the control thread: it allocates).
+    ///
+    /// # Errors
+    /// The first segment that asks more than a bound.
+    pub fn timed(
+        start: Isometry3<f64>,
+        limits: Limits,
+        points: &[TimedPoint],
+    ) -> Result<Self, Excess> {
+        let mut t = Self::new(start, limits, points.len());
+        t.push_timed(points, 0.0);
+        (0..t.len()).try_for_each(|k| t.check_segment(k))?;
+        Ok(t)
     }
 }
 

@@ -555,3 +555,60 @@ fn servo_commands_and_their_ticks_do_not_allocate() {
     );
     assert_eq!(n, 0, "{n} allocations in 400 ticks of servoing");
 }
+
+/// A timed trajectory (the action's goal) taken by the controller, its ticks through the
+/// points, a path tolerance on each tick, and a second goal replacing it: nothing allocates on
+/// the control thread (the points come allocated, and go back to be freed elsewhere).
+#[test]
+fn timed_trajectories_and_their_ticks_do_not_allocate() {
+    use setik::trajectory::{TimedOptions, TimedPoint, Tolerance};
+    let cfg = setik::config::load_default().unwrap();
+    let (mut c, mut q, mut cmd) = common::started_controller(&cfg);
+    let tip = c.output().tip;
+    let points: Vec<TimedPoint> = (1..=200)
+        .map(|k| TimedPoint {
+            time_s: k as f64 * 0.5,
+            pose: nalgebra::Isometry3::from_parts(
+                (tip.translation.vector + nalgebra::Vector3::new(0.0, 0.005 * k as f64, 0.0))
+                    .into(),
+                tip.rotation,
+            ),
+            twist: None,
+        })
+        .collect();
+    let options = TimedOptions {
+        frame: nalgebra::UnitQuaternion::identity(),
+        path: Some(Tolerance([0.05; 6])),
+        goal: Some(Tolerance([0.0, 0.003, 0.0, 0.0, 0.0, 0.0])),
+        time_tolerance_s: Some(2.0),
+    };
+    // The second goal goes on from where the first is at its 4th point (t = 2 s).
+    let later: Vec<TimedPoint> = points
+        .iter()
+        .map(|p| TimedPoint {
+            pose: nalgebra::Isometry3::from_parts(
+                (p.pose.translation.vector + nalgebra::Vector3::new(0.0, 0.02, 0.0)).into(),
+                p.pose.rotation,
+            ),
+            ..*p
+        })
+        .collect();
+    let (n, started) = allocations_during(|| {
+        let mut started = 0;
+        for k in 1..400 {
+            let t = k as f64 * 0.01;
+            for (qi, v) in q.iter_mut().zip(&cmd) {
+                *qi += v * 0.01;
+            }
+            let _ = c.measurement(&q, t);
+            if k == 1 || k == 200 {
+                let r = c.trajectory(k, if k == 1 { &points } else { &later }, 0.0, options);
+                started += usize::from(r.is_ok());
+            }
+            c.tick(t, &mut cmd);
+        }
+        started
+    });
+    assert_eq!(started, 2);
+    assert_eq!(n, 0, "{n} allocations in 400 ticks of timed trajectories");
+}

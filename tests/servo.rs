@@ -184,7 +184,7 @@ fn a_twist_takes_over_from_a_path_and_a_goal_from_a_twist() {
     arm.go([0.0, 0.1, 0.0]);
     arm.run(0.5);
     arm.twist_for([0.0, 0.0, 0.03, 0.0, 0.0, 0.0], TwistFrame::Base, 0.5);
-    assert!(arm.has(|e| matches!(e, Event::PathDropped { index: 0 })));
+    assert!(arm.has(|e| matches!(e, Event::PathDropped { index: 0, .. })));
     assert!(!arm.c.has_path());
     // A goal takes over from servoing, from where the reference is.
     let here = arm.tip().translation.vector;

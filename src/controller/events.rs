@@ -63,10 +63,37 @@ pub enum Event {
         /// The timeout [s].
         timeout_s: f64,
     },
-    /// A servo command or a pose target took over from a running path, which is dropped.
+    /// Another command took over from a running path, which is dropped.
     PathDropped {
         /// The waypoint that was being approached.
         index: usize,
+        /// What took over.
+        by: Takeover,
+    },
+    /// A timed trajectory ([`crate::controller::Controller::trajectory`]) started: its
+    /// points are queued, and the events of the path from here on are its own.
+    TrajectoryStarted {
+        /// The caller's id of it.
+        id: u64,
+    },
+    /// A timed trajectory was not started.
+    TrajectoryRefused {
+        /// The caller's id of it.
+        id: u64,
+        /// Why.
+        error: TrajectoryError,
+    },
+    /// A timed trajectory's tracking left its path tolerance on one axis: the path is dropped
+    /// and the reference comes to rest.
+    PathToleranceViolated {
+        /// The point being approached (its last).
+        index: usize,
+        /// The axis ([`crate::trajectory::Tolerance::AXES`]).
+        axis: usize,
+        /// |error| on it [m or rad].
+        error: f64,
+        /// Its tolerance.
+        tolerance: f64,
     },
     /// Paused: the reference decelerates to rest and holds; the queue is kept.
     Paused,
@@ -113,9 +140,22 @@ impl Event {
             Event::ServoStopped { timeout_s } => format!(
                 "servo_stopped reason=no command for incoming_command_timeout={timeout_s}s; decelerating to rest"
             ),
-            Event::PathDropped { index } => {
-                format!("path_dropped index={index} reason=a servo command took over")
+            Event::PathDropped { index, by } => {
+                format!("path_dropped index={index} reason={} took over", by.text())
             }
+            Event::TrajectoryStarted { id } => format!("trajectory_started id={id}"),
+            Event::TrajectoryRefused { id, error } => {
+                format!("trajectory_refused id={id} reason={error}")
+            }
+            Event::PathToleranceViolated {
+                index,
+                axis,
+                error,
+                tolerance,
+            } => format!(
+                "path_tolerance_violated index={index} axis={} error={error:.6} tolerance={tolerance}",
+                crate::trajectory::Tolerance::AXES[*axis % 6]
+            ),
             Event::Paused => "paused".to_string(),
             Event::Resumed => "resumed".to_string(),
             Event::Cancelled { dropped } => format!("cancelled dropped={dropped}"),
@@ -174,6 +214,43 @@ impl Drive {
             Drive::PoseTarget => "pose_target",
         }
     }
+}
+
+/// What took over from a running path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Takeover {
+    /// A servo command: a twist, a jog or a pose target.
+    Servo(Drive),
+    /// A waypoint (`~/waypoint`), which a timed trajectory is not appended to.
+    Waypoint,
+    /// A new path (`~/path`).
+    Path,
+    /// A new timed trajectory (a new action goal).
+    Trajectory,
+}
+
+impl Takeover {
+    /// As the sentence's subject: "a servo command", "a new goal", ….
+    pub fn text(self) -> &'static str {
+        match self {
+            Takeover::Servo(_) => "a servo command",
+            Takeover::Waypoint => "a ~/waypoint",
+            Takeover::Path => "a ~/path",
+            Takeover::Trajectory => "a new goal",
+        }
+    }
+}
+
+/// A timed trajectory not started.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum TrajectoryError {
+    /// Before the first state.
+    #[error("no joint state received yet: the start pose is unknown")]
+    NotStarted,
+    /// Its first segment, from where the reference was when it started, asks more than a
+    /// bound.
+    #[error("from where the reference was when the goal started, {0}")]
+    Excess(#[from] crate::trajectory::Excess),
 }
 
 /// A goal refused (the reason is for `~/events`).

@@ -3,11 +3,14 @@
 
 use nalgebra::Isometry3;
 
+use super::events::Takeover;
 use super::Event;
-use crate::trajectory::{GoalOptions, Limits, OnGoalFailure, Trajectory, Waypoint};
+use crate::trajectory::{
+    Excess, GoalOptions, Limits, OnGoalFailure, TimedOptions, TimedPoint, Trajectory, Waypoint,
+};
 
 /// Waypoints one trajectory holds at once (allocated at start, never per tick).
-const QUEUE: usize = 1024;
+pub const QUEUE: usize = 1024;
 
 /// The path the operational level follows while [`super::Drive::Path`] drives it.
 #[derive(Debug)]
@@ -28,6 +31,8 @@ pub(super) struct GoalTracker {
     sum_sq: f64,
     max_err: f64,
     samples: usize,
+    /// The running path is a timed trajectory: its tolerances.
+    timed: Option<TimedOptions>,
 }
 
 impl GoalTracker {
@@ -43,7 +48,51 @@ impl GoalTracker {
             sum_sq: 0.0,
             max_err: 0.0,
             samples: 0,
+            timed: None,
         }
+    }
+
+    /// The waypoint being approached (as the events count them).
+    pub(super) fn approached(&self) -> usize {
+        self.goal.index
+    }
+
+    /// A timed trajectory is running (queued, not yet done or dropped).
+    pub(super) fn timed(&self) -> bool {
+        self.active && self.timed.is_some()
+    }
+
+    /// Replace the path with the timed `points` from the current desired pose, starting
+    /// `delay_s` from now on the path clock; only the last point is approached. Its first
+    /// segment is checked against the limits from where the reference is (the rest were
+    /// checked off the control thread from the pose reported then, and do not depend on it).
+    ///
+    /// # Errors
+    /// The first segment's [`Excess`]: nothing is queued, the reference holds.
+    pub(super) fn queue_timed(
+        &mut self,
+        points: &[TimedPoint],
+        delay_s: f64,
+        options: TimedOptions,
+    ) -> Result<(), Excess> {
+        let here = self.traj.sample(self.time).pose;
+        self.traj.replace(here);
+        self.traj.push_timed(points, self.time + delay_s.max(0.0));
+        if let Err(e) = self.traj.check_segment(0) {
+            self.traj.replace(here);
+            self.goal = Approach::at(self.traj.next_index());
+            self.active = false;
+            self.timed = None;
+            return Err(e);
+        }
+        self.goal = Approach::at(self.traj.next_index().saturating_sub(1));
+        self.done_pending = false;
+        self.sum_sq = 0.0;
+        self.max_err = 0.0;
+        self.samples = 0;
+        self.active = !points.is_empty();
+        self.timed = Some(options);
+        Ok(())
     }
 
     /// Start at the tip: the target is where the arm is (no jump at start). Nothing is queued
@@ -128,6 +177,8 @@ impl GoalTracker {
 
     /// Append `waypoints` to the queue, or replace it from the current desired pose.
     pub(super) fn queue(&mut self, waypoints: &[Waypoint], replace: bool) {
+        // A timed trajectory is not appended to: it is replaced.
+        let replace = replace || self.timed.take().is_some();
         if !self.active || replace {
             // The approach starts at the first waypoint added now.
             self.done_pending = false;
@@ -161,6 +212,7 @@ impl GoalTracker {
     pub(super) fn drop_path(
         &mut self,
         tip: &Isometry3<f64>,
+        by: Takeover,
     ) -> (Isometry3<f64>, [f64; 6], Option<Event>) {
         let s = self.traj.sample(self.time);
         let twist = s.twist.map(|v| v * self.warp);
@@ -169,12 +221,14 @@ impl GoalTracker {
         } else {
             self.active.then_some(Event::PathDropped {
                 index: self.goal.index,
+                by,
             })
         };
         self.traj.replace(s.pose);
         self.goal = Approach::at(self.traj.next_index());
         self.active = false;
         self.done_pending = false;
+        self.timed = None;
         (s.pose, twist, event)
     }
 
@@ -194,6 +248,7 @@ impl GoalTracker {
     pub(super) fn path_done(&mut self, tip: &Isometry3<f64>) -> Event {
         self.done_pending = false;
         self.active = false;
+        self.timed = None;
         Event::PathDone {
             rms_error_m: (self.sum_sq / self.samples.max(1) as f64).sqrt(),
             max_error_m: self.max_err,
@@ -202,14 +257,33 @@ impl GoalTracker {
         }
     }
 
-    /// Count this tick's tracking error |p_d − p| in the path's figures.
-    pub(super) fn record(&mut self, desired: &Isometry3<f64>, tip: &Isometry3<f64>) {
-        if self.active {
-            let err = (desired.translation.vector - tip.translation.vector).norm();
-            self.sum_sq += err * err;
-            self.max_err = self.max_err.max(err);
-            self.samples += 1;
+    /// Count this tick's tracking error |p_d − p| in the path's figures; for a timed
+    /// trajectory with a path tolerance, [`Event::PathToleranceViolated`] when an axis of the
+    /// error leaves it (the caller then drops the path).
+    pub(super) fn record(
+        &mut self,
+        desired: &Isometry3<f64>,
+        tip: &Isometry3<f64>,
+    ) -> Option<Event> {
+        if !self.active {
+            return None;
         }
+        let err = (desired.translation.vector - tip.translation.vector).norm();
+        self.sum_sq += err * err;
+        self.max_err = self.max_err.max(err);
+        self.samples += 1;
+        let timed = self.timed.as_ref()?;
+        let path = timed.path.as_ref()?;
+        // 0 on an axis: not checked (the node has no default path tolerance, as
+        // ros2_controllers' trajectory controller).
+        let (axis, error, tolerance) =
+            path.worst(&timed.frame, desired, tip, &[f64::INFINITY; 6])?;
+        Some(Event::PathToleranceViolated {
+            index: self.goal.index,
+            axis,
+            error,
+            tolerance,
+        })
     }
 
     /// Goal outcomes at this tick, `dt` after the last: reached, blocked (`blocking` names the
@@ -231,7 +305,17 @@ impl GoalTracker {
         } else {
             0.0
         };
-        if error_m <= options.position_tolerance && angle <= options.orientation_tolerance {
+        let timed = self.timed.filter(|_| a.last);
+        let reached = match timed.as_ref().and_then(|t| t.goal.as_ref().map(|g| (t, g))) {
+            // Per axis in the trajectory's frame; an axis given 0 takes the node's tolerance.
+            Some((t, g)) => {
+                let (p, o) = (options.position_tolerance, options.orientation_tolerance);
+                g.worst(&t.frame, &a.pose, tip, &[p, p, p, o, o, o])
+                    .is_none()
+            }
+            None => error_m <= options.position_tolerance && angle <= options.orientation_tolerance,
+        };
+        if reached {
             let index = self.goal.index;
             self.goal = Approach::at(index + 1);
             self.done_pending = a.last;
@@ -256,12 +340,25 @@ impl GoalTracker {
                 level,
                 error_m,
             },
-            None if g.held_s >= options.time_tolerance => Event::GoalTimeout { index, error_m },
+            None if g.held_s
+                >= timed
+                    .and_then(|t| t.time_tolerance_s)
+                    .unwrap_or(options.time_tolerance) =>
+            {
+                Event::GoalTimeout { index, error_m }
+            }
             None => return None,
         };
         g.failed = true;
         g.blocked_by = blocked_by;
-        match options.on_failure {
+        // A timed trajectory's goal ends there (its action reports the failure): the path is
+        // cleared and the arm holds, as ros2_controllers' trajectory controller holds.
+        let on_failure = if timed.is_some() {
+            OnGoalFailure::Clear
+        } else {
+            options.on_failure
+        };
+        match on_failure {
             OnGoalFailure::Hold => {}
             OnGoalFailure::Skip => {
                 self.goal = Approach::at(index + 1);
@@ -273,6 +370,7 @@ impl GoalTracker {
                 self.traj.replace(*tip);
                 self.goal = Approach::at(self.traj.next_index());
                 self.active = false;
+                self.timed = None;
             }
         }
         Some(event)

@@ -63,7 +63,8 @@ mod watchdog;
 
 use nalgebra::Isometry3;
 
-pub use events::{Drive, Event, GoalError, Hold, ServoError, Status};
+pub use events::{Drive, Event, GoalError, Hold, ServoError, Status, Takeover, TrajectoryError};
+pub use goals::QUEUE as MAX_TRAJECTORY_POINTS;
 pub use limits::{BrakingLatch, BrakingPass, CommandLimits, Limited};
 pub use prepared::{ControllerOptions, Prepared, JOG_LEVEL};
 
@@ -403,7 +404,25 @@ impl Controller {
         if !self.started {
             return Err(GoalError::NotStarted);
         }
-        // A goal takes over from servoing, from where the reference is.
+        self.onto_path();
+        if self.goals.timed() {
+            // A waypoint is not appended to a timed trajectory: it ends it.
+            let by = if replace {
+                Takeover::Path
+            } else {
+                Takeover::Waypoint
+            };
+            self.pending.push(Event::PathDropped {
+                index: self.goals.approached(),
+                by,
+            });
+        }
+        self.goals.queue(waypoints, replace);
+        Ok(())
+    }
+
+    /// A goal takes over from servoing, from where the reference is.
+    fn onto_path(&mut self) {
         if self.drive != Drive::Path {
             let here = match self.drive {
                 Drive::Twist | Drive::PoseTarget => self.servo.twist.pose,
@@ -413,7 +432,45 @@ impl Controller {
             self.servo.release();
             self.goals.take_over(here);
         }
-        self.goals.queue(waypoints, replace);
+    }
+
+    /// A timed trajectory (the FollowCartesianTrajectory action's goal `id`): it replaces the
+    /// path from the current desired pose, starting `delay_s` from now, through `points`
+    /// (base frame, times from its start) without stopping at them, and waits only for the
+    /// last, within `options`' tolerances ([`crate::trajectory::timed`]). A running path is
+    /// dropped ([`Event::PathDropped`]), then [`Event::TrajectoryStarted`]. The caller checked
+    /// every segment against the limits from the pose reported then; the first is checked
+    /// again here, from where the reference is. Allocation-free for up to
+    /// [`goals::QUEUE`] points.
+    ///
+    /// # Errors
+    /// Before the first state, or a first segment beyond the limits; a running path is then
+    /// dropped all the same and the reference holds.
+    pub fn trajectory(
+        &mut self,
+        id: u64,
+        points: &[crate::trajectory::TimedPoint],
+        delay_s: f64,
+        options: crate::trajectory::TimedOptions,
+    ) -> Result<(), TrajectoryError> {
+        self.note(&[], |_| Input::Trajectory {
+            id,
+            points: points.to_vec(),
+            delay_s,
+            options,
+        });
+        if !self.started {
+            return Err(TrajectoryError::NotStarted);
+        }
+        self.onto_path();
+        if self.goals.active() {
+            self.pending.push(Event::PathDropped {
+                index: self.goals.approached(),
+                by: Takeover::Trajectory,
+            });
+        }
+        self.goals.queue_timed(points, delay_s, options)?;
+        self.pending.push(Event::TrajectoryStarted { id });
         Ok(())
     }
 
@@ -530,7 +587,9 @@ impl Controller {
         match self.drive {
             Drive::Twist | Drive::PoseTarget => {}
             Drive::Path => {
-                let (pose, v, event) = self.goals.drop_path(&self.active.out.tip);
+                let (pose, v, event) = self
+                    .goals
+                    .drop_path(&self.active.out.tip, Takeover::Servo(drive));
                 self.servo.twist = TwistReference::new(pose, v);
                 dropped = event;
             }
@@ -579,7 +638,10 @@ impl Controller {
         let mut dropped = None;
         if self.drive != Drive::Jog {
             if self.drive == Drive::Path {
-                dropped = self.goals.drop_path(&self.active.out.tip).2;
+                dropped = self
+                    .goals
+                    .drop_path(&self.active.out.tip, Takeover::Servo(Drive::Jog))
+                    .2;
             }
             // From the command the arm has now: the jog reference does not step it.
             self.servo.jog.start(self.watchdog.q(), &self.last_cmd);
@@ -625,11 +687,7 @@ impl Controller {
             self.pending.push(done);
         }
         match self.drive {
-            Drive::Path => {
-                let (pose, v, _) = self.goals.drop_path(&tip);
-                self.servo.twist = TwistReference::new(pose, v);
-                self.set_drive(Drive::Twist);
-            }
+            Drive::Path => self.stop_path(),
             Drive::Twist | Drive::PoseTarget => self.servo.twist.stop(),
             Drive::Jog => self.servo.jog.stop(),
         }
@@ -642,6 +700,18 @@ impl Controller {
         self.servo.timed_out = false;
         self.pending.push(Event::Cancelled { dropped });
         dropped
+    }
+
+    /// Drop the path and bring the reference to rest from where it is, within the
+    /// acceleration limits (a cancel without its event).
+    fn stop_path(&mut self) {
+        let tip = self.active.out.tip;
+        let (pose, v, _) = self.goals.drop_path(&tip, Takeover::Path);
+        self.servo.twist = TwistReference::new(pose, v);
+        self.set_drive(Drive::Twist);
+        self.servo.twist.stop();
+        self.servo.driving = false;
+        self.servo.timed_out = false;
     }
 
     /// The pause ramp of the path clock: the time from full rate to rest [s], twice the longer
@@ -762,7 +832,17 @@ impl Controller {
         match desired {
             Some(desired) if self.drive == Drive::Path => {
                 let tip = self.active.out.tip;
-                self.goals.record(&desired, &tip);
+                // A path tolerance left wins over the goal's outcome at the same tick.
+                if let Some(violated) = self.goals.record(&desired, &tip) {
+                    self.stop_path();
+                    return match event {
+                        Some(e) => {
+                            self.pending.push(violated);
+                            Some(e)
+                        }
+                        None => Some(violated),
+                    };
+                }
                 event.or_else(|| self.outcomes(dt))
             }
             _ => event,

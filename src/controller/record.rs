@@ -43,6 +43,17 @@ pub enum Input {
         /// Replace the queue.
         replace: bool,
     },
+    /// [`Controller::trajectory`].
+    Trajectory {
+        /// Its id.
+        id: u64,
+        /// Its points.
+        points: Vec<crate::trajectory::TimedPoint>,
+        /// Its start's delay [s].
+        delay_s: f64,
+        /// Its tolerances.
+        options: crate::trajectory::TimedOptions,
+    },
     /// [`Controller::twist`].
     Twist {
         /// [v; ω].
@@ -233,6 +244,14 @@ impl Recording {
                 }
                 Input::Goal { waypoints, replace } => {
                     let _ = c.goal(waypoints, *replace);
+                }
+                Input::Trajectory {
+                    id,
+                    points,
+                    delay_s,
+                    options,
+                } => {
+                    let _ = c.trajectory(*id, points, *delay_s, *options);
                 }
                 Input::Twist { twist, frame, t } => {
                     let _ = c.twist(*twist, *frame, *t);
