@@ -269,6 +269,22 @@ impl ControlLoop {
                 }
                 return;
             }
+            Input::Trajectory {
+                id,
+                points,
+                delay_s,
+                options,
+            } => {
+                if let Err(error) = c.trajectory(id, &points, delay_s, options) {
+                    self.send(Out::Event(crate::controller::Event::TrajectoryRefused {
+                        id,
+                        error,
+                    }));
+                }
+                // Freed on the publisher thread, not here.
+                self.send(Out::RetiredPoints(points));
+                return;
+            }
             Input::Twist { twist, frame } => c.twist(twist, frame, t),
             Input::PoseTarget { target } => c.pose_target(target, t),
             Input::Jog { velocities } => c.jog(&velocities[..self.n], t),

@@ -27,6 +27,17 @@ pub enum Input {
         /// `~/path`: replace the queue.
         replace: bool,
     },
+    /// A timed trajectory (the action's goal `id`): replaces the path.
+    Trajectory {
+        /// The action's id for it.
+        id: u64,
+        /// Checked points, base frame.
+        points: Vec<crate::trajectory::TimedPoint>,
+        /// From now to its start [s].
+        delay_s: f64,
+        /// Its tolerances.
+        options: crate::trajectory::TimedOptions,
+    },
     /// A twist `[v; ω]` in its frame.
     Twist {
         /// `[v; ω]` [m/s, rad/s].
@@ -218,6 +229,16 @@ pub fn pose_target_command(
     })
 }
 
+/// A twist's fields, in `[v; ω]` order, as errors name them.
+pub(super) const TWIST_FIELDS: [&str; 6] = [
+    "linear.x",
+    "linear.y",
+    "linear.z",
+    "angular.x",
+    "angular.y",
+    "angular.z",
+];
+
 /// Validate a twist: its frame (the base link, the tip or tool frame, or empty for the base) and finite
 /// entries.
 ///
@@ -230,15 +251,11 @@ pub fn twist_command(
 ) -> Result<Input, InputError> {
     let (l, a) = (m.twist.linear, m.twist.angular);
     let mut twist = [l.x, l.y, l.z, a.x, a.y, a.z];
-    const NAMES: [&str; 6] = [
-        "linear.x",
-        "linear.y",
-        "linear.z",
-        "angular.x",
-        "angular.y",
-        "angular.z",
-    ];
-    if let Some((field, &value)) = NAMES.iter().zip(&twist).find(|(_, v)| !v.is_finite()) {
+    if let Some((field, &value)) = TWIST_FIELDS
+        .iter()
+        .zip(&twist)
+        .find(|(_, v)| !v.is_finite())
+    {
         return Err(InputError::NonFiniteTwist { field, value });
     }
     let frame_id = m.header.frame_id.as_str();

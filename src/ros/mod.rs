@@ -21,7 +21,9 @@
 //! builds the RustDDS participant itself; its parameter services answer one request format,
 //! so [`params`] replaces them.
 
+pub mod action;
 pub mod args;
+pub mod cartesian;
 mod control;
 pub mod fault;
 pub mod inputs;

@@ -174,7 +174,6 @@ async fn run_with(
     let mut publishers = Publishers::new(&mut node, &cfg, log.clone())?;
     publishers.params = Some(params.clone());
     let live = publishers.live.clone();
-    let publisher = publishers.spawn(out_rx)?;
     if stop_on_panic {
         // A writer of its own for the zero command, so that it does not depend on the
         // publisher thread being alive.
@@ -182,12 +181,35 @@ async fn run_with(
         super::panic_stop::install(move || stop.publish_stop(), log.clone())?;
     }
 
-    spawn_parameter_services(&mut node, params, out_tx.clone(), switch_tx, log.clone())?;
+    spawn_parameter_services(
+        &mut node,
+        params.clone(),
+        out_tx.clone(),
+        switch_tx,
+        log.clone(),
+    )?;
     let latest = Arc::new(Mutex::new(Latest::none()));
     let index = joint_index(&cfg);
     spawn_joint_states(subscriptions.joint_states, latest.clone(), index.clone());
     let frames = super::tf::Resolver::new(&cfg.model.base).with_arm(&cfg.model, latest.clone());
     super::tf::spawn_listener(&mut node, &frames, log.clone())?;
+    let sim_clock = subscriptions.clock.map(spawn_sim_clock);
+    // The action hears the controller's events on the publisher thread: made before it.
+    let sink = super::action::GoalSink {
+        frames: frames.clone(),
+        joints: index.clone(),
+        params,
+        inputs: input_tx.clone(),
+        sim_clock: sim_clock.clone(),
+    };
+    publishers.action = Some(super::action::ActionServer::spawn(
+        &mut node,
+        &context.domain_participant(),
+        &cfg,
+        sink,
+        log.clone(),
+    )?);
+    let publisher = publishers.spawn(out_rx)?;
     spawn_input_readers(
         subscriptions.inputs,
         &cfg,
@@ -202,7 +224,6 @@ async fn run_with(
         live,
         (obstacles_tx, out_tx.clone()),
     );
-    let sim_clock = subscriptions.clock.map(spawn_sim_clock);
 
     let controller = match record {
         None => Controller::new(&cfg),

@@ -77,6 +77,8 @@ pub(super) enum Out {
     },
     /// A live obstacle set the controller no longer uses: dropped here.
     RetiredObstacles(#[allow(dead_code)] Box<ObstacleSet>),
+    /// A timed trajectory's points, taken by the controller: dropped here.
+    RetiredPoints(#[allow(dead_code)] Vec<crate::trajectory::TimedPoint>),
     /// A hierarchy the controller no longer uses: dropped here, not on the control thread.
     Retired(#[allow(dead_code)] Box<Prepared>),
     /// The command became zero, or stopped being zero (logged on the publisher thread).

@@ -40,6 +40,9 @@ pub(super) struct Publishers {
     pub(super) thread_priority: u8,
     /// The parameter services' state, to roll back after an aborted switch (none in the floor).
     pub(super) params: Option<Arc<Params>>,
+    /// The FollowCartesianTrajectory action, told the events and the status (none in the
+    /// floor).
+    pub(super) action: Option<Arc<super::action::ActionServer>>,
 }
 
 impl Publishers {
@@ -81,6 +84,7 @@ impl Publishers {
             levels: level_lists(cfg),
             thread_priority: cfg.node.thread_priority,
             params: None,
+            action: None,
         })
     }
 
@@ -150,8 +154,16 @@ impl Publishers {
                             }
                         }
                         Out::Final(l) => report_stats(&l, &to_publish, &state_to_command),
-                        Out::Status(s) => self.status(&s),
+                        Out::Status(s) => {
+                            if let Some(a) = &self.action {
+                                a.status(&s);
+                            }
+                            self.status(&s);
+                        }
                         Out::Event(e) => {
+                            if let Some(a) = &self.action {
+                                a.event(&e, &self.levels.names);
+                            }
                             let text = e.text(&self.levels.names);
                             match e {
                                 Event::SwitchDone => {
@@ -186,7 +198,7 @@ impl Publishers {
                             }
                         }
                         Out::Aborted(g) => self.roll_back(g),
-                        Out::Retired(_) | Out::RetiredObstacles(_) => {}
+                        Out::Retired(_) | Out::RetiredObstacles(_) | Out::RetiredPoints(_) => {}
                         Out::ObstaclesRefused { given, slots } => {
                             let t = format!("obstacles_refused reason={given} obstacles, the running hierarchy has {slots} slots (collision.max_obstacles); the previous obstacle set is kept");
                             self.log.warn(&t);

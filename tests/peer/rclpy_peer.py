@@ -890,5 +890,6 @@ def test_a_waypoint_in_a_frame_from_tf_static_is_reached_where_tf_puts_it():
 
 
 if __name__ == "__main__":
+    from rclpy_action import *  # noqa: F401,F403 - the action server's tests (tests/peer/rclpy_action.py)
     print(f"rclpy on {rclpy.utilities.get_rmw_implementation_identifier()}", flush=True)
     sys.exit(run_tests(globals()))
