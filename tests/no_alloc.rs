@@ -581,6 +581,16 @@ fn timed_trajectories_and_their_ticks_do_not_allocate() {
         path: Some(Tolerance([0.05; 6])),
         goal: Some(Tolerance([0.0, 0.003, 0.0, 0.0, 0.0, 0.0])),
         time_tolerance_s: Some(2.0),
+        posture: Some([
+            0.1,
+            f64::NAN,
+            0.2,
+            f64::NAN,
+            f64::NAN,
+            f64::NAN,
+            f64::NAN,
+            f64::NAN,
+        ]),
     };
     // The second goal goes on from where the first is at its 4th point (t = 2 s).
     let later: Vec<TimedPoint> = points

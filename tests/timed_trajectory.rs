@@ -39,6 +39,7 @@ fn options() -> TimedOptions {
         path: None,
         goal: None,
         time_tolerance_s: None,
+        posture: None,
     }
 }
 
@@ -353,4 +354,68 @@ fn a_delayed_start_waits_and_a_recording_replays() {
     assert!((3.0..3.6).contains(&done_at), "done at {done_at} s");
     let rec = c.take_recording().unwrap();
     rec.replay().unwrap().unwrap();
+}
+
+/// A posture pulls the joints it names towards its values in the null space of the tasks above
+/// while the trajectory runs: joint 3 (continuous) goes most of the way to 0.4 rad from Home
+/// with the tip kept on its path; without a posture the same goal leaves it near Home; and the
+/// posture ends with the trajectory (the twins are back on).
+#[test]
+fn a_posture_moves_the_named_joint_in_the_null_space() {
+    let cfg = cfg();
+    let run = |posture: Option<[f64; 8]>| {
+        let mut arm = Arm::new(&cfg);
+        let pts = points(&arm, &[[0.0, 0.02, 0.0]], &[8.0]);
+        let mut o = options();
+        o.posture = posture;
+        arm.c.trajectory(1, &pts, 0.0, o).unwrap();
+        let mut worst: f64 = 0.0;
+        let mut events = Vec::new();
+        for _ in 0..((8.0 / DT) as usize) {
+            events.extend(arm.tick());
+            let d = arm.c.desired_pose().translation.vector;
+            worst = worst.max((d - arm.position()).norm());
+        }
+        (arm, worst, events)
+    };
+    let q0 = setik::simulation::JACO2_HOME[2];
+    let mut posture = [f64::NAN; 8];
+    posture[2] = 0.4;
+    let (with, worst, _) = run(Some(posture));
+    let (without, _, _) = run(None);
+    let off = (with.q()[2] - 0.4).abs();
+    let off_without = (without.q()[2] - 0.4).abs();
+    assert!(
+        off < 0.3 * (0.4 - q0).abs(),
+        "joint 3 at {} (from {q0} towards 0.4)",
+        with.q()[2]
+    );
+    assert!(
+        off_without > 2.0 * off,
+        "without a posture joint 3 ends at {} ({off_without} from 0.4), with one {off} from it",
+        without.q()[2]
+    );
+    assert!(worst < 0.002, "the tip left the reference by {worst} m");
+    // After it, the levels are switched as if there had been no posture.
+    let (mut with, mut without) = (with, without);
+    let events = with.run(4.0);
+    without.run(4.0);
+    assert!(
+        with.has(|e| matches!(e, Event::PathDone { .. })),
+        "{events:?}"
+    );
+    let levels = &with.c.solver().hierarchy().levels;
+    let posture_level = levels
+        .iter()
+        .position(|l| l.name() == setik::controller::POSTURE_LEVEL)
+        .unwrap();
+    assert!(!with.c.solver().enabled(posture_level));
+    for (k, level) in levels.iter().enumerate() {
+        assert_eq!(
+            with.c.solver().enabled(k),
+            without.c.solver().enabled(k),
+            "{}",
+            level.name()
+        );
+    }
 }

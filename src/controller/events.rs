@@ -251,6 +251,16 @@ pub enum TrajectoryError {
     /// bound.
     #[error("from where the reference was when the goal started, {0}")]
     Excess(#[from] crate::trajectory::Excess),
+    /// A posture for a chain too long for the posture's joint task.
+    #[error(
+        "a posture needs a joint task of {joints} rows; the posture level holds at most {max}"
+    )]
+    NoPostureLevel {
+        /// The chain's joints.
+        joints: usize,
+        /// [`crate::task::MAX_ROWS`].
+        max: usize,
+    },
 }
 
 /// A goal refused (the reason is for `~/events`).

@@ -66,7 +66,7 @@ use nalgebra::Isometry3;
 pub use events::{Drive, Event, GoalError, Hold, ServoError, Status, Takeover, TrajectoryError};
 pub use goals::QUEUE as MAX_TRAJECTORY_POINTS;
 pub use limits::{BrakingLatch, BrakingPass, CommandLimits, Limited};
-pub use prepared::{ControllerOptions, Prepared, JOG_LEVEL};
+pub use prepared::{ControllerOptions, Prepared, JOG_LEVEL, POSTURE_GAIN, POSTURE_LEVEL};
 
 use crate::config::Config;
 use crate::hierarchy::Role;
@@ -190,6 +190,8 @@ impl Controller {
             return Err(next);
         }
         self.goals.set_limits(next.options.limits);
+        // Cannot fail: the chains have the same joints, so both have a posture level or neither.
+        let _ = next.set_posture(self.active.posture());
         next.set_levels(self.drive, self.idle);
         // The live obstacles are the world's, not the hierarchy's: the incoming one sees them
         // too (as many as its slots hold; the node refuses more than the running one holds).
@@ -469,8 +471,24 @@ impl Controller {
                 by: Takeover::Trajectory,
             });
         }
-        self.goals.queue_timed(points, delay_s, options)?;
+        self.set_posture(options.posture.as_ref())?;
+        if let Err(e) = self.goals.queue_timed(points, delay_s, options) {
+            let _ = self.set_posture(None);
+            return Err(e.into());
+        }
         self.pending.push(Event::TrajectoryStarted { id });
+        Ok(())
+    }
+
+    /// The posture for both hierarchies (running and incoming).
+    fn set_posture(
+        &mut self,
+        posture: Option<&[f64; crate::task::MAX_ROWS]>,
+    ) -> Result<(), TrajectoryError> {
+        self.active.set_posture(posture)?;
+        if let Some((next, _)) = &mut self.switch.incoming {
+            let _ = next.set_posture(posture);
+        }
         Ok(())
     }
 
@@ -843,9 +861,21 @@ impl Controller {
                         None => Some(violated),
                     };
                 }
-                event.or_else(|| self.outcomes(dt))
+                let event = event.or_else(|| self.outcomes(dt));
+                self.end_posture();
+                event
             }
-            _ => event,
+            _ => {
+                self.end_posture();
+                event
+            }
+        }
+    }
+
+    /// A posture lasts as long as its timed trajectory.
+    fn end_posture(&mut self) {
+        if self.active.posture_active() && !self.goals.timed() {
+            let _ = self.set_posture(None);
         }
     }
 

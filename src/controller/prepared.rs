@@ -20,6 +20,14 @@ use crate::{Error, Level, Solver, StepOutput};
 /// Name of the joint-velocity level appended for jogging (last, switched off until a jog).
 pub const JOG_LEVEL: &str = "joint_jog";
 
+/// Name of the joint-position level appended for a timed trajectory's posture (after the jog
+/// level, switched off until a goal gives one).
+pub const POSTURE_LEVEL: &str = "posture";
+
+/// The posture level's gain [1/s]: a gentle pull in the null space, slower than the
+/// operational task's convergence.
+pub const POSTURE_GAIN: f64 = 1.0;
+
 /// Node timing and limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerOptions {
@@ -77,9 +85,16 @@ pub struct Prepared {
     pub(super) source: Arc<Config>,
     /// Passes the tasks above force, followed until they are over ([`ForcedLatches`]).
     pub(super) forced: ForcedLatches,
-    /// The drive and idleness the levels are switched for ([`Prepared::set_levels`]).
+    /// The joint-position level for a timed trajectory's posture (after the jog level), if
+    /// the chain fits one.
+    pub(super) posture_level: Option<usize>,
+    /// The posture being followed, in model order (NaN: a joint it does not name, kept where
+    /// the levels above put it).
+    posture: Option<[f64; crate::task::MAX_ROWS]>,
+    /// The drive, idleness and posture the levels are switched for ([`Prepared::set_levels`]).
     drive: Drive,
     idle: bool,
+    posture_on: bool,
 }
 
 impl Prepared {
@@ -111,9 +126,21 @@ impl Prepared {
             )?;
             hierarchy.levels.push(level);
         }
+        // A goal's posture (FollowCartesianTrajectory's): a joint-position optimization level,
+        // last; while it is on the other optimization levels are off, so that it has the null
+        // space of the tasks above to itself (see `set_levels`).
+        let posture_level = jog_level.map(|_| hierarchy.levels.len());
+        if posture_level.is_some() {
+            hierarchy.levels.push(Level::new(
+                POSTURE_LEVEL,
+                Task::joint_positions((0..n).collect()),
+                Role::Optimization { twin_of: None },
+                POSTURE_GAIN,
+            )?);
+        }
         let mut solver = Solver::new(cfg.model.clone(), hierarchy, cfg.params.clone())?;
-        if let Some(k) = jog_level {
-            let _ = solver.set_enabled(k, false);
+        for k in jog_level.iter().chain(&posture_level) {
+            let _ = solver.set_enabled(*k, false);
         }
         let h = solver.hierarchy();
         let joint_limits = h
@@ -147,8 +174,11 @@ impl Prepared {
             joint_limits,
             source: Arc::new(cfg.clone()),
             forced: ForcedLatches::new(solver.hierarchy()),
+            posture_level,
+            posture: None,
             drive: Drive::Path,
             idle: false,
+            posture_on: false,
             solver,
         })
     }
@@ -162,15 +192,18 @@ impl Prepared {
     ///
     /// Nothing is done if neither changed, so a tick pays for it only when one does.
     pub(super) fn set_levels(&mut self, drive: Drive, idle: bool) {
-        if (drive, idle) == (self.drive, self.idle) {
+        // The posture acts only while a goal drives the arm along a timed trajectory.
+        let posture = self.posture.is_some() && drive == Drive::Path && !idle;
+        if (drive, idle, posture) == (self.drive, self.idle, self.posture_on) {
             return;
         }
-        (self.drive, self.idle) = (drive, idle);
+        (self.drive, self.idle, self.posture_on) = (drive, idle, posture);
         let hold = idle && self.options.idle == IdleNullSpace::Hold;
         for k in 0..self.solver.hierarchy().levels.len() {
             let on = match self.solver.hierarchy().levels[k].role() {
                 Role::SetBased(_) => continue,
-                Role::Optimization { .. } => !hold && drive != Drive::Jog,
+                Role::Optimization { .. } if Some(k) == self.posture_level => posture,
+                Role::Optimization { .. } => !hold && drive != Drive::Jog && !posture,
                 Role::Equality => match self.jog_level {
                     Some(jog) => (k == jog) == (drive == Drive::Jog),
                     None => true,
@@ -183,6 +216,41 @@ impl Prepared {
             _ => f64::INFINITY,
         };
         self.solver.cap_below_safety(cap);
+    }
+
+    /// A posture is set (it may be off for the drive).
+    pub(super) fn posture_active(&self) -> bool {
+        self.posture.is_some()
+    }
+
+    /// The posture set, if any.
+    pub(super) fn posture(&self) -> Option<&[f64; crate::task::MAX_ROWS]> {
+        self.posture.as_ref()
+    }
+
+    /// Follow `posture` (model order, NaN for a joint it does not name) in the null space
+    /// while a timed trajectory drives, or stop (`None`); the levels are switched at once.
+    ///
+    /// # Errors
+    /// [`PostureError`] if the chain has no posture level (more joints than a joint task
+    /// holds): nothing changes.
+    pub(super) fn set_posture(
+        &mut self,
+        posture: Option<&[f64; crate::task::MAX_ROWS]>,
+    ) -> Result<(), super::TrajectoryError> {
+        if posture.is_some() && self.posture_level.is_none() {
+            return Err(super::TrajectoryError::NoPostureLevel {
+                joints: self.lower.len(),
+                max: crate::task::MAX_ROWS,
+            });
+        }
+        self.posture = posture.copied();
+        let (drive, idle) = (self.drive, self.idle);
+        // Forget the cached switch state: the posture changed.
+        self.drive = Drive::Jog;
+        self.idle = !idle;
+        self.set_levels(drive, idle);
+        Ok(())
     }
 
     /// Set the joint-velocity level's target and feed-forward from the jog reference, then step.
@@ -244,6 +312,18 @@ impl Prepared {
         let _ = self
             .solver
             .set_target(self.op_level, Target::Pose(*pose), twist);
+        if let (true, Some(k), Some(p)) = (self.posture_on, self.posture_level, &self.posture) {
+            // A joint the posture does not name is held where it is, in the null space.
+            let mut target = [0.0; crate::task::MAX_ROWS];
+            for (i, (t, qi)) in target.iter_mut().zip(q).enumerate() {
+                *t = if p[i].is_nan() { *qi } else { p[i] };
+            }
+            let _ = self.solver.set_target(
+                k,
+                Target::Joints(target),
+                &[0.0; crate::task::MAX_ROWS][..q.len()],
+            );
+        }
         self.solver.step(q, &mut self.out)
     }
 

@@ -18,7 +18,12 @@
 //!   there (feed-forward, in the trajectory's frame); zero lets setik choose it. The last point's
 //!   must be zero: the arm stops there. `acceleration` and `jerk` are not used.
 //! - `points[].posture`: joint names must be the chain's, one finite value each
-//!   (`INVALID_POSTURE` otherwise); see [`crate::ros::action`] for what it does.
+//!   (`INVALID_POSTURE` otherwise). The last point that gives one sets the posture for the
+//!   whole trajectory: a joint-position task at the bottom of the hierarchy, in the null space
+//!   of every task above, towards those values (the joints it does not name are held where the
+//!   tasks above put them); the hierarchy's own optimization levels (the twins) are off
+//!   meanwhile, so that the posture has that null space to itself. The safety tasks stay above
+//!   it: a posture beyond a threshold is not reached.
 //! - `path_tolerance` / `goal_tolerance`: per axis of the trajectory's frame (position [m],
 //!   orientation as the rotation vector's components [rad]); 0 on an axis: unchecked on the
 //!   path, the node's goal tolerance at the goal. Their `twist_error` and `acceleration_error`
@@ -192,10 +197,8 @@ pub struct Checked {
     pub points: Vec<TimedPoint>,
     /// From now to the start [s].
     pub delay_s: f64,
-    /// The tolerances.
+    /// The tolerances and the posture.
     pub options: TimedOptions,
-    /// The last posture given, in model order (NaN: not given).
-    pub posture: Option<Vec<f64>>,
 }
 
 fn secs(t: &Time) -> f64 {
@@ -389,7 +392,26 @@ pub fn check(goal: &Goal, ctx: &GoalContext<'_>) -> Result<Checked, Refusal> {
         });
     }
     let gt = goal.goal_time_tolerance.as_secs_f64();
+    let posture = match last_posture {
+        None => None,
+        Some(q) if q.len() <= crate::task::MAX_ROWS => {
+            let mut p = [f64::NAN; crate::task::MAX_ROWS];
+            p[..q.len()].copy_from_slice(&q);
+            Some(p)
+        }
+        Some(q) => {
+            return Err(Refusal {
+                code: code::INVALID_POSTURE,
+                why: format!(
+                    "a posture for {} joints: setik's posture task holds at most {}",
+                    q.len(),
+                    crate::task::MAX_ROWS
+                ),
+            })
+        }
+    };
     let options = TimedOptions {
+        posture,
         frame: base_from.rotation,
         path: tolerance(&goal.path_tolerance, "path_tolerance")?,
         goal: tolerance(&goal.goal_tolerance, "goal_tolerance")?,
@@ -405,7 +427,6 @@ pub fn check(goal: &Goal, ctx: &GoalContext<'_>) -> Result<Checked, Refusal> {
         points,
         delay_s: delay_s.max(0.0),
         options,
-        posture: last_posture,
     })
 }
 

@@ -211,19 +211,26 @@ pub(super) type LiveObstacles = Arc<Mutex<Vec<(String, i32, Obstacle)>>>;
 
 pub(super) fn level_lists(cfg: &Config) -> LevelInfo {
     let levels = &cfg.hierarchy.levels;
-    // The controller's joint-velocity level for jogging comes last.
-    let jog = (cfg.model.dof() <= crate::task::MAX_ROWS).then_some(crate::controller::JOG_LEVEL);
+    // The controller's joint-velocity level for jogging and its posture level come last.
+    let fits = cfg.model.dof() <= crate::task::MAX_ROWS;
+    let own = fits
+        .then_some([
+            crate::controller::JOG_LEVEL,
+            crate::controller::POSTURE_LEVEL,
+        ])
+        .into_iter()
+        .flatten();
     LevelInfo {
         names: levels
             .iter()
             .map(|l| l.name())
-            .chain(jog)
+            .chain(own.clone())
             .map(str::to_string)
             .collect(),
         thresholds: levels
             .iter()
             .map(|l| l.thresholds().map(|t| t.to_string()).unwrap_or_default())
-            .chain(jog.map(|_| String::new()))
+            .chain(own.map(|_| String::new()))
             .collect(),
         scene: Scene::new(cfg),
         dof: cfg.model.dof(),

@@ -113,6 +113,9 @@ pub struct TimedOptions {
     /// How long after the last point's time the tip may take to get there [s]; `None`: the
     /// node's `goal_time_tolerance`.
     pub time_tolerance_s: Option<f64>,
+    /// Joint values for the null space while it runs, in model order (NaN: a joint not
+    /// named); `None`: the hierarchy's own optimization levels.
+    pub posture: Option<[f64; crate::task::MAX_ROWS]>,
 }
 
 /// Samples per segment for the speed and angular-acceleration checks.

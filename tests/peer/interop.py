@@ -117,7 +117,8 @@ def next_domain():
 
 
 class ParamClient:
-    """A parameter client of one RMW's request format: `cyclone=False` sends the bare request
+    """A client of the node's services (parameters, triggers, the action's three) in one RMW's
+    request format: `cyclone=False` sends the bare request
     (as rmw_fastrtps does; its id travels in the sample identity), `cyclone=True` puts
     rmw_cyclonedds' 16-byte header first and checks that the reply echoes it."""
 
@@ -146,24 +147,53 @@ class ParamClient:
             time.sleep(0.3)
         return self.endpoints[service]
 
-    def call(self, service, timeout=15, **fields):
+    def connect(self, *services):
+        """Wait for these services now (the first call of each waits otherwise)."""
+        for service in services:
+            self._endpoints(service)
+
+    def send(self, service, **fields):
+        """Write one request; its sequence number (in the Cyclone header if `cyclone`)."""
+        Req, w, r = self._endpoints(service)
+        self.seq += 1
+        head = dict(client_guid=self.guid, sequence_number=self.seq) if self.cyclone else {}
+        w.write(Req(**head, **fields))
+        return self.seq
+
+    def poll(self, service, seq):
+        """The reply to request `seq` if it has come (Cyclone: the one whose header echoes it;
+        other replies taken meanwhile are dropped), else None."""
+        Req, w, r = self._endpoints(service)
+        for reply in r.take(N=10):
+            if self.cyclone:
+                assert reply.client_guid == self.guid and reply.sequence_number <= self.seq, \
+                    f"reply header {reply.client_guid:x}/{reply.sequence_number} does not echo a request's"
+                if reply.sequence_number != seq:
+                    continue
+            return reply
+        return None
+
+    def wait_reply(self, service, seq, timeout):
+        """The reply to request `seq` within `timeout` [s], else None."""
+        end = time.time() + timeout
+        while True:
+            reply = self.poll(service, seq)
+            if reply is not None or time.time() >= end:
+                return reply
+            time.sleep(0.01)
+
+    def call(self, service, timeout=15, resend=2.0, **fields):
+        """Request and wait for the reply; sent again every `resend` s without one (None: sent
+        once, for a request that must not be repeated, such as a goal)."""
         Req, w, r = self._endpoints(service)
         r.take(N=100)  # nothing stale
         end = time.time() + timeout
         while time.time() < end:
-            self.seq += 1
-            head = dict(client_guid=self.guid, sequence_number=self.seq) if self.cyclone else {}
-            w.write(Req(**head, **fields))
-            resend = time.time() + 2.0
-            while time.time() < min(end, resend):
-                for reply in r.take(N=10):
-                    if self.cyclone:
-                        assert reply.client_guid == self.guid and reply.sequence_number <= self.seq, \
-                            f"reply header {reply.client_guid:x}/{reply.sequence_number} does not echo a request's"
-                        if reply.sequence_number != self.seq:
-                            continue
-                    return reply
-                time.sleep(0.01)
+            seq = self.send(service, **fields)
+            wait = end - time.time() if resend is None else min(end - time.time(), resend)
+            reply = self.wait_reply(service, seq, wait)
+            if reply is not None:
+                return reply
         raise AssertionError(f"{self.node}/{service}: no reply in {timeout} s")
 
     def get(self, *names):
@@ -1568,6 +1598,252 @@ def test_a_waypoint_beyond_the_elbow_limit_is_blocked_by_the_elbow_task():
         assert not any(e.startswith("waypoint_reached") for e in got), got
         hold = controller_kvs(r.diag)["hold"]
         assert hold == "blocked by joint_limits/j2s7s300_joint_4", hold
+
+
+# --- the action ~/follow_cartesian_trajectory, in rmw_cyclonedds' request format ------------
+
+SEND_GOAL, GET_RESULT, CANCEL_GOAL = M.ACTION_SERVICES
+# The node's defaults: status (and feedback) rate, goal_position_tolerance.
+STATUS_RATE_HZ = 10.0
+GOAL_POSITION_TOLERANCE = 0.002
+# rcl_action's status topic: reliable, transient local (the writer keeps the last 1); this
+# reader keeps more, so that no state between two takes is lost.
+STATUS_QOS = Qos(
+    Policy.Reliability.Reliable(duration(seconds=1)),
+    Policy.Durability.TransientLocal,
+    Policy.History.KeepLast(100),
+    Policy.DataRepresentation(use_cdrv0_representation=True),
+)
+
+
+def ros_duration(t):
+    sec = int(math.floor(t))
+    return M.Duration(sec=sec, nanosec=int(round((t - sec) * 1e9)))
+
+
+def cartesian_goal(points, frame_id=BASE):
+    """A FollowCartesianTrajectory goal through `points`, (time_from_start [s], Pose) each; the
+    tolerances zero (the node's defaults), starting now."""
+    return M.FollowCartesianTrajectoryGoal(trajectory=M.CartesianTrajectory(
+        header=M.Header(frame_id=frame_id),
+        points=[M.CartesianTrajectoryPoint(time_from_start=ros_duration(t), pose=copy.deepcopy(p)) for t, p in points]))
+
+
+def new_goal_id():
+    return M.UUID(uuid=list(os.urandom(16)))
+
+
+def uuid_bytes(u):
+    return bytes(u.uuid)
+
+
+class ActionPeer:
+    """The action from this peer: its services in the Cyclone format (a ParamClient: each reply
+    must echo the request's 16-byte header), and readers of its feedback and status topics,
+    with ~/ee_pose, collected as (receipt time, sample) by `poll()`."""
+
+    def __init__(self, r):
+        self.c = ParamClient(r.d, cyclone=True)
+        self.c.connect(SEND_GOAL, GET_RESULT, CANCEL_GOAL)
+        prefix = f"/ik_controller/{M.ACTION}/_action/"
+        self.feedback_r = r.peer.reader(prefix + "feedback", M.FollowCartesianTrajectoryFeedbackMessage)
+        self.status_r = r.peer.reader(prefix + "status", M.GoalStatusArray, STATUS_QOS)
+        self.ee = r.ee
+        end = time.time() + 15
+        while time.time() < end and not (self.feedback_r.get_matched_publications()
+                                         and self.status_r.get_matched_publications()):
+            time.sleep(0.05)
+        assert self.feedback_r.get_matched_publications(), f"no writer on rt{prefix}feedback"
+        assert self.status_r.get_matched_publications(), f"no writer on rt{prefix}status"
+        time.sleep(0.3)
+        self.feedback, self.status, self.tips = [], [], []
+        self.poll()
+
+    def poll(self):
+        now = time.time()
+        self.feedback.extend((now, m) for m in self.feedback_r.take(N=100))
+        self.status.extend((now, m) for m in self.status_r.take(N=100))
+        self.tips.extend((now, xyz(m.pose.position)) for m in self.ee.take(N=100))
+
+    def send_goal(self, goal_id, goal):
+        """Send a goal once (a repeated goal id is refused); the reply, which must echo the
+        header. (time sent, time answered, reply)."""
+        t0 = time.time()
+        seq = self.c.send(SEND_GOAL, goal_id=goal_id, goal=goal)
+        reply = self.c.wait_reply(SEND_GOAL, seq, 15)
+        assert reply is not None, "no send_goal reply in 15 s"
+        assert (reply.client_guid, reply.sequence_number) == (self.c.guid, seq), \
+            f"send_goal reply header {reply.client_guid:x}/{reply.sequence_number}, sent {self.c.guid:x}/{seq}"
+        return t0, time.time(), reply
+
+    def result_request(self, goal_id):
+        return self.c.send(GET_RESULT, goal_id=goal_id)
+
+    def result(self, seq, timeout):
+        """Poll the topics until get_result request `seq` is answered: (time, reply)."""
+        end = time.time() + timeout
+        while time.time() < end:
+            self.poll()
+            reply = self.c.poll(GET_RESULT, seq)
+            if reply is not None:
+                assert (reply.client_guid, reply.sequence_number) == (self.c.guid, seq), reply
+                return time.time(), reply
+            time.sleep(0.01)
+        raise AssertionError(f"get_result {seq}: no reply in {timeout} s")
+
+    def feedback_of(self, goal_id):
+        return [(t, m.feedback) for t, m in self.feedback if bytes(m.goal_id.uuid) == uuid_bytes(goal_id)]
+
+    def states_of(self, goal_id):
+        """The goal's states as the status topic showed them, repeats collapsed."""
+        out = []
+        for _, a in self.status:
+            for st in a.status_list:
+                if uuid_bytes(st.goal_info.goal_id) == uuid_bytes(goal_id) and (not out or out[-1] != st.status):
+                    out.append(st.status)
+        return out
+
+
+def test_action_in_the_cyclone_request_format():
+    """~/follow_cartesian_trajectory from an rmw_cyclonedds client (the 16-byte header before
+    every request, echoed before every reply). A goal 2 cm along y over 2 s (one cubic: at most
+    1.5 cm/s and 3 cm/s², within the node's 5 cm/s and 0.1 m/s²) is accepted; a get_result sent at
+    once is answered when it has succeeded (after the last point's time, the tip within the goal
+    tolerance), status SUCCEEDED, code 0; feedback for its id came at the status rate, desired and
+    actual poses from the start to the point; the status topic showed it EXECUTING then
+    SUCCEEDED. A goal with a zero quaternion at points[0] is accepted and aborted at once: its
+    result ABORTED, INVALID_GOAL, naming the point and the field."""
+    with NodeAndLoopback() as r:
+        start = r.start()
+        a = ActionPeer(r)
+        p0 = xyz(start.pose.position)
+        target = copy.deepcopy(start.pose)
+        target.position.y += 0.02
+        gid = new_goal_id()
+        sent, accepted, reply = a.send_goal(gid, cartesian_goal([(2.0, target)]))
+        assert reply.accepted is True, reply
+        assert reply.stamp.sec > 0, f"the acceptance stamp {reply.stamp}"
+        rseq = a.result_request(gid)
+        t_result, res = a.result(rseq, 20)
+        took = t_result - accepted
+        fb = a.feedback_of(gid)
+        states = a.states_of(gid)
+        assert (res.status, res.result.error_code) == (M.STATUS_SUCCEEDED, 0), \
+            (res.status, res.result.error_code, res.result.error_string)
+        # Answered when the goal ended, not before: after the last point's time, the tip there.
+        # (Both times are receipts here: allow the wire's jitter between the two replies.)
+        assert took > 2.0 - 0.05, f"get_result answered {took:.3f} s after acceptance, before the point's 2 s"
+        goal = xyz(target.position)
+        before = [p for t, p in a.tips if t <= t_result]
+        assert before, "no ~/ee_pose during the goal"
+        tip_at_result = dist(before[-1], goal)
+        assert tip_at_result < GOAL_POSITION_TOLERANCE + 0.001, \
+            f"the result came with the tip {tip_at_result * 1000:.2f} mm from the point"
+        # (1.2 s into the cubic the reference is 7 mm short of the point.)
+        early = [dist(p, goal) for t, p in a.tips if accepted + 0.5 <= t <= accepted + 1.2]
+        assert early and min(early) > 0.004, "the tip was at the point a second into a 2 s goal"
+        # Feedback at the status rate, for this goal, desired and actual from start to point.
+        assert fb, f"no feedback for the goal ({len(a.feedback)} feedback messages in all)"
+        want = max(5, int(0.5 * STATUS_RATE_HZ * took))
+        assert len(fb) >= want, f"{len(fb)} feedbacks in {took:.2f} s (want >= {want}: half the status rate)"
+        first, last = fb[0][1], fb[-1][1]
+        assert first.header.frame_id == BASE and first.controlled_frame == TIP, \
+            (first.header.frame_id, first.controlled_frame)
+        assert dist(xyz(first.desired.pose.position), p0) < 0.005, ("first desired", xyz(first.desired.pose.position))
+        assert dist(xyz(first.actual.pose.position), p0) < 0.005, ("first actual", xyz(first.actual.pose.position))
+        assert dist(xyz(last.desired.pose.position), goal) < 0.001, ("last desired", xyz(last.desired.pose.position))
+        assert dist(xyz(last.actual.pose.position), goal) < 0.005, ("last actual", xyz(last.actual.pose.position))
+        q = last.actual.pose.orientation
+        assert abs(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w - 1.0) < 1e-6, q
+        e = last.error.pose.position
+        want_e = [u - v for u, v in zip(xyz(last.desired.pose.position), xyz(last.actual.pose.position))]
+        assert dist(xyz(e), want_e) < 1e-9, ("error = desired - actual", xyz(e))
+        rtt = (fb[0][0] - accepted) * 1000.0
+        # The status topic: EXECUTING, then SUCCEEDED (ACCEPTED may come first, for a moment).
+        assert states and states[-1] == M.STATUS_SUCCEEDED and M.STATUS_EXECUTING in states, states
+        assert [s for s in states if s != M.STATUS_ACCEPTED] == [M.STATUS_EXECUTING, M.STATUS_SUCCEEDED], states
+        # A refused goal: accepted, then aborted at once, the reason in its result.
+        bad_pose = copy.deepcopy(target)
+        bad_pose.orientation = M.Quaternion(0.0, 0.0, 0.0, 0.0)
+        bad = new_goal_id()
+        _, bad_accepted, reply = a.send_goal(bad, cartesian_goal([(2.0, bad_pose)]))
+        assert reply.accepted is True, "a refused goal is accepted, then aborted with its result"
+        t_bad, bad_res = a.result(a.result_request(bad), 10)
+        assert (bad_res.status, bad_res.result.error_code) == (M.STATUS_ABORTED, -1), \
+            (bad_res.status, bad_res.result.error_code, bad_res.result.error_string)
+        why = bad_res.result.error_string
+        assert "points[0]" in why and "zero quaternion" in why, why
+        deadline = time.time() + 3
+        while time.time() < deadline and a.states_of(bad)[-1:] != [M.STATUS_ABORTED]:
+            a.poll()
+            time.sleep(0.01)
+        assert a.states_of(bad)[-1:] == [M.STATUS_ABORTED], a.states_of(bad)
+        # The first goal's result is kept: asked again, the same.
+        _, again = a.result(a.result_request(gid), 10)
+        assert (again.status, again.result.error_code) == (M.STATUS_SUCCEEDED, 0), again
+        print(f"    action (cyclone header): send_goal answered in {(accepted - sent) * 1000:.0f} ms, headers echoed; "
+              f"{len(fb)} feedbacks (first {rtt:.0f} ms after acceptance); states {states}; get_result answered "
+              f"{took:.3f} s after acceptance, the tip {tip_at_result * 1000:.2f} mm from the point; refused goal: "
+              f"status {bad_res.status} code {bad_res.result.error_code} in {(t_bad - bad_accepted) * 1000:.0f} ms: "
+              f"{why!r}")
+
+
+def test_action_cancel_in_the_cyclone_request_format():
+    """A goal 4 cm along y over 8 s, canceled 1.5 s in with cancel_goal in the Cyclone format
+    (its goal id, a zero stamp): the reply echoes the header, return_code 0 (ERROR_NONE), the
+    goal in goals_canceling; its result CANCELED; the status topic showed EXECUTING, CANCELING,
+    CANCELED; the tip stops short of the point."""
+    with NodeAndLoopback() as r:
+        start = r.start()
+        a = ActionPeer(r)
+        p0 = xyz(start.pose.position)
+        target = copy.deepcopy(start.pose)
+        target.position.y += 0.04
+        gid = new_goal_id()
+        _, accepted, reply = a.send_goal(gid, cartesian_goal([(8.0, target)]))
+        assert reply.accepted is True, reply
+        rseq = a.result_request(gid)
+        end = time.time() + 1.5
+        while time.time() < end:
+            a.poll()
+            assert a.c.poll(GET_RESULT, rseq) is None, "a result before the cancel"
+            time.sleep(0.01)
+        assert M.STATUS_EXECUTING in a.states_of(gid), a.states_of(gid)
+        t_cancel = time.time()
+        seq = a.c.send(CANCEL_GOAL, goal_info=M.GoalInfo(goal_id=gid, stamp=M.Time()))
+        cr = a.c.wait_reply(CANCEL_GOAL, seq, 10)
+        assert cr is not None, "no cancel_goal reply in 10 s"
+        t_reply = time.time()
+        assert (cr.client_guid, cr.sequence_number) == (a.c.guid, seq), \
+            f"cancel_goal reply header {cr.client_guid:x}/{cr.sequence_number}, sent {a.c.guid:x}/{seq}"
+        ids = [uuid_bytes(g.goal_id) for g in cr.goals_canceling]
+        assert cr.return_code == 0 and ids == [uuid_bytes(gid)], (cr.return_code, [i.hex() for i in ids])
+        assert cr.goals_canceling[0].stamp.sec > 0, cr.goals_canceling[0].stamp
+        # The get_result sent at the start is answered now, and one sent after is the same.
+        t_result, res = a.result(rseq, 10)
+        assert (res.status, res.result.error_code) == (M.STATUS_CANCELED, 0), \
+            (res.status, res.result.error_code, res.result.error_string)
+        _, again = a.result(a.result_request(gid), 10)
+        assert again.status == M.STATUS_CANCELED, again
+        deadline = time.time() + 3
+        while time.time() < deadline and a.states_of(gid)[-1:] != [M.STATUS_CANCELED]:
+            a.poll()
+            time.sleep(0.01)
+        states = a.states_of(gid)
+        assert [s for s in states if s != M.STATUS_ACCEPTED] in (
+            [M.STATUS_EXECUTING, M.STATUS_CANCELING, M.STATUS_CANCELED],
+            [M.STATUS_EXECUTING, M.STATUS_CANCELED]), states
+        time.sleep(1.5)
+        a.poll()
+        tip = a.tips[-1][1]
+        # 1.5 s into 8 s the cubic has gone ~4 % of the way; it decelerates within the limits.
+        assert dist(tip, p0) < 0.02 and dist(tip, xyz(target.position)) > 0.02, \
+            f"the tip went on: {dist(tip, p0) * 1000:.1f} mm from the start"
+        print(f"    action cancel (cyclone header): cancel_goal answered in {(t_reply - t_cancel) * 1000:.0f} ms, "
+              f"return_code {cr.return_code}, {len(ids)} canceling; get_result CANCELED "
+              f"{(t_result - t_cancel) * 1000:.0f} ms after the cancel; states {states}; tip stopped "
+              f"{dist(tip, p0) * 1000:.1f} mm from the start")
+
 
 if __name__ == "__main__":
     sys.exit(run_tests(globals()))

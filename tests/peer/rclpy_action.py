@@ -108,6 +108,13 @@ def goal_of(points, frame_id="", controlled_frame="", stamp=None):
     return g
 
 
+def with_posture(goal, names, values):
+    """`goal` with a posture on its last point."""
+    goal.trajectory.points[-1].posture.posture_joint_names = list(names)
+    goal.trajectory.points[-1].posture.posture_joint_values = [float(v) for v in values]
+    return goal
+
+
 def quat_angle(a, b):
     """The angle between two orientations [rad]."""
     dot = abs(a.x * b.x + a.y * b.y + a.z * b.z + a.w * b.w)
@@ -343,7 +350,8 @@ def test_action_goal_aborted_by_a_new_goal():
 def test_action_refusals_name_the_point_and_field():
     """Against one node, each refusal an accepted goal aborted at once (< 2 s) with its code:
     a zero quaternion at points[1], a header 10 s old, no points, an unknown controlled_frame,
-    a segment ten times too fast. The arm does not move; a good goal then still succeeds."""
+    a segment ten times too fast, a posture naming a joint the chain does not have. The arm does
+    not move; a good goal then still succeeds (with a posture for joint 3)."""
     with action_node() as (c, ee, act, start):
         p0 = pos(start)
         zero_q = shifted(start, dy=0.02)
@@ -358,6 +366,8 @@ def test_action_refusals_name_the_point_and_field():
             ("controlled_frame camera_link", goal_of(one, controlled_frame="camera_link"),
              Result.INVALID_GOAL, ["camera_link"]),
             ("10 cm in 0.2 s", goal_of([(0.2, shifted(start, dy=0.10))]), Result.INVALID_GOAL, ["segment"]),
+            ("posture of an unknown joint", with_posture(goal_of(one), ["elbow_joint"], [1.0]),
+             Result.INVALID_POSTURE, ["points[0].posture", "elbow_joint", "j2s7s300_joint_1"]),
         ]
         for what, goal, code, words in cases:
             s = act.send(goal)
@@ -370,7 +380,7 @@ def test_action_refusals_name_the_point_and_field():
         time.sleep(0.5)
         still = distance(position(ee[-1][1]), p0)
         assert still < 0.001, f"the refused goals moved the tip {still * 1000:.2f} mm"
-        s = act.send(goal_of([(1.5, shifted(start, dy=0.01))]))
+        s = act.send(with_posture(goal_of([(1.5, shifted(start, dy=0.01))]), ["j2s7s300_joint_3"], [0.1]))
         status, res = act.result(s, 15)
         assert status == GoalStatus.STATUS_SUCCEEDED and res.error_code == Result.SUCCESSFUL, \
             ("a good goal after the refusals", outcome(status, res))

@@ -282,11 +282,12 @@ def service_types(service, cyclone):
     """(Request, Response) IDL structs of one of the node's services, bare (Fast DDS: the id is
     in the sample identity) or with the Cyclone header first."""
     pkg, srv, req, resp = SERVICES[service]
+    scope = pkg if "::" in pkg else f"{pkg}::srv"
     head = CYCLONE_HEADER if cyclone else []
     suffix = "Cyclone" if cyclone else ""
     return (
-        _struct(f"{srv}Request{suffix}", f"{pkg}::srv::dds_::{srv}_Request_", head + req),
-        _struct(f"{srv}Response{suffix}", f"{pkg}::srv::dds_::{srv}_Response_", head + resp),
+        _struct(f"{srv}Request{suffix}", f"{scope}::dds_::{srv}_Request_", head + req),
+        _struct(f"{srv}Response{suffix}", f"{scope}::dds_::{srv}_Response_", head + resp),
     )
 
 
@@ -374,3 +375,135 @@ class JointJog(IdlStruct, typename="control_msgs::msg::dds_::JointJog_"):
     displacements: sequence[float64] = field(default_factory=list)
     velocities: sequence[float64] = field(default_factory=list)
     duration: float64 = 0.0
+
+
+# The node's action ~/follow_cartesian_trajectory (cartesian_control_msgs/action/
+# FollowCartesianTrajectory, tests/interfaces/cartesian_control_msgs/) and action_msgs: fields in
+# .msg/.action order (the CDR layout), DDS type names as src/ros/action.rs makes them.
+from cyclonedds.idl.types import int8  # noqa: E402
+
+
+@dataclass
+class Accel(IdlStruct, typename="geometry_msgs::msg::dds_::Accel_"):
+    linear: Vector3 = field(default_factory=Vector3)
+    angular: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+class UUID(IdlStruct, typename="unique_identifier_msgs::msg::dds_::UUID_"):
+    uuid: array[uint8, 16] = field(default_factory=lambda: [0] * 16)
+
+
+@dataclass
+class GoalInfo(IdlStruct, typename="action_msgs::msg::dds_::GoalInfo_"):
+    goal_id: UUID = field(default_factory=UUID)
+    stamp: Time = field(default_factory=Time)
+
+
+@dataclass
+class GoalStatus(IdlStruct, typename="action_msgs::msg::dds_::GoalStatus_"):
+    goal_info: GoalInfo = field(default_factory=GoalInfo)
+    status: int8 = 0
+
+
+@dataclass
+class GoalStatusArray(IdlStruct, typename="action_msgs::msg::dds_::GoalStatusArray_"):
+    status_list: sequence[GoalStatus] = field(default_factory=list)
+
+
+# action_msgs/GoalStatus values.
+STATUS_UNKNOWN, STATUS_ACCEPTED, STATUS_EXECUTING, STATUS_CANCELING = 0, 1, 2, 3
+STATUS_SUCCEEDED, STATUS_CANCELED, STATUS_ABORTED = 4, 5, 6
+
+
+@dataclass
+class CartesianPosture(IdlStruct, typename="cartesian_control_msgs::msg::dds_::CartesianPosture_"):
+    posture_joint_names: sequence[str] = field(default_factory=list)
+    posture_joint_values: sequence[float64] = field(default_factory=list)
+
+
+@dataclass
+class CartesianTrajectoryPoint(IdlStruct, typename="cartesian_control_msgs::msg::dds_::CartesianTrajectoryPoint_"):
+    time_from_start: Duration = field(default_factory=Duration)
+    pose: Pose = field(default_factory=Pose)
+    twist: Twist = field(default_factory=Twist)
+    acceleration: Accel = field(default_factory=Accel)
+    jerk: Accel = field(default_factory=Accel)
+    posture: CartesianPosture = field(default_factory=CartesianPosture)
+
+
+@dataclass
+class CartesianTrajectory(IdlStruct, typename="cartesian_control_msgs::msg::dds_::CartesianTrajectory_"):
+    header: Header = field(default_factory=Header)
+    points: sequence[CartesianTrajectoryPoint] = field(default_factory=list)
+    controlled_frame: str = ""
+
+
+@dataclass
+class CartesianTolerance(IdlStruct, typename="cartesian_control_msgs::msg::dds_::CartesianTolerance_"):
+    position_error: Vector3 = field(default_factory=Vector3)
+    orientation_error: Vector3 = field(default_factory=Vector3)
+    twist_error: Twist = field(default_factory=Twist)
+    acceleration_error: Accel = field(default_factory=Accel)
+
+
+@dataclass
+class FollowCartesianTrajectoryGoal(
+        IdlStruct, typename="cartesian_control_msgs::action::dds_::FollowCartesianTrajectory_Goal_"):
+    trajectory: CartesianTrajectory = field(default_factory=CartesianTrajectory)
+    path_tolerance: CartesianTolerance = field(default_factory=CartesianTolerance)
+    goal_tolerance: CartesianTolerance = field(default_factory=CartesianTolerance)
+    goal_time_tolerance: Duration = field(default_factory=Duration)
+
+
+@dataclass
+class FollowCartesianTrajectoryResult(
+        IdlStruct, typename="cartesian_control_msgs::action::dds_::FollowCartesianTrajectory_Result_"):
+    error_code: int32 = 0
+    error_string: str = ""
+
+
+@dataclass
+class FollowCartesianTrajectoryFeedback(
+        IdlStruct, typename="cartesian_control_msgs::action::dds_::FollowCartesianTrajectory_Feedback_"):
+    header: Header = field(default_factory=Header)
+    controlled_frame: str = ""
+    desired: CartesianTrajectoryPoint = field(default_factory=CartesianTrajectoryPoint)
+    actual: CartesianTrajectoryPoint = field(default_factory=CartesianTrajectoryPoint)
+    error: CartesianTrajectoryPoint = field(default_factory=CartesianTrajectoryPoint)
+
+
+@dataclass
+class FollowCartesianTrajectoryFeedbackMessage(
+        IdlStruct, typename="cartesian_control_msgs::action::dds_::FollowCartesianTrajectory_FeedbackMessage_"):
+    goal_id: UUID = field(default_factory=UUID)
+    feedback: FollowCartesianTrajectoryFeedback = field(default_factory=FollowCartesianTrajectoryFeedback)
+
+
+# The action's three services, under the node as rcl_action names them
+# ("<node>/<action>/_action/send_goal": topics rq<node>/<action>/_action/send_goalRequest and
+# rr…Reply); a package with "::" is the whole scope of the type name (an action's services are
+# "<pkg>::action::dds_::<Action>_SendGoal_Request_", CancelGoal is action_msgs::srv's).
+ACTION = "follow_cartesian_trajectory"
+ACTION_SERVICES = {
+    f"{ACTION}/_action/send_goal": (
+        "cartesian_control_msgs::action", "FollowCartesianTrajectory_SendGoal",
+        [("goal_id", UUID), ("goal", FollowCartesianTrajectoryGoal)],
+        [("accepted", bool), ("stamp", Time)]),
+    f"{ACTION}/_action/get_result": (
+        "cartesian_control_msgs::action", "FollowCartesianTrajectory_GetResult",
+        [("goal_id", UUID)],
+        [("status", int8), ("result", FollowCartesianTrajectoryResult)]),
+    f"{ACTION}/_action/cancel_goal": (
+        "action_msgs", "CancelGoal",
+        [("goal_info", GoalInfo)],
+        [("return_code", int8), ("goals_canceling", sequence[GoalInfo])]),
+}
+SERVICES.update(ACTION_SERVICES)
+
+# The bare forms (Fast DDS's), by name; service_types(name, cyclone=True) gives the headed ones.
+FollowCartesianTrajectorySendGoalRequest, FollowCartesianTrajectorySendGoalResponse = \
+    service_types(f"{ACTION}/_action/send_goal", False)
+FollowCartesianTrajectoryGetResultRequest, FollowCartesianTrajectoryGetResultResponse = \
+    service_types(f"{ACTION}/_action/get_result", False)
+CancelGoalRequest, CancelGoalResponse = service_types(f"{ACTION}/_action/cancel_goal", False)
