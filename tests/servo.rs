@@ -666,3 +666,53 @@ fn a_pose_target_takes_over_from_a_path_and_a_twist_from_it() {
     ));
     assert_eq!(arm.c.drive(), Drive::Twist);
 }
+
+/// A twist in a moving frame, re-resolved while held (the node's re-resolution at the status
+/// rate): the held command takes the new direction, and the timeout still counts from the last
+/// command, not from the re-resolution; with no twist driving, a re-resolution does nothing.
+#[test]
+fn a_reframed_twist_turns_the_held_command_without_extending_it() {
+    // A twist held for 2 s, as from a slow publisher.
+    let cfg = common::changed(
+        &setik::config::load_default().unwrap(),
+        "incoming_command_timeout",
+        Value::Double(2.0),
+    );
+    let timeout = cfg.node.incoming_command_timeout_s;
+    let mut arm = Arm::new(&cfg);
+    // Nothing drives: nothing happens.
+    arm.c.reframe_twist([0.02, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    arm.run(0.5);
+    assert!(arm.fastest_joint() < 1e-9);
+    let t0 = arm.t;
+    arm.c
+        .twist([0.0, 0.02, 0.0, 0.0, 0.0, 0.0], TwistFrame::Base, t0)
+        .unwrap();
+    let a = arm.position();
+    arm.run(timeout * 0.5);
+    let along_y = arm.position() - a;
+    assert!(
+        along_y.y > 0.005 && along_y.x.abs() < 0.2 * along_y.y,
+        "{along_y}"
+    );
+    // The frame turned 90° about z: the same twist is now along the base's −x.
+    arm.c.reframe_twist([-0.02, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    let b = arm.position();
+    let mut stopped_at = None;
+    for _ in 0..((timeout * 2.0 / DT) as usize) {
+        if let Some(Event::ServoStopped { .. }) = arm.tick() {
+            stopped_at.get_or_insert(arm.t);
+        }
+    }
+    let turned = arm.position() - b;
+    // It decelerates along y while it accelerates along −x: more along −x than along y.
+    assert!(
+        turned.x < -0.01 && -turned.x > 2.0 * turned.y.abs(),
+        "{turned}"
+    );
+    let stopped_at = stopped_at.expect("servo_stopped");
+    assert!(
+        (stopped_at - (t0 + timeout)).abs() < 2.0 * DT,
+        "stopped {stopped_at} s, the command was at {t0} s with a {timeout} s timeout"
+    );
+}

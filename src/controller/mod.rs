@@ -574,6 +574,17 @@ impl Controller {
         Ok(self.servo_taken(t, dropped))
     }
 
+    /// The twist being held, given in a frame that moves (a TF frame, an arm link), with its
+    /// axes turned into the base's again at the latest transform: the held command takes the
+    /// new direction, its timeout runs on from the last command (this is not a new one).
+    /// Nothing happens unless a twist drives the arm. Allocation-free.
+    pub fn reframe_twist(&mut self, twist: [f64; 6]) {
+        self.note(&[], |_| Input::ReframeTwist { twist });
+        if self.drive == Drive::Twist && self.servo.driving && twist.iter().all(|v| v.is_finite()) {
+            self.servo.twist.command(twist, TwistFrame::Base);
+        }
+    }
+
     /// A pose target at controller time `t` (`~/pose_target_cmds`): the latest wins, no queue.
     /// The twist reference is aimed at it and moves there within the speed and acceleration
     /// limits ([`TwistReference::aim`]), coming to rest on it; with no new target for

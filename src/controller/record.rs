@@ -63,6 +63,11 @@ pub enum Input {
         /// Its time [s].
         t: f64,
     },
+    /// [`Controller::reframe_twist`].
+    ReframeTwist {
+        /// [v; ω] in the base frame.
+        twist: [f64; 6],
+    },
     /// [`Controller::pose_target`].
     PoseTarget {
         /// The target, in the base frame.
@@ -259,6 +264,7 @@ impl Recording {
                 Input::PoseTarget { target, t } => {
                     let _ = c.pose_target(*target, *t);
                 }
+                Input::ReframeTwist { twist } => c.reframe_twist(*twist),
                 Input::Jog { t, at, len } => {
                     let _ = c.jog(self.values(*at, *len), *t);
                 }

@@ -286,6 +286,10 @@ impl ControlLoop {
                 return;
             }
             Input::Twist { twist, frame } => c.twist(twist, frame, t),
+            Input::ReframeTwist { twist } => {
+                c.reframe_twist(twist);
+                return;
+            }
             Input::PoseTarget { target } => c.pose_target(target, t),
             Input::Jog { velocities } => c.jog(&velocities[..self.n], t),
             // Their events come from the next tick (a second pause has none: the service

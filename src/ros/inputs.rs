@@ -45,6 +45,11 @@ pub enum Input {
         /// Its frame.
         frame: TwistFrame,
     },
+    /// The held twist's axes turned into the base's again (a twist in a moving frame).
+    ReframeTwist {
+        /// `[v; ω]` in the base frame.
+        twist: [f64; 6],
+    },
     /// A pose target in the base frame (`~/pose_target_cmds`): the latest wins.
     PoseTarget {
         /// The target.
@@ -268,14 +273,80 @@ pub fn twist_command(
     // Any other frame through TF, at the latest transform (as MoveIt Servo): its axes turned
     // into the base's. The base and an empty frame need none.
     if let Some(t) = frames.base_from(frame_id, &super::msg::Time::default())? {
-        let v = t.rotation * nalgebra::Vector3::new(l.x, l.y, l.z);
-        let w = t.rotation * nalgebra::Vector3::new(a.x, a.y, a.z);
-        twist = [v.x, v.y, v.z, w.x, w.y, w.z];
+        twist = turned(&t.rotation, &twist);
     }
     Ok(Input::Twist {
         twist,
         frame: TwistFrame::Base,
     })
+}
+
+/// `[v; ω]` with its axes turned by `r`.
+fn turned(r: &UnitQuaternion<f64>, t: &[f64; 6]) -> [f64; 6] {
+    let v = r * nalgebra::Vector3::new(t[0], t[1], t[2]);
+    let w = r * nalgebra::Vector3::new(t[3], t[4], t[5]);
+    [v.x, v.y, v.z, w.x, w.y, w.z]
+}
+
+/// A twist as given, in its frame, and when it came.
+type Given = (String, [f64; 6], std::time::Instant);
+
+/// The last twist given in a frame other than the base and the tip, as given, while it may be
+/// held: re-resolved at the status rate ([`spawn_reframer`]).
+#[derive(Debug, Clone, Default)]
+pub struct HeldTwist(std::sync::Arc<std::sync::Mutex<Option<Given>>>);
+
+impl HeldTwist {
+    /// Remember `m`'s twist if its frame may move against the base (neither the base, nor
+    /// empty, nor the tip); forget the last one otherwise.
+    pub fn note(&self, m: &TwistStamped, base: &str, tip: &str) {
+        let f = m.header.frame_id.trim_start_matches('/');
+        let (l, a) = (m.twist.linear, m.twist.angular);
+        let held = (!(f.is_empty() || f == base || f == tip)).then(|| {
+            (
+                f.to_string(),
+                [l.x, l.y, l.z, a.x, a.y, a.z],
+                std::time::Instant::now(),
+            )
+        });
+        if let Ok(mut h) = self.0.lock() {
+            *h = held;
+        }
+    }
+}
+
+/// While the last twist was given in a moving frame and is still held (younger than
+/// `timeout`), turn its axes into the base's again every `period` at the latest transform and
+/// send the result to the control thread ([`Input::ReframeTwist`]), so that a twist along a
+/// camera's axis follows the camera as it turns (MoveIt Servo resolves the command frame every
+/// cycle; here the transform is looked up off the control thread).
+pub(crate) fn spawn_reframer(
+    held: HeldTwist,
+    frames: super::tf::Resolver,
+    inputs: SyncSender<Input>,
+    period: std::time::Duration,
+    timeout: std::time::Duration,
+) {
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(period);
+        loop {
+            tick.tick().await;
+            let Some((frame, twist, _)) = held
+                .0
+                .lock()
+                .ok()
+                .and_then(|h| h.clone())
+                .filter(|(_, _, at)| at.elapsed() < timeout)
+            else {
+                continue;
+            };
+            if let Ok(Some(t)) = frames.base_from(&frame, &super::msg::Time::default()) {
+                let _ = inputs.try_send(Input::ReframeTwist {
+                    twist: turned(&t.rotation, &twist),
+                });
+            }
+        }
+    });
 }
 
 /// Validate a joint jog against the model's joints (`index`: name → model index): known,

@@ -564,6 +564,15 @@ fn spawn_input_readers(
         );
     }
     let tip = cfg.model.tip.clone();
+    let base = cfg.model.base.clone();
+    let held = inputs::HeldTwist::default();
+    inputs::spawn_reframer(
+        held.clone(),
+        frames.clone(),
+        input_tx.clone(),
+        std::time::Duration::from_secs_f64(1.0 / cfg.node.status_rate_hz),
+        std::time::Duration::from_secs_f64(cfg.node.incoming_command_timeout_s),
+    );
     let frames = frames.clone();
     inputs::spawn_reader(
         subs.twist,
@@ -571,7 +580,11 @@ fn spawn_input_readers(
         "servo_rejected",
         input_tx.clone(),
         refuse(),
-        move |m: &TwistStamped| inputs::twist_command(m, &frames, &tip),
+        move |m: &TwistStamped| {
+            let input = inputs::twist_command(m, &frames, &tip)?;
+            held.note(m, &base, &tip);
+            Ok(input)
+        },
     );
     let index = index.clone();
     inputs::spawn_reader(

@@ -36,7 +36,8 @@ from action_msgs.msg import GoalStatus  # noqa: E402
 from builtin_interfaces.msg import Duration  # noqa: E402
 from cartesian_control_msgs.action import FollowCartesianTrajectory  # noqa: E402 - tests/interfaces/build.sh
 from cartesian_control_msgs.msg import CartesianTrajectoryPoint  # noqa: E402
-from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
+from geometry_msgs.msg import PoseStamped, TransformStamped, TwistStamped  # noqa: E402
+from tf2_msgs.msg import TFMessage  # noqa: E402 - tests/interfaces/build.sh
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.duration import Duration as RosDuration  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
@@ -462,6 +463,59 @@ def test_twist_in_the_tool_frame_from_rclpy():
     finally:
         if node is not None:
             assert node.stop() == 0
+        assert loop.stop() == 0
+
+
+def test_a_held_twist_in_a_turning_frame_follows_the_frame():
+    """A frame `rotor` on /tf (dynamic, 50 Hz) turning about the base's z at 90 deg/s, and ONE
+    twist along rotor's x (2 cm/s), held for incoming_command_timeout = 3 s: the node turns the
+    held command with the frame at its status rate (the twist was resolved at arrival only, it
+    would go on along the base's x). Over the last second (the frame then at 180-270 deg) the
+    tip moves towards the base's -x/-y quadrant, not along +x."""
+    d = DOMAINS.next()
+    loop = setik(d, "loopback")
+    node = setik(d, "run", "--ros-args", "-p", "incoming_command_timeout:=3.0")
+    try:
+        with Client(d) as c:
+            ee = stamped(c, PoseStamped, EE_POSE)
+            wait(lambda: ee, 30, "ee_pose")
+            tf = c.node.create_publisher(TFMessage, "/tf", 100)
+            twist = c.node.create_publisher(TwistStamped, "/ik_controller/delta_twist_cmds", 10)
+            wait_matched(twist, "the node's ~/delta_twist_cmds subscription")
+            rate = math.radians(90.0)
+
+            def rotor(angle):
+                t = TransformStamped()
+                t.header.stamp = c.node.get_clock().now().to_msg()
+                t.header.frame_id = BASE
+                t.child_frame_id = "rotor"
+                t.transform.rotation.z, t.transform.rotation.w = math.sin(angle / 2), math.cos(angle / 2)
+                return TFMessage(transforms=[t])
+
+            for _ in range(25):
+                tf.publish(rotor(0.0))
+                time.sleep(0.02)
+            m = TwistStamped()
+            m.header.frame_id = "rotor"
+            m.twist.linear.x = 0.02
+            t0 = time.time()
+            twist.publish(m)
+            samples = []
+            while time.time() < t0 + 3.0:
+                tf.publish(rotor(rate * (time.time() - t0)))
+                samples.append((time.time() - t0, position(ee[-1][1])))
+                time.sleep(0.02)
+            first = [p for t, p in samples if 0.3 < t < 0.8]
+            last = [p for t, p in samples if 2.1 < t < 2.9]
+            early = [b - a for a, b in zip(first[0], first[-1])]
+            late = [b - a for a, b in zip(last[0], last[-1])]
+            print(f"    held twist in a turning frame: 0.3-0.8 s moved ({early[0] * 1000:+.1f}, {early[1] * 1000:+.1f}) mm, "
+                  f"2.1-2.9 s ({late[0] * 1000:+.1f}, {late[1] * 1000:+.1f}) mm in base x, y")
+            # Early the frame is near 0-70 deg: mostly +x, some +y. Late it is past 180 deg: -x.
+            assert early[0] > 0.002, early
+            assert late[0] < -0.002 and abs(late[0]) > 0.5 * abs(late[1]), late
+    finally:
+        assert node.stop() == 0
         assert loop.stop() == 0
 
 
