@@ -529,3 +529,123 @@ fn a_run_time_hierarchy_reads_only_inside_the_allowed_directories() {
         )
         .is_ok());
 }
+
+/// The probes of the file-read oracle: a secret the test writes outside the allowed
+/// directories is refused without a word of it, and a FIFO there is never opened (opening a
+/// FIFO for reading blocks until a writer comes: the set would hang).
+#[test]
+fn a_secret_file_and_a_fifo_outside_are_refused_without_being_opened() {
+    let dir = std::env::temp_dir().join(format!("setik_probe_test_{}", std::process::id()));
+    let outside = dir.join("outside");
+    std::fs::create_dir_all(&outside).unwrap();
+    let urdf = common::repo().join("urdf/j2s7s300.urdf");
+    let default = std::fs::read_to_string(common::repo().join("config/jaco2_default.yaml"))
+        .unwrap()
+        .replace("../urdf/j2s7s300.urdf", &urdf.display().to_string());
+    std::fs::create_dir_all(dir.join("cfg")).unwrap();
+    let start = dir.join("cfg/start.yaml");
+    std::fs::write(&start, &default).unwrap();
+    let cfg = setik::config::load_path(&start).unwrap();
+    let secret = outside.join("secret.yaml");
+    std::fs::write(&secret, "api_key: SUPERSECRET-12345\n").unwrap();
+    let e = set(
+        &cfg,
+        "hierarchy",
+        Value::String(secret.display().to_string()),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("outside the directories"), "{e}");
+    assert!(!e.contains("api_key") && !e.contains("SUPERSECRET"), "{e}");
+    let fifo = outside.join("fifo.yaml");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    assert!(made.is_ok_and(|s| s.success()), "mkfifo {}", fifo.display());
+    let (tx, rx) = std::sync::mpsc::channel();
+    let (c, path) = (cfg.clone(), fifo.display().to_string());
+    std::thread::spawn(move || {
+        let _ = tx.send(
+            set(&c, "hierarchy", Value::String(path))
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+        );
+    });
+    let answer = rx.recv_timeout(std::time::Duration::from_secs(10));
+    if answer.is_err() {
+        // It opened the FIFO and waits for a writer: let it go, then fail.
+        let _ = std::fs::OpenOptions::new().write(true).open(&fifo);
+    }
+    let e = answer
+        .expect("the set hung: it opened the FIFO")
+        .unwrap_err();
+    assert!(e.contains("outside the directories"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `node.parameters: read_only`: every parameter is read-only in its descriptor, a set is
+/// refused with the standard reason, a hierarchy switch too unless `hierarchy` is listed in
+/// `node.writable_parameters`; a listed one stays writable; the lock itself survives a switch;
+/// a bad value is refused naming the key.
+#[test]
+fn a_read_only_node_refuses_every_set_but_the_writable_ones() {
+    let dir = std::env::temp_dir().join(format!("setik_lock_test_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let urdf = common::repo().join("urdf/j2s7s300.urdf");
+    let default = std::fs::read_to_string(common::repo().join("config/jaco2_default.yaml"))
+        .unwrap()
+        .replace("../urdf/j2s7s300.urdf", &urdf.display().to_string());
+    let write = |name: &str, node: &str| {
+        let p = dir.join(name);
+        std::fs::write(
+            &p,
+            default.replace("\nnode:\n", &format!("\nnode:\n{node}")),
+        )
+        .unwrap();
+        p
+    };
+    let locked =
+        setik::config::load_path(&write("locked.yaml", "  parameters: read_only\n")).unwrap();
+    assert!(locked.parameters().iter().all(|p| p.descriptor.read_only));
+    for (name, v) in [
+        ("damping", Value::Double(0.04)),
+        ("max_linear_speed", Value::Double(0.02)),
+        ("hierarchy", Value::String("locked.yaml".into())),
+    ] {
+        let e = set(&locked, name, v).unwrap_err().to_string();
+        assert!(e.contains("cannot be set because it is read-only"), "{e}");
+    }
+    // At start the operator's parameters still apply.
+    assert!(locked
+        .with_parameters(&[("damping".into(), Value::Double(0.04))], Phase::Start)
+        .is_ok());
+    let some = setik::config::load_path(&write(
+        "some.yaml",
+        "  parameters: read_only\n  writable_parameters: [max_linear_speed, hierarchy]\n",
+    ))
+    .unwrap();
+    let writable: Vec<String> = some
+        .parameters()
+        .into_iter()
+        .filter(|p| !p.descriptor.read_only)
+        .map(|p| p.descriptor.name)
+        .collect();
+    assert_eq!(writable, ["max_linear_speed", "hierarchy"]);
+    assert!(set(&some, "max_linear_speed", Value::Double(0.02)).is_ok());
+    assert!(set(&some, "damping", Value::Double(0.04)).is_err());
+    // A switch keeps the running lock, whatever the new file says.
+    let open = write("open.yaml", "");
+    let next = set(
+        &some,
+        "hierarchy",
+        Value::String(open.display().to_string()),
+    )
+    .unwrap();
+    assert_eq!(next.node.parameter_lock, some.node.parameter_lock);
+    let e = setik::config::load_path(&write("bad.yaml", "  parameters: locked\n"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("node.parameters") && e.contains("read_only"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -228,6 +228,28 @@ pub struct NodeConfig {
     /// ([`allowed`]): the start configuration's own, then its `node.hierarchy_dirs`. Kept from
     /// the start configuration at every run-time switch.
     pub hierarchy_dirs: Vec<PathBuf>,
+    /// `node.parameters: read_only`: which parameters, if any, may be set while running. Kept
+    /// from the start configuration at every run-time switch.
+    pub parameter_lock: ParameterLock,
+}
+
+/// `node.parameters` and `node.writable_parameters`: a deployed robot's "these do not change
+/// at run time". Under `read_only` every parameter is read-only in its descriptor and a set is
+/// refused, but for those listed as writable (`hierarchy` too: without it, no switch).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ParameterLock {
+    /// `read_only`.
+    pub read_only: bool,
+    /// The exceptions.
+    pub writable: Vec<String>,
+}
+
+impl ParameterLock {
+    /// Whether `name` may be set while the node runs, by the lock (its own descriptor may still
+    /// say read-only).
+    pub fn allows(&self, name: &str) -> bool {
+        !self.read_only || self.writable.iter().any(|w| w == name)
+    }
 }
 
 /// What the optimization levels do while nothing drives the arm (`idle_null_space`). Driving

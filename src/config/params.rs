@@ -241,6 +241,9 @@ pub enum Refusal {
     /// A read-only parameter set while the node runs.
     #[error("is read-only while the node runs: set it at start (--ros-args -p)")]
     ReadOnly,
+    /// Any parameter set while the node runs under `node.parameters: read_only`.
+    #[error("cannot be set because it is read-only (node.parameters: read_only; node.writable_parameters lists the exceptions)")]
+    Locked,
     /// A parameter the configuration file's `node:` section fixes.
     #[error("is fixed by the configuration file's node: section")]
     FixedByFile,
@@ -746,6 +749,10 @@ impl Config {
         for spanned in &self.origin.raw.hierarchy {
             self.task_parameters(&spanned.value, &mut out);
         }
+        let lock = &self.node.parameter_lock;
+        for p in out.iter_mut().filter(|p| !lock.allows(&p.descriptor.name)) {
+            p.descriptor.read_only = true;
+        }
         out
     }
 
@@ -900,6 +907,13 @@ impl Config {
             value: value.to_string(),
             reason,
         };
+        // The lock first: a locked node refuses before it reads any file.
+        if phase == Phase::Running {
+            let lock = &self.node.parameter_lock;
+            if let Some((name, value)) = changes.iter().find(|(n, _)| !lock.allows(n)) {
+                return Err(refuse(name, value, Refusal::Locked));
+            }
+        }
         // A new file first: the other changes apply on top of it.
         let mut base = self.clone();
         for (name, value) in changes.iter().filter(|(n, _)| n == "hierarchy") {

@@ -68,6 +68,10 @@ pub(crate) struct RawNode {
     pub(crate) lock_memory: Option<bool>,
     /// More directories a `hierarchy` set at run time may read from (relative to this file).
     pub(crate) hierarchy_dirs: Option<Vec<String>>,
+    /// `read_write` (default) or `read_only`: whether parameters may be set while running.
+    pub(crate) parameters: Option<String>,
+    /// Under `read_only`, the parameters that stay writable (`hierarchy` included).
+    pub(crate) writable_parameters: Option<Vec<String>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

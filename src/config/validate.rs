@@ -266,6 +266,32 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
         cpu_affinity,
         lock_memory: n.lock_memory.unwrap_or(false),
         hierarchy_dirs: listed_dirs(n),
+        parameter_lock: parameter_lock(n)?,
+    })
+}
+
+/// `node.parameters` and `node.writable_parameters`.
+fn parameter_lock(n: &super::schema::RawNode) -> R<super::ParameterLock> {
+    let read_only = match n.parameters.as_deref() {
+        None | Some("read_write") => false,
+        Some("read_only") => true,
+        Some(other) => {
+            return Err(err(
+                "node.parameters",
+                format!("is {other:?}; allowed: read_write, read_only"),
+            ))
+        }
+    };
+    let writable = n.writable_parameters.clone().unwrap_or_default();
+    if !read_only && !writable.is_empty() {
+        return Err(err(
+            "node.writable_parameters",
+            "lists exceptions to node.parameters: read_only, which is not set",
+        ));
+    }
+    Ok(super::ParameterLock {
+        read_only,
+        writable,
     })
 }
 

@@ -312,6 +312,41 @@ def test_parameters_through_async_parameter_client():
         assert node.stop() == 0
 
 
+def test_a_read_only_node_refuses_sets_from_rclpy():
+    """node.parameters: read_only with node.writable_parameters: [max_linear_speed]: from
+    rclpy's AsyncParameterClient every other parameter describes as read-only and its set is
+    refused with the standard reason, hierarchy switches included; the listed one is set."""
+    d = DOMAINS.next()
+    text = open(os.path.join(ROOT, "config", "jaco2_default.yaml")).read().replace(
+        "../urdf/", os.path.join(ROOT, "urdf") + "/")
+    assert "\nnode:\n" in text
+    text = text.replace("\nnode:\n", "\nnode:\n  parameters: read_only\n  writable_parameters: [max_linear_speed]\n", 1)
+    locked = os.path.join("/tmp", f"setik_rclpy_locked_{d}.yaml")
+    with open(locked, "w") as f:
+        f.write(text)
+    node = setik(d, "run", locked)
+    try:
+        with Client(d) as c:
+            p = AsyncParameterClient(c.node, "ik_controller")
+            assert p.wait_for_services(timeout_sec=20), "the parameter services are not there"
+            descs = future_result(p.describe_parameters(["damping", "hierarchy", "max_linear_speed"]), 10,
+                                  "describe").descriptors
+            assert [x.read_only for x in descs] == [True, True, False], [(x.name, x.read_only) for x in descs]
+            refused = []
+            for name, value in (("damping", 0.03), ("hierarchy", locked), ("tasks.ee_pose.gain", 2.0)):
+                (r,) = future_result(p.set_parameters([Parameter(name, value=value)]), 10, f"set {name}").results
+                assert not r.successful and "cannot be set because it is read-only" in r.reason, (name, r.reason)
+                refused.append(name)
+            (r,) = future_result(p.set_parameters([Parameter("max_linear_speed", value=0.03)]), 10, "set").results
+            assert r.successful, r.reason
+            (v,) = future_result(p.get_parameters(["max_linear_speed"]), 10, "get").values
+            assert v.double_value == 0.03, v
+            print(f"    read_only: {', '.join(refused)} refused ('{r.reason or 'ok'}' for the writable one); "
+                  f"max_linear_speed set to {v.double_value}")
+    finally:
+        assert node.stop() == 0
+
+
 def test_an_aborted_switch_rolls_the_parameters_back():
     """SETIK_INJECT_FAULT=abort_switch (test-only) aborts every hierarchy switch at its first
     cycle, as when the incoming hierarchy fails to step: the accepted change must not stay in
