@@ -135,11 +135,12 @@ pub fn lambda2_at(sigma: f64, d: Damping) -> f64 {
     }
 }
 
-/// A level's Gram matrix A = J̃J̃ᵀ with its damping (module docs).
+/// The damping of a level's Gram matrix A = J̃J̃ᵀ (module docs). A itself stays with the
+/// caller: this is built once per level and composition, and carrying A as well (or building
+/// the matrices before the test that usually ends it) cost the step a tenth of its time in
+/// copies.
 #[derive(Debug, Clone, Copy)]
 pub struct Damped<const M: usize> {
-    /// A itself (the exact path inverts it truncated).
-    pub gram: SMatrix<f64, M, M>,
     /// A + Σ λ_i² u_i u_iᵀ + [`LAMBDA2_FLOOR`]·I.
     pub damped: SMatrix<f64, M, M>,
     /// σ_min of J̃: exact when it is below ε; reported as ε when every σ_i is at or above ε
@@ -164,7 +165,7 @@ where
     /// solves more; the full eigen-decomposition only if inverse iteration does not settle
     /// (two nearly equal small σ).
     #[inline]
-    pub fn new(a: SMatrix<f64, M, M>, d: Damping) -> Self {
+    pub fn new(a: &SMatrix<f64, M, M>, d: Damping) -> Self {
         Self::with(a, d, true)
     }
 
@@ -172,39 +173,41 @@ where
     /// least squares: for the levels whose other directions no task below needs kept exact
     /// (module docs, "Where").
     #[inline]
-    pub fn uniform(a: SMatrix<f64, M, M>, d: Damping) -> Self {
+    pub fn uniform(a: &SMatrix<f64, M, M>, d: Damping) -> Self {
         Self::with(a, d, false)
     }
 
     #[inline]
-    fn with(a: SMatrix<f64, M, M>, d: Damping, per_direction: bool) -> Self {
+    fn with(a: &SMatrix<f64, M, M>, d: Damping, per_direction: bool) -> Self {
         if M == 1 || d.threshold <= 0.0 {
             let (damped, sigma_min) = a.damped_per_direction(d);
-            return Self::parts(a, damped, sigma_min, d);
+            return Self::parts(damped, sigma_min, d);
         }
         let eps2 = d.threshold * d.threshold;
+        // Away from singularities (the usual case) one Cholesky test ends it, before anything
+        // else is built.
+        if above(a, eps2) {
+            return Self::undamped(a, d.threshold);
+        }
         if !per_direction {
-            if above(&a, eps2) {
-                return Self::undamped(a, d.threshold);
-            }
-            let sigma_min = smallest_eigenvalue(&a).max(0.0).sqrt();
-            let mut damped = a;
+            let sigma_min = smallest_eigenvalue(a).max(0.0).sqrt();
+            let mut damped = *a;
             for i in 0..M {
                 damped[(i, i)] += lambda2_at(sigma_min, d);
             }
-            return Self::parts(a, damped, sigma_min, d);
+            return Self::parts(damped, sigma_min, d);
         }
         let lift = eps2 + a.trace().abs();
-        let (mut rest, mut damped) = (a, a);
+        let (mut rest, mut damped) = (*a, *a);
         let mut sigma_min = d.threshold;
-        for _ in 0..M {
-            if above(&rest, eps2) {
+        for k in 0..M {
+            if k > 0 && above(&rest, eps2) {
                 break;
             }
             let Some((l, u)) = smallest_eigenpair(&rest) else {
                 // Not settled: the whole decomposition decides.
                 let (damped, sigma_min) = a.damped_per_direction(d);
-                return Self::parts(a, damped, sigma_min, d);
+                return Self::parts(damped, sigma_min, d);
             };
             let sigma = l.max(0.0).sqrt();
             sigma_min = sigma_min.min(sigma);
@@ -212,34 +215,31 @@ where
             damped += uu * lambda2_at(sigma, d);
             rest += uu * lift;
         }
-        Self::parts(a, damped, sigma_min, d)
+        Self::parts(damped, sigma_min, d)
     }
 
-    /// Gram matrix `a` with its damped form `damped` (before the floor) and σ_min.
+    /// `damped` (before the floor) and σ_min.
     #[inline]
-    fn parts(
-        a: SMatrix<f64, M, M>,
-        damped: SMatrix<f64, M, M>,
-        sigma_min: f64,
-        d: Damping,
-    ) -> Self {
+    fn parts(mut damped: SMatrix<f64, M, M>, sigma_min: f64, d: Damping) -> Self {
+        for i in 0..M {
+            damped[(i, i)] += LAMBDA2_FLOOR;
+        }
         Self {
-            gram: a,
+            damped,
+            sigma_min,
             any: sigma_min < d.threshold,
-            ..Self::undamped(damped, sigma_min)
         }
     }
 
     /// `a` with no direction damped but the floor (every σ_i ≥ ε), σ_min reported as
     /// `sigma_min`.
     #[inline]
-    fn undamped(a: SMatrix<f64, M, M>, sigma_min: f64) -> Self {
-        let mut damped = a;
+    fn undamped(a: &SMatrix<f64, M, M>, sigma_min: f64) -> Self {
+        let mut damped = *a;
         for i in 0..M {
             damped[(i, i)] += LAMBDA2_FLOOR;
         }
         Self {
-            gram: a,
             damped,
             sigma_min,
             any: false,
@@ -353,12 +353,12 @@ where
     /// The inverse of a level's damped Gram matrix; on the exact path (`d.max == 0`) the
     /// truncated pseudo-inverse of A relative to `scale` = tr(J Jᵀ). `None` only for a
     /// non-finite A.
-    pub fn new(a: &Damped<M>, d: Damping, scale: f64) -> Option<Self> {
-        if !a.gram.iter().all(|v| v.is_finite()) {
+    pub fn new(gram: &SMatrix<f64, M, M>, a: &Damped<M>, d: Damping, scale: f64) -> Option<Self> {
+        if !gram.iter().all(|v| v.is_finite()) {
             return None;
         }
         if d.max == 0.0 {
-            return Some(Self::Truncated(a.gram.truncated_inverse(
+            return Some(Self::Truncated(gram.truncated_inverse(
                 EXACT_PATH_TOLERANCE * scale.max(f64::MIN_POSITIVE),
             )));
         }
@@ -406,7 +406,7 @@ mod tests {
     #[test]
     fn no_damping_away_from_singularity() {
         let a = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 0.25, 2.0)); // σ_min = 0.5
-        let d = Damped::new(a, D);
+        let d = Damped::new(&a, D);
         assert!(!d.any);
         assert!(d.sigma_min >= D.threshold);
         assert_eq!(d.damped, a + Matrix3::identity() * LAMBDA2_FLOOR);
@@ -417,7 +417,7 @@ mod tests {
         let mut last = 0.0;
         for s in [0.049, 0.03, 0.01, 0.001, 0.0] {
             let a = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, s * s, 4.0));
-            let d = Damped::new(a, D);
+            let d = Damped::new(&a, D);
             assert!((d.sigma_min - s).abs() < 1e-12);
             let l2 = d.damped[(1, 1)] - s * s - LAMBDA2_FLOOR;
             assert!(l2 > last, "λ² must grow as σ_min falls: {l2} after {last}");
@@ -437,7 +437,7 @@ mod tests {
         let a = r
             * Matrix3::from_diagonal(&nalgebra::Vector3::from_fn(|i, _| sigma[i] * sigma[i]))
             * r.transpose();
-        let d = Damped::new(a, D);
+        let d = Damped::new(&a, D);
         assert!(d.any && d.sigma_min < 1e-7);
         for (i, s) in sigma.iter().enumerate() {
             let u = r.column(i);
@@ -477,7 +477,7 @@ mod tests {
                 }
             }
             let a = j * j.transpose();
-            let fast = Damped::new(a, d);
+            let fast = Damped::new(&a, d);
             let (full, sigma_min) = a.damped_per_direction(d);
             let full = full + nalgebra::SMatrix::<f64, 6, 6>::identity() * LAMBDA2_FLOOR;
             let err = (fast.damped - full).amax();

@@ -291,7 +291,7 @@ impl Kind {
     /// equality level, which must keep tracking in every direction the levels above leave it;
     /// one λ² on all for the others ([`dls`], "Where").
     #[inline]
-    fn damped<const M: usize>(self, a: SMatrix<f64, M, M>, d: Damping) -> dls::Damped<M>
+    fn damped<const M: usize>(self, a: &SMatrix<f64, M, M>, d: Damping) -> dls::Damped<M>
     where
         SMatrix<f64, M, M>: dls::SmallSymmetric,
     {
@@ -1035,13 +1035,14 @@ where
 {
     let damping = ws.damping;
     let jac = ws.jac.as_slice();
-    let a = ws.kind.damped(gram::<M>(jac), damping);
+    let g = gram::<M>(jac);
+    let a = ws.kind.damped(&g, damping);
     ws.own_damped[..M * M].copy_from_slice(a.damped.as_slice());
     ws.own_sigma_min = a.sigma_min;
-    ws.scale = a.gram.trace();
+    ws.scale = g.trace();
     let own = ws.own.as_mut_slice();
     own.fill(0.0);
-    if let Some(ch) = dls::GramInverse::new(&a, damping, ws.scale) {
+    if let Some(ch) = dls::GramInverse::new(&g, &a, damping, ws.scale) {
         let mut y = SVector::<f64, M>::from_column_slice(&ws.xdot[..M]);
         ch.solve_mut(&mut y);
         for (o, col) in own.iter_mut().zip(jac.chunks_exact(M)) {
@@ -1095,23 +1096,23 @@ where
         jt_col.copy_from_slice(&acc);
     }
     let damping = ws.damping;
+    let g = gram::<M>(jt);
     let a = if f.p_is_identity && f.composition == Composition::Nsb {
         // J̃ = J: computing q̇_k this step found its damping.
         dls::Damped {
-            gram: gram::<M>(jt),
             damped: SMatrix::<f64, M, M>::from_column_slice(&ws.own_damped[..M * M]),
             sigma_min: ws.own_sigma_min,
             any: ws.own_sigma_min < damping.threshold,
         }
     } else {
-        ws.kind.damped(gram::<M>(jt), damping)
+        ws.kind.damped(&g, damping)
     };
     let sigma_min = a.sigma_min;
     if f.composition == Composition::Recursive || ws.scale.is_nan() || ws.scale <= 0.0 {
         // tr(J Jᵀ), the scale of the exact path's truncation (NSB computed it with q̇_k).
         ws.scale = gram::<M>(jac).trace();
     }
-    let Some(chol) = dls::GramInverse::new(&a, damping, ws.scale) else {
+    let Some(chol) = dls::GramInverse::new(&g, &a, damping, ws.scale) else {
         // Non-finite Jacobian: contribute nothing (the output check reports it).
         return 0.0;
     };
