@@ -466,6 +466,37 @@ def test_twist_in_the_tool_frame_from_rclpy():
         assert loop.stop() == 0
 
 
+def test_action_goal_held_by_pause_until_resume():
+    """A goal 3 cm along y over 4 s, ~/pause 1.5 s in: the goal stays EXECUTING (no result),
+    feedback goes on while paused, and the tip comes to rest; after ~/resume it goes on and
+    succeeds, later than its 4 s by about the pause."""
+    from std_srvs.srv import Trigger
+    from rclpy_peer import call
+    with action_node() as (c, ee, act, start):
+        pause = c.node.create_client(Trigger, "/ik_controller/pause")
+        resume = c.node.create_client(Trigger, "/ik_controller/resume")
+        s = act.send(goal_of([(4.0, shifted(start, dy=0.03))]))
+        time.sleep(1.5)
+        assert call(c, pause).success
+        time.sleep(1.5)
+        n = len(s.feedback)
+        a = position(ee[-1][1])
+        time.sleep(1.0)
+        b = position(ee[-1][1])
+        held = distance(a, b)
+        fed = len(s.feedback) - n
+        assert not s.result_future.done(), outcome(*act.result(s, 1))
+        assert fed >= 5, f"{fed} feedbacks in 1 s while paused"
+        assert held < 0.5e-3, f"the tip moved {held * 1000:.2f} mm in 1 s while paused"
+        assert call(c, resume).success
+        status, res = act.result(s, 15)
+        took = s.ended_at - s.accepted_at
+        print(f"    paused goal: {fed} feedbacks in 1 s while paused, the tip {held * 1000:.3f} mm from rest; "
+              f"{outcome(status, res)} {took:.1f} s after acceptance")
+        assert status == GoalStatus.STATUS_SUCCEEDED and res.error_code == Result.SUCCESSFUL, outcome(status, res)
+        assert took > 4.0 + 2.0, f"succeeded {took:.1f} s after acceptance: the pause did not hold it"
+
+
 def test_a_held_twist_in_a_turning_frame_follows_the_frame():
     """A frame `rotor` on /tf (dynamic, 50 Hz) turning about the base's z at 90 deg/s, and ONE
     twist along rotor's x (2 cm/s), held for incoming_command_timeout = 3 s: the node turns the
