@@ -13,7 +13,7 @@ solver:
   composition: nsb                   # the paper's eq. (8)
   # The operational task under an active safety task compensates what that task does along it,
   # instead of NSB's own velocity projected (eq. 8). At the workspace boundary NSB let the tip
-  # run on 2.7 cm after a 6 cm/s twist had stopped (README, \"The operational
+  # run on 2.7 cm after a 6 cm/s twist had stopped (docs/how-it-works.md, \"The operational
   # task under a safety task"). The case-study configurations keep the paper's eq. (8).
   compensate_under_safety: true
   damping: 0.05                      # λ_max of the damped inverse
@@ -132,7 +132,7 @@ hierarchy:                           # order = priority, first is highest
     twin_desired: 0.06
     twin_gain: 0.5
 
-  # Live obstacles (~/obstacles: visualization_msgs/MarkerArray, README "Live obstacles"): the
+  # Live obstacles (~/obstacles: visualization_msgs/MarkerArray, docs/collisions.md "Live obstacles"): the
   # forearm, the wrist and the hand (links 4-7, what reaches into the space around the arm)
   # against whatever is published there, none until something is. As the table and
   # self-collision tasks, and for the same reasons: a 1 cm band, a twin that keeps 6 cm, and a

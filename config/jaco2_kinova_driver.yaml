@@ -20,7 +20,7 @@ solver:
   composition: nsb
   # The operational task under an active safety task compensates what that task does along it,
   # instead of NSB's own velocity projected (eq. 8). At the workspace boundary NSB let the tip
-  # run on 2.7 cm after a 6 cm/s twist had stopped (README, \"The operational
+  # run on 2.7 cm after a 6 cm/s twist had stopped (docs/how-it-works.md, \"The operational
   # task under a safety task"). The case-study configurations keep the paper's eq. (8).
   compensate_under_safety: true
   damping: 0.05

@@ -5,7 +5,7 @@ the default 100 Hz, rclpy setting `damping` back and forth as fast as the node a
 
     python3 launch_scripts/rss_per_change.py [--seconds 600] [--idle] [--ros-args ...]
 
-(on this project's machines: under ../shared/netns-run with the rclpy venv's python.) The README's
+(on this project's machines: under ../shared/netns-run with the rclpy venv's python.) docs/reliability.md's
 "What grows" figures come from it: RSS grows with each sample the node publishes on a reliable
 topic no reader acknowledges, up to RustDDS's 8192-sample backstop per writer, then stays.
 """

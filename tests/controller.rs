@@ -235,8 +235,8 @@ fn every_input_replays_bit_for_bit_and_another_configuration_parts() {
 }
 
 /// A run-time parameter change that puts a safety threshold inside the braking distance is
-/// counted as forced by braking, not refused and not an unforced pass (README, "Safety
-/// thresholds under the acceleration limit"): joint 4 jogged down at its velocity limit, and
+/// counted as forced by braking, not refused and not an unforced pass (docs/how-it-works.md,
+/// "The acceleration limit and the braking envelope"): joint 4 jogged down at its velocity limit, and
 /// `tasks.joint_limits.safety_margin_rad` raised so that its new safety threshold is 2 cm of
 /// rad ahead, within the 0.056 rad the 4 rad/s² brake needs. From the switch on, every sample
 /// past the new threshold is reported as a pass forced by braking, it goes no further past than

@@ -9,7 +9,7 @@
 //!
 //! `SETIK_FUZZ_ITERS` inputs per target (default 2000, seconds in CI);
 //! `SETIK_FUZZ_ITERS=1000000 cargo test --release --test fuzz -- --nocapture --test-threads 1`
-//! is the long run the README quotes. A panicking input is written to
+//! is the long run docs/reliability.md quotes. A panicking input is written to
 //! `target/fuzz-failures/<target>-<n>` to reproduce.
 
 mod common;

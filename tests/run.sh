@@ -70,7 +70,7 @@ peer_status=${PIPESTATUS[0]}
 [ "$status" -eq 0 ] && status=$peer_status
 section "soak smoke: node + loopback at 1 kHz for 1 minute against rclpy (launch_scripts/soak.py) ${NETNS:+(inside $NETNS)}"
 # Loose bounds here (alive, RSS bounded, every path done, every parameter change accepted); the
-# hour-long run with the timing goals is in the README.
+# hour-long run with the timing goals is in docs/reliability.md ("Soak").
 if ROS_DOMAIN_ID=97 ${NETNS} "${ROS_VENV}/bin/python" launch_scripts/soak.py --seconds 60 --warmup 15 --out target/soak_smoke.json > target/soak_smoke.log 2>&1; then
   tail -1 target/soak_smoke.log
   echo "soak: 1 passed, 0 failed" | tee -a "$log"

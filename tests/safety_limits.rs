@@ -3,7 +3,7 @@
 //! every set-based task's safety threshold while the command never changes by more than a·dt.
 //!
 //! `SETIK_ROLLOUTS=10000 cargo test --release --test safety_limits -- --nocapture` is the long
-//! run the README quotes; CI runs 200.
+//! run docs/reliability.md quotes; CI runs 200.
 
 mod common;
 
@@ -337,8 +337,8 @@ fn rollout_count(var: &str, default: usize) -> usize {
 /// Random closed-loop runs of the embedded default at 0.03–0.3 m/s (issue 17's "done when"): no
 /// safety threshold of any kind passed unless the tasks above force it, none forced by braking
 /// (none can be, with no obstacles and fair starts), no physical limit passed, no solver error,
-/// and the command within a·dt on every tick (README, "Safety thresholds under the
-/// acceleration limit").
+/// and the command within a·dt on every tick (docs/how-it-works.md, "The acceleration limit
+/// and the braking envelope").
 #[test]
 fn random_rollouts_of_the_default_keep_every_safety_threshold_within_the_acceleration_limit() {
     let cfg = setik::config::load_default().unwrap();
@@ -504,7 +504,7 @@ fn the_case_1_square_from_the_drifted_start_keeps_the_command_within_a_dt() {
     assert_eq!(s.safety_violations, 0, "{s:?}");
     assert_eq!(s.braking_passes, 0, "{s:?}");
     assert_eq!(s.step_errors, 0);
-    // Today's figure with a margin: 2026-12-21 gave the RMS the README quotes.
+    // Today's figure with a margin: 2026-12-21 gave the RMS docs/reliability.md quotes.
     assert!(s.rms_tracking_error_m < 5e-3, "{s:?}");
 }
 
@@ -558,7 +558,7 @@ fn obstacles_near(
 /// within σ_a of the arm at the start) in the default's live-obstacle task: no penetration, and
 /// no distance threshold passed unless the tasks above force it (none by braking: the obstacles
 /// are there from the start, which is fair), with the command within a·dt on every tick.
-/// CI runs 50; `SETIK_OBSTACLE_ROLLOUTS=10000` (10 min) is the run the README quotes: no
+/// CI runs 50; `SETIK_OBSTACLE_ROLLOUTS=10000` (17 min) is the run docs/reliability.md quotes: no
 /// threshold passed in any of them, forced or not. A forced pass would count, in `simulation`'s
 /// `forced_passes`, with its way back to σ_s once the tasks above let go (counted per tick, the
 /// level left out by the mode search as it climbed back had once made such samples look

@@ -7,7 +7,7 @@
 //! when the case was found: 3 joint-limit levels, manipulability, the pose, 2 twins.
 //!
 //! `SETIK_ROLLOUTS=10000 cargo test --release --test safety_together -- --nocapture` is the
-//! long run the README quotes; CI runs 1000.
+//! long run docs/reliability.md quotes; CI runs 1000.
 
 mod common;
 

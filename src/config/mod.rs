@@ -105,7 +105,7 @@ pub enum OutputAdapter {
     JointState,
     /// trajectory_msgs/JointTrajectory for ros2_control's joint_trajectory_controller: each
     /// message the next point and one at rest a little later, so the arm stops by itself when
-    /// messages stop (README, "When setik dies").
+    /// messages stop (docs/ros-interface.md, "When setik dies").
     JointTrajectory,
 }
 
@@ -220,7 +220,7 @@ pub struct NodeConfig {
     pub thread_priority: u8,
     /// CPUs all of the node's threads may run on (empty: any), as `taskset` would pin them.
     /// Keeping the control thread, the publisher thread and RustDDS's threads on one CPU spares
-    /// the cross-CPU wake-ups of each cycle (README, performance).
+    /// the cross-CPU wake-ups of each cycle (docs/performance.md, "The node").
     pub cpu_affinity: Vec<usize>,
     /// Lock the node's memory (mlockall) at start, so the loop never waits on a page fault.
     pub lock_memory: bool,

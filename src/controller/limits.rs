@@ -68,7 +68,7 @@
 //! The acceleration limit holds on every tick: the envelope never steps the command, and never
 //! yields. In 10⁴ random runs of the default at up to 0.3 m/s, and in 10⁴ among random
 //! obstacles near the paths, no safety threshold of any kind is passed, forced or not
-//! (`tests/safety_limits.rs`; README, "Safety thresholds under the acceleration limit"). A
+//! (`tests/safety_limits.rs`; docs/how-it-works.md, "The acceleration limit and the braking envelope"). A
 //! safety stop (stale or bad state, a solver error, a command that is not finite) is not
 //! limited: it is zero at once.
 //!

@@ -53,7 +53,7 @@ pub struct LoopbackOptions {
     pub hold: Hold,
     /// Subscribe to commands reliably even when holding the last one, as ros2_control's
     /// controllers do (their default QoS): the node's writer then gets an ACKNACK for every
-    /// command, which costs CPU on both sides (README, performance). Taking one point per
+    /// command, which costs CPU on both sides (docs/performance.md, "The node"). Taking one point per
     /// message always subscribes reliably: it needs every command.
     pub reliable_commands: bool,
     /// Joint-state topic.

@@ -13,7 +13,7 @@
 //! 3. holds the panicking thread meanwhile. Should the stop thread not get through (DDS stuck
 //!    under a lock the panicking thread held), the hook exits the process itself after 2 s.
 //!
-//! SIGKILL cannot be caught: what stops the arm then is the command interface (README, "When
+//! SIGKILL cannot be caught: what stops the arm then is the command interface (docs/ros-interface.md, "When
 //! setik dies").
 //!
 //! Tests inject a panic with the test-only variable `SETIK_INJECT_FAULT`

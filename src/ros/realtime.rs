@@ -3,7 +3,7 @@
 //! publisher threads, the whole process pinned to chosen CPUs, memory locked.
 //!
 //! Measured at 1 kHz on this project's 2-core machine with both, priority 50 and the node on
-//! one CPU (README, performance): loop lateness p50 / p99 from 60 / 98 µs to 16 / 22 µs,
+//! one CPU (docs/performance.md, "The node"): loop lateness p50 / p99 from 60 / 98 µs to 16 / 22 µs,
 //! compute→publish p99 from 58 µs to 16 µs, CPU from 6.9 % to 5.9 %. One CPU spares the
 //! cross-CPU wake-ups between the control, publisher and RustDDS threads of each cycle.
 

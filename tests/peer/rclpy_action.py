@@ -211,7 +211,7 @@ def test_action_goal_succeeds_with_feedback():
         assert status == GoalStatus.STATUS_SUCCEEDED and res.error_code == Result.SUCCESSFUL, outcome(status, res)
         assert took > 4.0, f"succeeded {took:.2f} s after acceptance, before the last point's 4.5 s"
 
-        # The round trip the README quotes, and feedback at the status rate.
+        # The round trip docs/ros-interface.md quotes, and feedback at the status rate.
         assert fb, "no feedback"
         rtt = (fb[0][0] - s.accepted_at) * 1000.0
         print(f"    action: goal response {(s.accepted_at - s.sent_at) * 1000:.1f} ms after sending; "

@@ -470,7 +470,7 @@ def test_every_launch_script_imports_and_runs_on_real_rclpy():
         path = os.path.join(SCRIPTS, f)
         if f.endswith(".launch.py"):
             # ros2 launch files need the `launch` package, which has no pip wheel: they are
-            # checked where ROS 2 is installed (README).
+            # checked where ROS 2 is installed (docs/ros2-package.md).
             if importlib.util.find_spec("launch") is None:
                 print(f"    {f}: no `launch` package here, not run")
                 continue
