@@ -97,6 +97,9 @@ pub struct Buffer {
     frames: Vec<Frame>,
     index: HashMap<String, usize>,
     cache_s: f64,
+    /// Most frames, and stamps per frame, it holds.
+    max_frames: usize,
+    max_stamps: usize,
 }
 
 impl Default for Buffer {
@@ -108,10 +111,19 @@ impl Default for Buffer {
 impl Buffer {
     /// An empty buffer keeping stamped transforms for `cache_s` seconds.
     pub fn new(cache_s: f64) -> Self {
+        Self::bounded(cache_s, MAX_FRAMES, MAX_STAMPS)
+    }
+
+    /// An empty buffer keeping stamped transforms for `cache_s` seconds, at most `max_frames`
+    /// frames and `max_stamps` stamps a frame (the configuration's `node.max_tf_frames` and
+    /// `node.max_tf_stamps`; [`MAX_FRAMES`] and [`MAX_STAMPS`] by default).
+    pub fn bounded(cache_s: f64, max_frames: usize, max_stamps: usize) -> Self {
         Self {
             frames: Vec::new(),
             index: HashMap::new(),
             cache_s,
+            max_frames: max_frames.max(1),
+            max_stamps: max_stamps.max(1),
         }
     }
 
@@ -131,8 +143,11 @@ impl Buffer {
         if let Some(&i) = self.index.get(name) {
             return Ok(i);
         }
-        if self.frames.len() >= MAX_FRAMES {
-            return Err(format!("the buffer holds {MAX_FRAMES} frames, its limit"));
+        if self.frames.len() >= self.max_frames {
+            return Err(format!(
+                "the buffer holds {} frames, its limit (node.max_tf_frames)",
+                self.max_frames
+            ));
         }
         self.frames.push(Frame {
             name: name.to_string(),
@@ -206,7 +221,7 @@ impl Buffer {
                     f.stamps.insert(at, (t, parent_from_child));
                 }
                 let newest = f.stamps.back().map_or(t, |(s, _)| *s);
-                while f.stamps.len() > MAX_STAMPS
+                while f.stamps.len() > self.max_stamps
                     || f.stamps
                         .front()
                         .is_some_and(|(s, _)| *s < newest - self.cache_s)

@@ -371,6 +371,11 @@ impl Trajectory {
         self.segments.last().map_or(self.rest, |s| s.to)
     }
 
+    /// Segments it holds without reallocating.
+    pub fn capacity(&self) -> usize {
+        self.segments.capacity()
+    }
+
     /// Number of segments.
     pub fn len(&self) -> usize {
         self.segments.len()

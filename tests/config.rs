@@ -605,3 +605,38 @@ fn each_kind_reads_only_its_own_keys() {
     let cfg = setik::config::load_path(&path).expect("an integer gain loads");
     assert_eq!(cfg.hierarchy.levels[0].gain()[0], 2.0);
 }
+
+/// The bounds on what the node reads are `node.max_*` keys: defaults that fit real use, a value
+/// given is taken, and one out of its range is refused naming the key, the value and the range.
+#[test]
+fn wire_limits_are_node_keys_with_defaults_and_ranges() {
+    let dir = TempDir::new("wire");
+    let path = dir.0.join("wire.yaml");
+    let with_node = |node: &str| format!("{GOOD}node:\n{node}").replace("{URDF}", &urdf());
+    std::fs::write(
+        &path,
+        with_node("  max_path_poses: 500\n  max_tf_frames: 20\n"),
+    )
+    .unwrap();
+    let cfg = setik::config::load_path(&path).unwrap();
+    assert_eq!(cfg.node.wire.path_poses, 500);
+    assert_eq!(cfg.node.wire.tf_frames, 20);
+    let d = setik::config::WireLimits::default();
+    assert_eq!(cfg.node.wire.joint_names, d.joint_names);
+    assert_eq!(
+        (d.path_poses, d.string_bytes, d.urdf_bytes),
+        (10_000, 256, 8 << 20)
+    );
+    for (key, bad) in [
+        ("max_path_poses", "0"),
+        ("max_string_bytes", "-3"),
+        ("max_markers", "2000000"),
+    ] {
+        let (e, file) = load_error("wire_bad", &with_node(&format!("  {key}: {bad}\n")));
+        assert_mentions(
+            &e,
+            &file,
+            &[&format!("node.{key}"), bad, "must be an integer in [1, "],
+        );
+    }
+}

@@ -419,3 +419,39 @@ fn a_posture_moves_the_named_joint_in_the_null_space() {
         );
     }
 }
+
+/// The queue is `node.max_path_poses` long, allocated at start: waypoints past it are refused
+/// (nothing queued), as is a trajectory longer than it, and the controller never grows it.
+#[test]
+fn waypoints_and_trajectories_past_the_queue_are_refused() {
+    let mut small = cfg();
+    small.node.wire.path_poses = 3;
+    let mut arm = Arm::new(&small);
+    let home = arm.position();
+    let w = |dy: f64| setik::trajectory::Waypoint {
+        position: home + Vector3::new(0.0, dy, 0.0),
+        orientation: None,
+        hold_s: 0.0,
+    };
+    let ws = [w(0.01), w(0.02)];
+    arm.c.goal(&ws, false).unwrap();
+    let e = arm.c.goal(&ws, false).unwrap_err();
+    assert_eq!(
+        e,
+        setik::controller::GoalError::QueueFull {
+            given: 2,
+            capacity: 3
+        }
+    );
+    assert!(e.to_string().contains("node.max_path_poses"), "{e}");
+    // Replacing fits.
+    arm.c.goal(&[w(0.01), w(0.02), w(0.03)], true).unwrap();
+    let pts = points(&arm, &[[0.0, 0.01, 0.0]; 4], &[1.0, 2.0, 3.0, 4.0]);
+    assert_eq!(
+        arm.c.trajectory(1, &pts, 0.0, options()),
+        Err(TrajectoryError::TooLong {
+            given: 4,
+            capacity: 3
+        })
+    );
+}

@@ -231,6 +231,52 @@ pub struct NodeConfig {
     /// `node.parameters: read_only`: which parameters, if any, may be set while running. Kept
     /// from the start configuration at every run-time switch.
     pub parameter_lock: ParameterLock,
+    /// Bounds on what the node reads (`node.max_*`); kept from the start configuration.
+    pub wire: WireLimits,
+}
+
+/// Bounds on what the node reads from the wire, each a `node.max_*` key: a message past one
+/// is refused while it is decoded, naming the field, its size and the key
+/// ([`crate::ros::bounded`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WireLimits {
+    /// Poses of a `~/path`, points of a trajectory goal, waypoints queued (`max_path_poses`):
+    /// also the controller's queue, allocated at start.
+    pub path_poses: usize,
+    /// Joint names and values of a joint state, a jog or a posture (`max_joint_names`).
+    pub joint_names: usize,
+    /// Markers of one `~/obstacles` message (`max_markers`).
+    pub markers: usize,
+    /// Points, colours and bytes of one marker (`max_marker_points`).
+    pub marker_points: usize,
+    /// Transforms of one `/tf` or `/tf_static` message (`max_tf_transforms`).
+    pub tf_transforms: usize,
+    /// Bytes of a name, a frame id or a resource (`max_string_bytes`).
+    pub string_bytes: usize,
+    /// Bytes of a URDF on `robot.urdf_topic` (`max_urdf_bytes`).
+    pub urdf_bytes: usize,
+    /// Frames the TF buffer holds (`max_tf_frames`).
+    pub tf_frames: usize,
+    /// Stamped transforms it keeps per frame (`max_tf_stamps`).
+    pub tf_stamps: usize,
+}
+
+impl Default for WireLimits {
+    /// Room for real use: a planned path of 10 000 poses, a perception pipeline's few hundred
+    /// boxes, a URDF of a few MB (the Jaco²'s is 40 KB).
+    fn default() -> Self {
+        Self {
+            path_poses: 10_000,
+            joint_names: 64,
+            markers: 512,
+            marker_points: 4096,
+            tf_transforms: 1000,
+            string_bytes: 256,
+            urdf_bytes: 8 << 20,
+            tf_frames: 1000,
+            tf_stamps: 10_000,
+        }
+    }
 }
 
 /// `node.parameters` and `node.writable_parameters`: a deployed robot's "these do not change

@@ -907,13 +907,7 @@ impl Config {
             value: value.to_string(),
             reason,
         };
-        // The lock first: a locked node refuses before it reads any file.
-        if phase == Phase::Running {
-            let lock = &self.node.parameter_lock;
-            if let Some((name, value)) = changes.iter().find(|(n, _)| !lock.allows(n)) {
-                return Err(refuse(name, value, Refusal::Locked));
-            }
-        }
+        locked(&self.node.parameter_lock, changes, phase)?;
         // A new file first: the other changes apply on top of it.
         let mut base = self.clone();
         for (name, value) in changes.iter().filter(|(n, _)| n == "hierarchy") {
@@ -1052,6 +1046,23 @@ impl Config {
         // Node settings that are not in the YAML (renames, remaps, sim time) carry over.
         keep_wiring(&mut next.node, &node, phase);
         Ok(next)
+    }
+}
+
+/// Under `node.parameters: read_only`, the first change the lock refuses while running:
+/// checked first, so that a locked node refuses before it reads any file.
+fn locked(
+    lock: &super::ParameterLock,
+    changes: &[(String, Value)],
+    phase: Phase,
+) -> Result<(), ParamError> {
+    match changes.iter().find(|(n, _)| !lock.allows(n)) {
+        Some((name, value)) if phase == Phase::Running => Err(ParamError {
+            name: name.clone(),
+            value: value.to_string(),
+            reason: Refusal::Locked,
+        }),
+        _ => Ok(()),
     }
 }
 

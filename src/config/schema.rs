@@ -72,6 +72,16 @@ pub(crate) struct RawNode {
     pub(crate) parameters: Option<String>,
     /// Under `read_only`, the parameters that stay writable (`hierarchy` included).
     pub(crate) writable_parameters: Option<Vec<String>>,
+    /// Bounds on what the node reads ([`super::WireLimits`]).
+    pub(crate) max_path_poses: Option<i64>,
+    pub(crate) max_joint_names: Option<i64>,
+    pub(crate) max_markers: Option<i64>,
+    pub(crate) max_marker_points: Option<i64>,
+    pub(crate) max_tf_transforms: Option<i64>,
+    pub(crate) max_string_bytes: Option<i64>,
+    pub(crate) max_urdf_bytes: Option<i64>,
+    pub(crate) max_tf_frames: Option<i64>,
+    pub(crate) max_tf_stamps: Option<i64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

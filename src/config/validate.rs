@@ -212,32 +212,7 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
                 "max_angular_acceleration",
             )?,
         },
-        goal: {
-            let d = crate::trajectory::GoalOptions::default();
-            crate::trajectory::GoalOptions {
-                position_tolerance: pos(
-                    n.goal_position_tolerance,
-                    d.position_tolerance,
-                    "goal_position_tolerance",
-                )?,
-                orientation_tolerance: pos(
-                    n.goal_orientation_tolerance,
-                    d.orientation_tolerance,
-                    "goal_orientation_tolerance",
-                )?,
-                stall_s: pos(n.goal_stall_s, d.stall_s, "goal_stall_s")?,
-                time_tolerance: nonneg(
-                    n.goal_time_tolerance,
-                    d.time_tolerance,
-                    "node.goal_time_tolerance",
-                )?,
-                on_failure: match &n.on_goal_failure {
-                    None => d.on_failure,
-                    Some(s) => crate::trajectory::OnGoalFailure::from_name(s)
-                        .map_err(|m| err("node.on_goal_failure", m))?,
-                },
-            }
-        },
+        goal: goal_options(n)?,
         status_rate_hz: pos(n.status_rate_hz, 10.0, "status_rate_hz")?,
         loopback_rate_hz: pos(n.loopback_rate_hz, 100.0, "loopback_rate_hz")?,
         switch_blend_s: nonneg(n.switch_blend_s, 0.5, "node.switch_blend_s")?,
@@ -267,6 +242,78 @@ pub(crate) fn node(n: &super::schema::RawNode, model: &Model) -> R<super::NodeCo
         lock_memory: n.lock_memory.unwrap_or(false),
         hierarchy_dirs: listed_dirs(n),
         parameter_lock: parameter_lock(n)?,
+        wire: wire_limits(n)?,
+    })
+}
+
+/// `node.max_*`: each a count ≥ 1 within a ceiling that keeps what it sizes sane.
+fn wire_limits(n: &super::schema::RawNode) -> R<super::WireLimits> {
+    let d = super::WireLimits::default();
+    let count = |v: Option<i64>, default: usize, key: &str, most: usize| -> R<usize> {
+        match v {
+            None => Ok(default),
+            Some(v) if v >= 1 && (v as u64) <= most as u64 => Ok(v as usize),
+            Some(v) => Err(err(
+                format!("node.{key}"),
+                format!("{v}: must be an integer in [1, {most}]"),
+            )),
+        }
+    };
+    Ok(super::WireLimits {
+        // The controller's queue is allocated at start at this size (≈ 0.3 KB a pose).
+        path_poses: count(n.max_path_poses, d.path_poses, "max_path_poses", 1_000_000)?,
+        joint_names: count(n.max_joint_names, d.joint_names, "max_joint_names", 4096)?,
+        markers: count(n.max_markers, d.markers, "max_markers", 1_000_000)?,
+        marker_points: count(
+            n.max_marker_points,
+            d.marker_points,
+            "max_marker_points",
+            1 << 24,
+        )?,
+        tf_transforms: count(
+            n.max_tf_transforms,
+            d.tf_transforms,
+            "max_tf_transforms",
+            1_000_000,
+        )?,
+        string_bytes: count(
+            n.max_string_bytes,
+            d.string_bytes,
+            "max_string_bytes",
+            1 << 20,
+        )?,
+        urdf_bytes: count(n.max_urdf_bytes, d.urdf_bytes, "max_urdf_bytes", 1 << 30)?,
+        tf_frames: count(n.max_tf_frames, d.tf_frames, "max_tf_frames", 1_000_000)?,
+        tf_stamps: count(n.max_tf_stamps, d.tf_stamps, "max_tf_stamps", 1_000_000)?,
+    })
+}
+
+/// The arrival rule's options (`node.goal_*`, `node.on_goal_failure`).
+fn goal_options(n: &super::schema::RawNode) -> R<crate::trajectory::GoalOptions> {
+    let pos = |v: Option<f64>, d: f64, k: &str| positive(v, d, &format!("node.{k}"));
+    let d = crate::trajectory::GoalOptions::default();
+    Ok(crate::trajectory::GoalOptions {
+        position_tolerance: pos(
+            n.goal_position_tolerance,
+            d.position_tolerance,
+            "goal_position_tolerance",
+        )?,
+        orientation_tolerance: pos(
+            n.goal_orientation_tolerance,
+            d.orientation_tolerance,
+            "goal_orientation_tolerance",
+        )?,
+        stall_s: pos(n.goal_stall_s, d.stall_s, "goal_stall_s")?,
+        time_tolerance: nonneg(
+            n.goal_time_tolerance,
+            d.time_tolerance,
+            "node.goal_time_tolerance",
+        )?,
+        on_failure: match &n.on_goal_failure {
+            None => d.on_failure,
+            Some(s) => crate::trajectory::OnGoalFailure::from_name(s)
+                .map_err(|m| err("node.on_goal_failure", m))?,
+        },
     })
 }
 

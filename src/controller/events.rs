@@ -251,6 +251,14 @@ pub enum TrajectoryError {
     /// bound.
     #[error("from where the reference was when the goal started, {0}")]
     Excess(#[from] crate::trajectory::Excess),
+    /// More points than the queue holds.
+    #[error("{given} points; the queue holds {capacity} (node.max_path_poses)")]
+    TooLong {
+        /// Points given.
+        given: usize,
+        /// The queue's size.
+        capacity: usize,
+    },
     /// A posture for a chain too long for the posture's joint task.
     #[error(
         "a posture needs a joint task of {joints} rows; the posture level holds at most {max}"
@@ -269,6 +277,14 @@ pub enum GoalError {
     /// Before the first state.
     #[error("no joint state received yet: the start pose is unknown")]
     NotStarted,
+    /// More waypoints than the queue has room for.
+    #[error("{given} waypoints do not fit: the queue holds {capacity} (node.max_path_poses); nothing was queued")]
+    QueueFull {
+        /// Waypoints given.
+        given: usize,
+        /// The queue's size.
+        capacity: usize,
+    },
 }
 
 /// A servo command refused (the reason is for `~/events`).

@@ -9,9 +9,6 @@ use crate::trajectory::{
     Excess, GoalOptions, Limits, OnGoalFailure, TimedOptions, TimedPoint, Trajectory, Waypoint,
 };
 
-/// Waypoints one trajectory holds at once (allocated at start, never per tick).
-pub const QUEUE: usize = 1024;
-
 /// The path the operational level follows while [`super::Drive::Path`] drives it.
 #[derive(Debug)]
 pub(super) struct GoalTracker {
@@ -36,9 +33,11 @@ pub(super) struct GoalTracker {
 }
 
 impl GoalTracker {
-    pub(super) fn new(limits: Limits) -> Self {
+    /// A tracker whose queue holds `capacity` waypoints or points, allocated now
+    /// (`node.max_path_poses`).
+    pub(super) fn new(limits: Limits, capacity: usize) -> Self {
         Self {
-            traj: Trajectory::new(Isometry3::identity(), limits, QUEUE),
+            traj: Trajectory::new(Isometry3::identity(), limits, capacity),
             time: 0.0,
             warp: 1.0,
             paused: false,
@@ -55,6 +54,21 @@ impl GoalTracker {
     /// The waypoint being approached (as the events count them).
     pub(super) fn approached(&self) -> usize {
         self.goal.index
+    }
+
+    /// Waypoints the queue holds.
+    pub(super) fn capacity(&self) -> usize {
+        self.traj.capacity()
+    }
+
+    /// Whether `more` waypoints fit the queue behind those queued (`replace`: instead of them).
+    pub(super) fn fits(&self, more: usize, replace: bool) -> bool {
+        let queued = if replace || !self.active {
+            0
+        } else {
+            self.traj.len()
+        };
+        queued + more <= self.traj.capacity()
     }
 
     /// A timed trajectory is running (queued, not yet done or dropped).

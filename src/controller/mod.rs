@@ -64,7 +64,6 @@ mod watchdog;
 use nalgebra::Isometry3;
 
 pub use events::{Drive, Event, GoalError, Hold, ServoError, Status, Takeover, TrajectoryError};
-pub use goals::QUEUE as MAX_TRAJECTORY_POINTS;
 pub use limits::{BrakingLatch, BrakingPass, CommandLimits, Limited};
 pub use prepared::{ControllerOptions, Prepared, JOG_LEVEL, POSTURE_GAIN, POSTURE_LEVEL};
 
@@ -124,7 +123,7 @@ impl Controller {
         let active = Box::new(Prepared::new(cfg)?);
         let n = cfg.model.dof();
         Ok(Self {
-            goals: GoalTracker::new(active.options.limits),
+            goals: GoalTracker::new(active.options.limits, cfg.node.wire.path_poses),
             active,
             switch: Switch::default(),
             watchdog: Watchdog::new(n),
@@ -406,6 +405,15 @@ impl Controller {
         if !self.started {
             return Err(GoalError::NotStarted);
         }
+        if !self
+            .goals
+            .fits(waypoints.len(), replace || self.goals.timed())
+        {
+            return Err(GoalError::QueueFull {
+                given: waypoints.len(),
+                capacity: self.goals.capacity(),
+            });
+        }
         self.onto_path();
         if self.goals.timed() {
             // A waypoint is not appended to a timed trajectory: it ends it.
@@ -443,7 +451,7 @@ impl Controller {
     /// dropped ([`Event::PathDropped`]), then [`Event::TrajectoryStarted`]. The caller checked
     /// every segment against the limits from the pose reported then; the first is checked
     /// again here, from where the reference is. Allocation-free for up to
-    /// [`goals::QUEUE`] points.
+    /// `node.max_path_poses` points.
     ///
     /// # Errors
     /// Before the first state, or a first segment beyond the limits; a running path is then
@@ -463,6 +471,12 @@ impl Controller {
         });
         if !self.started {
             return Err(TrajectoryError::NotStarted);
+        }
+        if !self.goals.fits(points.len(), true) {
+            return Err(TrajectoryError::TooLong {
+                given: points.len(),
+                capacity: self.goals.capacity(),
+            });
         }
         self.onto_path();
         if self.goals.active() {

@@ -253,6 +253,8 @@ pub(super) struct GoalSink {
     pub(super) inputs: SyncSender<Input>,
     /// The node's clock: sim time [s] while `/clock` is used, else the wall clock.
     pub(super) sim_clock: Option<Arc<std::sync::atomic::AtomicU64>>,
+    /// Most points a goal may have: the controller's queue (`node.max_path_poses`).
+    pub(super) max_points: usize,
 }
 
 impl std::fmt::Debug for GoalSink {
@@ -520,12 +522,12 @@ impl ActionServer {
     /// `send_goal`: accept, check, and send a good goal to the control thread; abort a bad one
     /// at once with its code.
     fn send_goal(&self, payload: &[u8], id: RmwRequestId, sink: &GoalSink) {
-        let Ok((format, request)) = srv::decode::<SendGoalRequest>(payload) else {
-            self.log.warn(&format!(
-                "{ACTION_NAME}: an undecodable send_goal request ({} bytes)",
-                payload.len()
-            ));
-            return;
+        let (format, request) = match srv::decode::<SendGoalRequest>(payload) {
+            Ok(decoded) => decoded,
+            Err(_) => {
+                self.over_limit(payload, id);
+                return;
+            }
         };
         let stamp = Time::now();
         let answer = |accepted| {
@@ -559,7 +561,7 @@ impl ActionServer {
             limits,
             start: table.reference,
             now_s: sink.now_s(),
-            max_points: crate::controller::MAX_TRAJECTORY_POINTS,
+            max_points: sink.max_points,
         };
         let checked = cartesian::check(&request.goal, &ctx);
         let refused = match checked {
@@ -590,6 +592,34 @@ impl ActionServer {
         } else {
             self.publish_status(&table);
         }
+    }
+
+    /// A goal that does not decode: past a field's limit it is accepted and aborted at once
+    /// with the field, its size and the limit, as any refusal; otherwise (no goal id to answer
+    /// to) it is logged.
+    fn over_limit(&self, payload: &[u8], id: RmwRequestId) {
+        let Some((format, body, why)) = srv::over_limit::<SendGoalRequest>(payload) else {
+            self.log.warn(&format!(
+                "{ACTION_NAME}: an undecodable send_goal request ({} bytes)",
+                payload.len()
+            ));
+            return;
+        };
+        let mut goal_id = [0u8; 16];
+        goal_id.copy_from_slice(body.get(..16).unwrap_or(&[0; 16]));
+        let stamp = Time::now();
+        let mut table = self.lock();
+        let seq = table.push(GoalInfo { goal_id, stamp }, status::ACCEPTED);
+        let r = SendGoalResponse {
+            accepted: true,
+            stamp,
+        };
+        reply(&self.goal_reply, id, srv::encode(format, &r));
+        let result = GoalResult {
+            error_code: code::INVALID_GOAL,
+            error_string: why,
+        };
+        self.finish(&mut table, seq, status::ABORTED, result);
     }
 
     /// `get_result`: the result now if the goal has ended, else when it does.

@@ -69,8 +69,10 @@ pub type Accel = Twist;
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CartesianPosture {
     /// Joint names.
+    #[serde(deserialize_with = "super::bounded::field::names")]
     pub posture_joint_names: Vec<String>,
     /// One value each [rad or m].
+    #[serde(deserialize_with = "super::bounded::field::posture_values")]
     pub posture_joint_values: Vec<f64>,
 }
 
@@ -97,8 +99,10 @@ pub struct CartesianTrajectory {
     /// Start stamp and frame.
     pub header: Header,
     /// The points.
+    #[serde(deserialize_with = "super::bounded::field::points")]
     pub points: Vec<CartesianTrajectoryPoint>,
     /// The frame the poses are of.
+    #[serde(deserialize_with = "super::bounded::field::controlled_frame")]
     pub controlled_frame: String,
 }
 

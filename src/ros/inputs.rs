@@ -407,7 +407,16 @@ pub(crate) fn spawn_reader<M>(
     tokio::spawn(async move {
         let mut stream = std::pin::pin!(sub.async_stream());
         while let Some(r) = stream.next().await {
-            let Ok((m, _)) = r else { continue };
+            let m = match r {
+                Ok((m, _)) => m,
+                Err(e) => {
+                    refuse(format!(
+                        "{refusal} topic={topic} reason={}",
+                        super::bounded::undecodable(&e)
+                    ));
+                    continue;
+                }
+            };
             let mut parsed = parse(&m);
             // A frame stamped after the newest transform: wait a little for it, as a tf2
             // MessageFilter would (the inputs behind it wait too: they keep their order).

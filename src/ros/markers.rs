@@ -42,8 +42,10 @@ pub struct CompressedImage {
     /// Header.
     pub header: Header,
     /// Format.
+    #[serde(deserialize_with = "super::bounded::field::resource")]
     pub format: String,
     /// Bytes.
+    #[serde(deserialize_with = "super::bounded::field::marker_bytes")]
     pub data: Vec<u8>,
 }
 
@@ -60,8 +62,10 @@ pub struct UvCoordinate {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MeshFile {
     /// File name.
+    #[serde(deserialize_with = "super::bounded::field::resource")]
     pub filename: String,
     /// Contents.
+    #[serde(deserialize_with = "super::bounded::field::marker_bytes")]
     pub data: Vec<u8>,
 }
 
@@ -72,6 +76,7 @@ pub struct Marker {
     /// Frame and stamp.
     pub header: Header,
     /// Namespace.
+    #[serde(deserialize_with = "super::bounded::field::ns")]
     pub ns: String,
     /// Id within the namespace.
     pub id: i32,
@@ -91,18 +96,24 @@ pub struct Marker {
     /// Re-transform every frame.
     pub frame_locked: bool,
     /// Points (line and list types).
+    #[serde(deserialize_with = "super::bounded::field::marker_points")]
     pub points: Vec<Point>,
     /// Per-point colors.
+    #[serde(deserialize_with = "super::bounded::field::marker_colors")]
     pub colors: Vec<ColorRgba>,
     /// Texture URI.
+    #[serde(deserialize_with = "super::bounded::field::resource")]
     pub texture_resource: String,
     /// Texture.
     pub texture: CompressedImage,
     /// Texture coordinates.
+    #[serde(deserialize_with = "super::bounded::field::marker_points")]
     pub uv_coordinates: Vec<UvCoordinate>,
     /// Text (TEXT_VIEW_FACING).
+    #[serde(deserialize_with = "super::bounded::field::text")]
     pub text: String,
     /// Mesh URI.
+    #[serde(deserialize_with = "super::bounded::field::resource")]
     pub mesh_resource: String,
     /// Mesh file.
     pub mesh_file: MeshFile,
@@ -114,6 +125,7 @@ pub struct Marker {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MarkerArray {
     /// Markers.
+    #[serde(deserialize_with = "super::bounded::field::markers")]
     pub markers: Vec<Marker>,
 }
 impl ros2_client::Message for MarkerArray {}

@@ -23,6 +23,7 @@
 
 pub mod action;
 pub mod args;
+pub mod bounded;
 pub mod cartesian;
 mod control;
 pub mod fault;

@@ -39,6 +39,7 @@ pub struct Header {
     /// Stamp.
     pub stamp: Time,
     /// Frame.
+    #[serde(deserialize_with = "super::bounded::field::frame_id")]
     pub frame_id: String,
 }
 
@@ -48,12 +49,16 @@ pub struct JointState {
     /// Header.
     pub header: Header,
     /// Joint names.
+    #[serde(deserialize_with = "super::bounded::field::names")]
     pub name: Vec<String>,
     /// Positions [rad or m].
+    #[serde(deserialize_with = "super::bounded::field::positions")]
     pub position: Vec<f64>,
     /// Velocities [rad/s or m/s].
+    #[serde(deserialize_with = "super::bounded::field::velocities")]
     pub velocity: Vec<f64>,
     /// Efforts.
+    #[serde(deserialize_with = "super::bounded::field::efforts")]
     pub effort: Vec<f64>,
 }
 impl ros2_client::Message for JointState {}
@@ -128,6 +133,7 @@ pub struct PoseArray {
     /// Header.
     pub header: Header,
     /// Poses.
+    #[serde(deserialize_with = "super::bounded::field::poses")]
     pub poses: Vec<Pose>,
 }
 impl ros2_client::Message for PoseArray {}
@@ -251,6 +257,7 @@ impl ros2_client::Message for Clock {}
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct StringMsg {
     /// Text.
+    #[serde(deserialize_with = "super::bounded::field::urdf")]
     pub data: String,
 }
 impl ros2_client::Message for StringMsg {}
@@ -327,10 +334,13 @@ pub struct JointJog {
     /// Header.
     pub header: Header,
     /// Joints jogged.
+    #[serde(deserialize_with = "super::bounded::field::names")]
     pub joint_names: Vec<String>,
     /// Position increments (MoveIt Servo ignores them for velocity jogging, and so does setik).
+    #[serde(deserialize_with = "super::bounded::field::displacements")]
     pub displacements: Vec<f64>,
     /// Velocities [rad/s or m/s], one per name.
+    #[serde(deserialize_with = "super::bounded::field::jog_velocities")]
     pub velocities: Vec<f64>,
     /// Duration [s] (unused, as in MoveIt Servo).
     pub duration: f64,
@@ -369,6 +379,7 @@ pub struct TransformStamped {
     /// The parent frame and the stamp.
     pub header: Header,
     /// The child frame.
+    #[serde(deserialize_with = "super::bounded::field::child_frame_id")]
     pub child_frame_id: String,
     /// The child in the parent.
     pub transform: Transform,
@@ -379,6 +390,7 @@ pub struct TransformStamped {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TfMessage {
     /// Transforms.
+    #[serde(deserialize_with = "super::bounded::field::transforms")]
     pub transforms: Vec<TransformStamped>,
 }
 impl ros2_client::Message for TfMessage {}

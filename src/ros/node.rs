@@ -142,6 +142,8 @@ async fn run_with(
     record: Option<usize>,
 ) -> Result<Option<Box<Recording>>, RosError> {
     check_fits(&cfg)?;
+    // What the node reads is bounded by this configuration's limits while it is decoded.
+    super::bounded::set(&cfg.node.wire);
     // Pinned first, so that the threads created from here on inherit it.
     super::realtime::pin_process(&cfg.node.cpu_affinity)?;
     let mut node = super::spawn_node(&context, &cfg.node.namespace, &cfg.node.name, true)?;
@@ -190,8 +192,15 @@ async fn run_with(
     )?;
     let latest = Arc::new(Mutex::new(Latest::none()));
     let index = joint_index(&cfg);
-    spawn_joint_states(subscriptions.joint_states, latest.clone(), index.clone());
-    let frames = super::tf::Resolver::new(&cfg.model.base).with_arm(&cfg.model, latest.clone());
+    spawn_joint_states(
+        subscriptions.joint_states,
+        latest.clone(),
+        index.clone(),
+        out_tx.clone(),
+    );
+    let frames = super::tf::Resolver::new(&cfg.model.base)
+        .with_limits(cfg.node.wire.tf_frames, cfg.node.wire.tf_stamps)
+        .with_arm(&cfg.model, latest.clone());
     super::tf::spawn_listener(&mut node, &frames, log.clone())?;
     let sim_clock = subscriptions.clock.map(spawn_sim_clock);
     // The action hears the controller's events on the publisher thread: made before it.
@@ -201,6 +210,7 @@ async fn run_with(
         params,
         inputs: input_tx.clone(),
         sim_clock: sim_clock.clone(),
+        max_points: cfg.node.wire.path_poses,
     };
     publishers.action = Some(super::action::ActionServer::spawn(
         &mut node,
@@ -453,13 +463,29 @@ fn spawn_joint_states(
     sub: Subscription<JointState>,
     latest: Arc<Mutex<Latest>>,
     index: HashMap<String, usize>,
+    out_tx: SyncSender<Out>,
 ) {
     let injected = fault::injected();
     let started = Instant::now();
     tokio::spawn(async move {
         let mut stream = std::pin::pin!(sub.async_stream());
+        let mut said = None::<Instant>;
         while let Some(r) = stream.next().await {
-            let Ok((m, _)) = r else { continue };
+            let m = match r {
+                Ok((m, _)) => m,
+                Err(e) => {
+                    // Dropped: the watchdog stops the arm if no good state follows. Said at most
+                    // once a second (a driver sends 100 a second).
+                    if said.is_none_or(|at| at.elapsed() >= Duration::from_secs(1)) {
+                        said = Some(Instant::now());
+                        let _ = out_tx.try_send(Out::Text(format!(
+                            "joint_state_refused reason={}",
+                            super::bounded::undecodable(&e)
+                        )));
+                    }
+                    continue;
+                }
+            };
             maybe_panic(injected, Fault::PanicTokio, started.elapsed());
             let mut q = [f64::NAN; MAX_JOINTS];
             for (name, pos) in m.name.iter().zip(&m.position) {
@@ -654,11 +680,17 @@ fn spawn_live_obstacles(
         let mut table = ObstacleTable::new(max);
         let mut stream = std::pin::pin!(sub.async_stream());
         while let Some(r) = stream.next().await {
-            let Ok((m, _)) = r else { continue };
             let refuse = |reason: String| {
                 let _ = out_tx.try_send(Out::Text(format!(
                     "obstacles_refused topic=~/obstacles reason={reason}; the previous obstacle set is kept"
                 )));
+            };
+            let m = match r {
+                Ok((m, _)) => m,
+                Err(e) => {
+                    refuse(super::bounded::undecodable(&e));
+                    continue;
+                }
             };
             if !uses_live {
                 refuse("no obstacle_distance task with live obstacles in the hierarchy".into());

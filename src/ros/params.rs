@@ -124,6 +124,24 @@ pub fn decode<T: DeserializeOwned>(payload: &[u8]) -> Result<(Format, T), Undeco
     Err(UndecodableRequest { len: payload.len() })
 }
 
+/// A request that does not decode because a field is past its limit ([`super::bounded`]):
+/// the format it was in (the one whose decode got that far), the body after any header, and
+/// the reason, which names the field, its size and the limit. `None` for any other failure.
+pub fn over_limit<T: DeserializeOwned>(payload: &[u8]) -> Option<(Format, &[u8], String)> {
+    let mut candidates = vec![(Format::SampleIdentity, payload)];
+    if payload.len() >= 16 {
+        let mut h = [0u8; 16];
+        h.copy_from_slice(&payload[..16]);
+        candidates.push((Format::CycloneHeader(h), &payload[16..]));
+    }
+    candidates.into_iter().find_map(|(format, body)| {
+        match deserialize_from_cdr_with_rep_id::<T>(body, RepresentationIdentifier::CDR_LE) {
+            Err(e) if e.to_string().contains("; at most ") => Some((format, body, e.to_string())),
+            _ => None,
+        }
+    })
+}
+
 /// Encode a reply in `format`.
 pub fn encode<T: Serialize>(format: Format, reply: &T) -> Vec<u8> {
     let mut out = match format {

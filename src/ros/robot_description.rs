@@ -61,7 +61,17 @@ pub async fn wait_for_config(
             m = stream.next() => m,
             () = &mut shutdown => return Ok(None),
         };
-        let Some(Ok((m, _))) = message else { continue };
+        let m = match message {
+            Some(Ok((m, _))) => m,
+            Some(Err(e)) => {
+                log.warn(&format!(
+                    "URDF on {topic}: {}",
+                    super::bounded::undecodable(&e)
+                ));
+                continue;
+            }
+            None => continue,
+        };
         match load(&m.data) {
             Ok(cfg) => {
                 log.info(&format!(
@@ -108,7 +118,16 @@ pub fn watch(node: &mut Node, cfg: &Config, log: Logger) -> Result<(), RosError>
         let mut stream = std::pin::pin!(sub.async_stream());
         let mut in_history = true;
         while let Some(r) = stream.next().await {
-            let Ok((m, info)) = r else { continue };
+            let (m, info) = match r {
+                Ok(r) => r,
+                Err(e) => {
+                    log.warn(&format!(
+                        "URDF republished on {topic}: {}",
+                        super::bounded::undecodable(&e)
+                    ));
+                    continue;
+                }
+            };
             if *m.data == *running {
                 in_history = false;
                 continue;

@@ -69,6 +69,17 @@ impl Resolver {
         }
     }
 
+    /// At most `frames` frames and `stamps` stamps a frame in its buffer (the configuration's
+    /// `node.max_tf_frames` and `node.max_tf_stamps`).
+    pub fn with_limits(mut self, frames: usize, stamps: usize) -> Self {
+        self.tf = Arc::new(Mutex::new(Buffer::bounded(
+            crate::frames::DEFAULT_CACHE_S,
+            frames,
+            stamps,
+        )));
+        self
+    }
+
     /// Place the links of `model`'s chain (and its tool) from its kinematics at the joint
     /// state in `latest`, not from `/tf`: robot_state_publisher's transforms of them come
     /// later, and from a state setik may not have used.
@@ -208,8 +219,10 @@ pub fn spawn_listener(node: &mut Node, resolver: &Resolver, log: Logger) -> Resu
             let mut stream = std::pin::pin!(sub.async_stream());
             let mut said = None::<std::time::Instant>;
             while let Some(r) = stream.next().await {
-                let Ok((m, _)) = r else { continue };
-                let refused = insert(&tf, &m, stamped);
+                let refused = match &r {
+                    Ok((m, _)) => insert(&tf, m, stamped).map(|e| e.to_string()),
+                    Err(e) => Some(super::bounded::undecodable(e)),
+                };
                 if let Some(e) = refused {
                     if said.is_none_or(|at| at.elapsed() >= Duration::from_secs(1)) {
                         said = Some(std::time::Instant::now());

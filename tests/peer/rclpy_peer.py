@@ -347,6 +347,81 @@ def test_a_read_only_node_refuses_sets_from_rclpy():
         assert node.stop() == 0
 
 
+def rss_kb(pid):
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    return 0
+
+
+def test_a_path_past_max_path_poses_is_refused_with_its_size_and_the_memory_is_bounded():
+    """A ~/path of 10^6 poses (a 56 MB message) from rclpy: refused while it is decoded, on
+    ~/events with the field, its size and the limit (node.max_path_poses = 10 000); the queue
+    is unchanged (a waypoint then is reached). Memory: RustDDS assembles the whole sample before
+    setik sees it and keeps the last 64 samples of a topic in its topic cache, taken or not, so
+    the node's RSS 35 s later (after a trim) holds the sample: it must be within two message
+    sizes of the level before. SETIK_MEMORY_PROBE=1 also sends 70 small paths (which push the
+    sample out of the cache) and prints what stays after the next trim (docs/reliability.md)."""
+    from geometry_msgs.msg import PoseArray
+    d = DOMAINS.next()
+    loop = setik(d, "loopback")
+    node = setik(d, "run")
+    try:
+        with Client(d) as c:
+            events = c.collect(String, "/ik_controller/events")
+            ee = c.collect(PoseStamped, "/ik_controller/ee_pose")
+            wait(lambda: ee, 30, "ee_pose")
+            path = c.node.create_publisher(PoseArray, "/ik_controller/path", 10)
+            wait_matched(path, "the node's ~/path subscription")
+            time.sleep(2.0)
+            before = rss_kb(node.proc.pid)
+            m = PoseArray()
+            m.header.frame_id = BASE
+            m.poses = [copy.deepcopy(ee[-1].pose)] * 1_000_000
+            size_mb = 56.0
+            t0 = time.time()
+            path.publish(m)
+            del m
+            peak = before
+            refusal = None
+            while time.time() < t0 + 30 and refusal is None:
+                peak = max(peak, rss_kb(node.proc.pid))
+                refusal = next((e.data for e in events if "poses has" in e.data), None)
+                time.sleep(0.02)
+            assert refusal, [e.data for e in events]
+            assert "poses has 1000000 entries; at most 10000 (node.max_path_poses)" in refusal, refusal
+            # The queue is unchanged: a waypoint still goes.
+            wp = c.node.create_publisher(PoseStamped, "/ik_controller/waypoint", 10)
+            wait_matched(wp, "the node's ~/waypoint subscription")
+            goal = PoseStamped()
+            goal.header.frame_id = BASE
+            goal.pose = copy.deepcopy(ee[-1].pose)
+            goal.pose.position.y += 0.01
+            wp.publish(goal)
+            wait(lambda: any(e.data.startswith("path_done") for e in events), 20, "path_done after the refusal")
+            while time.time() < t0 + 35:
+                peak = max(peak, rss_kb(node.proc.pid))
+                time.sleep(0.5)
+            held = rss_kb(node.proc.pid)
+            line = (f"    10^6-pose path refused in {refusal.split('reason=')[-1].split(';')[0][-70:]!r}; RSS "
+                    f"{before / 1024:.1f} MB before, peak {peak / 1024:.1f} MB, {held / 1024:.1f} MB 35 s later")
+            if os.environ.get("SETIK_MEMORY_PROBE"):
+                small = PoseArray()
+                small.header.frame_id = BASE
+                small.poses = [copy.deepcopy(ee[-1].pose)]
+                for _ in range(70):
+                    path.publish(small)
+                    time.sleep(0.05)
+                time.sleep(32)
+                line += f", {rss_kb(node.proc.pid) / 1024:.1f} MB after 70 small paths and a trim"
+            print(line)
+            assert held < before + 2 * size_mb * 1024 + 4096, line
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
+
+
 def test_an_aborted_switch_rolls_the_parameters_back():
     """SETIK_INJECT_FAULT=abort_switch (test-only) aborts every hierarchy switch at its first
     cycle, as when the incoming hierarchy fails to step: the accepted change must not stay in
