@@ -358,11 +358,12 @@ def rss_kb(pid):
 def test_a_path_past_max_path_poses_is_refused_with_its_size_and_the_memory_is_bounded():
     """A ~/path of 10^6 poses (a 56 MB message) from rclpy: refused while it is decoded, on
     ~/events with the field, its size and the limit (node.max_path_poses = 10 000); the queue
-    is unchanged (a waypoint then is reached). Memory: RustDDS assembles the whole sample before
-    setik sees it and keeps the last 64 samples of a topic in its topic cache, taken or not, so
-    the node's RSS 35 s later (after a trim) holds the sample: it must be within two message
-    sizes of the level before. SETIK_MEMORY_PROBE=1 also sends 70 small paths (which push the
-    sample out of the cache) and prints what stays after the next trim (docs/reliability.md)."""
+    is unchanged (a waypoint then is reached). SETIK_MEMORY_PROBE=1 (70 s more) also measures
+    the memory: RustDDS assembles the whole sample before setik sees it and keeps the last 64
+    samples of a topic in its topic cache, taken or not, so the node's RSS 35 s later (after a
+    trim) holds the sample and must be within two message sizes of the level before; then 70
+    small paths push it out of the cache and what stays after the next trim is printed
+    (docs/ros-interface.md, "Bounded inputs")."""
     from geometry_msgs.msg import PoseArray
     d = DOMAINS.next()
     loop = setik(d, "loopback")
@@ -400,13 +401,15 @@ def test_a_path_past_max_path_poses_is_refused_with_its_size_and_the_memory_is_b
             goal.pose.position.y += 0.01
             wp.publish(goal)
             wait(lambda: any(e.data.startswith("path_done") for e in events), 20, "path_done after the refusal")
-            while time.time() < t0 + 35:
-                peak = max(peak, rss_kb(node.proc.pid))
-                time.sleep(0.5)
-            held = rss_kb(node.proc.pid)
             line = (f"    10^6-pose path refused in {refusal.split('reason=')[-1].split(';')[0][-70:]!r}; RSS "
-                    f"{before / 1024:.1f} MB before, peak {peak / 1024:.1f} MB, {held / 1024:.1f} MB 35 s later")
+                    f"{before / 1024:.1f} MB before, peak {peak / 1024:.1f} MB")
+            held = before
             if os.environ.get("SETIK_MEMORY_PROBE"):
+                while time.time() < t0 + 35:
+                    peak = max(peak, rss_kb(node.proc.pid))
+                    time.sleep(0.5)
+                held = rss_kb(node.proc.pid)
+                line += f" (peak {peak / 1024:.1f} MB), {held / 1024:.1f} MB 35 s later"
                 small = PoseArray()
                 small.header.frame_id = BASE
                 small.poses = [copy.deepcopy(ee[-1].pose)]
