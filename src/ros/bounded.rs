@@ -435,3 +435,33 @@ mod tests {
         assert_eq!(refusal(&ok), "decoded");
     }
 }
+
+#[cfg(test)]
+mod roundtrip {
+    use super::super::msg::*;
+    use ros2_client::dds::rustdds::serialization::{
+        deserialize_from_cdr_with_rep_id, to_writer_with_rep_id,
+    };
+    use ros2_client::dds::rustdds::RepresentationIdentifier;
+
+    /// Messages within the limits decode as they were sent.
+    #[test]
+    fn messages_within_the_limits_decode_as_sent() {
+        let m = TfMessage {
+            transforms: vec![TransformStamped {
+                header: Header {
+                    frame_id: "j2s7s300_link_base".into(),
+                    ..Default::default()
+                },
+                child_frame_id: "camera".into(),
+                ..Default::default()
+            }],
+        };
+        let mut b = Vec::new();
+        to_writer_with_rep_id(&mut b, &m, RepresentationIdentifier::CDR_LE).unwrap();
+        let (d, _) =
+            deserialize_from_cdr_with_rep_id::<TfMessage>(&b, RepresentationIdentifier::CDR_LE)
+                .unwrap();
+        assert_eq!(d, m);
+    }
+}

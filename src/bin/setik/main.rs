@@ -14,6 +14,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod demo;
 mod plots;
+mod scene;
 mod simulate;
 
 /// The global allocator: the system's, with a counter that only `setik bench` switches on.

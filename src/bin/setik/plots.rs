@@ -18,7 +18,7 @@ const ACTIVATION: RGBColor = RGBColor(30, 160, 60);
 const ACTIVE: RGBColor = RGBColor(230, 60, 230);
 const INACTIVE: RGBColor = RGBColor(250, 230, 120);
 
-fn fonts() {
+pub(crate) fn fonts() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The embedded DejaVu Sans: text without any system font library.

@@ -30,16 +30,25 @@ fn progress_bar(label: &str) -> impl FnMut(f64) + '_ {
     }
 }
 
-/// Write one run's files; returns the plot paths.
-fn write(record: &SimRecord, out: &Path, title: &str, plots: bool) -> Result<Vec<PathBuf>> {
+/// Write one run's files (and the scene's data, [`crate::scene`]); returns the plot paths.
+fn write(
+    record: &SimRecord,
+    cfg: &setik::config::Config,
+    out: &Path,
+    title: &str,
+    plots: bool,
+) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     std::fs::write(out.join("timeseries.csv"), record.to_csv())?;
     std::fs::write(
         out.join("summary.json"),
         serde_json::to_string_pretty(&record.summary)? + "\n",
     )?;
+    let scene = crate::scene::write(record, cfg, out, title, plots)?;
     if plots {
-        crate::plots::all(record, out, title)
+        let mut paths = crate::plots::all(record, out, title)?;
+        paths.extend(scene);
+        Ok(paths)
     } else {
         Ok(Vec::new())
     }
@@ -62,7 +71,7 @@ pub(crate) fn run_one(
         config_name,
         waypoints.file_stem().unwrap_or_default().to_string_lossy()
     );
-    let paths = write(&record, out, &title, plots)?;
+    let paths = write(&record, cfg, out, &title, plots)?;
     let s = &record.summary;
     println!(
         "simulated {:.1} s ({} steps) in {:.3} s ({:.0}x real time)",
@@ -236,7 +245,7 @@ pub(crate) fn reproduce(out: &Path, plots: bool) -> Result<()> {
             ..SimOptions::default()
         };
         let record = simulate(&cfg, &wp, options, progress_bar(name))?;
-        all_plots.extend(write(&record, &out.join(name), name, plots)?);
+        all_plots.extend(write(&record, &cfg, &out.join(name), name, plots)?);
         rows.push((name, record.summary));
     }
     println!(
