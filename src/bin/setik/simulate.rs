@@ -44,6 +44,7 @@ fn write(
         out.join("summary.json"),
         serde_json::to_string_pretty(&record.summary)? + "\n",
     )?;
+    std::fs::write(out.join("plot_data.csv"), plot_data(record))?;
     let scene = crate::scene::write(record, cfg, out, title, plots)?;
     if plots {
         let mut paths = crate::plots::all(record, out, title)?;
@@ -52,6 +53,32 @@ fn write(
     } else {
         Ok(Vec::new())
     }
+}
+
+/// The data of the joint and distance plots at fixed precision, every 10th sample: what a
+/// committed copy of those pictures is checked against (their PNG bytes depend on the
+/// platform's maths library).
+fn plot_data(record: &SimRecord) -> String {
+    let cols: Vec<usize> = record
+        .header
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| *h == "t" || h.starts_with("q.") || h.starts_with("distance."))
+        .map(|(k, _)| k)
+        .collect();
+    let w = record.header.len().max(1);
+    let mut out: String = cols
+        .iter()
+        .map(|&k| record.header[k].as_str())
+        .collect::<Vec<_>>()
+        .join(",");
+    out.push('\n');
+    for row in record.data.chunks_exact(w).step_by(10) {
+        let line: Vec<String> = cols.iter().map(|&k| format!("{:.5}", row[k])).collect();
+        out.push_str(&line.join(","));
+        out.push('\n');
+    }
+    out
 }
 
 pub(crate) fn run_one(
@@ -210,6 +237,18 @@ fn braking(out: &Path, plots: bool) -> Result<Vec<PathBuf>> {
     );
     let dir = out.join("braking");
     std::fs::create_dir_all(&dir)?;
+    // The data of the picture, at fixed precision (a committed copy is checked against it).
+    let column = |r: &SimRecord, c: &str| r.column(c).unwrap_or_default();
+    let (t, q_env, q_plain) = (
+        column(&braked, "t"),
+        column(&braked, &format!("q.{JOINT}")),
+        column(&plain, &format!("q.{JOINT}")),
+    );
+    let mut csv = String::from("t,q_braking_envelope,q_plain_rate_limit\n");
+    for ((t, a), b) in t.iter().zip(&q_env).zip(&q_plain) {
+        csv.push_str(&format!("{t:.2},{a:.5},{b:.5}\n"));
+    }
+    std::fs::write(dir.join("joint4.csv"), csv)?;
     if !plots {
         return Ok(Vec::new());
     }
