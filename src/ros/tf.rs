@@ -3,8 +3,9 @@
 //! waits on TF: what it receives is already in the base frame.
 //!
 //! A goal's stamp picks the transform: zero the latest, any other that time. A stamp newer than
-//! the newest transform is waited for up to [`WAIT_FOR_TRANSFORM`] (a camera's pose usually
-//! arrives just after the detection it placed), then refused, as tf2 refuses to extrapolate.
+//! the newest transform, or a frame not known yet, is waited for up to [`WAIT_FOR_TRANSFORM`]
+//! (a camera's pose usually arrives just after the detection it placed), then refused, as tf2
+//! refuses to extrapolate.
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -19,7 +20,8 @@ use super::{topic_name, Logger, RosError};
 use crate::frames::{Buffer, FrameError};
 use crate::model::Model;
 
-/// How long a goal stamped after the newest transform waits for it before it is refused.
+/// How long a goal stamped after the newest transform, or in a frame not known yet, waits for
+/// it before it is refused.
 pub const WAIT_FOR_TRANSFORM: Duration = Duration::from_millis(100);
 
 /// Resolves a frame to the chain's base frame: the arm's own links (and tool) from its
@@ -52,9 +54,15 @@ pub struct TransformError {
 }
 
 impl TransformError {
-    /// A stamp after the newest transform: it may yet come.
+    /// A stamp after the newest transform, or a frame no transform has named yet: it may yet
+    /// come. A tf2 MessageFilter holds a message until its frame can be transformed, and a
+    /// static broadcaster started with the sender of the goal is often a few milliseconds
+    /// behind it.
     pub fn may_come(&self) -> bool {
-        matches!(*self.error, FrameError::Extrapolation { future: true, .. })
+        matches!(
+            *self.error,
+            FrameError::Extrapolation { future: true, .. } | FrameError::Unknown { .. }
+        )
     }
 }
 

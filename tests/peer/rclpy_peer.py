@@ -908,10 +908,11 @@ def test_a_waypoint_in_a_frame_from_tf_static_is_reached_where_tf_puts_it():
             t.child_frame_id = "camera"
             t.transform.translation.x, t.transform.translation.z = 0.3, 0.6
             t.transform.rotation.z, t.transform.rotation.w = math.sin(math.pi / 4), math.cos(math.pi / 4)
-            tf_static.publish(TFMessage(transforms=[t]))
-            # Transient local: the node gets it once its reader has matched this writer (a goal
-            # in the frame before that is refused: the frame is not known yet).
+            # Sent once the node knows this writer: a sample it gets before that is dropped and
+            # repeated only at Fast DDS's next heartbeat, 3 s later (a tf2 static broadcaster
+            # started with the goal's sender has the same delay; transient local brings it).
             wait_matched(tf_static, "the node's /tf_static subscription")
+            tf_static.publish(TFMessage(transforms=[t]))
             wp = c.node.create_publisher(PoseStamped, "/ik_controller/waypoint", 10)
             wait_matched(wp, "the node's ~/waypoint subscription")
             here = position(ee[-1])

@@ -162,60 +162,33 @@ fn circle(c: &Vector3<f64>, u: Vector3<f64>, v: Vector3<f64>, r: f64) -> Vec<(f6
         .collect()
 }
 
-/// `scene.png` in `out`, titled `title`.
-pub(crate) fn plot(s: &Scene3, out: &Path, title: &str) -> Result<PathBuf> {
-    let path = out.join("scene.png");
-    let e = |err: &dyn std::fmt::Display| anyhow::anyhow!("scene plot: {err}");
-    let root = BitMapBackend::new(&path, (1000, 800)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
-    // A cube around everything drawn, so that the axes have one scale.
-    let mut pts: Vec<Vector3<f64>> = s
-        .arm
-        .iter()
-        .flat_map(|(_, c)| c.iter().flat_map(|c| [c.a, c.b]))
-        .chain(s.desired.iter().chain(&s.actual).map(|p| Vector3::from(*p)))
-        .collect();
-    for (_, o) in &s.obstacles {
-        if let Obstacle::Capsule(c) = o {
-            pts.extend([c.a, c.b]);
-        }
-    }
-    if pts.is_empty() {
-        pts.push(Vector3::zeros());
-    }
-    let lo = pts
-        .iter()
-        .fold(Vector3::repeat(f64::INFINITY), |m, p| m.inf(p));
-    let hi = pts
-        .iter()
-        .fold(Vector3::repeat(f64::NEG_INFINITY), |m, p| m.sup(p));
-    let c = (lo + hi) / 2.0;
-    let half = ((hi - lo).max() / 2.0 + 0.1).max(0.2);
-    let r = |k: usize| c[k] - half..c[k] + half;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!("{title}: the arm at {INSTANTS} instants (light: early), obstacles, paths"),
-            ("sans-serif", 22),
-        )
-        .margin(20)
-        .build_cartesian_3d(r(0), r(2), r(1))
-        .map_err(|x| e(&x))?;
-    // Fixed viewpoint: from the front-right, a little above.
-    chart.with_projection(|mut p| {
-        p.pitch = 0.35;
-        p.yaw = 0.9;
-        p.scale = 0.85;
-        p.into_matrix()
-    });
-    chart
-        .configure_axes()
-        .x_formatter(&|v| format!("x {v:.1} m"))
-        .y_formatter(&|v| format!("z {v:.1} m"))
-        .z_formatter(&|v| format!("y {v:.1} m"))
-        .draw()
-        .map_err(|x| e(&x))?;
-    // Plotters' 3-D axes are (x, y up, z): the base's (x, z, y).
-    let p3 = |v: &Vector3<f64>| (v.x, v.z, v.y);
+/// The chart the scene is drawn on: the base's (x, z, y), so that z is up.
+type Chart3<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    plotters::coord::ranged3d::Cartesian3d<
+        plotters::coord::types::RangedCoordf64,
+        plotters::coord::types::RangedCoordf64,
+        plotters::coord::types::RangedCoordf64,
+    >,
+>;
+
+fn err(x: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("scene plot: {x}")
+}
+
+/// Plotters' 3-D axes are (x, y up, z): the base's (x, z, y).
+fn p3(v: &Vector3<f64>) -> (f64, f64, f64) {
+    (v.x, v.z, v.y)
+}
+
+/// A horizontal plane as a grid over the scene's square around `c`.
+fn draw_planes(
+    chart: &mut Chart3<'_, '_>,
+    s: &Scene3,
+    (c, half): (Vector3<f64>, f64),
+) -> Result<()> {
+    let e = |x: &dyn std::fmt::Display| err(x);
     for (n, off) in &s.planes {
         if n.z.abs() > 0.9 {
             let z = off / n.z;
@@ -244,6 +217,12 @@ pub(crate) fn plot(s: &Scene3, out: &Path, title: &str) -> Result<PathBuf> {
             }
         }
     }
+    Ok(())
+}
+
+/// Spheres and capsules as three circles, boxes as their edges.
+fn draw_obstacles(chart: &mut Chart3<'_, '_>, s: &Scene3) -> Result<()> {
+    let e = |x: &dyn std::fmt::Display| err(x);
     for (k, (_, o)) in s.obstacles.iter().enumerate() {
         let red = RGBColor(220, 30, 30);
         let lines: Vec<Vec<(f64, f64, f64)>> = match o {
@@ -305,6 +284,63 @@ pub(crate) fn plot(s: &Scene3, out: &Path, title: &str) -> Result<PathBuf> {
             }
         }
     }
+    Ok(())
+}
+
+/// `scene.png` in `out`, titled `title`.
+pub(crate) fn plot(s: &Scene3, out: &Path, title: &str) -> Result<PathBuf> {
+    let path = out.join("scene.png");
+    let e = |err: &dyn std::fmt::Display| anyhow::anyhow!("scene plot: {err}");
+    let root = BitMapBackend::new(&path, (1000, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    // A cube around everything drawn, so that the axes have one scale.
+    let mut pts: Vec<Vector3<f64>> = s
+        .arm
+        .iter()
+        .flat_map(|(_, c)| c.iter().flat_map(|c| [c.a, c.b]))
+        .chain(s.desired.iter().chain(&s.actual).map(|p| Vector3::from(*p)))
+        .collect();
+    for (_, o) in &s.obstacles {
+        if let Obstacle::Capsule(c) = o {
+            pts.extend([c.a, c.b]);
+        }
+    }
+    if pts.is_empty() {
+        pts.push(Vector3::zeros());
+    }
+    let lo = pts
+        .iter()
+        .fold(Vector3::repeat(f64::INFINITY), |m, p| m.inf(p));
+    let hi = pts
+        .iter()
+        .fold(Vector3::repeat(f64::NEG_INFINITY), |m, p| m.sup(p));
+    let c = (lo + hi) / 2.0;
+    let half = ((hi - lo).max() / 2.0 + 0.1).max(0.2);
+    let r = |k: usize| c[k] - half..c[k] + half;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{title}: the arm at {INSTANTS} instants (light: early), obstacles, paths"),
+            ("sans-serif", 22),
+        )
+        .margin(20)
+        .build_cartesian_3d(r(0), r(2), r(1))
+        .map_err(|x| e(&x))?;
+    // Fixed viewpoint: from the front-right, a little above.
+    chart.with_projection(|mut p| {
+        p.pitch = 0.35;
+        p.yaw = 0.9;
+        p.scale = 0.85;
+        p.into_matrix()
+    });
+    chart
+        .configure_axes()
+        .x_formatter(&|v| format!("x {v:.1} m"))
+        .y_formatter(&|v| format!("z {v:.1} m"))
+        .z_formatter(&|v| format!("y {v:.1} m"))
+        .draw()
+        .map_err(|x| e(&x))?;
+    draw_planes(&mut chart, s, (c, half))?;
+    draw_obstacles(&mut chart, s)?;
     let n = s.arm.len().max(1);
     for (i, (_, caps)) in s.arm.iter().enumerate() {
         // Light blue early, dark blue late.
