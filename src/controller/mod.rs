@@ -454,7 +454,8 @@ impl Controller {
     /// `node.max_path_poses` points.
     ///
     /// # Errors
-    /// Before the first state, or a first segment beyond the limits; a running path is then
+    /// Before the first state, more points than the queue holds, or a posture the chain has no
+    /// level for: nothing changes. A first segment beyond the limits: a running path is
     /// dropped all the same and the reference holds.
     pub fn trajectory(
         &mut self,
@@ -478,6 +479,8 @@ impl Controller {
                 capacity: self.goals.capacity(),
             });
         }
+        // Refused before anything changes: the running path goes on.
+        self.set_posture(options.posture.as_ref())?;
         self.onto_path();
         if self.goals.active() {
             self.pending.push(Event::PathDropped {
@@ -485,7 +488,6 @@ impl Controller {
                 by: Takeover::Trajectory,
             });
         }
-        self.set_posture(options.posture.as_ref())?;
         if let Err(e) = self.goals.queue_timed(points, delay_s, options) {
             let _ = self.set_posture(None);
             return Err(e.into());
@@ -899,7 +901,7 @@ impl Controller {
 
     /// A posture lasts as long as its timed trajectory.
     fn end_posture(&mut self) {
-        if self.active.posture_active() && !self.goals.timed() {
+        if self.active.posture().is_some() && !self.goals.timed() {
             let _ = self.set_posture(None);
         }
     }

@@ -44,7 +44,7 @@ use super::msg::{Header, Time};
 use super::params::{self as srv, Format, RawPayload};
 use super::protocol::StatusReport;
 use super::{Logger, RosError};
-use crate::controller::{Event, Takeover};
+use crate::controller::{Event, Takeover, TrajectoryError};
 
 /// The action's name under the node.
 pub const ACTION_NAME: &str = "follow_cartesian_trajectory";
@@ -529,23 +529,10 @@ impl ActionServer {
                 return;
             }
         };
-        let stamp = Time::now();
-        let answer = |accepted| {
-            let r = SendGoalResponse { accepted, stamp };
-            reply(&self.goal_reply, id, srv::encode(format, &r));
-        };
         let mut table = self.lock();
-        if table.by_id(&request.goal_id).is_some() {
-            // A goal id already used: rcl_action refuses it (the client made a mistake).
-            answer(false);
+        let Some(seq) = self.accept(&mut table, request.goal_id, id, format) else {
             return;
-        }
-        let info = GoalInfo {
-            goal_id: request.goal_id,
-            stamp,
         };
-        let seq = table.push(info, status::ACCEPTED);
-        answer(true);
         let limits = sink
             .params
             .state
@@ -594,6 +581,22 @@ impl ActionServer {
         }
     }
 
+    /// Answer `send_goal` request `id`: accepted, and recorded, unless the client used
+    /// `goal_id` before (rcl_action refuses that: the client made a mistake). The goal's seq.
+    fn accept(
+        &self,
+        table: &mut Table,
+        goal_id: GoalId,
+        id: RmwRequestId,
+        format: Format,
+    ) -> Option<u64> {
+        let stamp = Time::now();
+        let accepted = table.by_id(&goal_id).is_none();
+        let r = SendGoalResponse { accepted, stamp };
+        reply(&self.goal_reply, id, srv::encode(format, &r));
+        accepted.then(|| table.push(GoalInfo { goal_id, stamp }, status::ACCEPTED))
+    }
+
     /// A goal that does not decode: past a field's limit it is accepted and aborted at once
     /// with the field, its size and the limit, as any refusal; otherwise (no goal id to answer
     /// to) it is logged.
@@ -607,14 +610,10 @@ impl ActionServer {
         };
         let mut goal_id = [0u8; 16];
         goal_id.copy_from_slice(body.get(..16).unwrap_or(&[0; 16]));
-        let stamp = Time::now();
         let mut table = self.lock();
-        let seq = table.push(GoalInfo { goal_id, stamp }, status::ACCEPTED);
-        let r = SendGoalResponse {
-            accepted: true,
-            stamp,
+        let Some(seq) = self.accept(&mut table, goal_id, id, format) else {
+            return;
         };
-        reply(&self.goal_reply, id, srv::encode(format, &r));
         let result = GoalResult {
             error_code: code::INVALID_GOAL,
             error_string: why,
@@ -664,15 +663,17 @@ impl ActionServer {
         };
         let named = table.goals.iter().filter(|g| matches(g)).count();
         let mut canceling = Vec::new();
+        let mut before_cancel = Vec::new();
         for g in table
             .goals
             .iter_mut()
             .filter(|g| matches(g) && g.result.is_none())
         {
+            before_cancel.push((g.seq, g.status));
             g.status = status::CANCELING;
             canceling.push(g.info);
         }
-        let return_code = match (canceling.is_empty(), named) {
+        let mut return_code = match (canceling.is_empty(), named) {
             (false, _) => 0,
             (true, 0) if !all => 2,
             (true, 0) => 0,
@@ -680,38 +681,21 @@ impl ActionServer {
         };
         if !canceling.is_empty() && self.inputs.try_send(Input::Cancel).is_err() {
             // The control thread did not take it: nothing is canceling after all.
-            for g in table
-                .goals
-                .iter_mut()
-                .filter(|g| g.status == status::CANCELING)
-            {
-                g.status = status::EXECUTING;
+            for (seq, was) in before_cancel {
+                if let Some(g) = table.by_seq(seq) {
+                    g.status = was;
+                }
             }
-            reply(
-                &self.cancel_reply,
-                id,
-                srv::encode(
-                    format,
-                    &CancelResponse {
-                        return_code: 1,
-                        goals_canceling: vec![],
-                    },
-                ),
-            );
-            return;
+            canceling.clear();
+            return_code = 1;
+        } else {
+            self.publish_status(&table);
         }
-        self.publish_status(&table);
-        reply(
-            &self.cancel_reply,
-            id,
-            srv::encode(
-                format,
-                &CancelResponse {
-                    return_code,
-                    goals_canceling: canceling,
-                },
-            ),
-        );
+        let r = CancelResponse {
+            return_code,
+            goals_canceling: canceling,
+        };
+        reply(&self.cancel_reply, id, srv::encode(format, &r));
     }
 
     /// A controller event (on the publisher thread): a goal starts, or the running one ends.
@@ -729,8 +713,12 @@ impl ActionServer {
             return;
         }
         if let Event::TrajectoryRefused { id, error } = e {
+            let error_code = match error {
+                TrajectoryError::NoPostureLevel { .. } => code::INVALID_POSTURE,
+                _ => code::INVALID_GOAL,
+            };
             let r = GoalResult {
-                error_code: code::INVALID_GOAL,
+                error_code,
                 error_string: error.to_string(),
             };
             self.finish(&mut table, *id, status::ABORTED, r);
