@@ -218,11 +218,6 @@ impl Prepared {
         self.solver.cap_below_safety(cap);
     }
 
-    /// A posture is set (it may be off for the drive).
-    pub(super) fn posture_active(&self) -> bool {
-        self.posture.is_some()
-    }
-
     /// The posture set, if any.
     pub(super) fn posture(&self) -> Option<&[f64; crate::task::MAX_ROWS]> {
         self.posture.as_ref()
@@ -232,8 +227,8 @@ impl Prepared {
     /// while a timed trajectory drives, or stop (`None`); the levels are switched at once.
     ///
     /// # Errors
-    /// [`PostureError`] if the chain has no posture level (more joints than a joint task
-    /// holds): nothing changes.
+    /// [`super::TrajectoryError::NoPostureLevel`] if the chain has no posture level (more
+    /// joints than a joint task holds): nothing changes.
     pub(super) fn set_posture(
         &mut self,
         posture: Option<&[f64; crate::task::MAX_ROWS]>,
@@ -245,11 +240,9 @@ impl Prepared {
             });
         }
         self.posture = posture.copied();
-        let (drive, idle) = (self.drive, self.idle);
-        // Forget the cached switch state: the posture changed.
-        self.drive = Drive::Jog;
-        self.idle = !idle;
-        self.set_levels(drive, idle);
+        // Whether the posture level is on is part of what `set_levels` compares: it switches
+        // the levels if that changed (a new posture for one on only changes its targets).
+        self.set_levels(self.drive, self.idle);
         Ok(())
     }
 

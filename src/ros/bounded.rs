@@ -31,6 +31,10 @@ pub(crate) fn undecodable(e: &impl fmt::Display) -> String {
     format!("the message does not decode: {e}; nothing queued changes")
 }
 
+/// What every refusal for a field past its limit says before the limit (`…; at most N (key)`):
+/// how a request that does not decode is told from one past a limit ([`super::params::over_limit`]).
+pub(crate) const PAST_LIMIT: &str = "; at most ";
+
 /// A kind of limit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Limit {
@@ -134,7 +138,7 @@ where
                         n += 1;
                     }
                     return Err(de::Error::custom(format!(
-                        "{} has {n} entries; at most {} ({})",
+                        "{} has {n} entries{PAST_LIMIT}{} ({})",
                         self.field,
                         self.max,
                         self.limit.key()
@@ -175,7 +179,7 @@ where
         fn visit_str<E: de::Error>(self, s: &str) -> Result<String, E> {
             if s.len() > self.max {
                 return Err(E::custom(format!(
-                    "{} is {} bytes; at most {} ({})",
+                    "{} is {} bytes{PAST_LIMIT}{} ({})",
                     self.field,
                     s.len(),
                     self.max,

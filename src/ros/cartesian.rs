@@ -34,7 +34,7 @@
 
 use std::collections::HashMap;
 
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use super::msg::{Header, Pose, RosDuration, Time, Twist, Vector3Msg};
@@ -271,12 +271,9 @@ fn posture(
     let mut out = vec![f64::NAN; joints.len()];
     for (name, v) in names.iter().zip(values) {
         let Some(&j) = joints.get(name) else {
-            let mut known: Vec<(&String, &usize)> = joints.iter().collect();
-            known.sort_by_key(|(_, i)| **i);
-            let known: Vec<&str> = known.iter().map(|(n, _)| n.as_str()).collect();
             return Err(refuse(format!(
                 "unknown joint {name:?}; the chain's joints are {}",
-                known.join(", ")
+                super::inputs::joint_list(joints)
             )));
         };
         if !v.is_finite() {
@@ -309,9 +306,7 @@ fn twist(
     if all.iter().all(|v| *v == 0.0) {
         return Ok(None);
     }
-    let v = frame * Vector3::from(l);
-    let w = frame * Vector3::from(a);
-    Ok(Some([v.x, v.y, v.z, w.x, w.y, w.z]))
+    Ok(Some(super::inputs::turned(frame, &all)))
 }
 
 /// Check a goal and turn it into the controller's terms.

@@ -282,7 +282,7 @@ pub fn twist_command(
 }
 
 /// `[v; ω]` with its axes turned by `r`.
-fn turned(r: &UnitQuaternion<f64>, t: &[f64; 6]) -> [f64; 6] {
+pub(super) fn turned(r: &UnitQuaternion<f64>, t: &[f64; 6]) -> [f64; 6] {
     let v = r * nalgebra::Vector3::new(t[0], t[1], t[2]);
     let w = r * nalgebra::Vector3::new(t[3], t[4], t[5]);
     [v.x, v.y, v.z, w.x, w.y, w.z]
@@ -349,6 +349,14 @@ pub(crate) fn spawn_reframer(
     });
 }
 
+/// The chain's joints in model order, for an error that names a joint not among them.
+pub(super) fn joint_list(index: &HashMap<String, usize>) -> String {
+    let mut known: Vec<(&String, &usize)> = index.iter().collect();
+    known.sort_by_key(|(_, i)| **i);
+    let known: Vec<&str> = known.iter().map(|(n, _)| n.as_str()).collect();
+    known.join(", ")
+}
+
 /// Validate a joint jog against the model's joints (`index`: name → model index): known,
 /// distinct names, one finite velocity per name.
 ///
@@ -368,12 +376,9 @@ pub fn jog_command(m: &JointJog, index: &HashMap<String, usize>) -> Result<Input
     let mut seen = [false; MAX_JOINTS];
     for (name, v) in m.joint_names.iter().zip(&m.velocities) {
         let Some(&i) = index.get(name) else {
-            let mut known: Vec<(&String, &usize)> = index.iter().collect();
-            known.sort_by_key(|(_, i)| **i);
-            let known: Vec<&str> = known.iter().map(|(n, _)| n.as_str()).collect();
             return Err(InputError::UnknownJoint {
                 name: name.clone(),
-                known: known.join(", "),
+                known: joint_list(index),
             });
         };
         if seen[i] {

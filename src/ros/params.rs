@@ -136,7 +136,9 @@ pub fn over_limit<T: DeserializeOwned>(payload: &[u8]) -> Option<(Format, &[u8],
     }
     candidates.into_iter().find_map(|(format, body)| {
         match deserialize_from_cdr_with_rep_id::<T>(body, RepresentationIdentifier::CDR_LE) {
-            Err(e) if e.to_string().contains("; at most ") => Some((format, body, e.to_string())),
+            Err(e) if e.to_string().contains(super::bounded::PAST_LIMIT) => {
+                Some((format, body, e.to_string()))
+            }
             _ => None,
         }
     })
