@@ -422,8 +422,9 @@ impl Trajectory {
         let from = self.final_pose();
         let mut start = from;
         let mut prev_t = 0.0;
+        // A knot's velocity ends one segment and starts the next: found once.
+        let mut v0 = timed::knot_velocity(&from, points, 0);
         for (i, p) in points.iter().enumerate() {
-            let v0 = timed::knot_velocity(&from, points, i);
             let v1 = timed::knot_velocity(&from, points, i + 1);
             self.segments.push(Segment {
                 t0: t0 + prev_t,
@@ -435,6 +436,7 @@ impl Trajectory {
             });
             start = p.pose;
             prev_t = p.time_s;
+            v0 = v1;
         }
     }
 

@@ -261,21 +261,26 @@ pub struct WireLimits {
     pub tf_stamps: usize,
 }
 
-impl Default for WireLimits {
+impl WireLimits {
     /// Room for real use: a planned path of 10 000 poses, a perception pipeline's few hundred
-    /// boxes, a URDF of a few MB (the Jaco²'s is 40 KB).
+    /// boxes, a URDF of a few MB (the Jaco²'s is 40 KB); the TF buffer's are
+    /// [`crate::frames::MAX_FRAMES`] and [`crate::frames::MAX_STAMPS`].
+    pub const DEFAULT: Self = Self {
+        path_poses: 10_000,
+        joint_names: 64,
+        markers: 512,
+        marker_points: 4096,
+        tf_transforms: 1000,
+        string_bytes: 256,
+        urdf_bytes: 8 << 20,
+        tf_frames: crate::frames::MAX_FRAMES,
+        tf_stamps: crate::frames::MAX_STAMPS,
+    };
+}
+
+impl Default for WireLimits {
     fn default() -> Self {
-        Self {
-            path_poses: 10_000,
-            joint_names: 64,
-            markers: 512,
-            marker_points: 4096,
-            tf_transforms: 1000,
-            string_bytes: 256,
-            urdf_bytes: 8 << 20,
-            tf_frames: 1000,
-            tf_stamps: 10_000,
-        }
+        Self::DEFAULT
     }
 }
 

@@ -89,16 +89,17 @@ impl Limit {
     }
 }
 
+/// The limits in force, [`WireLimits::DEFAULT`] until [`set`].
 static LIMITS: [AtomicUsize; 7] = {
-    // The defaults until `set` (a const WireLimits::default()).
+    let d = WireLimits::DEFAULT;
     [
-        AtomicUsize::new(10_000),
-        AtomicUsize::new(64),
-        AtomicUsize::new(512),
-        AtomicUsize::new(4096),
-        AtomicUsize::new(1000),
-        AtomicUsize::new(256),
-        AtomicUsize::new(8 << 20),
+        AtomicUsize::new(d.path_poses),
+        AtomicUsize::new(d.joint_names),
+        AtomicUsize::new(d.markers),
+        AtomicUsize::new(d.marker_points),
+        AtomicUsize::new(d.tf_transforms),
+        AtomicUsize::new(d.string_bytes),
+        AtomicUsize::new(d.urdf_bytes),
     ]
 };
 

@@ -31,15 +31,9 @@ pub(crate) struct Scene3 {
     pub(crate) actual: Vec<[f64; 3]>,
 }
 
-fn col(record: &SimRecord, name: &str) -> Option<Vec<f64>> {
-    let k = record.header.iter().position(|h| h == name)?;
-    let w = record.header.len();
-    Some(record.data.chunks_exact(w).map(|r| r[k]).collect())
-}
-
 fn xyz(record: &SimRecord, prefix: &str) -> Vec<[f64; 3]> {
     let [x, y, z] =
-        ["x", "y", "z"].map(|a| col(record, &format!("{prefix}.{a}")).unwrap_or_default());
+        ["x", "y", "z"].map(|a| record.column(&format!("{prefix}.{a}")).unwrap_or_default());
     x.iter()
         .zip(&y)
         .zip(&z)
@@ -50,12 +44,12 @@ fn xyz(record: &SimRecord, prefix: &str) -> Vec<[f64; 3]> {
 /// The scene of `record`, a run of `cfg`.
 pub(crate) fn scene(record: &SimRecord, cfg: &setik::config::Config) -> Scene3 {
     use setik::task::distance::Against;
-    let t = col(record, "t").unwrap_or_default();
+    let t = record.column("t").unwrap_or_default();
     let qs: Vec<Vec<f64>> = cfg
         .model
         .joints
         .iter()
-        .map(|j| col(record, &format!("q.{}", j.name)).unwrap_or_default())
+        .map(|j| record.column(&format!("q.{}", j.name)).unwrap_or_default())
         .collect();
     let mut data = cfg.model.data();
     let rows = t.len();
