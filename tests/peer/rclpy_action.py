@@ -29,7 +29,7 @@ if HERE not in sys.path:
     sys.path.insert(0, HERE)
 from harness import ROOT, Domains, rotate, run_tests  # noqa: E402
 from rclpy_peer import (  # noqa: E402
-    BASE, Client, distance, future_result, position, setik, setik_rclpy, wait, wait_matched)
+    BASE, Client, distance, future_result, position, setik, setik_rclpy, stream, wait, wait_matched)
 
 import rclpy  # noqa: E402
 from action_msgs.msg import GoalStatus  # noqa: E402
@@ -439,13 +439,7 @@ def test_twist_in_the_tool_frame_from_rclpy():
             m = TwistStamped()
             m.header.frame_id = "tool_tcp"
             m.twist.linear.x = 0.02
-            t0 = time.time()
-            k = 0
-            while time.time() < t0 + 2.0:
-                m.header.stamp = c.node.get_clock().now().to_msg()
-                twist.publish(m)
-                k += 1
-                time.sleep(max(0.0, t0 + k * 0.02 - time.time()))
+            stream(c, twist, m, 2.0, 0.02)
             time.sleep(0.6 + 0.15)
             a = position(ee[-1][1])
             time.sleep(0.5)

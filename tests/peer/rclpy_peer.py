@@ -599,6 +599,17 @@ def test_goal_in_the_wrong_frame_is_rejected_over_rclpy():
 BASE = "j2s7s300_link_base"
 
 
+def stream(c, pub, m, seconds, period):
+    """Publish `m` (stamped now each time) every `period` for `seconds`, to absolute deadlines."""
+    t0 = time.time()
+    k = 0
+    while time.time() < t0 + seconds:
+        m.header.stamp = c.node.get_clock().now().to_msg()
+        pub.publish(m)
+        k += 1
+        time.sleep(max(0.0, t0 + k * period - time.time()))
+
+
 def wait_matched(pub, what):
     """Wait for `pub` to match the node's subscription, then let the node discover `pub` too, as
     the project's scripts do (setik_rclpy.wait_for_subscribers): a sample sent before that is
@@ -644,13 +655,7 @@ def test_twist_pause_resume_cancel_over_rclpy():
                 m = TwistStamped()
                 m.header.frame_id = frame
                 m.twist.linear.y = 0.05
-                t0 = time.time()
-                k = 0
-                while time.time() < t0 + 2.0:
-                    m.header.stamp = c.node.get_clock().now().to_msg()
-                    twist.publish(m)
-                    k += 1
-                    time.sleep(max(0.0, t0 + k * 0.01 - time.time()))
+                stream(c, twist, m, 2.0, 0.01)
                 time.sleep(0.6 + 0.15)
                 a = position(ee[-1])
                 time.sleep(0.5)
