@@ -7,39 +7,24 @@
 
 mod common;
 
-use nalgebra::UnitQuaternion;
+use common::rollouts::{at_start, held, rollout_count, rollouts, worst_step_ratio, Plan, Start};
+
+/// Issue 17's rollouts: waypoints at 0.03–0.3 m/s, starts with w ≥ 0.007, no obstacles.
+const ISSUE_17: Plan = Plan {
+    speeds: (0.03, 0.3),
+    scene: None,
+    start: Start::Fair { min_w: 0.007 },
+};
+
 use setik::config::waypoints::WaypointFile;
 use setik::config::{Config, SplitMix64};
 use setik::controller::Controller;
-use setik::simulation::{simulate, SimOptions, SimRecord};
-use setik::trajectory::{Limits, OnGoalFailure, Waypoint};
+use setik::simulation::{simulate, SimOptions};
 
 /// Issue 17's reproducer: joint 4 reaches its activation threshold at its velocity limit.
 fn reproducer() -> WaypointFile {
     WaypointFile::load(&common::repo().join("tests/fixtures/joint4_braking_waypoints.yaml"))
         .expect("the reproducer's waypoints")
-}
-
-/// The largest |Δq̇_i| / (a_i·dt) between two samples of a run: ≤ 1 when the command kept the
-/// acceleration limit on every tick.
-fn worst_step_ratio(rec: &SimRecord, cfg: &Config) -> f64 {
-    let a = cfg
-        .node
-        .max_joint_acceleration
-        .as_ref()
-        .expect("an acceleration limit");
-    let cols: Vec<Vec<f64>> = rec
-        .joints
-        .iter()
-        .map(|j| rec.column(&format!("qdot.{j}")).unwrap())
-        .collect();
-    let mut worst = 0.0f64;
-    for (c, a) in cols.iter().zip(a) {
-        for w in c.windows(2) {
-            worst = worst.max((w[1] - w[0]).abs() / (a * rec.dt));
-        }
-    }
-    worst
 }
 
 #[test]
@@ -77,263 +62,6 @@ fn the_reproducer_holds_joint_4_at_its_safety_threshold_within_the_acceleration_
     );
 }
 
-/// What a batch of rollouts saw.
-#[derive(Debug, Default)]
-struct Batch {
-    runs: usize,
-    unforced: usize,
-    braking: usize,
-    forced_above: usize,
-    physical: usize,
-    step_errors: usize,
-    worst_step_ratio: f64,
-    saturated_runs: usize,
-    enveloped_runs: usize,
-    closest_physical: f64,
-    /// Runs with a body inside an obstacle, the table or the arm.
-    penetrations: usize,
-    /// Obstacles placed, over all runs.
-    obstacles: usize,
-    /// Level name → runs in which it activated.
-    activated: std::collections::BTreeMap<String, usize>,
-    /// Level name → the closest it came to its safety threshold over all runs [σ units]
-    /// (negative: past it).
-    closest_safety: std::collections::BTreeMap<String, f64>,
-    /// The smallest true distance of the obstacle task's bodies to an obstacle [m].
-    closest_obstacle: f64,
-    /// Seeds of the first runs with an unforced pass, a pass forced by braking or a penetration, to look at
-    /// with SETIK_ROLLOUT_DUMP.
-    seeds_to_look_at: Vec<u64>,
-    /// Level name → (runs past its safety threshold by more than 1 % of its band, the largest
-    /// pass [σ units], its seed), from the time series, however the summary classed it.
-    passes: std::collections::BTreeMap<String, (usize, f64, u64)>,
-}
-
-impl Batch {
-    /// Both batches' runs as one.
-    fn merge(mut self, o: Batch) -> Batch {
-        self.runs += o.runs;
-        self.unforced += o.unforced;
-        self.braking += o.braking;
-        self.forced_above += o.forced_above;
-        self.physical += o.physical;
-        self.step_errors += o.step_errors;
-        self.worst_step_ratio = self.worst_step_ratio.max(o.worst_step_ratio);
-        self.saturated_runs += o.saturated_runs;
-        self.enveloped_runs += o.enveloped_runs;
-        self.closest_physical = self.closest_physical.min(o.closest_physical);
-        self.penetrations += o.penetrations;
-        self.obstacles += o.obstacles;
-        for (name, runs) in o.activated {
-            *self.activated.entry(name).or_insert(0) += runs;
-        }
-        for (name, m) in o.closest_safety {
-            let e = self.closest_safety.entry(name).or_insert(f64::INFINITY);
-            *e = e.min(m);
-        }
-        self.closest_obstacle = self.closest_obstacle.min(o.closest_obstacle);
-        self.seeds_to_look_at.extend(o.seeds_to_look_at);
-        for (name, (runs, past, seed)) in o.passes {
-            let e = self.passes.entry(name).or_insert((0, 0.0, seed));
-            e.0 += runs;
-            if past > e.1 {
-                (e.1, e.2) = (past, seed);
-            }
-        }
-        self
-    }
-}
-
-/// A start inside every joint-limit level's activation thresholds, with no set-based task in
-/// its band and w ≥ 0.007 (issue 17's rollouts).
-fn fair_start(cfg: &Config, rng: &mut SplitMix64) -> Vec<f64> {
-    let h = &cfg.hierarchy;
-    let mut c = Controller::new(cfg).unwrap();
-    let mut cmd = vec![0.0; cfg.model.dof()];
-    loop {
-        let mut q = common::random_q(&cfg.model, rng);
-        for k in h.safety_levels() {
-            if let (Some(j), Some(t)) = (h.limited_joint(k), h.levels[k].thresholds()) {
-                let (lo, hi) = (t.lower().unwrap().activation, t.upper().unwrap().activation);
-                q[j] = lo + 0.01 + (hi - lo - 0.02) * rng.next_f64();
-            }
-        }
-        let (in_band, w) = at_start(&mut c, &mut cmd, &q);
-        if !in_band && w >= 0.007 {
-            return q;
-        }
-    }
-}
-
-/// Whether any set-based task of `c` is in its band at `q`, and w there.
-fn at_start(c: &mut Controller, cmd: &mut [f64], q: &[f64]) -> (bool, f64) {
-    c.measurement(q, 0.0).unwrap();
-    c.tick(0.0, cmd);
-    (c.output().in_band.iter().any(|b| *b), c.manipulability())
-}
-
-/// Three far reachable poses (the tips of random configurations) at a random speed.
-fn far_poses(cfg: &Config, q0: &[f64], rng: &mut SplitMix64, speeds: (f64, f64)) -> WaypointFile {
-    let mut data = cfg.model.data();
-    let waypoints = (0..3)
-        .map(|_| {
-            let q = common::random_q(&cfg.model, rng);
-            setik::model::forward_kinematics(&cfg.model, &mut data, &q);
-            let tip = data.tip;
-            Waypoint {
-                position: tip.translation.vector,
-                orientation: Some(UnitQuaternion::from(tip.rotation)),
-                hold_s: 0.5,
-            }
-        })
-        .collect();
-    let v = speeds.0 + (speeds.1 - speeds.0) * rng.next_f64();
-    WaypointFile {
-        frame: cfg.model.base.clone(),
-        initial_q: Some(q0.to_vec()),
-        limits: Limits {
-            linear_speed: v,
-            angular_speed: 0.5,
-            linear_acceleration: 0.5,
-            angular_acceleration: 1.0,
-        },
-        waypoints,
-    }
-}
-
-/// `n` rollouts of `cfg` from `seed` on, over two threads; with `obstacles`, each run among
-/// random obstacles near its path ([`obstacles_near`]). The runs are the same whatever the
-/// split: each one's scene comes from its own seed.
-fn rollouts(cfg: &Config, n: usize, seed: u64, speeds: (f64, f64), obstacles: bool) -> Batch {
-    let half = n / 2;
-    let (a, b) = std::thread::scope(|scope| {
-        let first = scope.spawn(|| rollouts_from(cfg, 0..half, seed, speeds, obstacles));
-        let second = rollouts_from(cfg, half..n, seed, speeds, obstacles);
-        (first.join().unwrap(), second)
-    });
-    a.merge(b)
-}
-
-/// The rollouts `range` of [`rollouts`].
-fn rollouts_from(
-    cfg: &Config,
-    range: std::ops::Range<usize>,
-    seed: u64,
-    speeds: (f64, f64),
-    obstacles: bool,
-) -> Batch {
-    let mut batch = Batch {
-        closest_physical: f64::INFINITY,
-        closest_obstacle: f64::INFINITY,
-        ..Batch::default()
-    };
-    let options = SimOptions {
-        on_goal_failure: Some(OnGoalFailure::Skip),
-        ..SimOptions::default()
-    };
-    for i in range {
-        let run_seed = seed + i as u64;
-        let mut rng = SplitMix64(run_seed);
-        // SETIK_ROLLOUT_ONLY=<seed>: that run alone (with SETIK_ROLLOUT_DUMP, to look at it).
-        if std::env::var("SETIK_ROLLOUT_ONLY").is_ok_and(|s| s != run_seed.to_string()) {
-            continue;
-        }
-        let q0 = fair_start(cfg, &mut rng);
-        let wp = far_poses(cfg, &q0, &mut rng, speeds);
-        let scene;
-        let cfg = if obstacles {
-            let items = obstacles_near(cfg, &q0, &wp, &mut rng);
-            batch.obstacles += items.len();
-            scene = default_with_obstacles(&items);
-            &scene
-        } else {
-            cfg
-        };
-        let rec = simulate(cfg, &wp, options, |_| {}).unwrap();
-        let dump = std::env::var("SETIK_ROLLOUT_DUMP").unwrap_or_default();
-        if dump.split(',').any(|s| s == run_seed.to_string()) {
-            // Runs' time series, to look at: SETIK_ROLLOUT_DUMP=<seed>[,<seed>…].
-            let out = common::repo().join(format!("target/rollout_{run_seed}.csv"));
-            std::fs::write(&out, rec.to_csv()).unwrap();
-            println!("wrote {} {:?}", out.display(), rec.summary);
-        }
-        let s = &rec.summary;
-        batch.runs += 1;
-        batch.unforced += usize::from(s.safety_violations > 0);
-        batch.braking += usize::from(s.braking_passes > 0);
-        batch.penetrations += usize::from(s.penetrations > 0);
-        let step_ratio = worst_step_ratio(&rec, cfg);
-        if (s.safety_violations > 0
-            || s.braking_passes > 0
-            || s.penetrations > 0
-            || step_ratio > 1.0 + 1e-9)
-            && batch.seeds_to_look_at.len() < 10
-        {
-            batch.seeds_to_look_at.push(run_seed);
-        }
-        for (name, count) in &s.activations {
-            *batch.activated.entry(name.clone()).or_insert(0) += usize::from(*count > 0);
-        }
-        if obstacles {
-            batch.closest_obstacle = batch.closest_obstacle.min(s.min_distance_m["obstacles"]);
-        }
-        batch.forced_above += usize::from(s.forced_passes > 0);
-        batch.step_errors += s.step_errors;
-        let phys = s.min_margin_to_physical_limit_rad.unwrap_or(f64::INFINITY);
-        batch.physical += usize::from(phys < 0.0);
-        batch.closest_physical = batch.closest_physical.min(phys);
-        batch.saturated_runs += usize::from(s.saturated_ticks > 0);
-        batch.enveloped_runs += usize::from(s.envelope_ticks > 0);
-        batch.worst_step_ratio = batch.worst_step_ratio.max(step_ratio);
-        for (name, margin, band) in closest_margins(&rec, cfg) {
-            let closest = batch
-                .closest_safety
-                .entry(name.clone())
-                .or_insert(f64::INFINITY);
-            *closest = closest.min(margin);
-            let past = -margin;
-            if past > 0.01 * band {
-                let e = batch.passes.entry(name).or_insert((0, 0.0, run_seed));
-                e.0 += 1;
-                if past > e.1 {
-                    (e.1, e.2) = (past, run_seed);
-                }
-            }
-        }
-    }
-    batch
-}
-
-/// Per set-based level, the closest the run came to its safety threshold (negative: how far
-/// past it went) and its band: joints at the arm's q, the rest at the σ the controller saw.
-fn closest_margins(rec: &SimRecord, cfg: &Config) -> Vec<(String, f64, f64)> {
-    let h = &cfg.hierarchy;
-    h.safety_levels()
-        .filter_map(|k| {
-            let l = &h.levels[k];
-            let t = l.thresholds()?;
-            let col = match h.limited_joint(k) {
-                Some(j) => format!("q.{}", cfg.model.joints[j].name),
-                None => format!("sigma.{}", l.name()),
-            };
-            let margin = rec
-                .column(&col)?
-                .iter()
-                .map(|&v| t.margin_to_safety(v))
-                .fold(f64::INFINITY, f64::min);
-            Some((l.name().to_string(), margin, t.band_width()))
-        })
-        .collect()
-}
-
-/// The count in the environment variable `var`, else `default`.
-fn rollout_count(var: &str, default: usize) -> usize {
-    std::env::var(var)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
 /// Random closed-loop runs of the embedded default at 0.03–0.3 m/s (issue 17's "done when"): no
 /// safety threshold of any kind passed unless the tasks above force it, none forced by braking
 /// (none can be, with no obstacles and fair starts), no physical limit passed, no solver error,
@@ -342,27 +70,8 @@ fn rollout_count(var: &str, default: usize) -> usize {
 #[test]
 fn random_rollouts_of_the_default_keep_every_safety_threshold_within_the_acceleration_limit() {
     let cfg = setik::config::load_default().unwrap();
-    let b = rollouts(
-        &cfg,
-        rollout_count("SETIK_ROLLOUTS", 200),
-        17_000,
-        (0.03, 0.3),
-        false,
-    );
+    let b = rollouts(&cfg, rollout_count("SETIK_ROLLOUTS", 200), 17_000, ISSUE_17);
     held(&b);
-}
-
-/// What every batch without obstacles must show: no unforced pass, none forced by braking (none
-/// can be, from fair starts), any sample past σ_s by more than 1 % of its band forced by the
-/// tasks above, no physical limit passed, no solver error, the command within a·dt.
-fn held(b: &Batch) {
-    println!("{b:#?}");
-    assert_eq!(b.unforced, 0, "runs with an unforced pass: {b:#?}");
-    assert_eq!(b.braking, 0, "runs with a pass forced by braking: {b:#?}");
-    assert!(b.passes.is_empty() || b.forced_above > 0, "{b:#?}");
-    assert_eq!(b.physical, 0, "{b:#?}");
-    assert_eq!(b.step_errors, 0, "{b:#?}");
-    assert!(b.worst_step_ratio <= 1.0 + 1e-9, "{b:#?}");
 }
 
 /// A sphere dropped inside the hand's braking distance: the hand moves at the default's twist
@@ -524,6 +233,17 @@ fn default_with_obstacles(items: &[String]) -> Config {
 /// over the start: each is kept only if, with it, no set-based task is in its band at `q0`
 /// (so σ ≥ σ_a for the obstacle task too: a fair start, from which braking can always keep
 /// σ_s).
+/// The default with [`obstacles_near`] the run's path.
+fn scene_near_the_path(
+    cfg: &Config,
+    q0: &[f64],
+    wp: &WaypointFile,
+    rng: &mut SplitMix64,
+) -> (Config, usize) {
+    let items = obstacles_near(cfg, q0, wp, rng);
+    (default_with_obstacles(&items), items.len())
+}
+
 fn obstacles_near(
     cfg: &Config,
     q0: &[f64],
@@ -569,7 +289,15 @@ fn obstacles_near(
 fn random_rollouts_among_obstacles_near_the_path_keep_every_distance_threshold() {
     let cfg = setik::config::load_default().unwrap();
     let n = rollout_count("SETIK_OBSTACLE_ROLLOUTS", 50);
-    let b = rollouts(&cfg, n, 71_000, (0.03, 0.3), true);
+    let b = rollouts(
+        &cfg,
+        n,
+        71_000,
+        Plan {
+            scene: Some(scene_near_the_path),
+            ..ISSUE_17
+        },
+    );
     println!("{b:#?}");
     assert_eq!(b.penetrations, 0, "{b:#?}");
     assert_eq!(b.unforced, 0, "{b:#?}");
@@ -598,8 +326,7 @@ fn random_rollouts_of_the_cup_upright_keep_the_orientation_cone() {
         &cfg,
         rollout_count("SETIK_CONE_ROLLOUTS", 1000),
         18_000,
-        (0.03, 0.3),
-        false,
+        ISSUE_17,
     );
     held(&b);
     // The cone is met, in most runs, and held: θ never past 0.5 rad by more than 0.1 % of its

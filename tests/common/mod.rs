@@ -5,6 +5,8 @@
 //! applies to test targets; these items are `pub` for the test files that `mod common;` them.
 #![allow(unreachable_pub)]
 
+pub mod rollouts;
+
 use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
