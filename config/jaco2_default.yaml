@@ -7,6 +7,7 @@ robot:
   urdf: ../urdf/j2s7s300.urdf        # relative to this file
   base: j2s7s300_link_base
   tip: j2s7s300_end_effector
+  home: [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88]   # Kinova's Home (JACO2.md): where simulate, demo and the loopback start
 
 solver:
   rate_hz: 100                       # the kinova driver consumes one 10 ms point per message

@@ -50,6 +50,7 @@ pub mod controller;
 pub mod error;
 pub mod frames;
 pub mod hierarchy;
+pub mod init;
 pub mod model;
 pub mod numeric;
 pub mod ros;

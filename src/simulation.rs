@@ -18,9 +18,8 @@ use crate::task::Target;
 use crate::trajectory::{OnGoalFailure, Trajectory};
 use crate::{Error, Solver};
 
-/// The Jaco² "Home" configuration (JACO2.md), the default start when a waypoint file for the
-/// j2s7s300 gives no `initial_q`.
-pub const JACO2_HOME: [f64; 7] = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88];
+/// The Jaco² "Home" configuration (JACO2.md), the default `robot.home` of a j2s7s300 chain.
+pub use crate::config::JACO2_HOME;
 
 /// Options of a run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -200,8 +199,9 @@ pub enum SimulationError {
     Duration(f64),
 }
 
-/// The start configuration: the file's `initial_q`, the Jaco² Home for a j2s7s300 chain, else
-/// the mid-point of each joint's limits (0 for continuous joints).
+/// The start configuration: the file's `initial_q`, else the configuration's home
+/// ([`Config::home`]: `robot.home`, the Jaco² Home for a j2s7s300 chain, else the middle of
+/// each joint's limits).
 pub fn initial_q(cfg: &Config, wp: &WaypointFile) -> Result<Vec<f64>, SimulationError> {
     let n = cfg.model.dof();
     if let Some(q) = &wp.initial_q {
@@ -218,31 +218,7 @@ pub fn initial_q(cfg: &Config, wp: &WaypointFile) -> Result<Vec<f64>, Simulation
         }
         return Ok(q.clone());
     }
-    Ok(default_configuration(&cfg.model))
-}
-
-/// The Jaco² Home for a j2s7s300 chain, else the mid-point of each joint's limits (0 for
-/// continuous joints): where the simulation and the loopback start when told nothing.
-pub fn default_configuration(model: &crate::Model) -> Vec<f64> {
-    if model.dof() == 7
-        && model
-            .joints
-            .iter()
-            .all(|j| j.name.starts_with("j2s7s300_joint_"))
-    {
-        return JACO2_HOME.to_vec();
-    }
-    model
-        .joints
-        .iter()
-        .map(|j| {
-            if j.lower.is_finite() && j.upper.is_finite() {
-                0.5 * (j.lower + j.upper)
-            } else {
-                0.0
-            }
-        })
-        .collect()
+    Ok(cfg.home.clone())
 }
 
 /// Run a closed-loop simulation: the node's own [`Controller`] (the reference waiting at each

@@ -27,7 +27,7 @@ pub(crate) use error::yaml_error;
 pub use error::{ConfigError, NotAllowed};
 pub use tasks::distance::DEFAULT_SMOOTHING;
 pub use tasks::sampled_max_manipulability;
-pub use validate::Timing;
+pub use validate::{Timing, JACO2_HOME};
 
 use crate::hierarchy::Hierarchy;
 use crate::model::Model;
@@ -58,6 +58,10 @@ pub struct Config {
     pub node: NodeConfig,
     /// The arm's collision bodies and the fixed obstacles.
     pub collision: Collision,
+    /// The home configuration, chain order (`robot.home`; without it the Jaco² Home for a
+    /// j2s7s300 chain, else the middle of each joint's limits): where `simulate`, `demo` and
+    /// the loopback start when a waypoint file or the command line gives no start.
+    pub home: Vec<f64>,
     /// The YAML it was validated from and the URDF chain before the overrides: a parameter
     /// change edits a copy of the YAML and validates it again, whole ([`params`]).
     pub(crate) origin: std::sync::Arc<Origin>,
@@ -583,7 +587,9 @@ pub(crate) fn from_raw(
     let collision = collision::collision(&links, &raw.obstacles, &model)?;
     let hierarchy = validate::hierarchy(&raw, &model, &collision, timing.rate_hz)?;
     let node = validate::node(&raw.node, &model)?;
+    let home = validate::home(&model, r.home.as_deref())?;
     Ok(Config {
+        home,
         node,
         collision,
         source: source.to_string(),

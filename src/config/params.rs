@@ -661,6 +661,14 @@ const GLOBALS: &[Global] = &[
     )
     .constrained("a readable configuration file for the same chain (base, tip and joints)"),
     global(
+        "home",
+        "robot.home: the configuration simulate, demo and the loopback start from, chain order [rad or m]",
+        None,
+        |c| Value::DoubleArray(c.home.clone()),
+        fixed_by_file,
+    )
+    .read_only(),
+    global(
         "use_sim_time",
         "follow /clock (rosgraph_msgs/Clock) instead of the wall clock",
         None,

@@ -104,6 +104,8 @@ pub(crate) struct RawRobot {
     /// Per-joint physical position limit overrides [lower, upper].
     #[serde(default)]
     pub(crate) position_limits: BTreeMap<String, [f64; 2]>,
+    /// Where `simulate`, `demo` and the loopback start when told nothing, chain order.
+    pub(crate) home: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

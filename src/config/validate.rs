@@ -55,6 +55,65 @@ pub(crate) fn apply_robot_overrides(
     Ok(())
 }
 
+/// The Jaco² "Home" configuration (JACO2.md): the default `robot.home` of a j2s7s300 chain.
+pub const JACO2_HOME: [f64; 7] = [4.71, 2.84, 0.0, 0.75, 4.62, 4.48, 4.88];
+
+/// The home of a chain whose configuration names none: the Jaco² Home for a j2s7s300 chain
+/// (which the embedded default also states as `robot.home`), else the middle of each joint's
+/// limits (0 for a continuous joint). `setik init` writes a home of the arm's own.
+fn default_home(model: &Model) -> Vec<f64> {
+    if model.dof() == 7
+        && model
+            .joints
+            .iter()
+            .all(|j| j.name.starts_with("j2s7s300_joint_"))
+    {
+        return JACO2_HOME.to_vec();
+    }
+    model
+        .joints
+        .iter()
+        .map(|j| {
+            if j.lower.is_finite() && j.upper.is_finite() {
+                0.5 * (j.lower + j.upper)
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// `robot.home`: one finite value per joint, within the joint's (physical) limits; without the
+/// key, [`default_home`].
+pub(crate) fn home(model: &Model, home: Option<&[f64]>) -> R<Vec<f64>> {
+    let Some(q) = home else {
+        return Ok(default_home(model));
+    };
+    if q.len() != model.dof() {
+        return Err(err(
+            "robot.home",
+            format!(
+                "{} values; the chain has {} joints, one value each in chain order: {}",
+                q.len(),
+                model.dof(),
+                model.joint_names().join(", ")
+            ),
+        ));
+    }
+    for (j, (v, joint)) in q.iter().zip(&model.joints).enumerate() {
+        if !(v.is_finite() && (joint.lower..=joint.upper).contains(v)) {
+            return Err(err(
+                format!("robot.home[{j}]"),
+                format!(
+                    "{v} for joint {}: must be a finite number within its limits [{}, {}]",
+                    joint.name, joint.lower, joint.upper
+                ),
+            ));
+        }
+    }
+    Ok(q.to_vec())
+}
+
 pub(crate) fn solver_params(model: &Model, s: &RawSolver) -> R<(SolverParams, Timing)> {
     if !(s.rate_hz.is_finite() && s.rate_hz > 0.0 && s.rate_hz <= 10_000.0) {
         return Err(err(

@@ -85,6 +85,68 @@ pub struct Tool {
     pub link_from_tool: Isometry3<f64>,
 }
 
+/// A shape of a URDF `<collision>` or `<visual>` element ([`Model::urdf_geometry`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum UrdfShape {
+    /// `<box size>`, centred.
+    Box {
+        /// Edge lengths [m].
+        size: [f64; 3],
+    },
+    /// `<cylinder>` along z, centred.
+    Cylinder {
+        /// Radius [m].
+        radius: f64,
+        /// Length [m].
+        length: f64,
+    },
+    /// `<capsule>` along z, centred (length between the caps' centres).
+    Capsule {
+        /// Radius [m].
+        radius: f64,
+        /// Length [m].
+        length: f64,
+    },
+    /// `<sphere>`.
+    Sphere {
+        /// Radius [m].
+        radius: f64,
+    },
+    /// `<mesh filename scale>`.
+    Mesh {
+        /// As written (`package://…`, `file://…` or a path).
+        filename: String,
+        /// Per-axis scale (1 when not given).
+        scale: [f64; 3],
+    },
+}
+
+/// One geometry element of a URDF link, placed on a chain link.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UrdfElement {
+    /// The chain link it moves with.
+    pub chain_link: String,
+    /// The URDF link it is written on (the chain link, or a link fixed to it off the chain).
+    pub link: String,
+    /// The shape's frame in the chain link's frame.
+    pub link_from_shape: Isometry3<f64>,
+    /// The shape.
+    pub shape: UrdfShape,
+    /// From `<visual>`: the link has no `<collision>`.
+    pub visual: bool,
+}
+
+/// The geometry a URDF gives the chain's links ([`Model::urdf_geometry`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct UrdfGeometry {
+    /// Every element, chain order.
+    pub elements: Vec<UrdfElement>,
+    /// Chain links with no element of their own or of a link fixed to them.
+    pub without_geometry: Vec<String>,
+    /// (link, joint): links hanging off the chain from a moving joint (fingers), left out.
+    pub off_chain: Vec<(String, String)>,
+}
+
 /// A link of the chain and where it sits: on frame `frame` of [`Data::frames`] (0 the base,
 /// j + 1 the frame of joint j after its motion), at `frame_from_link` (the fixed joints between
 /// folded in).
@@ -252,6 +314,20 @@ impl Model {
         tip: &str,
     ) -> Result<Model, crate::ModelError> {
         urdf::chain_from_str(urdf, source_name, base, tip)
+    }
+
+    /// The `<collision>` (else `<visual>`) geometry of this chain's links in `urdf`, the text
+    /// the model was built from: each chain link's own, and that of links fixed to it off the
+    /// chain, in the chain link's frame.
+    ///
+    /// # Errors
+    /// [`crate::ModelError::Parse`] for unparsable URDF.
+    pub fn urdf_geometry(
+        &self,
+        urdf: &str,
+        source_name: &str,
+    ) -> Result<UrdfGeometry, crate::ModelError> {
+        urdf::geometry_from_str(self, urdf, source_name)
     }
 
     /// [`Model::from_urdf_str`] on the contents of a file.

@@ -207,3 +207,93 @@ fn moving_joint(
         velocity_limit,
     })
 }
+
+/// A shape of a URDF `<collision>` or `<visual>` element, in the element's own frame.
+fn shape_of(g: &urdf_rs::Geometry) -> super::UrdfShape {
+    use super::UrdfShape as S;
+    match g {
+        urdf_rs::Geometry::Box { size } => S::Box { size: size.0 },
+        urdf_rs::Geometry::Cylinder { radius, length } => S::Cylinder {
+            radius: *radius,
+            length: *length,
+        },
+        urdf_rs::Geometry::Capsule { radius, length } => S::Capsule {
+            radius: *radius,
+            length: *length,
+        },
+        urdf_rs::Geometry::Sphere { radius } => S::Sphere { radius: *radius },
+        urdf_rs::Geometry::Mesh { filename, scale } => S::Mesh {
+            filename: filename.clone(),
+            scale: scale.map(|s| s.0).unwrap_or([1.0; 3]),
+        },
+    }
+}
+
+/// The geometry of the chain's links ([`super::Model::urdf_geometry`]): each chain link's own
+/// elements and those of the links fixed to it off the chain (a UR's `base_link_inertia`, a
+/// flange), placed in the chain link's frame; `<collision>` where a link has it, else
+/// `<visual>`.
+pub(super) fn geometry_from_str(
+    model: &Model,
+    text: &str,
+    source_name: &str,
+) -> Result<super::UrdfGeometry, ModelError> {
+    let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Parse {
+        source_name: source_name.to_string(),
+        message: e.to_string(),
+    })?;
+    let on_chain = |name: &str| model.chain_links.iter().any(|l| l.name == name);
+    let link = |name: &str| robot.links.iter().find(|l| l.name == name);
+    let mut out = super::UrdfGeometry::default();
+    for chain_link in &model.chain_links {
+        // The links rigidly attached to this one (itself first), each in its frame.
+        let mut attached = vec![(chain_link.name.clone(), Isometry3::identity())];
+        let mut k = 0;
+        while k < attached.len() {
+            let (parent, at) = attached[k].clone();
+            for j in robot.joints.iter().filter(|j| j.parent.link == parent) {
+                if on_chain(&j.child.link) {
+                    continue;
+                }
+                if matches!(j.joint_type, urdf_rs::JointType::Fixed) {
+                    attached.push((j.child.link.clone(), at * origin(&j.origin)));
+                } else {
+                    out.off_chain.push((j.child.link.clone(), j.name.clone()));
+                }
+            }
+            k += 1;
+        }
+        let mut any = false;
+        for (name, at) in &attached {
+            let Some(l) = link(name) else { continue };
+            let (elements, visual): (Vec<_>, bool) = if l.collision.is_empty() {
+                (
+                    l.visual.iter().map(|v| (&v.origin, &v.geometry)).collect(),
+                    true,
+                )
+            } else {
+                (
+                    l.collision
+                        .iter()
+                        .map(|c| (&c.origin, &c.geometry))
+                        .collect(),
+                    false,
+                )
+            };
+            for (o, g) in elements {
+                any = true;
+                out.elements.push(super::UrdfElement {
+                    chain_link: chain_link.name.clone(),
+                    link: name.clone(),
+                    link_from_shape: at * origin(o),
+                    shape: shape_of(g),
+                    visual,
+                });
+            }
+        }
+        if !any {
+            out.without_geometry.push(chain_link.name.clone());
+        }
+    }
+    Ok(out)
+}

@@ -401,7 +401,7 @@ fn tick(cfg: &Config, steps: usize, paths: Paths) -> Result<Scenario> {
     let mut c = Controller::new(&cfg)?;
     let n = cfg.model.dof();
     let dt = 1.0 / cfg.timing.rate_hz;
-    let mut q = setik::simulation::default_configuration(&cfg.model);
+    let mut q = cfg.home.clone();
     let mut cmd = vec![0.0; n];
     let mut rng = SplitMix64(0x7e57_7e57);
     let mut ns = Vec::with_capacity(steps);

@@ -6,7 +6,6 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context as _, Result};
 use futures::StreamExt;
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
-use setik::config::waypoints::WaypointFile;
 use setik::config::Config;
 use setik::ros::loopback::{Hold, LoopbackOptions};
 use setik::ros::msg::{Header, Pose, PoseArray, PoseStamped, StringMsg, Time};
@@ -29,7 +28,7 @@ pub(crate) fn loopback_options(
             q.len(),
             cfg.model.joint_names().join(", ")
         ),
-        None => setik::simulation::default_configuration(&cfg.model),
+        None => cfg.home.clone(),
     };
     Ok(LoopbackOptions {
         initial_q,
@@ -47,10 +46,22 @@ pub(crate) fn loopback_options(
     })
 }
 
-const SQUARE: &str = include_str!("../../../config/case1_square.yaml");
+/// The square's corners from where the tip starts [m, base frame]: the case-1 square's
+/// (config/case1_square.yaml: 15 cm along the base's y, up 15 cm, back, down), which from the
+/// Jaco²'s Home is exactly that square, and for any other arm the same square in front of its
+/// `robot.home`.
+const SQUARE: [[f64; 3]; 4] = [
+    [0.0, 0.15, 0.0],
+    [0.0, 0.15, 0.15],
+    [0.0, 0.0, 0.15],
+    [0.0, 0.0, 0.0],
+];
 
-pub(crate) async fn run(timeout_s: f64) -> Result<()> {
-    let cfg = setik::config::load_default()?;
+pub(crate) async fn run(config: Option<&std::path::Path>, timeout_s: f64) -> Result<()> {
+    let cfg = match config {
+        Some(p) => setik::config::load_path(p)?,
+        None => setik::config::load_default()?,
+    };
     // A domain of its own: derived from the process id, away from the default 0.
     let network = Network::localhost(100 + (std::process::id() % 100) as u16);
     println!(
@@ -143,17 +154,15 @@ async fn drive(network: Network, cfg: &Config, timeout_s: f64) -> Result<()> {
         p.x, p.y, p.z, cfg.model.base
     );
 
-    // 2. The case-study-1 square, with the current orientation.
-    let square = WaypointFile::from_str(SQUARE, "case1_square.yaml")?;
+    // 2. The case-study-1 square from where the tip is, with its orientation.
     let o = start.pose.orientation;
-    let poses: Vec<Pose> = square
-        .waypoints
+    let poses: Vec<Pose> = SQUARE
         .iter()
-        .map(|w| Pose {
+        .map(|d| Pose {
             position: setik::ros::msg::Point {
-                x: w.position.x,
-                y: w.position.y,
-                z: w.position.z,
+                x: p.x + d[0],
+                y: p.y + d[1],
+                z: p.z + d[2],
             },
             orientation: o,
         })
@@ -178,7 +187,7 @@ async fn drive(network: Network, cfg: &Config, timeout_s: f64) -> Result<()> {
             let _ = path_pub.publish(path.clone());
             sent += 1;
             println!(
-                "sent the case-1 square ({} waypoints) to /ik_controller/path",
+                "sent the case-1 square (15 cm, {} waypoints, from the tip) to /ik_controller/path",
                 path.poses.len()
             );
         }

@@ -13,6 +13,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod demo;
+mod init;
 mod plots;
 mod scene;
 mod simulate;
@@ -85,6 +86,9 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Write a commented configuration for an arm from its URDF: joint limits, collision bodies
+    /// from its own geometry, self-collision pairs, manipulability thresholds and a home.
+    Init(init::InitArgs),
     /// Validate a configuration and print the resolved hierarchy (the embedded Jaco² default if
     /// CONFIG is omitted).
     Check {
@@ -190,6 +194,10 @@ enum Command {
     /// The main job with no robot: node + loopback over DDS on a domain of their own, localhost
     /// only, fed the case-study-1 square as waypoints; prints progress and the tracking figures.
     Demo {
+        /// The configuration to run (default: the embedded Jaco² one); the arm starts at its
+        /// `robot.home`.
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// Give up after this long [s].
         #[arg(long, default_value_t = 90.0)]
         timeout: f64,
@@ -366,7 +374,10 @@ fn run() -> anyhow::Result<()> {
             config,
             from_loop,
         } => sleep_bench(rate_hz, seconds, json, publish, config, from_loop)?,
-        Command::Demo { timeout } => runtime()?.block_on(demo::run(timeout))?,
+        Command::Init(args) => init::command(args)?,
+        Command::Demo { config, timeout } => {
+            runtime()?.block_on(demo::run(config.as_deref(), timeout))?
+        }
         Command::Bench {
             config,
             steps,
