@@ -130,6 +130,20 @@ fn every_generated_configuration_loads_with_its_bodies_pairs_and_home() {
             "{}: in band at home: {in_band:?}",
             arm.dir
         );
+        // A chain without redundancy (the UR5e) gets no twins: they would only leak through the
+        // damped inverse into the pose; a redundant one gets one per safety entry.
+        let twins = cfg
+            .hierarchy
+            .levels
+            .iter()
+            .filter(|l| {
+                matches!(
+                    l.role(),
+                    setik::hierarchy::Role::Optimization { twin_of: Some(_) }
+                )
+            })
+            .count();
+        assert_eq!(twins > 0, cfg.model.dof() > 6, "{}: {twins} twins", arm.dir);
         // Continuous joints are left out of the joint limits, and say how to add them.
         for j in cfg
             .model
@@ -472,4 +486,31 @@ fn the_command_line_writes_a_file_setik_check_accepts() {
         text.contains("self_collision") && text.contains("shoulder_pan_joint"),
         "{text}"
     );
+}
+
+/// `setik demo --config` on a generated configuration: the node and the loopback over DDS (run
+/// under ../shared/netns-run, as the whole suite is), the case-1 square from the arm's home,
+/// every waypoint reached.
+#[test]
+fn the_demo_runs_the_square_from_a_generated_home() {
+    let (_, _) = generated(&GEN3);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_setik"))
+        .args(["demo", "--timeout", "60", "--config"])
+        .arg(common::repo().join("target/init/gen3.yaml"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(text.matches("reached").count(), 4, "{text}");
+    let rms: f64 = text
+        .split("tracking over the square: RMS ")
+        .nth(1)
+        .and_then(|r| r.split(" mm").next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no tracking figure: {text}"));
+    assert!(rms < 2.0, "RMS {rms} mm over the square");
 }

@@ -80,7 +80,7 @@ pub enum InitError {
         why: String,
     },
     /// No configuration in the samples is fit to be the home.
-    #[error("no home found: of {samples} sampled configurations, {joints_inside} have every limited joint inside its activation thresholds, and none of those the links two joints or more from the base 5 cm above its plane; give --home q1,...,qn")]
+    #[error("no home found: of {samples} sampled configurations, {joints_inside} have every limited joint inside its activation thresholds, and none of those the links two joints or more from the base 5 cm above its plane with the tip within 0.6 of the largest reach; give --home q1,...,qn")]
     NoHome {
         /// How many were tried.
         samples: usize,

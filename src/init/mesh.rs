@@ -239,3 +239,80 @@ pub(crate) fn fit_element(
         points,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit cube as OBJ and as ASCII STL, each read, scaled and placed.
+    #[test]
+    fn obj_and_stl_files_give_their_vertices_scaled_and_placed() {
+        let dir = std::env::temp_dir().join(format!("setik_mesh_test_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut obj = String::new();
+        for x in [0, 1] {
+            for y in [0, 1] {
+                for z in [0, 1] {
+                    obj.push_str(&format!("v {x} {y} {z}\n"));
+                }
+            }
+        }
+        obj.push_str("f 1 2 4\nf 1 4 3\nf 5 6 8\nf 5 8 7\n");
+        std::fs::write(dir.join("cube.obj"), obj).unwrap();
+        let stl = "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n";
+        std::fs::write(dir.join("tri.stl"), stl).unwrap();
+        let place = Isometry3::translation(1.0, 0.0, 0.0);
+        let p = mesh_points(&dir.join("cube.obj"), [2.0, 1.0, 1.0], &place, "l").unwrap();
+        let max_x = p.iter().map(|v| v.x).fold(f64::MIN, f64::max);
+        assert!(p.len() >= 8 && (max_x - 3.0).abs() < 1e-6, "{p:?}");
+        let p = mesh_points(&dir.join("tri.stl"), [1.0; 3], &Isometry3::identity(), "l").unwrap();
+        assert!(
+            p.len() >= 3 && p.iter().any(|v| (v.y - 1.0).abs() < 1e-6),
+            "{p:?}"
+        );
+        let e = mesh_points(&dir.join("cube.ply"), [1.0; 3], &place, "l")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("\"ply\"") && e.contains("STL, DAE"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn package_uris_resolve_through_the_given_directory_then_the_ament_index() {
+        let dir = std::env::temp_dir().join(format!("setik_ament_test_{}", std::process::id()));
+        let marker = dir.join("share/ament_index/resource_index/packages");
+        std::fs::create_dir_all(&marker).unwrap();
+        std::fs::write(marker.join("arm_description"), "").unwrap();
+        let p = Packages {
+            given: vec![("given".into(), PathBuf::from("/x"))],
+            ament_prefixes: vec![dir.clone()],
+        };
+        let here = Path::new("/urdf");
+        assert_eq!(
+            p.resolve("package://given/m/a.stl", here, "l").unwrap(),
+            PathBuf::from("/x/m/a.stl")
+        );
+        assert_eq!(
+            p.resolve("package://arm_description/m/a.stl", here, "l")
+                .unwrap(),
+            dir.join("share/arm_description/m/a.stl")
+        );
+        assert_eq!(
+            p.resolve("file:///abs/a.stl", here, "l").unwrap(),
+            PathBuf::from("/abs/a.stl")
+        );
+        assert_eq!(
+            p.resolve("m/a.stl", here, "l").unwrap(),
+            PathBuf::from("/urdf/m/a.stl")
+        );
+        let e = p
+            .resolve("package://other/a.stl", here, "link_3")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("link_3") && e.contains("--package other=DIR"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

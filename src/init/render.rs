@@ -63,6 +63,11 @@ fn relative(from: &Path, to: &Path) -> PathBuf {
     out
 }
 
+/// More joints than the pose task's six rows: the twins have a null space to act in.
+fn redundant(model: &Model) -> bool {
+    model.dof() > 6
+}
+
 pub(crate) fn render(i: &Input<'_>) -> String {
     let mut s = String::new();
     header(i, &mut s);
@@ -136,8 +141,12 @@ fn robot(i: &Input<'_>, s: &mut String) {
     let sm = i.sampled;
     if sm.home_chosen {
         let _ = writeln!(s, "  # Where simulate, demo and the loopback start: of the samples with every limited joint inside its");
-        let _ = writeln!(s, "  # activation thresholds (by 0.05 more) and the links two joints or more from the base 5 cm above");
-        let _ = writeln!(s, "  # its plane, the one with the fewest pairs of links in their bands ({ACTIVATION_MIN} m), and of those the largest");
+        let _ = writeln!(s, "  # activation thresholds (by 0.05 more), the links two joints or more from the base 5 cm above");
+        let _ = writeln!(s, "  # its plane and the tip within 0.6 of the largest reach (room every way), the one with the fewest");
+        let _ = writeln!(
+            s,
+            "  # pairs of links in their bands ({ACTIVATION_MIN} m), and of those the largest"
+        );
         let _ = writeln!(s, "  # w (scaled down where a pair is nearer than {TWIN_DESIRED} m). w = {:.4} there. Replace it with the arm's", sm.w_home);
         let _ = writeln!(s, "  # own home (a vendor's 'ready' pose) if it has one.");
     } else {
@@ -218,7 +227,11 @@ fn joint_limits(i: &Input<'_>, s: &mut String) {
         let _ = writeln!(s, "  # v^2/2a + v*dt needs; so the margins count ticks at full speed v*dt: the band (activation_margin_rad)");
         let _ = writeln!(s, "  # at least 2 ticks and 0.03 rad, so no tick crosses it; the safety margin from the URDF's limit at");
         let _ = writeln!(s, "  # least 3 ticks and 0.05 rad, what a driver lagging a few ticks may overrun. Rounded up to 0.01.");
-        let _ = writeln!(s, "  - name: joint_limits\n    task: joint_limits\n    role: set_based\n    gain: 2.0\n    release_rate: 0.01\n    twin: true\n    twin_gain: 0.5\n    joints:");
+        let _ = writeln!(s, "  - name: joint_limits\n    task: joint_limits\n    role: set_based\n    gain: 2.0\n    release_rate: 0.01");
+        if redundant(m) {
+            let _ = writeln!(s, "    twin: true\n    twin_gain: 0.5");
+        }
+        let _ = writeln!(s, "    joints:");
         for jm in i.joints {
             let j = &m.joints[jm.joint];
             let _ = writeln!(
@@ -246,7 +259,8 @@ fn joint_limits(i: &Input<'_>, s: &mut String) {
     let _ = writeln!(s);
 }
 
-fn distance_keys(s: &mut String, twin: bool) {
+fn distance_keys(s: &mut String, twin: bool, model: &Model) {
+    let twin = twin && redundant(model);
     let _ = writeln!(s, "    gain: 2.0\n    safety_min: {SAFETY_MIN}\n    activation_min: {ACTIVATION_MIN}\n    release_rate: 0.005");
     if twin {
         let _ = writeln!(
@@ -275,7 +289,7 @@ fn table(i: &Input<'_>, s: &mut String) {
     let mut level = String::new();
     let links: Vec<_> = sm.table_links.iter().map(|(l, _)| l.as_str()).collect();
     let _ = writeln!(level, "  - name: table\n    task: plane\n    role: set_based\n    links: [{}]\n    normal: [0, 0, 1]\n    point: [0, 0, 0]", links.join(", "));
-    distance_keys(&mut level, false);
+    distance_keys(&mut level, false, i.model);
     if on {
         let _ = writeln!(s, "  # On (--table): the arm stands on it.\n{level}");
     } else {
@@ -315,7 +329,7 @@ fn self_collision(i: &Input<'_>, s: &mut String) {
             p.a, p.b, p.closest, p.near, p.contacts, sm.samples, p.at_home
         );
     }
-    distance_keys(s, true);
+    distance_keys(s, true, i.model);
     let _ = writeln!(s);
 }
 
@@ -334,7 +348,7 @@ fn obstacles(i: &Input<'_>, s: &mut String) {
         "  - name: obstacles\n    task: obstacle_distance\n    role: set_based\n    links: [{}]",
         links.join(", ")
     );
-    distance_keys(s, true);
+    distance_keys(s, true, i.model);
     let _ = writeln!(s);
 }
 
@@ -364,7 +378,10 @@ fn manipulability(i: &Input<'_>, s: &mut String) {
         super::sample::significant(0.5 * (sm.w_activation - sm.w_safety)),
         sm.w_safety
     );
-    let _ = writeln!(s, "    twin: true\n    twin_gain: 0.2                   # twin_desired: 1.5 x the sampled maximum (the default)\n");
+    if redundant(i.model) {
+        let _ = writeln!(s, "    twin: true\n    twin_gain: 0.2                   # twin_desired: 1.5 x the sampled maximum (the default)");
+    }
+    let _ = writeln!(s);
 }
 
 fn node(i: &Input<'_>, s: &mut String) {

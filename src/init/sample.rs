@@ -18,7 +18,8 @@ pub(crate) const TWIN_DESIRED: f64 = 0.06;
 /// The percentiles of w reported in the file.
 pub(crate) const PERCENTILES: [f64; 5] = [0.1, 1.0, 5.0, 50.0, 99.0];
 /// σ_s of the manipulability: this percentile of w over the samples. The Jaco²'s hand-tuned
-/// 0.005 is its P6; the P5 of the four arms checked is 0.0025–0.0039 (docs/collisions.md).
+/// 0.005 is its P6; the P5 of the three 7-joint arms checked is 0.0025–0.0039, the UR5e's
+/// 0.00048 (w of a 6×6 Jacobian is on another scale; docs/collisions.md).
 pub(crate) const W_SAFETY_PERCENTILE: f64 = 5.0;
 /// σ_a − σ_s, as a fraction of σ_s.
 pub(crate) const W_BAND: f64 = 0.2;
@@ -29,6 +30,9 @@ pub(crate) const W_BAND: f64 = 0.2;
 /// it would act always: a pair apart only in a few corners of the joint space would hold the
 /// arm out of most of it.
 pub(crate) const ALWAYS_FRACTION: f64 = 0.95;
+
+/// The home's tip is at most this fraction of the largest reach seen from the base.
+pub(crate) const HOME_REACH: f64 = 0.6;
 
 /// Whether `near` of `samples` count as always.
 pub(crate) fn always_near(near: usize, samples: usize) -> bool {
@@ -114,6 +118,8 @@ fn manipulability(data: &Data) -> f64 {
 /// What one configuration shows.
 struct Seen {
     w: f64,
+    /// The tip's distance from the base origin [m].
+    reach: f64,
     /// Per candidate pair, the padded distance [m].
     pair: Vec<f64>,
     /// Per chain link (index into the link list), the lowest point of its padded bodies [m].
@@ -176,6 +182,7 @@ fn look(
         })
         .collect();
     Seen {
+        reach: data.tip.translation.vector.norm(),
         w: manipulability(data),
         pair,
         lowest,
@@ -375,7 +382,8 @@ fn given_home(model: &Model, q: &[f64]) -> Result<Vec<f64>, InitError> {
 }
 
 /// The home: of the samples with every limited joint inside its activation thresholds (by 0.05
-/// more) and the links two joints or more from the base at least 5 cm above its plane, the one
+/// more), the links two joints or more from the base at least 5 cm above its plane and the tip
+/// within [`HOME_REACH`] of the largest reach, the one
 /// with the fewest pairs (not always near) in their bands, and of those the largest w, scaled
 /// down where a pair out of its band is nearer than the twins keep.
 fn choose_home(
@@ -393,6 +401,13 @@ fn choose_home(
         })
     };
     let above = |s: &Seen| (0..links.len()).all(|k| frame(&links[k]) < 2 || s.lowest[k] >= 0.05);
+    // Room to move every way: w grows with the reach, and the largest is at the workspace's
+    // edge, where a 15 cm square (setik demo's) runs into the manipulability threshold.
+    let max_reach = configurations
+        .iter()
+        .map(|(_, s)| s.reach)
+        .fold(0.0, f64::max);
+    let room = |s: &Seen| s.reach <= HOME_REACH * max_reach;
     let judged = || (0..pairs.len()).filter(|k| !always(*k));
     let in_band = |s: &Seen| judged().filter(|k| s.pair[*k] < ACTIVATION_MIN).count();
     let clearance = |s: &Seen| {
@@ -410,7 +425,7 @@ fn choose_home(
             continue;
         }
         joints_ok += 1;
-        if !above(&c.1) {
+        if !above(&c.1) || !room(&c.1) {
             continue;
         }
         let (n, w) = (in_band(&c.1), score(&c.1));
