@@ -57,6 +57,11 @@ impl Body {
     }
 }
 
+/// The sphere that holds a capsule: on its axis's middle, half its axis plus its radius.
+pub fn capsule_bound(c: &Capsule) -> (Vector3<f64>, f64) {
+    ((c.a + c.b) * 0.5, 0.5 * (c.b - c.a).norm() + c.radius)
+}
+
 /// An obstacle, in the base frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Obstacle {
@@ -75,6 +80,16 @@ impl Obstacle {
             Obstacle::Capsule(c) => geometry::capsule_capsule(body, c),
             Obstacle::Cuboid(b) => geometry::capsule_cuboid(body, b),
             Obstacle::HalfSpace(h) => geometry::capsule_half_space(body, h),
+        }
+    }
+
+    /// A sphere that holds the obstacle (its centre and radius), for the distance tasks' broad
+    /// phase; `None` for a half-space, which no sphere holds.
+    pub fn bounding_sphere(&self) -> Option<(Vector3<f64>, f64)> {
+        match self {
+            Obstacle::Capsule(c) => Some(capsule_bound(c)),
+            Obstacle::Cuboid(b) => Some((b.pose.translation.vector, b.half.norm())),
+            Obstacle::HalfSpace(_) => None,
         }
     }
 

@@ -17,7 +17,7 @@ use crate::model::Model;
 pub(crate) struct RawCollision {
     /// Added to every body's radius [m] (default 0.01).
     pub(crate) padding: Option<f64>,
-    /// Slots for live obstacles on `~/obstacles` (default 32).
+    /// Slots for live obstacles on `~/obstacles` (default 256).
     pub(crate) max_obstacles: Option<usize>,
     /// Link name → its bodies, in the link's frame.
     #[serde(default)]
@@ -50,7 +50,7 @@ pub(crate) struct RawShape {
 /// Default padding added to every body's radius [m].
 pub const DEFAULT_PADDING: f64 = 0.01;
 /// Default number of live obstacle slots.
-pub const DEFAULT_MAX_OBSTACLES: usize = 32;
+pub const DEFAULT_MAX_OBSTACLES: usize = 256;
 /// The validated collision model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Collision {

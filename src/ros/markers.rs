@@ -492,6 +492,11 @@ impl Scene {
         self.bodies.is_empty() && self.fixed.is_empty() && self.levels.is_empty()
     }
 
+    /// Whether level `k` is a distance task.
+    pub fn is_distance(&self, k: usize) -> bool {
+        self.levels.iter().any(|l| l.level == k)
+    }
+
     /// What the closest pair of level `k` is, in words: "<link> to <other> at <d> m".
     pub fn witness(
         &self,

@@ -467,12 +467,21 @@ fn task_status(
             info.thresholds.get(k).cloned().unwrap_or_default(),
         ),
     ];
-    if let Some(c) = s.closest.get(k).copied().flatten() {
-        if let Some((body, other)) = info.scene.witness(k, &c, live) {
-            values.push(kv("distance_m", format!("{:.6}", c.distance)));
-            values.push(kv("witness_link", body));
-            values.push(kv("closest_to", other));
+    match s.closest.get(k).copied().flatten() {
+        Some(c) => {
+            if let Some((body, other)) = info.scene.witness(k, &c, live) {
+                values.push(kv("distance_m", format!("{:.6}", c.distance)));
+                values.push(kv("witness_link", body));
+                values.push(kv("closest_to", other));
+            }
         }
+        // No pair this cycle: no obstacle, or every one beyond the broad phase's reach
+        // (src/task/distance.rs), said as such rather than a distance from an earlier cycle.
+        None if info.scene.is_distance(k) => {
+            values.push(kv("distance_m", "none".to_string()));
+            values.push(kv("closest_to", "nothing within reach".to_string()));
+        }
+        None => {}
     }
     DiagnosticStatus {
         level: 0,

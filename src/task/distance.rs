@@ -101,13 +101,20 @@ pub struct Distance {
     /// The bodies in the base frame this step (allocated at construction).
     world: Vec<Capsule>,
     closest: Option<Closest>,
+    /// The broad phase's reach [m]: an obstacle pair whose bounding spheres are farther apart
+    /// is not computed ([`Distance::with_broad_phase`]); infinite: every pair is.
+    cull: f64,
+    /// Each body's bounding sphere this step (centre, radius), allocated at construction.
+    bounds: Vec<(Vector3<f64>, f64)>,
+    /// The sphere holding all of them this step.
+    all: (Vector3<f64>, f64),
 }
 
 impl Distance {
     /// A distance task of `bodies` against `against`, soft minimum over its pairs with length
     /// `smoothing` [m] (0: the plain minimum). `cache_id` is shared with its twin only.
     pub fn new(bodies: Vec<Body>, against: Against, smoothing: f64, cache_id: usize) -> Self {
-        let world = bodies.iter().map(|b| b.local).collect();
+        let world: Vec<Capsule> = bodies.iter().map(|b| b.local).collect();
         Self {
             bodies,
             against,
@@ -115,9 +122,41 @@ impl Distance {
             one_sided: None,
             cache_id,
             target: ScalarTarget::default(),
+            bounds: vec![(Vector3::zeros(), 0.0); world.len()],
             world,
             closest: None,
+            cull: f64::INFINITY,
+            all: (Vector3::zeros(), f64::INFINITY),
         }
+    }
+
+    /// Skip the obstacle pairs that cannot matter: those whose bounding spheres are farther
+    /// apart than `farthest` (the farthest threshold that acts on the task: its twin's clearance
+    /// beyond the activation threshold) plus s·(CUTOFF + ln N), N the most pairs the task can
+    /// have. Then every pair left out is farther than the closest by CUTOFF·s + s·ln N or the
+    /// task is out of reach of every threshold: their weights in the soft minimum add up to
+    /// at most N·e^−(CUTOFF + ln N) = e^−40 of the closest's, which changes neither σ (beyond
+    /// s·e^−40) nor J, as CUTOFF already leaves such pairs out of J. The spheres are taken from
+    /// the bodies where they are this step (as every evaluation, the braking envelope's
+    /// look-ahead included, places them afresh), so no margin for motion between steps is
+    /// needed. With every pair out of reach the task has no pair, as with no obstacle: σ is
+    /// infinite and no closest pair is reported.
+    pub fn with_broad_phase(mut self, farthest: f64) -> Self {
+        if let Against::Obstacles {
+            fixed,
+            max_live,
+            live,
+        } = &self.against
+        {
+            let most = self.bodies.len() * (fixed.len() + if *live { *max_live } else { 0 });
+            self.cull = farthest + self.smoothing * (CUTOFF + (most.max(1) as f64).ln());
+        }
+        self
+    }
+
+    /// The broad phase's reach [m] (infinite: none).
+    pub fn broad_phase_reach(&self) -> f64 {
+        self.cull
     }
 
     /// The twin of this task: the same σ and J, acting only below `clearance` [m], its row
@@ -182,8 +221,26 @@ impl Distance {
                     .enumerate()
                     .map(|(j, o)| (o, Other::Fixed(j)))
                     .chain(live.iter().enumerate().map(|(j, o)| (o, Other::Live(j))));
+                let cull = self.cull;
                 for (o, other) in all {
+                    let bound = if cull.is_finite() {
+                        o.bounding_sphere()
+                    } else {
+                        None
+                    };
+                    // The broad phase, against all the bodies at once, then each (squared
+                    // distances: no root per pair).
+                    let beyond = |(m, r): (Vector3<f64>, f64), (c, rc): (Vector3<f64>, f64)| {
+                        let reach = cull + r + rc;
+                        (m - c).norm_squared() > reach * reach
+                    };
+                    if bound.is_some_and(|b| beyond(self.all, b)) {
+                        continue;
+                    }
                     for (i, (c, b)) in world.iter().zip(bodies).enumerate() {
+                        if bound.is_some_and(|o| beyond(self.bounds[i], o)) {
+                            continue;
+                        }
                         if let Obstacle::HalfSpace(h) = o {
                             // Both ends, as the plane task.
                             for t in [0.0, 1.0] {
@@ -219,10 +276,25 @@ impl Distance {
         }
     }
 
-    /// Place the bodies for the kinematics in `data`.
+    /// Place the bodies for the kinematics in `data`, with their bounding spheres where the
+    /// broad phase is on.
     fn place(&mut self, data: &Data) {
         for (w, b) in self.world.iter_mut().zip(&self.bodies) {
             *w = b.world(data);
+        }
+        if self.cull.is_finite() && !self.world.is_empty() {
+            let mut centre = Vector3::zeros();
+            for (bound, w) in self.bounds.iter_mut().zip(&self.world) {
+                *bound = crate::collision::capsule_bound(w);
+                centre += bound.0;
+            }
+            centre /= self.world.len() as f64;
+            let radius = self
+                .bounds
+                .iter()
+                .map(|(m, r)| (m - centre).norm() + r)
+                .fold(0.0, f64::max);
+            self.all = (centre, radius);
         }
     }
 

@@ -941,7 +941,7 @@ class Watch:
                 continue
             self.diagnostics += 1
             k = kvs(st)
-            if "distance_m" in k:
+            if "distance_m" in k and k["distance_m"] != "none":
                 self.distances.append((now, float(k["distance_m"]), k["witness_link"], k["closest_to"]))
             self.active |= st.message == "active"
             self.in_band |= k.get("in_band") == "true"

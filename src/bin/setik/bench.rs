@@ -299,6 +299,7 @@ pub(crate) fn run(cfg: &Config, steps: usize) -> Result<Report> {
     if !distances.is_empty() {
         scenarios.push(time("distances_in_band", &mut solver, &distances, steps));
     }
+    scenarios.extend(obstacle_scenes(&mut solver, &free, steps));
     let mut all = Scenario {
         name: "all",
         ns: Vec::new(),
@@ -321,6 +322,47 @@ pub(crate) fn run(cfg: &Config, steps: usize) -> Result<Report> {
         controller_fast,
         tf_goal: tf_goal(&cfg.model.base, steps),
     })
+}
+
+/// The live obstacle task against scenes (issue 20's broad phase): the same configurations as
+/// `no_set_based_in_band` with no live obstacle, with 256 spheres 2–3 m from the base (beyond
+/// every threshold: the broad phase leaves every pair out), and with 32 spheres 0.35–0.8 m from
+/// it, around the arm. Only for a configuration with a live obstacle task and 256 slots.
+fn obstacle_scenes(solver: &mut Solver, free: &[Sample], steps: usize) -> Vec<Scenario> {
+    use setik::collision::{Capsule, Obstacle};
+    let slots = solver.obstacles().capacity();
+    if slots < 256 || free.is_empty() {
+        return Vec::new();
+    }
+    let mut rng = SplitMix64(0x0b57_ac1e);
+    let mut spheres = |n: usize, (near, far): (f64, f64), radius: f64| -> Vec<Obstacle> {
+        (0..n)
+            .map(|_| {
+                let d = nalgebra::Vector3::new(
+                    rng.next_f64() - 0.5,
+                    rng.next_f64() - 0.5,
+                    rng.next_f64() - 0.5,
+                );
+                let r = near + (far - near) * rng.next_f64();
+                Obstacle::Capsule(Capsule::sphere(d.normalize() * r, radius))
+            })
+            .collect()
+    };
+    let far = spheres(256, (2.0, 3.0), 0.05);
+    let near = spheres(32, (0.35, 0.8), 0.03);
+    let mut out = Vec::new();
+    for (name, set) in [
+        ("obstacles_none", Vec::new()),
+        ("obstacles_256_far", far),
+        ("obstacles_32_near", near),
+    ] {
+        if solver.shared_mut().obstacles.copy_from(&set).is_err() {
+            continue;
+        }
+        out.push(time(name, solver, free, steps));
+    }
+    let _ = solver.shared_mut().obstacles.copy_from(&[]);
+    out
 }
 
 /// [`Report::tf_goal`]: base → map (static) → odom (stamped at 100 Hz over the last 10 s) →

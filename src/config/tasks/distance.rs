@@ -324,7 +324,14 @@ impl Clearance<'_> {
         .and_then(|t| t.with_release_rate(self.release_rate.unwrap_or(0.0)))
         .map_err(|m| err(path, format!("{m} [m]")))?;
         let k = b.levels.len();
-        let task = Distance::new(bodies, against, smoothing, k);
+        // The broad phase reaches as far as the farthest threshold that acts: the twin's
+        // clearance (checked below), else the activation threshold.
+        let farthest = match self.twin_desired {
+            Some(d) if self.twin && d.is_finite() => d.max(activation),
+            _ if self.twin => activation + (activation - safety),
+            _ => activation,
+        };
+        let task = Distance::new(bodies, against, smoothing, k).with_broad_phase(farthest);
         b.levels.push(built(
             Level::new(
                 self.name,

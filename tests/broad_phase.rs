@@ -1,0 +1,101 @@
+//! The distance tasks' broad phase (src/task/distance.rs, `Distance::with_broad_phase`): an
+//! obstacle farther than every threshold that acts, plus the soft minimum's negligible tail,
+//! is not computed, and nothing the solver does changes for it.
+
+mod common;
+
+use setik::collision::{Capsule, Obstacle};
+use setik::config::SplitMix64;
+
+fn sphere(rng: &mut SplitMix64, (near, far): (f64, f64), radius: f64) -> Obstacle {
+    let d = nalgebra::Vector3::new(
+        rng.next_f64() - 0.5,
+        rng.next_f64() - 0.5,
+        rng.next_f64() - 0.5,
+    );
+    let r = near + (far - near) * rng.next_f64();
+    Obstacle::Capsule(Capsule::sphere(d.normalize() * r, radius))
+}
+
+/// 252 far spheres added to a near scene of four (256 slots) change neither σ nor the command (to 1e-12); alone,
+/// they leave the task with no pair (σ infinite, no closest pair: nothing stale to report),
+/// where without the broad phase σ would be their distance, about 2 m.
+#[test]
+fn far_obstacles_are_left_out_and_change_nothing() {
+    let cfg = setik::config::load_default().unwrap();
+    let level = cfg.hierarchy.index_of("obstacles").unwrap();
+    // One solver per scene (a solver keeps state from step to step), the same configurations.
+    let (mut a, mut b, mut c) = (
+        cfg.solver().unwrap(),
+        cfg.solver().unwrap(),
+        cfg.solver().unwrap(),
+    );
+    let mut rng = SplitMix64(0xb0_ad);
+    let far: Vec<Obstacle> = (0..252)
+        .map(|_| sphere(&mut rng, (2.0, 3.0), 0.05))
+        .collect();
+    let near: Vec<Obstacle> = (0..4).map(|_| sphere(&mut rng, (0.3, 0.7), 0.04)).collect();
+    let both: Vec<Obstacle> = near.iter().chain(&far).copied().collect();
+    a.shared_mut().obstacles.copy_from(&near).unwrap();
+    b.shared_mut().obstacles.copy_from(&both).unwrap();
+    c.shared_mut().obstacles.copy_from(&far).unwrap();
+    let (mut oa, mut ob, mut oc) = (a.output(), b.output(), c.output());
+    let mut compared = 0;
+    for _ in 0..50 {
+        let q = common::random_q(&cfg.model, &mut rng);
+        let (ra, rb) = (a.step(&q, &mut oa), b.step(&q, &mut ob));
+        assert_eq!(ra.is_ok(), rb.is_ok());
+        if ra.is_err() {
+            continue;
+        }
+        let (s_near, s_both) = (oa.value[level], ob.value[level]);
+        assert!(
+            s_near == s_both || (s_near - s_both).abs() <= 1e-12,
+            "σ {s_near} vs {s_both}"
+        );
+        for (x, y) in oa.qdot.iter().zip(&ob.qdot) {
+            assert!((x - y).abs() <= 1e-12, "q̇ {x} vs {y}");
+        }
+        c.step(&q, &mut oc).unwrap();
+        assert!(
+            oc.value[level].is_infinite(),
+            "σ with only far obstacles: {}",
+            oc.value[level]
+        );
+        compared += 1;
+    }
+    assert!(compared > 40, "{compared} configurations compared");
+}
+
+/// An obstacle within reach is never left out: one sphere anywhere from touching to 0.5 m
+/// (inside the broad phase's 0.51 m reach for the default's task) gives a finite σ, the true
+/// distance within the soft minimum's bound.
+#[test]
+fn an_obstacle_within_reach_is_always_computed() {
+    let cfg = setik::config::load_default().unwrap();
+    let level = cfg.hierarchy.index_of("obstacles").unwrap();
+    let setik::task::Task::Distance(task) = cfg.hierarchy.levels[level].task() else {
+        panic!("the obstacles level is a distance task");
+    };
+    let reach = task.broad_phase_reach();
+    assert!((0.5..0.6).contains(&reach), "reach {reach}");
+    let mut solver = cfg.solver().unwrap();
+    let mut out = solver.output();
+    let q = setik::simulation::JACO2_HOME;
+    solver.step(&q, &mut out).unwrap();
+    let tip = solver.data().tip.translation.vector;
+    for k in 0..50 {
+        let d = 0.02 + 0.48 * k as f64 / 49.0;
+        let centre = tip + nalgebra::Vector3::new(0.0, 0.0, 0.2 + d);
+        solver
+            .shared_mut()
+            .obstacles
+            .copy_from(&[Obstacle::Capsule(Capsule::sphere(centre, 0.01))])
+            .unwrap();
+        solver.step(&q, &mut out).unwrap();
+        assert!(
+            out.value[level].is_finite(),
+            "a sphere {d} m above the hand's reach was left out"
+        );
+    }
+}
