@@ -372,7 +372,7 @@ fn manipulability(i: &Input<'_>, s: &mut String) {
     let _ = writeln!(s, "  - name: manipulability\n    task: manipulability\n    role: set_based\n    jacobian: pose\n    gain: 2.0");
     let _ = writeln!(
         s,
-        "    safety_min: {:e}\n    activation_min: {:e}\n    release_rate: {:e}\n    singular_value_threshold: {:e}",
+        "    safety_min: {:.2e}\n    activation_min: {:.2e}\n    release_rate: {:.2e}\n    singular_value_threshold: {:.2e}",
         sm.w_safety,
         sm.w_activation,
         super::sample::significant(0.5 * (sm.w_activation - sm.w_safety)),
