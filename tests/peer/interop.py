@@ -1499,8 +1499,10 @@ def test_joint_jog_of_joint_4_stops_at_its_safety_threshold_and_joint_1_goes_on(
         assert first is not None, "no /joint_states"
         q0 = list(first.position[:7])
         msg = M.JointJog(joint_names=[JOINTS[0], JOINTS[3]], velocities=[0.2, -0.3])
+        # The events reader matched too: servo_started is published once, on the first jog, and
+        # an events reader still unmatched then never sees it.
         end = time.time() + 10
-        while time.time() < end and not jog.get_matched_subscriptions():
+        while time.time() < end and not (jog.get_matched_subscriptions() and r.events.get_matched_publications()):
             time.sleep(0.05)
         t0 = time.time()
         min_q4 = 10.0
