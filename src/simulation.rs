@@ -627,7 +627,7 @@ impl Recorder {
         let mut penetrating = false;
         for ((_, probe), min) in self.probes.iter_mut().zip(&mut self.min_distance) {
             let d = probe
-                .exact_min(&self.data, &[])
+                .exact_min(&self.data, &crate::collision::ObstacleSet::default())
                 .map_or(f64::INFINITY, |c| c.distance);
             *min = min.min(d);
             penetrating |= d < -PENETRATION_TOLERANCE_M;

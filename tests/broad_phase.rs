@@ -4,7 +4,7 @@
 
 mod common;
 
-use setik::collision::{random_sphere, Capsule, Obstacle};
+use setik::collision::{random_sphere, Capsule, Obstacle, ObstacleSet};
 use setik::config::SplitMix64;
 
 /// 252 far spheres added to a near scene of four (256 slots) change neither σ nor the command (to 1e-12); alone,
@@ -59,37 +59,59 @@ fn far_obstacles_are_left_out_and_change_nothing() {
     assert!(compared > 40, "{compared} configurations compared");
 }
 
-/// An obstacle within reach is never left out: one sphere anywhere from touching to 0.5 m
-/// (inside the broad phase's 0.51 m reach for the default's task) gives a finite σ, the true
-/// distance within the soft minimum's bound.
+/// An obstacle within reach is never left out: one sphere from touching the hand to beyond the
+/// broad phase's reach for the default's task (0.33 m: the twin's 6 cm, plus 20 s of the soft
+/// minimum's tail, plus s·ln(4 bodies × 256 slots)). Wherever its true distance is within the
+/// reach, σ in the solver's step is finite and at most that distance; where it is within the
+/// twin's 6 cm plus the tail, σ is that of the task without the broad phase (to s·e⁻²⁰ per
+/// pair); beyond the reach, σ stays beyond every threshold that acts (the twin's 6 cm).
 #[test]
 fn an_obstacle_within_reach_is_always_computed() {
     let cfg = setik::config::load_default().unwrap();
     let level = cfg.hierarchy.index_of("obstacles").unwrap();
-    let setik::task::Task::Distance(task) = cfg.hierarchy.levels[level].task() else {
-        panic!("the obstacles level is a distance task");
-    };
+    let task = cfg.hierarchy.levels[level].task().as_distance().unwrap();
     let reach = task.broad_phase_reach();
-    assert!((0.5..0.6).contains(&reach), "reach {reach}");
+    assert!((0.3..0.35).contains(&reach), "reach {reach}");
+    let mut every = task.clone().without_broad_phase();
     let mut solver = cfg.solver().unwrap();
     let mut out = solver.output();
     let q = setik::simulation::JACO2_HOME;
     solver.step(&q, &mut out).unwrap();
     let tip = solver.data().tip.translation.vector;
-    for k in 0..50 {
-        let d = 0.02 + 0.48 * k as f64 / 49.0;
-        let centre = tip + nalgebra::Vector3::new(0.0, 0.0, 0.2 + d);
-        solver
-            .shared_mut()
-            .obstacles
-            .copy_from(&[Obstacle::Capsule(Capsule::sphere(centre, 0.01))])
-            .unwrap();
+    let mut set = ObstacleSet::with_capacity(1);
+    let mut row = vec![0.0; cfg.model.dof()];
+    let (mut within, mut beyond) = (0, 0);
+    for k in 0..60 {
+        let centre = tip + nalgebra::Vector3::new(0.0, 0.0, 0.15 + 0.5 * k as f64 / 59.0);
+        let sphere = [Obstacle::Capsule(Capsule::sphere(centre, 0.01))];
+        set.copy_from(&sphere).unwrap();
+        solver.shared_mut().obstacles.copy_from(&sphere).unwrap();
         solver.step(&q, &mut out).unwrap();
-        assert!(
-            out.value[level].is_finite(),
-            "a sphere {d} m above the hand's reach was left out"
-        );
+        let sigma = out.value[level];
+        let data = solver.data();
+        let exact = every.exact_min(data, &set).unwrap().distance;
+        let sigma_every = every.soft_min(&cfg.model, data, &set, &mut row);
+        if exact <= reach {
+            within += 1;
+            assert!(
+                sigma.is_finite() && sigma <= exact,
+                "a sphere {exact} m away: σ {sigma}"
+            );
+        }
+        if exact <= 0.06 + 20.0 * 0.01 {
+            assert!(
+                (sigma - sigma_every).abs() <= 0.01 * 2.1e-9 * 8.0,
+                "a sphere {exact} m away: σ {sigma}, without the broad phase {sigma_every}"
+            );
+        } else if exact > reach {
+            beyond += 1;
+            assert!(sigma > 0.06, "a sphere {exact} m away: σ {sigma}");
+        }
     }
+    assert!(
+        within > 20 && beyond > 10,
+        "{within} within reach, {beyond} beyond"
+    );
 }
 
 /// The default's self-collision pairs the broad phase leaves out (bounding spheres farther
@@ -115,8 +137,8 @@ fn far_self_collision_pairs_are_left_out_and_change_nothing() {
     for _ in 0..5000 {
         let q = common::random_q(model, &mut rng);
         setik::model::forward_kinematics(model, &mut data, &q);
-        let s_culled = culled.soft_min(model, &data, &[], &mut row_culled);
-        let s_every = every.soft_min(model, &data, &[], &mut row_every);
+        let s_culled = culled.soft_min(model, &data, &ObstacleSet::default(), &mut row_culled);
+        let s_every = every.soft_min(model, &data, &ObstacleSet::default(), &mut row_every);
         // The farthest threshold that acts: the twin's 6 cm clearance. Beyond it neither the
         // task nor its twin acts, and the broad phase need only keep σ beyond it too.
         let clearance = 0.06;

@@ -489,6 +489,82 @@ fn prismatic_joint_fk_and_jacobian() {
     }
 }
 
+/// `Data::add_wrench_rates` (the distance tasks' rows): unit forces n̂ at points of moving
+/// frames give Σ n̂ᵀ J_p(p), the rates of those points along their normals. At the tip's origin
+/// J_p is the tip Jacobian's linear block; elsewhere on the last frame it is that block plus
+/// ω × (p − tip). Checked with random forces on the revolute + prismatic chain above and on the
+/// Jaco², two forces at once (the sum), and a force on a frame before the last one (frame j
+/// moves with joints 0..j only).
+#[test]
+fn wrench_rates_are_the_point_jacobians_projected_on_the_forces() {
+    let urdf = serial_urdf(&[
+        (
+            "revolute",
+            r#"<origin xyz="0 0 0.3"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="1" effort="1"/>"#,
+        ),
+        (
+            "prismatic",
+            r#"<origin xyz="0.5 0 0"/><axis xyz="1 0 0"/><limit lower="-0.2" upper="0.4" velocity="0.1" effort="1"/>"#,
+        ),
+        ("fixed", r#"<origin xyz="0.2 0 0"/>"#),
+    ]);
+    let slide = load(&urdf, "l0", "l3").expect("loads");
+    let mut rng = SplitMix64(0x3e7c);
+    for model in [slide, common::jaco2()] {
+        let n = model.dof();
+        for _ in 0..50 {
+            let q = common::random_q(&model, &mut rng);
+            let d = fk(&model, &q);
+            let unit = |rng: &mut SplitMix64| {
+                Vector3::new(
+                    rng.next_f64() - 0.5,
+                    rng.next_f64() - 0.5,
+                    rng.next_f64() - 0.5,
+                )
+                .normalize()
+            };
+            // A point on the last frame, away from the tip, and one on the frame before it.
+            let (na, nb) = (unit(&mut rng), unit(&mut rng));
+            let pa = d.tip.translation.vector + 0.1 * unit(&mut rng);
+            let pb = d.frames[n - 1].translation.vector + 0.1 * unit(&mut rng);
+            let mut wrenches = vec![(Vector3::zeros(), Vector3::zeros()); n + 1];
+            wrenches[n] = (na, pa.cross(&na));
+            wrenches[n - 1] = (nb, pb.cross(&nb));
+            let mut row = vec![0.0; n];
+            d.add_wrench_rates(&model, &wrenches, &mut row);
+            // Expected: column j of the point Jacobians, from the joint origins and axes.
+            for (j, got) in row.iter().enumerate() {
+                let (o, z) = (d.joint_origin[j], d.joint_axis[j]);
+                let rate = |p: Vector3<f64>, nrm: Vector3<f64>| {
+                    if model.joints[j].kind.is_rotational() {
+                        nrm.dot(&z.cross(&(p - o)))
+                    } else {
+                        nrm.dot(&z)
+                    }
+                };
+                let mut want = rate(pa, na);
+                if j < n - 1 {
+                    want += rate(pb, nb);
+                }
+                assert!((got - want).abs() < 1e-12, "joint {j}: {got} vs {want}");
+            }
+            // And at the tip alone, the tip Jacobian's linear block.
+            let tip = d.tip.translation.vector;
+            let mut only_tip = vec![(Vector3::zeros(), Vector3::zeros()); n + 1];
+            only_tip[n] = (na, tip.cross(&na));
+            let mut row = vec![0.0; n];
+            d.add_wrench_rates(&model, &only_tip, &mut row);
+            for (j, got) in row.iter().enumerate() {
+                let want = na.dot(&d.jacobian.fixed_view::<3, 1>(0, j).into_owned());
+                assert!(
+                    (got - want).abs() < 1e-12,
+                    "tip, joint {j}: {got} vs {want}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn revolute_limits_must_be_ordered() {
     for limit in [

@@ -86,16 +86,6 @@ pub struct Contact {
     pub on_other: Vector3<f64>,
 }
 
-/// A unit vector along `v`, or `fallback` when `v` is (nearly) zero.
-fn direction(v: Vector3<f64>, fallback: Vector3<f64>) -> Vector3<f64> {
-    let n = v.norm();
-    if n > TINY {
-        v / n
-    } else {
-        fallback
-    }
-}
-
 /// A unit vector orthogonal to `d` (any, deterministic), +z when `d` is zero.
 fn orthogonal(d: Vector3<f64>) -> Vector3<f64> {
     if d.norm() <= TINY {
@@ -159,8 +149,13 @@ pub fn capsule_capsule(body: &Capsule, other: &Capsule) -> Contact {
     let (s, t) = segment_segment(&body.a, &body.b, &other.a, &other.b);
     let pa = body.axis_point(s);
     let pb = other.axis_point(t);
-    // Axes that meet: push apart across both axes (their common normal), else along one.
-    let fallback = {
+    let gap_v = pa - pb;
+    let gap = gap_v.norm();
+    let n = if gap > TINY {
+        gap_v / gap
+    } else {
+        // Axes that meet: push apart across both axes (their common normal), else along one.
+        // Only here, as it costs two roots.
         let c = (body.b - body.a).cross(&(other.b - other.a));
         if c.norm() > TINY {
             c.normalize()
@@ -168,8 +163,6 @@ pub fn capsule_capsule(body: &Capsule, other: &Capsule) -> Contact {
             orthogonal(body.b - body.a + (other.b - other.a))
         }
     };
-    let n = direction(pa - pb, fallback);
-    let gap = (pa - pb).norm();
     Contact {
         distance: gap - body.radius - other.radius,
         normal: n,

@@ -138,10 +138,14 @@ impl Obstacle {
     }
 }
 
-/// The live obstacles: up to a fixed number of slots, allocated once.
+/// The live obstacles: up to a fixed number of slots, allocated once, each with its bounding
+/// sphere (computed when the set is filled, off the control thread, so that the distance tasks'
+/// broad phase reads it instead of computing it every step).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ObstacleSet {
     shapes: Vec<Obstacle>,
+    /// [`Obstacle::bounding_sphere`] of each shape.
+    bounds: Vec<Option<(Vector3<f64>, f64)>>,
 }
 
 impl ObstacleSet {
@@ -149,6 +153,7 @@ impl ObstacleSet {
     pub fn with_capacity(capacity: usize) -> Self {
         Self {
             shapes: Vec::with_capacity(capacity),
+            bounds: Vec::with_capacity(capacity),
         }
     }
 
@@ -156,16 +161,23 @@ impl ObstacleSet {
     pub fn reserve(&mut self, capacity: usize) {
         self.shapes
             .reserve(capacity.saturating_sub(self.shapes.len()));
+        self.bounds
+            .reserve(capacity.saturating_sub(self.bounds.len()));
     }
 
     /// How many obstacles fit without allocating.
     pub fn capacity(&self) -> usize {
-        self.shapes.capacity()
+        self.shapes.capacity().min(self.bounds.capacity())
     }
 
     /// The obstacles.
     pub fn shapes(&self) -> &[Obstacle] {
         &self.shapes
+    }
+
+    /// Each obstacle's bounding sphere (centre, radius), `None` for a half-space.
+    pub fn bounds(&self) -> &[Option<(Vector3<f64>, f64)>] {
+        &self.bounds
     }
 
     /// Number of obstacles.
@@ -183,18 +195,21 @@ impl ObstacleSet {
     /// # Errors
     /// More shapes than the capacity: the set is unchanged, and the error gives both numbers.
     pub fn copy_from(&mut self, shapes: &[Obstacle]) -> Result<(), (usize, usize)> {
-        if shapes.len() > self.shapes.capacity() {
-            return Err((shapes.len(), self.shapes.capacity()));
+        if shapes.len() > self.capacity() {
+            return Err((shapes.len(), self.capacity()));
         }
         self.shapes.clear();
         self.shapes.extend_from_slice(shapes);
+        self.bounds.clear();
+        self.bounds
+            .extend(shapes.iter().map(Obstacle::bounding_sphere));
         Ok(())
     }
 
     /// Exchange contents with `other` (no copy, no allocation): how the control loop takes a set
     /// prepared off its thread, handing back the old one.
     pub fn swap(&mut self, other: &mut ObstacleSet) {
-        std::mem::swap(&mut self.shapes, &mut other.shapes);
+        std::mem::swap(self, other);
     }
 }
 
@@ -300,6 +315,8 @@ impl ObstacleTable {
     pub fn set(&self) -> ObstacleSet {
         let mut s = ObstacleSet::with_capacity(self.max);
         s.shapes.extend(self.entries.iter().map(|e| e.2));
+        s.bounds
+            .extend(s.shapes.iter().map(Obstacle::bounding_sphere));
         s
     }
 }

@@ -364,6 +364,13 @@ impl Model {
     }
 }
 
+/// a · b, written out: nalgebra's generic `dot` does not always reduce to three products in a
+/// hot loop.
+#[inline(always)]
+fn dot3(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    a.x * b.x + a.y * b.y + a.z * b.z
+}
+
 /// Per-configuration kinematic quantities, filled by [`forward_kinematics`].
 #[derive(Debug, Clone)]
 pub struct Data {
@@ -382,30 +389,36 @@ pub struct Data {
     pub jacobian: Matrix6xX<f64>,
 }
 
+/// A force f and its moment p × f about the base origin, for f applied at p [base frame]. The
+/// distance tasks apply a unit "force" along each pair's normal at its witness point, so that
+/// Jᵀ of the sum is their row ([`Data::add_wrench_rates`]).
+pub type Wrench = (Vector3<f64>, Vector3<f64>);
+
 impl Data {
-    /// n̂ᵀ J_p(p): the rate of change of n̂ · p for a point `p` (base frame) fixed to moving frame
-    /// `frame`, added times `sign` into `row` (n entries). Only the joints before the frame move
-    /// it: column j < frame is n̂ · (z_j × (p − o_j)) for a rotational joint, n̂ · z_j for a
-    /// prismatic one (Siciliano et al., eq. 3.30, at p instead of the tip). Requires
-    /// [`forward_kinematics`] for this q. Allocation-free.
-    pub fn add_point_rate(
-        &self,
-        model: &Model,
-        frame: usize,
-        p: &Vector3<f64>,
-        n: &Vector3<f64>,
-        sign: f64,
-        row: &mut [f64],
-    ) {
-        for (j, r) in row.iter_mut().enumerate().take(frame) {
+    /// Add into `row` (n entries) Jᵀ of `wrenches`, the wrench on each moving frame
+    /// (`wrenches[f]` on frame f; the base's, index 0, moves nothing): entry j is what joint j
+    /// feels from the wrenches beyond it, z_j · (τ − o_j × f) for a rotational joint (the
+    /// moment about its axis) and z_j · f for a prismatic one. For a unit force n̂ at a point p
+    /// that is n̂ · (z_j × (p − o_j)), resp. n̂ · z_j: column j of n̂ᵀ J_p(p) (Siciliano et al.,
+    /// eq. 3.30, at p instead of the tip), the rate at which p moves along n̂.
+    ///
+    /// One backward sweep, as the recursive Newton–Euler algorithm's for joint torques: the
+    /// wrenches are summed from the last frame down, so k contacts cost O(k + n), not O(k·n)
+    /// as a row per contact would. Requires [`forward_kinematics`] for this q. Allocation-free.
+    pub fn add_wrench_rates(&self, model: &Model, wrenches: &[Wrench], row: &mut [f64]) {
+        let (mut f, mut tau) = (Vector3::zeros(), Vector3::zeros());
+        let n = row.len().min(self.joint_axis.len()).min(model.joints.len());
+        for j in (0..n).rev() {
+            if let Some((fj, tj)) = wrenches.get(j + 1) {
+                f += fj;
+                tau += tj;
+            }
             let z = &self.joint_axis[j];
-            let v = if model.joints[j].kind.is_rotational() {
-                // n · (z × r) = z · (r × n)
-                z.dot(&(p - self.joint_origin[j]).cross(n))
+            row[j] += if model.joints[j].kind.is_rotational() {
+                dot3(z, &(tau - self.joint_origin[j].cross(&f)))
             } else {
-                z.dot(n)
+                dot3(z, &f)
             };
-            *r += sign * v;
         }
     }
 }

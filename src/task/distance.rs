@@ -19,12 +19,14 @@
 //! continuously from one pair to the next), and it is a **lower bound** of the true minimum:
 //! min_i d_i − s · ln N ≤ σ ≤ min_i d_i, where N counts the pairs within a few s of the minimum.
 //! Holding σ ≥ σ_s (eq. 10) therefore holds every pair ≥ σ_s: the smoothing can only add
-//! clearance, never remove it. Pairs farther than 40 s beyond the closest weigh less than e⁻⁴⁰
-//! and are left out of J. With s = 0 the task is the plain minimum.
+//! clearance, never remove it. Pairs farther than 20 s beyond the closest weigh less than e⁻²⁰
+//! and are left out ([`CUTOFF`]). With s = 0 the task is the plain minimum.
 //!
 //! Each pair's row is n̂ᵀ J_p(p) at the body's witness point p (for a pair of bodies,
 //! n̂ᵀ(J_p(p_a) − J_p(p_b))), n̂ the unit normal from the obstacle to the body
-//! ([`crate::collision::geometry`]). A twin of a distance task (the optimization role) is
+//! ([`crate::collision::geometry`]). The weighted sum of those rows is formed as Jᵀ of unit
+//! forces along the normals at the witness points, summed per moving frame and swept once down
+//! the chain ([`Data::add_wrench_rates`]): a pair costs a cross product, not a row. A twin of a distance task (the optimization role) is
 //! **one-sided**: it acts only while σ is below its desired clearance and writes a zero row
 //! beyond it, which the solver leaves out; it never pulls a body towards an obstacle farther
 //! away.
@@ -35,11 +37,20 @@
 use nalgebra::Vector3;
 
 use super::{scalar_target_methods, Context, Kind, Rows, ScalarTarget, Shared, Target, TaskError};
-use crate::collision::{geometry, Body, Capsule, Contact, HalfSpace, Obstacle};
-use crate::model::{Data, Model};
+use crate::collision::{geometry, Body, Capsule, Contact, HalfSpace, Obstacle, ObstacleSet};
+use crate::model::{Data, Model, Wrench};
 
-/// Pairs beyond the closest by more than this many smoothing lengths are left out of J.
-const CUTOFF: f64 = 40.0;
+/// Pairs beyond the closest by more than this many smoothing lengths are left out of σ and J.
+///
+/// Each such pair would weigh less than e⁻²⁰ = 2.1·10⁻⁹ of the closest. Leaving k of them out
+/// raises σ by at most s·k·e⁻²⁰ (0.5 nm for the default's 24 pairs at s = 1 cm) and moves J,
+/// a weighted mean of unit-scale rows, by at most k·e⁻²⁰ of its size; a pair crossing the edge
+/// changes J by e⁻²⁰ of it, below float32's resolution (6·10⁻⁸), in which the Jaco² driver's
+/// `kinova_msgs/JointVelocity` carries the command. σ ≤ min d holds regardless: the closest
+/// pair is always kept. The cut is what makes far pairs free: with s = 1 cm, a pair 20 cm
+/// beyond the closest gets neither an exponential nor a wrench, and the broad phase
+/// ([`Distance::with_broad_phase`]) leaves out whatever is beyond 20 s plus the thresholds.
+const CUTOFF: f64 = 20.0;
 
 /// What the bodies of a distance task keep away from.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,6 +119,14 @@ pub struct Distance {
     bounds: Vec<(Vector3<f64>, f64)>,
     /// The sphere holding all of them this step.
     all: (Vector3<f64>, f64),
+    /// [`Obstacle::bounding_sphere`] of each fixed obstacle (they never change).
+    fixed_bounds: Vec<Option<(Vector3<f64>, f64)>>,
+    /// The weighted pair normals as wrenches on each moving frame, for the row
+    /// ([`Data::add_wrench_rates`]); one per frame up to the last body's, allocated here.
+    wrenches: Vec<Wrench>,
+    /// [`SoftMin`]'s batch ([`BATCH`] slots), allocated here (a `Vec` of that length, not of that
+    /// capacity, so that a clone of the task has them too).
+    batch: Vec<Pending>,
 }
 
 impl Distance {
@@ -115,14 +134,24 @@ impl Distance {
     /// `smoothing` [m] (0: the plain minimum). `cache_id` is shared with its twin only.
     pub fn new(bodies: Vec<Body>, against: Against, smoothing: f64, cache_id: usize) -> Self {
         let world: Vec<Capsule> = bodies.iter().map(|b| b.local).collect();
+        let frames = bodies.iter().map(|b| b.frame + 1).max().unwrap_or(0);
+        let fixed_bounds = match &against {
+            Against::Obstacles { fixed, .. } => {
+                fixed.iter().map(Obstacle::bounding_sphere).collect()
+            }
+            Against::Plane(_) | Against::Pairs(_) => Vec::new(),
+        };
         Self {
+            wrenches: vec![(Vector3::zeros(), Vector3::zeros()); frames],
+            batch: vec![Pending::default(); BATCH],
+            fixed_bounds,
             bodies,
             against,
             smoothing,
             one_sided: None,
             cache_id,
             target: ScalarTarget::default(),
-            bounds: vec![(Vector3::zeros(), 0.0); world.len()],
+            bounds: world.iter().map(crate::collision::capsule_bound).collect(),
             world,
             closest: None,
             cull: f64::INFINITY,
@@ -135,8 +164,8 @@ impl Distance {
     /// beyond the activation threshold) plus s·(CUTOFF + ln N), N the most pairs the task can
     /// have. Then every pair left out is farther than the closest by CUTOFF·s + s·ln N or the
     /// task is out of reach of every threshold: their weights in the soft minimum add up to
-    /// at most N·e^−(CUTOFF + ln N) = e^−40 of the closest's, which changes neither σ (beyond
-    /// s·e^−40) nor J, as CUTOFF already leaves such pairs out of J. The spheres are taken from
+    /// at most N·e^−(CUTOFF + ln N) = e^−20 of the closest's, which changes neither σ (beyond
+    /// s·e^−20) nor J, as CUTOFF already leaves such pairs out. The spheres are taken from
     /// the bodies where they are this step (as every evaluation, the braking envelope's
     /// look-ahead included, places them afresh), so no margin for motion between steps is
     /// needed. With every pair out of reach the task has no pair, as with no obstacle: σ is
@@ -217,7 +246,7 @@ impl Distance {
     /// at `self.world`; `live` is the live obstacle set.
     fn each_pair(
         &self,
-        live: &[Obstacle],
+        live: &ObstacleSet,
         mut f: impl FnMut(&Contact, usize, Other, usize, Option<usize>),
     ) {
         let (world, bodies) = (&self.world, &self.bodies);
@@ -234,18 +263,19 @@ impl Distance {
             Against::Obstacles {
                 fixed, live: uses, ..
             } => {
-                let live: &[Obstacle] = if *uses { live } else { &[] };
-                let all = fixed
-                    .iter()
-                    .enumerate()
-                    .map(|(j, o)| (o, Other::Fixed(j)))
-                    .chain(live.iter().enumerate().map(|(j, o)| (o, Other::Live(j))));
-                for (o, other) in all {
-                    let bound = if self.cull.is_finite() {
-                        o.bounding_sphere()
-                    } else {
-                        None
-                    };
+                let (live, live_bounds) = if *uses {
+                    (live.shapes(), live.bounds())
+                } else {
+                    (&[][..], &[][..])
+                };
+                let all = (fixed.iter().zip(&self.fixed_bounds).enumerate())
+                    .map(|(j, (o, b))| (o, *b, Other::Fixed(j)))
+                    .chain(
+                        (live.iter().zip(live_bounds).enumerate())
+                            .map(|(j, (o, b))| (o, *b, Other::Live(j))),
+                    );
+                for (o, bound, other) in all {
+                    let bound = bound.filter(|_| self.cull.is_finite());
                     // The broad phase, against all the bodies at once, then each.
                     if bound.is_some_and(|b| self.beyond(self.all, b)) {
                         continue;
@@ -292,16 +322,35 @@ impl Distance {
         }
     }
 
+    /// Whether there is nothing to keep away from: an obstacle task with no fixed obstacle and
+    /// an empty (or unused) live set.
+    fn is_empty(&self, live: &ObstacleSet) -> bool {
+        match &self.against {
+            Against::Obstacles {
+                fixed, live: uses, ..
+            } => fixed.is_empty() && (!uses || live.is_empty()),
+            Against::Plane(_) | Against::Pairs(_) => false,
+        }
+    }
+
     /// Place the bodies for the kinematics in `data`, with their bounding spheres where the
     /// broad phase is on.
     fn place(&mut self, data: &Data) {
         for (w, b) in self.world.iter_mut().zip(&self.bodies) {
             *w = b.world(data);
         }
-        if self.cull.is_finite() && !self.world.is_empty() {
+        if !self.cull.is_finite() || self.world.is_empty() {
+            return;
+        }
+        // A bounding sphere's radius does not change as the body moves (taken at
+        // construction); its centre is the axis's middle.
+        for (bound, w) in self.bounds.iter_mut().zip(&self.world) {
+            bound.0 = (w.a + w.b) * 0.5;
+        }
+        // The sphere around all bodies is only tested against obstacles.
+        if let Against::Obstacles { .. } = self.against {
             let mut centre = Vector3::zeros();
-            for (bound, w) in self.bounds.iter_mut().zip(&self.world) {
-                *bound = crate::collision::capsule_bound(w);
+            for bound in &self.bounds {
                 centre += bound.0;
             }
             centre /= self.world.len() as f64;
@@ -316,7 +365,7 @@ impl Distance {
 
     /// σ, J and the closest pair for `ctx`, into `row` (n entries).
     fn compute(&mut self, ctx: &Context<'_>, row: &mut [f64]) -> f64 {
-        self.soft_min(ctx.model, ctx.data, ctx.shared.obstacles.shapes(), row)
+        self.soft_min(ctx.model, ctx.data, &ctx.shared.obstacles, row)
     }
 
     /// σ (the soft minimum over the pairs) and its row J (n entries) for the kinematics in
@@ -326,27 +375,35 @@ impl Distance {
         &mut self,
         model: &Model,
         data: &Data,
-        live: &[Obstacle],
+        live: &ObstacleSet,
         row: &mut [f64],
     ) -> f64 {
+        if self.is_empty(live) {
+            // No obstacle at all (the default's live task until one is published): no body
+            // needs placing, and σ is that of no pair.
+            row.fill(0.0);
+            self.closest = None;
+            return f64::INFINITY;
+        }
         self.place(data);
-        let mut acc = SoftMin::new(self.smoothing, row);
+        // Out of `self` while `each_pair` borrows it (a move, not an allocation).
+        let (mut wrenches, mut batch) = (
+            std::mem::take(&mut self.wrenches),
+            std::mem::take(&mut self.batch),
+        );
+        let mut acc = SoftMin::new(self.smoothing, &mut wrenches, &mut batch);
         self.each_pair(live, |k, body, other, fa, fb| {
-            acc.add(k, body, other, |w, row| {
-                data.add_point_rate(model, fa, &k.on_body, &k.normal, w, row);
-                if let Some(fb) = fb {
-                    data.add_point_rate(model, fb, &k.on_other, &k.normal, -w, row);
-                }
-            });
+            acc.add(k, body, other, fa, fb)
         });
-        let (sigma, closest) = acc.finish();
+        let (sigma, closest) = acc.finish(model, data, row);
+        (self.wrenches, self.batch) = (wrenches, batch);
         self.closest = closest;
         sigma
     }
 
     /// The true minimum over the pairs (not the soft one) for the kinematics in `data`, with
     /// `live` the live obstacles: for reports (`setik simulate`'s penetrations). Allocation-free.
-    pub fn exact_min(&mut self, data: &Data, live: &[Obstacle]) -> Option<Closest> {
+    pub fn exact_min(&mut self, data: &Data, live: &ObstacleSet) -> Option<Closest> {
         self.place(data);
         let mut best: Option<Closest> = None;
         self.each_pair(live, |k, body, other, _, _| {
@@ -363,79 +420,168 @@ impl Distance {
     }
 }
 
-/// The online soft minimum of the pair distances and the weighted sum of their rows
-/// (log-sum-exp, rescaled whenever a closer pair arrives so nothing overflows).
-struct SoftMin<'r> {
+/// Pairs the soft minimum holds back before weighting them ([`SoftMin`]).
+const BATCH: usize = 32;
+
+/// A pair waiting in [`SoftMin`]'s batch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Pending {
+    k: Contact,
+    body: usize,
+    other: Other,
+    fa: usize,
+    fb: Option<usize>,
+}
+
+impl Default for Pending {
+    fn default() -> Self {
+        let zero = Vector3::zeros();
+        Self {
+            k: Contact {
+                distance: f64::INFINITY,
+                normal: zero,
+                on_body: zero,
+                on_other: zero,
+            },
+            body: 0,
+            other: Other::Plane,
+            fa: 0,
+            fb: None,
+        }
+    }
+}
+
+/// The soft minimum of the pair distances and the weighted sum of their rows (log-sum-exp,
+/// relative to the closest pair so nothing overflows). The rows are kept as wrenches on the
+/// moving frames and turned into one row at the end.
+///
+/// Pairs are taken in batches of [`BATCH`]: a batch's closest pair is found first, and then only
+/// the pairs within CUTOFF·s of the closest so far get an exponential and a wrench. Taken one
+/// by one, every pair met before the closest would get both, and be scaled down to nothing
+/// when the closest came. With the default's pairs (up to 24) one batch holds them all, so
+/// exactly the pairs within CUTOFF·s of the true minimum count, whatever their order, and the
+/// broad phase, which only leaves out pairs beyond that, changes nothing.
+struct SoftMin<'w> {
     s: f64,
     /// The smallest distance so far.
     min: f64,
     /// Σ exp(−(d_i − min)/s) over the pairs kept.
     sum: f64,
-    row: &'r mut [f64],
+    /// Σ w_i (n̂_i, p_i × n̂_i) on each pair's frame (and the opposite on the other body's).
+    wrenches: &'w mut [Wrench],
     closest: Option<Closest>,
+    /// The pairs held back: the first `pending` of [`BATCH`] slots, allocated with the task.
+    batch: &'w mut [Pending],
+    pending: usize,
 }
 
-impl<'r> SoftMin<'r> {
-    fn new(s: f64, row: &'r mut [f64]) -> Self {
-        row.fill(0.0);
+impl<'w> SoftMin<'w> {
+    fn new(s: f64, wrenches: &'w mut [Wrench], batch: &'w mut [Pending]) -> Self {
+        wrenches.fill((Vector3::zeros(), Vector3::zeros()));
         Self {
+            pending: 0,
             s,
             min: f64::INFINITY,
             sum: 0.0,
-            row,
+            wrenches,
             closest: None,
+            batch,
         }
     }
 
-    /// Take pair `k` of body `body` against `other`; `rate(w, row)` adds w times its row.
+    /// Take pair `k` of body `body` (on frame `fa`) against `other` (a body on frame `fb`, or
+    /// fixed in the base frame).
     #[inline]
-    fn add(&mut self, k: &Contact, body: usize, other: Other, rate: impl FnOnce(f64, &mut [f64])) {
-        let d = k.distance;
-        if !d.is_finite() {
+    fn add(&mut self, k: &Contact, body: usize, other: Other, fa: usize, fb: Option<usize>) {
+        if !k.distance.is_finite() {
             return;
         }
-        if d < self.min {
+        // Far beyond the closest so far: it would weigh nothing (nor will it, as the closest
+        // only comes closer).
+        if self.s > 0.0 && (k.distance - self.min) / self.s > CUTOFF {
+            return;
+        }
+        if self.pending == self.batch.len() {
+            self.flush();
+        }
+        // (Always a slot: the batch has BATCH of them.)
+        if let Some(slot) = self.batch.get_mut(self.pending) {
+            *slot = Pending {
+                k: *k,
+                body,
+                other,
+                fa,
+                fb,
+            };
+            self.pending += 1;
+        }
+    }
+
+    /// Weigh the batch: first its closest pair, then each pair against the closest so far.
+    fn flush(&mut self) {
+        let batch = &self.batch[..self.pending];
+        let nearest = batch
+            .iter()
+            .min_by(|a, b| a.k.distance.total_cmp(&b.k.distance))
+            .copied();
+        if let Some(p) = nearest.filter(|p| p.k.distance < self.min) {
             // A new closest pair: rescale what was kept to its weight.
             let factor = if self.s > 0.0 && self.min.is_finite() {
-                ((d - self.min) / self.s).exp()
+                ((p.k.distance - self.min) / self.s).exp()
             } else {
                 0.0
             };
             self.sum *= factor;
-            for r in self.row.iter_mut() {
-                *r *= factor;
+            for (f, tau) in self.wrenches.iter_mut() {
+                *f *= factor;
+                *tau *= factor;
             }
-            self.min = d;
+            self.min = p.k.distance;
             self.closest = Some(Closest {
-                distance: d,
-                body,
-                other,
-                point: k.on_body,
+                distance: p.k.distance,
+                body: p.body,
+                other: p.other,
+                point: p.k.on_body,
             });
         }
-        let w = if self.s > 0.0 {
-            let x = (d - self.min) / self.s;
-            if x > CUTOFF {
-                return;
+        for p in &self.batch[..self.pending] {
+            let d = p.k.distance;
+            let w = if self.s > 0.0 {
+                let x = (d - self.min) / self.s;
+                if x > CUTOFF {
+                    continue;
+                }
+                (-x).exp()
+            } else if d == self.min && self.sum == 0.0 {
+                1.0
+            } else {
+                continue;
+            };
+            self.sum += w;
+            // d grows as the body's point moves along n̂ (and the other body's against it).
+            let n = p.k.normal * w;
+            if let Some((f, tau)) = self.wrenches.get_mut(p.fa) {
+                *f += n;
+                *tau += p.k.on_body.cross(&n);
             }
-            (-x).exp()
-        } else if d == self.min && self.sum == 0.0 {
-            1.0
-        } else {
-            return;
-        };
-        self.sum += w;
-        rate(w, self.row);
+            if let Some((f, tau)) = p.fb.and_then(|fb| self.wrenches.get_mut(fb)) {
+                *f -= n;
+                *tau -= p.k.on_other.cross(&n);
+            }
+        }
+        self.pending = 0;
     }
 
-    /// σ and the closest pair; the row normalised by the total weight.
-    fn finish(self) -> (f64, Option<Closest>) {
+    /// σ and the closest pair; the row (n entries), normalised by the total weight.
+    fn finish(mut self, model: &Model, data: &Data, row: &mut [f64]) -> (f64, Option<Closest>) {
+        self.flush();
+        row.fill(0.0);
         if self.sum <= 0.0 || !self.min.is_finite() {
             // No pair at all (no obstacle yet): nothing to keep away from.
-            self.row.fill(0.0);
             return (f64::INFINITY, None);
         }
-        for r in self.row.iter_mut() {
+        data.add_wrench_rates(model, self.wrenches, row);
+        for r in row.iter_mut() {
             *r /= self.sum;
         }
         let sigma = if self.s > 0.0 {
