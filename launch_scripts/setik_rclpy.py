@@ -49,6 +49,23 @@ def wait_for_subscribers(node, publisher, timeout_s, what):
         rclpy.spin_once(node, timeout_sec=0.05)
 
 
+def wait_for_action_server(node, client, timeout_s, what):
+    """Spin `node` until the action `client` sees its server, then DISCOVERY_SETTLE_S more (so
+    that the server knows where to send the goal's response and feedback), else raise
+    SetikScriptError. A goal sent before that is lost."""
+    end = time.monotonic() + timeout_s
+    while not client.server_is_ready():
+        if time.monotonic() > end or not rclpy.ok():
+            raise SetikScriptError(
+                f"no action server {client._action_name} after {timeout_s:g} s: is {what} running, "
+                "on the same ROS_DOMAIN_ID and discovery range?"
+            )
+        rclpy.spin_once(node, timeout_sec=0.05)
+    settled = time.monotonic() + DISCOVERY_SETTLE_S
+    while time.monotonic() < settled and rclpy.ok():
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
 def wait_for_message(node, msg_type, topic, timeout_s, what, qos=10):
     """The first message on `topic` (spinning `node`), else raise SetikScriptError."""
     got = []

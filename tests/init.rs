@@ -342,6 +342,27 @@ fn random_rollouts_of_every_generated_configuration_keep_every_threshold() {
     }
 }
 
+/// A regression run of the UR5e (run 312 of `random_rollouts_of_every_generated_…`, seed
+/// 21312): the elbow at its 3.14 rad/s brings the forearm and the wrist together at 6 mm a tick
+/// while the closest self-collision pair moves away. The second pair, 3 cm beyond, weighed 5 %
+/// in the soft minimum, so the task's row showed no approach and the braking envelope looked
+/// ahead only once the pair was inside its 6.6 cm braking distance: 2.2 cm through the padded
+/// bodies. The look-ahead now runs wherever the fastest a pair can close, over the brake,
+/// reaches the band (`Distance::closing_speed_bound`), and brakes in time.
+#[test]
+fn a_second_self_collision_pair_closing_fast_is_braked_for_in_time() {
+    let (_, cfg) = generated(&UR5E);
+    let plan = Plan {
+        speeds: (0.03, 0.3),
+        scene: None,
+        start: Start::Home,
+    };
+    let b = common::rollouts::rollouts_from(&cfg, 312..313, 21_000, plan);
+    let closest = b.closest_safety["self_collision"];
+    assert_eq!(b.penetrations, 0, "{b:#?}");
+    assert!(closest > -1e-3, "self_collision {closest} past σ_s: {b:#?}");
+}
+
 /// The generated Jaco² configuration against the hand-made default on the same runs: the same
 /// start (Kinova's Home) and the same waypoints (the seeds draw them from the same chain). Both
 /// keep every threshold; the generated one tracks as well (its median RMS error within 10 %).

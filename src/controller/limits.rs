@@ -418,7 +418,10 @@ impl Excess {
 /// - **the tangent**: σ̇ = J u falling linearly to 0 over the brake, D(u) = σ̇·(T/2 + dt), for
 ///   every level (exact for a joint limit);
 /// - **the look-ahead**, for a curved level (a distance, the manipulability) whose tangent ends
-///   within [`PROBE_WITHIN`] bands of σ_s: σ itself at the end of the brake's path,
+///   within [`PROBE_WITHIN`] bands of σ_s, or, for a distance, whose fastest possible closing
+///   over the brake does ([`Solver::closing_speed_bound`]: the soft minimum's row hides a
+///   second pair closing fast a few s beyond the closest; on a UR5e at 3.14 rad/s such a pair
+///   went 2.2 cm through the padded bodies): σ itself at the end of the brake's path,
 ///   q + (T/2 + dt)·u ([`Solver::probe_ahead`]), must not be below the floor either. Along
 ///   that short straight path σ is, to second order, a parabola: if it bends away from σ_s
 ///   its tangent is below it and the first test holds the whole path; if it bends towards
@@ -435,13 +438,18 @@ pub fn worst_excess(solver: &mut Solver, u: &[f64], a: &[f64], dt: f64) -> Exces
         level: 0,
         end: f64::INFINITY,
     };
+    let lead = 0.5 * stop_time(u, a) + dt;
     let mut probe = false;
     for (level, side, travel) in tangent_travels(solver, u, a, dt) {
-        probe |= solver.is_curved(level) && side.room - travel < PROBE_WITHIN * side.band;
+        // A distance's row is the soft minimum's mean over its pairs: a second pair a few s
+        // beyond the closest, closing fast, hardly moves it. Its travel is bounded by the
+        // fastest any pair can close over the brake, and within that the look-ahead runs.
+        let near = |travel: f64| side.room - travel < PROBE_WITHIN * side.band;
+        probe |= solver.is_curved(level)
+            && (near(travel) || near(solver.closing_speed_bound(level, u) * lead));
         worst.raise(side.room - travel, level, side);
     }
     if probe {
-        let lead = 0.5 * stop_time(u, a) + dt;
         solver.probe_ahead(u, lead);
         for row in solver.safety_rows() {
             let ahead = solver.probed(row.level);

@@ -539,6 +539,18 @@ impl Solver {
         self.probe.probes(k)
     }
 
+    /// An upper bound on how fast σ of level `k` can fall under joint rates `u`, where its row
+    /// may not show it: for a distance task, the fastest any of its pairs can close
+    /// ([`crate::task::distance::Distance::closing_speed_bound`]); 0 for every other task
+    /// (its row is its rate). The braking envelope's look-ahead trigger. Allocation-free.
+    pub fn closing_speed_bound(&self, k: usize, u: &[f64]) -> f64 {
+        self.hierarchy
+            .levels
+            .get(k)
+            .and_then(|l| l.task().as_distance())
+            .map_or(0.0, |d| d.closing_speed_bound(&self.model, &self.data, u))
+    }
+
     /// Whether any set-based level is curved.
     pub fn has_curved(&self) -> bool {
         !self.probe.is_empty()

@@ -401,6 +401,53 @@ impl Distance {
         sigma
     }
 
+    /// An upper bound on how fast any of the task's pairs can close under joint rates `u`
+    /// [m/s], with the bodies where the last evaluation placed them: a body's points move at
+    /// most Σ_{j before its frame} |u_j|·ℓ_j, ℓ_j the farthest its capsule reaches from joint
+    /// j's origin (its radius included; 1 for a prismatic joint), and a pair of bodies closes at
+    /// most at the sum of its two speeds. For the braking envelope's look-ahead trigger: σ's row
+    /// is the soft minimum's weighted mean, in which a pair a few s beyond the closest one
+    /// hardly shows however fast it approaches. Allocation-free.
+    pub fn closing_speed_bound(&self, model: &Model, data: &Data, u: &[f64]) -> f64 {
+        let speed = |i: usize| -> f64 {
+            let (c, frame) = (&self.world[i], self.bodies[i].frame);
+            // The capsule's farthest point from o is within its bounding sphere: one root per
+            // joint rather than two.
+            let (centre, reach) = ((c.a + c.b) * 0.5, 0.5 * (c.b - c.a).norm() + c.radius);
+            let joints = frame.min(u.len()).min(data.joint_origin.len());
+            (0..joints)
+                .map(|j| {
+                    let lever = if model.joints[j].kind.is_rotational() {
+                        (centre - data.joint_origin[j]).norm() + reach
+                    } else {
+                        1.0
+                    };
+                    u[j].abs() * lever
+                })
+                .sum()
+        };
+        const KEPT: usize = 32;
+        let mut speeds = [0.0; KEPT];
+        let mut fastest: f64 = 0.0;
+        for (i, v) in (0..self.world.len()).map(|i| (i, speed(i))) {
+            if let Some(slot) = speeds.get_mut(i) {
+                *slot = v;
+            }
+            fastest = fastest.max(v);
+        }
+        match &self.against {
+            // Each pair's two speeds, from the table (past its size: twice the fastest body).
+            Against::Pairs(pairs) => pairs
+                .iter()
+                .map(|&(a, b)| match (speeds.get(a), speeds.get(b)) {
+                    (Some(x), Some(y)) if a.max(b) < self.world.len() => x + y,
+                    _ => 2.0 * fastest,
+                })
+                .fold(0.0, f64::max),
+            Against::Plane(_) | Against::Obstacles { .. } => fastest,
+        }
+    }
+
     /// The true minimum over the pairs (not the soft one) for the kinematics in `data`, with
     /// `live` the live obstacles: for reports (`setik simulate`'s penetrations). Allocation-free.
     pub fn exact_min(&mut self, data: &Data, live: &ObstacleSet) -> Option<Closest> {

@@ -533,6 +533,68 @@ def test_publish_waypoints_and_print_events_as_a_user():
         assert loop.stop() == 0
 
 
+def readme_python_blocks():
+    """The README's ```python blocks, in order: the path with its outcome, the twist and the
+    obstacle ("in the same script, before rclpy.spin"), the Cartesian trajectory action."""
+    text = open(os.path.join(ROOT, "README.md")).read()
+    return re.findall(r"```python\n(.*?)```", text, re.S)
+
+
+def run_readme_script(source, domain, until, timeout=60):
+    """Run `source` as a user would (python3 my_script.py from the repository's root) until a
+    line matching each of `until` has been printed; then stop it. Returns the lines."""
+    path = os.path.join(ROOT, "target", f"readme_example_{domain}.py")
+    with open(path, "w") as f:
+        f.write(source)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([PYTHON, path], env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    out, err = Lines(p.stdout), Lines(p.stderr)
+    try:
+        for pattern in until:
+            try:
+                wait(lambda: p.poll() is not None or any(re.search(pattern, x) for x in out.lines),
+                     timeout, f"{pattern!r} printed by the README's example")
+            except AssertionError as e:
+                raise AssertionError(f"{e}: printed {out.lines[-20:]}, stderr {err.lines[-20:]}") from None
+            assert any(re.search(pattern, x) for x in out.lines), (p.returncode, out.lines, err.lines)
+    finally:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        os.remove(path)
+    return out.lines
+
+
+def test_the_readme_rclpy_examples_run_as_written():
+    """The README's three rclpy examples, pasted as a reader would, against `setik run` and the
+    loopback: the path prints its outcome (two waypoints, path_done); the twist and the obstacle,
+    inserted before rclpy.spin, drop the path and add the ball; the action, in the same script
+    with the target its comment assumes (here's pose 10 cm along y), gets feedback."""
+    path, twist_ball, action = readme_python_blocks()
+    assert "rclpy.spin(node)" in path.splitlines()[-1], path
+    head = "\n".join(path.splitlines()[:-1]) + "\n"
+    spin = path.splitlines()[-1] + "\n"
+    d = DOMAINS.next()
+    loop = setik(d, "loopback")
+    node = setik(d, "run")
+    try:
+        lines = run_readme_script(path, d, [r"^waypoint_reached index=0", r"^path_done rms_error_m="])
+        done = [x for x in lines if x.startswith("path_done")][0]
+        assert float(re.search(r"rms_error_m=([0-9.e-]+)", done).group(1)) < 2e-3, done
+        lines = run_readme_script(head + twist_ball + spin, d, [r"^obstacles_updated count=1"])
+        assert any(x.startswith("path_dropped") or x.startswith("servo") for x in lines), lines
+        target = "target_pose = copy.deepcopy(here.pose); target_pose.position.y += 0.1\n"
+        lines = run_readme_script(head + target + action + spin, d, [r"FollowCartesianTrajectory_FeedbackMessage"])
+        print(f"    the README's rclpy examples: {done}; the ball added; action feedback received")
+    finally:
+        assert node.stop() == 0
+        assert loop.stop() == 0
+
+
 def test_publish_waypoints_without_a_node_fails_clearly():
     d = DOMAINS.next()
     sender = script("publish_waypoints.py", "config/case1_square.yaml", "--timeout", "2", domain=d)
