@@ -10,11 +10,20 @@
 #     the loopback subscribes to the commands reliably, as ros2_control's controllers do
 #   NODE_YAML='  thread_priority: 50\n  cpu_affinity: [1]' launch_scripts/bench_node.sh
 #     lines of the node: section (real-time settings); the bare loop and the floor use them too
+#   PEER_PY=PYTHON launch_scripts/bench_node.sh
+#     the Python with cyclonedds that sends the square (default: target/peer-venv, which
+#     `bash tests/run.sh` creates)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs="${1:-20}"
-cargo build --release --quiet
-bin=./target/release/setik
+peer_py="${PEER_PY:-target/peer-venv/bin/python}"
+if ! "$peer_py" -c 'import cyclonedds' 2>/dev/null; then
+  echo "bench_node.sh: $peer_py cannot import cyclonedds, which sends the square: run \`bash tests/run.sh\` once (it creates target/peer-venv), or set PEER_PY to a Python that has it" >&2
+  exit 2
+fi
+# SETIK_BIN: a binary already built (the tests' own); else this checkout's, built now.
+bin="${SETIK_BIN:-}"
+if [ -z "$bin" ]; then cargo build --release --quiet; bin=./target/release/setik; fi
 out=$(mktemp -d)
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-77}" ROS_LOCALHOST_ONLY=1
 for rate in 100 1000; do
@@ -33,7 +42,7 @@ p = sys.argv[1]; t = open(p).read(); open(p, "w").write(c.with_node_keys(t, sys.
   SETIK_STATS_JSON="$out/node_$rate.json" $bin run "$cfg" > "$out/node_$rate.log" 2>&1 &
   node=$!
   sleep 2
-  python3 - "$secs" <<'PY' &
+  "$peer_py" - "$secs" <<'PY' &
 import sys, time, os
 sys.path.insert(0, "tests/peer")
 from interop import Peer, M, take_until, RELIABLE
@@ -42,7 +51,9 @@ peer = Peer(d)
 ee = peer.reader("/ik_controller/ee_pose", M.PoseStamped)
 path = peer.writer("/ik_controller/path", M.PoseArray)
 start = take_until(ee, lambda s: True, 10)
-if start is not None:
+if start is None:
+    sys.exit("bench_node.sh: no ~/ee_pose from the node in 10 s")
+else:
     p = start.pose.position
     poses = []
     for dy, dz in [(0.15, 0), (0.15, 0.15), (0, 0.15), (0, 0)]:
@@ -55,7 +66,8 @@ time.sleep(float(sys.argv[1]))
 PY
   peer=$!
   $bin sleep-bench --config "$cfg" --rate-hz "$rate" --seconds "$secs" --json > "$out/bare_$rate.json"
-  wait $peer || true
+  # The square must have gone out, or the figures are an idle node's.
+  wait $peer
   kill -INT $node; wait $node || true
   $bin sleep-bench --publish --config "$cfg" --rate-hz "$rate" --seconds "$secs" --json > "$out/floor_$rate.json"
   $bin sleep-bench --publish --from-loop --config "$cfg" --rate-hz "$rate" --seconds "$secs" --json > "$out/direct_$rate.json"

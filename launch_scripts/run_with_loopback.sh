@@ -9,8 +9,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}" ROS_LOCALHOST_ONLY="${ROS_LOCALHOST_ONLY:-1}"
-cargo build --release --quiet
-./target/release/setik loopback ${1:+"$1"} &
+# SETIK_BIN: a binary already built (the tests' own); else this checkout's, built now.
+bin="${SETIK_BIN:-}"
+if [ -z "$bin" ]; then cargo build --release --quiet; bin=./target/release/setik; fi
+"$bin" loopback ${1:+"$1"} &
 loop=$!
-trap 'kill -INT $loop 2>/dev/null; wait $loop 2>/dev/null' EXIT
-./target/release/setik run ${1:+"$1"}
+# (Ctrl-C reaches the loopback too; then there is nothing left to stop, which is no error.)
+trap 'kill -INT $loop 2>/dev/null || true; wait $loop 2>/dev/null || true' EXIT
+status=0
+"$bin" run ${1:+"$1"} || status=$?
+exit $status
