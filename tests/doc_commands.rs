@@ -273,11 +273,22 @@ fn commands_that_run_here_exit_0() {
         let out = tempfile_dir(&e.command);
         let t0 = std::time::Instant::now();
         let mut cmd = Command::new("bash");
-        // Cargo's variables for this test (CARGO_PKG_NAME, CARGO_MANIFEST_DIR, …) would reach a
-        // cargo run by the command, whose build scripts (ring's) rerun on them and rebuild the
-        // crate: the command gets the environment a user's shell has.
+        // The variables cargo sets for this test (CARGO_PKG_NAME, CARGO_MANIFEST_DIR, …) would
+        // reach a cargo run by the command, whose build scripts (ring's) rerun on them and
+        // rebuild the crate: the command gets the environment a user's shell has. The user's
+        // own settings stay (CI's CARGO_PROFILE_RELEASE_DEBUG=0: without it the nested build
+        // is another profile, built from scratch).
+        const SET_BY_CARGO: [&str; 7] = [
+            "CARGO_PKG_",
+            "CARGO_MANIFEST_",
+            "CARGO_CRATE_",
+            "CARGO_BIN_",
+            "CARGO_PRIMARY_PACKAGE",
+            "CARGO_TARGET_TMPDIR",
+            "OUT_DIR",
+        ];
         for (k, _) in std::env::vars() {
-            if k.starts_with("CARGO_") && k != "CARGO_HOME" {
+            if SET_BY_CARGO.iter().any(|p| k.starts_with(p)) {
                 cmd.env_remove(k);
             }
         }

@@ -123,8 +123,8 @@
 - command: ../shared/netns-run target/rclpy-venv/bin/python launch_scripts/soak.py --seconds 3600
   test: "tests/run.sh: launch_scripts/soak.py --seconds 60 --warmup 15"
 - command: ../shared/netns-run target/rclpy-venv/bin/python launch_scripts/rss_per_change.py
-  run: target/rclpy-venv/bin/python launch_scripts/rss_per_change.py --seconds 21
-  shortened: 21 s instead of the default 600 (one RSS line); inside the test's own network namespace
+  run: target/rclpy-venv/bin/python launch_scripts/rss_per_change.py --seconds 6
+  shortened: 6 s instead of the default 600 (the first RSS line); inside the test's own network namespace
 - command: ../shared/netns-run target/peer-venv/bin/python tests/peer/interop.py
   test: "tests/run.sh: ${NETNS} \"${PEER_PY}\" tests/peer/interop.py"
 - command: ../shared/netns-run target/rclpy-venv/bin/python tests/peer/rclpy_peer.py

@@ -1143,7 +1143,9 @@ where
 
     match f.composition {
         Composition::Recursive => {
-            // q̇ += J̃ᵀ (J̃J̃ᵀ + Λ)⁻¹ (ẋ − J q̇) = Wᵀ R (ẋ − J q̇) (eq. 7's recursive form).
+            // q̇ += J̃ᵀ (J̃J̃ᵀ + Λ)⁻¹ (ẋ − J q̇) = Wᵀ R (ẋ − J q̇): the recursive form, in which each
+            // level corrects what the levels above left of its own task (no numbered equation of
+            // the paper; eq. 7 is the two-level NSB sum).
             let mut y = SVector::<f64, M>::from_column_slice(&ws.xdot[..M]);
             for (j_col, q) in jac.chunks_exact(M).zip(qd.iter()) {
                 for i in 0..M {
