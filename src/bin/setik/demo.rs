@@ -64,7 +64,7 @@ pub(crate) async fn run(config: Option<&std::path::Path>, timeout_s: f64) -> Res
     };
     // A domain of its own: derived from the process id, away from the default 0.
     let network = Network::localhost(100 + (std::process::id() % 100) as u16);
-    println!(
+    say!(
         "setik demo: ik_controller + loopback on DDS domain {} (localhost only)",
         network.domain_id
     );
@@ -149,9 +149,12 @@ async fn drive(network: Network, cfg: &Config, timeout_s: f64) -> Result<()> {
         .context("no ~/ee_pose from ik_controller within 30 s")?;
     let start_pose = pose_from_msg(&start.pose);
     let p = start_pose.translation.vector;
-    println!(
+    say!(
         "controller up; end-effector at ({:.4}, {:.4}, {:.4}) in {}",
-        p.x, p.y, p.z, cfg.model.base
+        p.x,
+        p.y,
+        p.z,
+        cfg.model.base
     );
 
     // 2. The case-study-1 square from where the tip is, with its orientation.
@@ -186,7 +189,7 @@ async fn drive(network: Network, cfg: &Config, timeout_s: f64) -> Result<()> {
         {
             let _ = path_pub.publish(path.clone());
             sent += 1;
-            println!(
+            say!(
                 "sent the case-1 square (15 cm, {} waypoints, from the tip) to /ik_controller/path",
                 path.poses.len()
             );
@@ -200,15 +203,15 @@ async fn drive(network: Network, cfg: &Config, timeout_s: f64) -> Result<()> {
                 let text = m.data;
                 if text.starts_with("waypoint_reached") {
                     reached += 1;
-                    println!("  [{:5.1} s] waypoint {reached} reached", started.elapsed().as_secs_f64());
+                    say!("  [{:5.1} s] waypoint {reached} reached", started.elapsed().as_secs_f64());
                 } else if let Some(rest) = text.strip_prefix("path_done ") {
-                    println!("  [{:5.1} s] path done: {rest}", started.elapsed().as_secs_f64());
+                    say!("  [{:5.1} s] path done: {rest}", started.elapsed().as_secs_f64());
                     let field = |k: &str| rest.split_whitespace().find_map(|kv| kv.strip_prefix(k)).and_then(|v| v.parse::<f64>().ok());
                     let (rms, max) = (field("rms_error_m=").unwrap_or(f64::NAN), field("max_error_m=").unwrap_or(f64::NAN));
-                    println!("tracking over the square: RMS {:.2} mm, max {:.2} mm", rms * 1e3, max * 1e3);
+                    say!("tracking over the square: RMS {:.2} mm, max {:.2} mm", rms * 1e3, max * 1e3);
                     return Ok(());
                 } else {
-                    println!("  event: {text}");
+                    say!("  event: {text}");
                 }
             }
             r = ee_stream.next() => {

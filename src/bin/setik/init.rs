@@ -95,7 +95,7 @@ pub(crate) fn command(a: InitArgs) -> Result<()> {
                 out.display()
             );
         }
-        None => print!("{}", g.yaml),
+        None => say_part!("{}", g.yaml),
     }
     Ok(())
 }

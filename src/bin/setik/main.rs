@@ -11,6 +11,25 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 
+/// `println!` for a command's output, without its panic when the reader has gone: Rust ignores
+/// SIGPIPE, so `setik check | head -3` makes the write fail with EPIPE, and `println!` panics
+/// on that. The error goes up with `?`, and [`main`] ends quietly on a broken pipe, as a filter
+/// ended by SIGPIPE does.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*)?
+    }};
+}
+
+/// [`say!`] without the newline (`print!`).
+macro_rules! say_part {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        write!(std::io::stdout().lock(), $($arg)*)?
+    }};
+}
+
 mod bench;
 mod demo;
 mod init;
@@ -264,7 +283,7 @@ fn run() -> anyhow::Result<()> {
         Command::Check { config } => {
             if let Some(path) = &config {
                 if let Some(topic) = setik::config::urdf_topic(path)? {
-                    println!(
+                    say!(
                         "config: {}\nrobot: URDF from {topic}: every key, type and task kind parses; \
                          the rest (links, joints, thresholds, collision bodies, the solver) needs \
                          the chain and is checked when `setik run` receives it",
@@ -276,7 +295,7 @@ fn run() -> anyhow::Result<()> {
             let cfg = load(config.as_ref())?;
             // Building the solver checks what validation cannot (e.g. target types).
             cfg.solver()?;
-            print!("{}", cfg.describe());
+            say_part!("{}", cfg.describe());
         }
         Command::Fk {
             urdf,
@@ -432,13 +451,13 @@ fn sleep_bench(
         } else {
             format!("{cpu:.2}")
         };
-        println!(
+        say!(
             "{{\"rate_hz\":{rate_hz},\"lateness\":{},\"overruns\":{},\"cpu_percent\":{cpu}}}",
             h.json(),
             paced.overruns
         );
     } else {
-        println!(
+        say!(
             "{} at {rate_hz} Hz for {seconds} s: lateness p50 {:.0} µs p99 {:.0} µs p99.9 {:.0} µs, {} overruns{}",
             if publish { "publishing loop" } else { "bare loop" },
             h.percentile(0.5),
@@ -466,9 +485,9 @@ fn bench_command(config: Option<PathBuf>, steps: usize, json: bool) -> anyhow::R
     }
     let report = bench::run(&cfg, steps)?;
     if json {
-        println!("{}", serde_json::to_string(&report.to_json())?);
+        say!("{}", serde_json::to_string(&report.to_json())?);
     } else {
-        print!("{}", report.to_text());
+        say_part!("{}", report.to_text());
     }
     Ok(())
 }
@@ -544,31 +563,34 @@ fn fk(
             "quaternion_xyzw": [r.i, r.j, r.k, r.w],
             "jacobian": jac,
         });
-        println!("{}", serde_json::to_string(&obj)?);
+        say!("{}", serde_json::to_string(&obj)?);
     } else {
         let (roll, pitch, yaw) = r.euler_angles();
-        println!(
+        say!(
             "chain: {base} -> {tip} ({n} joints: {})",
             model.joint_names().join(", ")
         );
         if let Some(t) = &model.tool {
             let o = t.link_from_tool.translation.vector;
             let (r, p, y) = t.link_from_tool.rotation.euler_angles();
-            println!(
+            say!(
                 "tool: {:?} on {} at xyz {:.6} {:.6} {:.6}, rpy {r:.6} {p:.6} {y:.6} (the pose below is the tool's)",
                 t.name, t.link, o.x, o.y, o.z
             );
         }
-        println!("position [m]:          {:.6} {:.6} {:.6}", p.x, p.y, p.z);
-        println!(
+        say!("position [m]:          {:.6} {:.6} {:.6}", p.x, p.y, p.z);
+        say!(
             "quaternion xyzw:       {:.6} {:.6} {:.6} {:.6}",
-            r.i, r.j, r.k, r.w
+            r.i,
+            r.j,
+            r.k,
+            r.w
         );
-        println!("rpy [rad]:             {roll:.6} {pitch:.6} {yaw:.6}");
-        println!("jacobian (6x{n}, rows vx vy vz wx wy wz, base frame):");
+        say!("rpy [rad]:             {roll:.6} {pitch:.6} {yaw:.6}");
+        say!("jacobian (6x{n}, rows vx vy vz wx wy wz, base frame):");
         for (row, name) in jac.iter().zip(["vx", "vy", "vz", "wx", "wy", "wz"]) {
             let cells: Vec<String> = row.iter().map(|v| format!("{v:>10.6}")).collect();
-            println!("  {name} {}", cells.join(" "));
+            say!("  {name} {}", cells.join(" "));
         }
     }
     Ok(())
@@ -593,9 +615,19 @@ fn finite_list(flag: &str, items: &[String], what: &str) -> anyhow::Result<Vec<f
 fn main() -> ExitCode {
     match run() {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader of our output has gone (`setik check | head`): nothing is wrong here.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("setik: error: {e:#}");
             ExitCode::FAILURE
         }
     }
+}
+
+/// Whether `e` is, or was caused by, a write to a pipe nobody reads any more.
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }

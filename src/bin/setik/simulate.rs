@@ -100,17 +100,17 @@ pub(crate) fn run_one(
     );
     let paths = write(&record, cfg, out, &title, plots)?;
     let s = &record.summary;
-    println!(
+    say!(
         "simulated {:.1} s ({} steps) in {:.3} s ({:.0}x real time)",
         s.duration_s,
         s.steps,
         elapsed,
         s.duration_s / elapsed.max(1e-9)
     );
-    println!("{}", serde_json::to_string_pretty(s)?);
-    println!("wrote {}/timeseries.csv, summary.json", out.display());
+    say!("{}", serde_json::to_string_pretty(s)?);
+    say!("wrote {}/timeseries.csv, summary.json", out.display());
     for p in paths {
-        println!("plot: {}", p.display());
+        say!("plot: {}", p.display());
     }
     Ok(())
 }
@@ -225,7 +225,7 @@ fn braking(out: &Path, plots: bool) -> Result<Vec<PathBuf>> {
     let (lo, hi) = a_dt.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), a| {
         (lo.min(a * dt), hi.max(a * dt))
     });
-    println!(
+    say!(
         "joint4_braking: {JOINT} lowest {:.5} rad against its safety threshold {:.5} with the braking envelope ({} samples past), {:.5} with a plain rate limit ({} samples past); largest command change {:.3} and {:.3} rad/s per tick (a·dt = {lo:.2}–{hi:.2})",
         lowest(&braked),
         th.safety,
@@ -287,7 +287,7 @@ pub(crate) fn reproduce(out: &Path, plots: bool) -> Result<()> {
         all_plots.extend(write(&record, &cfg, &out.join(name), name, plots)?);
         rows.push((name, record.summary));
     }
-    println!(
+    say!(
         "{:<26} {:>11} {:>22} {:>12} {:>12} {:>10} {:>10} {:>14} {:>12}",
         "experiment",
         "activations",
@@ -307,7 +307,7 @@ pub(crate) fn reproduce(out: &Path, plots: bool) -> Result<()> {
             .cloned()
             .reduce(f64::min)
             .map_or("-".to_string(), |d| format!("{:.1}", d * 1e3));
-        println!(
+        say!(
             "{:<26} {:>11} {:>22} {:>12.2} {:>12.2} {:>10} {:>10} {:>14} {:>12}",
             name,
             act,
@@ -323,7 +323,7 @@ pub(crate) fn reproduce(out: &Path, plots: bool) -> Result<()> {
     }
     for (name, s) in &rows {
         if !s.joints_reaching_limits.is_empty() {
-            println!(
+            say!(
                 "{name}: joints reaching limits: {}",
                 s.joints_reaching_limits.join(", ")
             );
@@ -331,9 +331,9 @@ pub(crate) fn reproduce(out: &Path, plots: bool) -> Result<()> {
     }
     all_plots.extend(braking(out, plots)?);
     for p in all_plots {
-        println!("plot: {}", p.display());
+        say!("plot: {}", p.display());
     }
-    println!(
+    say!(
         "{} experiments in {:.2} s; outputs in {}",
         EXPERIMENTS.len() + 1,
         t0.elapsed().as_secs_f64(),
