@@ -91,7 +91,15 @@ fn generated(arm: &ArmFixture) -> (Generated, Config) {
     o.out_dir = Some(out.clone());
     let g = init(&o).unwrap_or_else(|e| panic!("{}: {e}", arm.dir));
     let path = out.join(format!("{}.yaml", arm.dir));
-    std::fs::write(&path, &g.yaml).unwrap();
+    // Written aside and renamed: tests run in parallel, and one must not read the file while
+    // another is writing it.
+    let aside = out.join(format!(
+        "{}.yaml.{:?}",
+        arm.dir,
+        std::thread::current().id()
+    ));
+    std::fs::write(&aside, &g.yaml).unwrap();
+    std::fs::rename(&aside, &path).unwrap();
     let cfg = setik::config::load_path(&path)
         .unwrap_or_else(|e| panic!("{}: {e}\n{}", path.display(), g.yaml));
     (g, cfg)
@@ -298,20 +306,18 @@ fn the_jaco2_capsules_fitted_to_kinovas_meshes_are_no_larger_than_the_hand_measu
     }
 }
 
+/// From the arm's home, as `setik simulate` starts, to far reachable poses at 0.03–0.3 m/s.
+const FROM_HOME: Plan = Plan {
+    speeds: (0.03, 0.3),
+    scene: None,
+    start: Start::Home,
+};
+
 /// The rollouts of one arm: from its home, as `setik simulate` starts, three far reachable
 /// poses (the tips of random configurations) at 0.03–0.3 m/s.
 fn rolled(cfg: &Config, seed: u64) -> Batch {
     let n = rollout_count("SETIK_INIT_ROLLOUTS", 24);
-    rollouts(
-        cfg,
-        n,
-        seed,
-        Plan {
-            speeds: (0.03, 0.3),
-            scene: None,
-            start: Start::Home,
-        },
-    )
+    rollouts(cfg, n, seed, FROM_HOME)
 }
 
 #[test]
@@ -342,6 +348,12 @@ fn random_rollouts_of_every_generated_configuration_keep_every_threshold() {
     }
 }
 
+/// Run `run` of the UR5e's rollouts in `random_rollouts_of_every_generated_…` (seed 21000 + run).
+fn ur5e_run(run: usize) -> Batch {
+    let (_, cfg) = generated(&UR5E);
+    common::rollouts::rollouts_from(&cfg, run..run + 1, 21_000, FROM_HOME)
+}
+
 /// A regression run of the UR5e (run 312 of `random_rollouts_of_every_generated_…`, seed
 /// 21312): the elbow at its 3.14 rad/s brings the forearm and the wrist together at 6 mm a tick
 /// while the closest self-collision pair moves away. The second pair, 3 cm beyond, weighed 5 %
@@ -351,16 +363,68 @@ fn random_rollouts_of_every_generated_configuration_keep_every_threshold() {
 /// reaches the band (`Distance::closing_speed_bound`), and brakes in time.
 #[test]
 fn a_second_self_collision_pair_closing_fast_is_braked_for_in_time() {
-    let (_, cfg) = generated(&UR5E);
-    let plan = Plan {
-        speeds: (0.03, 0.3),
-        scene: None,
-        start: Start::Home,
-    };
-    let b = common::rollouts::rollouts_from(&cfg, 312..313, 21_000, plan);
+    let b = ur5e_run(312);
     let closest = b.closest_safety["self_collision"];
     assert_eq!(b.penetrations, 0, "{b:#?}");
     assert!(closest > -1e-3, "self_collision {closest} past σ_s: {b:#?}");
+}
+
+/// A regression run of the UR5e (run 746 of `random_rollouts_of_every_generated_…`, seed
+/// 21746): an unreachable pose stretches the elbow out at 3 rad/s towards its singularity. A
+/// 6-joint arm's w is |det J|, with a kink there; the brake's path ended past the singularity,
+/// where w is positive again, so the look-ahead saw nothing and w went from 0.02 to 2·10⁻⁶
+/// against σ_s = 4.8·10⁻⁴, a pass forced by braking for 2.4 s. The look-ahead now takes w with
+/// the sign of det J relative to the step's (`solver/probe.rs`), and brakes in time.
+#[test]
+fn a_six_joint_arm_braking_across_its_elbow_singularity_is_braked_for_in_time() {
+    let b = ur5e_run(746);
+    let closest = b.closest_safety["manipulability"];
+    assert_eq!(b.braking, 0, "{b:#?}");
+    assert_eq!(b.unforced, 0, "{b:#?}");
+    // σ_s is 4.8e-4: the envelope's slack (10⁻⁴ of the band) and no more.
+    assert!(closest > -1e-7, "manipulability {closest} past σ_s: {b:#?}");
+}
+
+/// The sign the look-ahead gives w by: det J changes sign across the UR5e's elbow singularity
+/// and w = |det J| on both sides; a redundant arm's J has no determinant, and no side.
+#[test]
+fn the_side_of_the_singularity_is_the_sign_of_det_j_for_a_square_jacobian_alone() {
+    use setik::model::forward_kinematics;
+    use setik::task::manipulability::{singularity_side, value};
+    use setik::task::ManipulabilityRows::{Pose, Position};
+    let (_, cfg) = generated(&UR5E);
+    let m = &cfg.model;
+    let elbow = m
+        .joints
+        .iter()
+        .position(|j| j.name == "elbow_joint")
+        .unwrap();
+    let mut data = m.data();
+    let side = |data: &mut setik::model::Data, e: f64| {
+        let mut q = cfg.home.clone();
+        q[elbow] = e;
+        forward_kinematics(m, data, &q);
+        (singularity_side(data, Pose), value(data, Pose))
+    };
+    let (bent, w_bent) = side(&mut data, 0.05);
+    let (other, w_other) = side(&mut data, -0.05);
+    assert!(bent.is_some() && other.is_some());
+    assert_ne!(
+        bent, other,
+        "det J keeps its sign across the elbow singularity"
+    );
+    // w is symmetric about the straight elbow to first order, and positive on both sides.
+    assert!(w_bent > 0.0 && w_other > 0.0);
+    assert!(
+        (w_bent - w_other).abs() < 0.1 * w_bent,
+        "{w_bent} vs {w_other}"
+    );
+    // Position rows of a 6-joint arm, and any rows of the 7-joint Jaco², are not square.
+    assert_eq!(singularity_side(&data, Position), None);
+    let (_, jaco) = generated(&JACO2);
+    let mut jd = jaco.model.data();
+    forward_kinematics(&jaco.model, &mut jd, &jaco.home);
+    assert_eq!(singularity_side(&jd, Pose), None);
 }
 
 /// The generated Jaco² configuration against the hand-made default on the same runs: the same
@@ -537,6 +601,48 @@ fn the_command_line_writes_a_file_setik_check_accepts() {
 /// `setik demo --config` on a generated configuration: the node and the loopback over DDS (run
 /// under ../shared/netns-run, as the whole suite is), the case-1 square from the arm's home,
 /// every waypoint reached.
+/// `setik check | head -3`: the reader is gone before setik writes. Rust ignores SIGPIPE, so
+/// the write fails with EPIPE, on which `println!` panics; the commands end quietly with
+/// success instead. The pipe's read end is closed before the command starts, so every write
+/// meets it.
+#[test]
+fn a_command_whose_reader_has_gone_ends_quietly() {
+    let dir = fixture(&PANDA);
+    let commands: [Vec<std::ffi::OsString>; 2] = [
+        vec!["check".into()],
+        vec![
+            "init".into(),
+            "--urdf".into(),
+            dir.join("panda.urdf").into(),
+            "--base".into(),
+            "fer_link0".into(),
+            "--tip".into(),
+            "fer_link8".into(),
+            "--samples".into(),
+            "200".into(),
+            "--package".into(),
+            format!(
+                "franka_description={}",
+                dir.join("franka_description").display()
+            )
+            .into(),
+        ],
+    ];
+    for args in commands {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let run = std::process::Command::new(env!("CARGO_BIN_EXE_setik"))
+            .args(&args)
+            .stdout(writer)
+            .stderr(std::process::Stdio::piped())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "{args:?}: {:?}\n{err}", run.status);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
 #[test]
 fn the_demo_runs_the_square_from_a_generated_home() {
     let (_, _) = generated(&GEN3);

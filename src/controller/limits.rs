@@ -427,7 +427,10 @@ impl Excess {
 ///   its tangent is below it and the first test holds the whole path; if it bends towards
 ///   σ_s its lowest point is an end, and the second test holds it. Either way the brake
 ///   of the next tick, a part of the same path, keeps it too, so the brake never has to be
-///   refused (step 5) for a curved σ that the tangent alone saw too late.
+///   refused (step 5) for a curved σ that the tangent alone saw too late. A 6-joint arm's
+///   w = |det J| is not smooth at its singularity; the probe gives it the sign of det J
+///   relative to the step's, so that a path across the singularity ends below σ_s
+///   (`solver/probe.rs`).
 ///
 /// A second-order term from J̇ ≈ (J_k − J_{k−1})/dt was tried before the look-ahead and made
 /// the distance tasks' passes worse (46 of 200 runs past σ_s against 17): the estimate follows

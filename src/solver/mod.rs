@@ -235,7 +235,7 @@ struct LevelWs {
     /// J̃_k = J_k P_{k−1} (m×n).
     jt: DMatrix<f64>,
     /// W = R J̃ (m×n), with Rᵀ R = (J̃J̃ᵀ + Λ)⁻¹ ([`dls::GramInverse`]).
-    x: DMatrix<f64>,
+    w: DMatrix<f64>,
     /// σ̃ (first m entries).
     err: [f64; MAX_ROWS],
     /// σ̇_d (first m entries).
@@ -421,7 +421,7 @@ impl Solver {
                 m,
                 jac: DMatrix::zeros(m, n),
                 jt: DMatrix::zeros(m, n),
-                x: DMatrix::zeros(m, n),
+                w: DMatrix::zeros(m, n),
                 err: [0.0; MAX_ROWS],
                 rate: [0.0; MAX_ROWS],
                 xdot: [0.0; MAX_ROWS],
@@ -561,8 +561,14 @@ impl Solver {
     /// (`solver/probe.rs`). Read with [`Solver::probed`]. The step's own values, witness points
     /// and caches are left untouched. Allocation-free.
     pub fn probe_ahead(&mut self, u: &[f64], s: f64) {
-        self.probe
-            .evaluate(&self.model, u, s, &mut self.shared.obstacles, &self.enabled);
+        self.probe.evaluate(
+            &self.model,
+            &self.data,
+            u,
+            s,
+            &mut self.shared.obstacles,
+            &self.enabled,
+        );
     }
 
     /// σ of level `k` at the configuration last probed; NaN if it is not curved or is disabled.
@@ -1132,7 +1138,7 @@ where
     // W = R J̃ column by column, with Rᵀ R = (J̃J̃ᵀ + Λ)⁻¹ (for the damped inverse R = L⁻¹, a
     // forward substitution): then J̃ᵀ(J̃J̃ᵀ + Λ)⁻¹ J̃ = Wᵀ W and J̃ᵀ(J̃J̃ᵀ + Λ)⁻¹ y = Wᵀ R y, half
     // the substitutions of solving with the full inverse per column.
-    let w = ws.x.as_mut_slice();
+    let w = ws.w.as_mut_slice();
     if f.update_p || f.composition == Composition::Recursive {
         for (w_col, jt_col) in w.chunks_exact_mut(M).zip(jt.chunks_exact(M)) {
             let mut col = SVector::<f64, M>::from_column_slice(jt_col);

@@ -8,6 +8,14 @@
 //! asks the probe for σ itself at the end of that path, q + s·u (the uniform brake keeps the
 //! direction of q̇, so its path is that straight segment in joint space).
 //!
+//! The manipulability of an arm with as many joints as its Jacobian has rows is |det J|, with
+//! a kink where det J changes sign. A brake whose path crosses that singularity ends with w > 0
+//! again although it passed w = 0 on the way: a UR5e's elbow stretched out at 3 rad/s by an
+//! unreachable pose went through it in 11 of 1000 runs, its σ_s a tenth of the elbow's
+//! braking distance from the singularity. For such an arm the probe gives w at the end with the
+//! sign of det J relative to the step's, −w on the other side: the signed det J, smooth along
+//! the path, for which the envelope's end test holds ([`singularity_side`]).
+//!
 //! The probe evaluates copies of those levels' tasks, made when the solver is built, on its own
 //! kinematic data and shared scratch: the step's values, witness points and caches, which the
 //! node's diagnostics and markers read after the tick, are left as the step computed them. The
@@ -21,6 +29,7 @@ use crate::hierarchy::Hierarchy;
 #[cfg(test)]
 use crate::hierarchy::Role;
 use crate::model::{forward_kinematics, Data, Model};
+use crate::task::manipulability::singularity_side;
 use crate::task::{Context, Rows, Shared, Task};
 
 /// The look-ahead's copies of the curved set-based levels, and its scratch.
@@ -70,11 +79,13 @@ impl Probe {
         self.tasks.is_empty()
     }
 
-    /// σ of every probed level at q + s·u (q: [`Probe::q`]), against `obstacles` (the step's
-    /// live set, lent for the evaluation); `enabled` per level. Read with [`Probe::value`].
+    /// σ of every probed level at q + s·u (q: [`Probe::q`], `step` its kinematics), against
+    /// `obstacles` (the step's live set, lent for the evaluation); `enabled` per level. Read
+    /// with [`Probe::value`].
     pub(crate) fn evaluate(
         &mut self,
         model: &Model,
+        step: &Data,
         u: &[f64],
         s: f64,
         obstacles: &mut crate::collision::ObstacleSet,
@@ -105,6 +116,13 @@ impl Probe {
                 jacobian: &mut self.jac,
             };
             task.evaluate(&mut ctx, &mut rows);
+            if let Some(m) = task.as_manipulability() {
+                let here = singularity_side(step, m.rows());
+                if here.is_some() && here != singularity_side(&self.data, m.rows()) {
+                    // The signed det J: the path crossed w = 0 (module docs).
+                    self.values[*k] = -self.values[*k];
+                }
+            }
         }
         std::mem::swap(&mut self.shared.obstacles, obstacles);
     }

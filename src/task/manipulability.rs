@@ -250,6 +250,26 @@ pub fn value(data: &Data, rows: ManipulabilityRows) -> f64 {
     }
 }
 
+/// Which side of the singularity w = 0 a square Jacobian is on: the sign of det J, for the
+/// top M rows of the geometric Jacobian of an arm with exactly M joints (a 6-joint arm's pose
+/// rows, a 3-joint arm's position rows); `None` for a redundant arm. For a square J,
+/// w = |det J|: w has a kink at the singularity, where det J changes sign, so a path whose end
+/// is on the other side passed w = 0 on the way although w at both ends is positive
+/// (`solver/probe.rs`). A redundant arm's w = √det(J Jᵀ) meets 0 only on a set a straight path
+/// misses, so its w along the path is smooth. Allocation-free.
+pub fn singularity_side(data: &Data, rows: ManipulabilityRows) -> Option<bool> {
+    let j = &data.jacobian;
+    match rows {
+        ManipulabilityRows::Pose if j.ncols() == 6 => {
+            Some(j.fixed_view::<6, 6>(0, 0).into_owned().determinant() >= 0.0)
+        }
+        ManipulabilityRows::Position if j.ncols() == 3 => {
+            Some(j.fixed_view::<3, 3>(0, 0).into_owned().determinant() >= 0.0)
+        }
+        _ => None,
+    }
+}
+
 /// A = J Jᵀ for the top M rows of the geometric Jacobian (written out: a transposed dynamic view
 /// would allocate).
 fn gram<const M: usize>(data: &Data) -> SMatrix<f64, M, M> {

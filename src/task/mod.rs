@@ -396,6 +396,14 @@ impl Task {
         }
     }
 
+    /// The manipulability task, if it is one.
+    pub fn as_manipulability(&self) -> Option<&Manipulability> {
+        match self {
+            Task::Manipulability(m) => Some(m),
+            _ => None,
+        }
+    }
+
     /// True for a manipulability task.
     pub fn is_manipulability(&self) -> bool {
         matches!(self, Task::Manipulability(_))
