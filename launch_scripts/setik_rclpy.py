@@ -33,37 +33,45 @@ class SetikScriptError(RuntimeError):
 DISCOVERY_SETTLE_S = 0.5
 
 
-def wait_for_subscribers(node, publisher, timeout_s, what):
-    """Spin `node` until `publisher` has a matched subscription, then DISCOVERY_SETTLE_S more,
-    else raise SetikScriptError."""
+def _spin_until(node, ready, timeout_s, missing, what, settle=True):
+    """Spin `node` until `ready()`, then (`settle`) DISCOVERY_SETTLE_S more, so that the peer
+    has matched us too; else raise SetikScriptError saying what is `missing`."""
     end = time.monotonic() + timeout_s
-    while publisher.get_subscription_count() == 0:
+    while not ready():
         if time.monotonic() > end or not rclpy.ok():
             raise SetikScriptError(
-                f"no subscriber on {publisher.topic_name} after {timeout_s:g} s: is {what} running, "
+                f"{missing} after {timeout_s:g} s: is {what} running, "
                 "on the same ROS_DOMAIN_ID and discovery range?"
             )
         rclpy.spin_once(node, timeout_sec=0.05)
-    settled = time.monotonic() + DISCOVERY_SETTLE_S
+    settled = time.monotonic() + (DISCOVERY_SETTLE_S if settle else 0.0)
     while time.monotonic() < settled and rclpy.ok():
         rclpy.spin_once(node, timeout_sec=0.05)
+
+
+def wait_for_subscribers(node, publisher, timeout_s, what):
+    """Spin `node` until `publisher` has a matched subscription, then DISCOVERY_SETTLE_S more,
+    else raise SetikScriptError."""
+    _spin_until(
+        node,
+        lambda: publisher.get_subscription_count() > 0,
+        timeout_s,
+        f"no subscriber on {publisher.topic_name}",
+        what,
+    )
 
 
 def wait_for_action_server(node, client, timeout_s, what):
     """Spin `node` until the action `client` sees its server, then DISCOVERY_SETTLE_S more (so
     that the server knows where to send the goal's response and feedback), else raise
     SetikScriptError. A goal sent before that is lost."""
-    end = time.monotonic() + timeout_s
-    while not client.server_is_ready():
-        if time.monotonic() > end or not rclpy.ok():
-            raise SetikScriptError(
-                f"no action server {client._action_name} after {timeout_s:g} s: is {what} running, "
-                "on the same ROS_DOMAIN_ID and discovery range?"
-            )
-        rclpy.spin_once(node, timeout_sec=0.05)
-    settled = time.monotonic() + DISCOVERY_SETTLE_S
-    while time.monotonic() < settled and rclpy.ok():
-        rclpy.spin_once(node, timeout_sec=0.05)
+    _spin_until(
+        node,
+        client.server_is_ready,
+        timeout_s,
+        f"no action server {client._action_name}",
+        what,
+    )
 
 
 def wait_for_message(node, msg_type, topic, timeout_s, what, qos=10):
@@ -71,11 +79,7 @@ def wait_for_message(node, msg_type, topic, timeout_s, what, qos=10):
     got = []
     sub = node.create_subscription(msg_type, topic, got.append, qos)
     try:
-        end = time.monotonic() + timeout_s
-        while not got:
-            if time.monotonic() > end or not rclpy.ok():
-                raise SetikScriptError(f"nothing on {topic} after {timeout_s:g} s: is {what} running?")
-            rclpy.spin_once(node, timeout_sec=0.05)
+        _spin_until(node, lambda: bool(got), timeout_s, f"nothing on {topic}", what, settle=False)
         return got[0]
     finally:
         node.destroy_subscription(sub)

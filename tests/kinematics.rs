@@ -447,10 +447,9 @@ fn fixed_joints_are_folded_into_the_moving_ones() {
     }
 }
 
-#[test]
-fn prismatic_joint_fk_and_jacobian() {
-    // Revolute about z at height 0.3, then a slide along the rotated x starting at 0.5, tip 0.2
-    // further out: tip = (0, 0, 0.3) + Rz(θ) (0.7 + s, 0, 0).
+/// A revolute joint about z at height 0.3, then a slide along the rotated x starting at 0.5,
+/// the tip 0.2 further out: tip = (0, 0, 0.3) + Rz(θ) (0.7 + s, 0, 0).
+fn slide_chain() -> Model {
     let urdf = serial_urdf(&[
         (
             "revolute",
@@ -462,7 +461,12 @@ fn prismatic_joint_fk_and_jacobian() {
         ),
         ("fixed", r#"<origin xyz="0.2 0 0"/>"#),
     ]);
-    let model = load(&urdf, "l0", "l3").expect("loads");
+    load(&urdf, "l0", "l3").expect("loads")
+}
+
+#[test]
+fn prismatic_joint_fk_and_jacobian() {
+    let model = slide_chain();
     assert_eq!(model.joints[1].kind, JointKind::Prismatic);
     assert!(!model.joints[1].kind.is_rotational());
     assert_eq!((model.joints[1].lower, model.joints[1].upper), (-0.2, 0.4));
@@ -497,18 +501,7 @@ fn prismatic_joint_fk_and_jacobian() {
 /// moves with joints 0..j only).
 #[test]
 fn wrench_rates_are_the_point_jacobians_projected_on_the_forces() {
-    let urdf = serial_urdf(&[
-        (
-            "revolute",
-            r#"<origin xyz="0 0 0.3"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="1" effort="1"/>"#,
-        ),
-        (
-            "prismatic",
-            r#"<origin xyz="0.5 0 0"/><axis xyz="1 0 0"/><limit lower="-0.2" upper="0.4" velocity="0.1" effort="1"/>"#,
-        ),
-        ("fixed", r#"<origin xyz="0.2 0 0"/>"#),
-    ]);
-    let slide = load(&urdf, "l0", "l3").expect("loads");
+    let slide = slide_chain();
     let mut rng = SplitMix64(0x3e7c);
     for model in [slide, common::jaco2()] {
         let n = model.dof();
