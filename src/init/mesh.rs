@@ -136,20 +136,112 @@ pub(crate) struct Fitted {
 
 /// The body of one URDF element: spheres and capsules as they are, a cylinder as the capsule
 /// that encloses it (the same axis and radius), a box and a mesh as their fitted capsule
-/// ([`super::fit::enclosing_capsule`]).
+/// ([`super::fit::enclosing_capsule`]). An element off the chain (a finger) is fitted over all
+/// its sampled poses, its radius grown by what the motion between samples can add
+/// ([`crate::model::Sweep::sagitta`]).
 pub(crate) fn fit_element(
     e: &UrdfElement,
     packages: &Packages,
     urdf_dir: &Path,
 ) -> Result<Fitted, InitError> {
-    let place = e.link_from_shape;
-    let at = |x: f64, y: f64, z: f64| place.transform_point(&Point3::new(x, y, z)).coords;
+    let core = core(e, packages, urdf_dir)?;
     let tag = if e.visual { "<visual>" } else { "<collision>" };
-    let on = if e.link == e.chain_link {
-        String::new()
-    } else {
-        format!(" of {} (fixed to it)", e.link)
+    let Some(sweep) = &e.sweep else {
+        let place = e.link_from_shape;
+        let points: Vec<Vector3<f64>> = core
+            .points
+            .iter()
+            .map(|p| place.transform_point(&Point3::from(*p)).coords)
+            .collect();
+        let on = if e.link == e.chain_link {
+            String::new()
+        } else {
+            format!(" of {} (fixed to it)", e.link)
+        };
+        let capsule = if core.vertices {
+            super::fit::enclosing_capsule(&points).ok_or_else(|| core.unfitted(e))?
+        } else {
+            // A sphere's centre, or a capsule's or cylinder's two ends.
+            Capsule {
+                a: points[0],
+                b: points[points.len() - 1],
+                radius: core.radius,
+            }
+        };
+        return Ok(Fitted {
+            capsule,
+            source: format!("{tag} {}{on}", core.what),
+            points: if core.vertices { points } else { vec![] },
+        });
     };
+    let mut points = Vec::with_capacity(core.points.len() * sweep.poses.len());
+    for place in &sweep.poses {
+        points.extend(
+            core.points
+                .iter()
+                .map(|p| place.transform_point(&Point3::from(*p)).coords),
+        );
+    }
+    let mut capsule = super::fit::enclosing_capsule(&points).ok_or_else(|| core.unfitted(e))?;
+    let lever = points
+        .iter()
+        .map(|p| (p - sweep.pivots.0).norm())
+        .fold(0.0, f64::max)
+        + core.radius;
+    capsule.radius += core.radius + sweep.sagitta(lever);
+    let joints: Vec<String> = sweep
+        .joints
+        .iter()
+        .map(|(j, lo, hi)| format!("{j} [{lo:.3}, {hi:.3}]"))
+        .collect();
+    Ok(Fitted {
+        capsule,
+        source: format!(
+            "{tag} {} of {} (off the chain: over {} every {} rad, {} poses, +{:.1e} m between them)",
+            core.what,
+            e.link,
+            joints.join(", "),
+            sweep.step,
+            sweep.poses.len(),
+            sweep.sagitta(lever)
+        ),
+        points: if core.vertices { points } else { vec![] },
+    })
+}
+
+/// An element's geometry in its own frame: the points a body must enclose, grown by `radius`.
+struct Core {
+    /// A sphere's centre, a capsule's or cylinder's two ends, a box's corners, a mesh's
+    /// vertices.
+    points: Vec<Vector3<f64>>,
+    radius: f64,
+    /// `points` are a box's or a mesh's vertices, to be fitted.
+    vertices: bool,
+    /// For the comment beside the body.
+    what: String,
+    /// The mesh file, for an error.
+    path: Option<PathBuf>,
+}
+
+impl Core {
+    fn unfitted(&self, e: &UrdfElement) -> InitError {
+        match &self.path {
+            Some(path) => InitError::Mesh {
+                link: e.link.clone(),
+                path: path.clone(),
+                why: "no capsule fits its vertices".into(),
+            },
+            None => InitError::Shape {
+                link: e.link.clone(),
+                why: format!("no capsule fits its {}", self.what),
+            },
+        }
+    }
+}
+
+/// Validate `e`'s shape and give its [`Core`].
+fn core(e: &UrdfElement, packages: &Packages, urdf_dir: &Path) -> Result<Core, InitError> {
+    let tag = if e.visual { "<visual>" } else { "<collision>" };
     let bad = |what: &str, v: f64| InitError::Shape {
         link: e.link.clone(),
         why: format!("{tag} {what} {v}: must be a finite number > 0"),
@@ -161,14 +253,17 @@ pub(crate) fn fit_element(
             Err(bad(what, v))
         }
     };
-    let (capsule, source, points) = match &e.shape {
+    let primitive = |points, radius, what| Core {
+        points,
+        radius,
+        vertices: false,
+        what,
+        path: None,
+    };
+    Ok(match &e.shape {
         UrdfShape::Sphere { radius } => {
             let r = positive("sphere radius", *radius)?;
-            (
-                Capsule::sphere(at(0.0, 0.0, 0.0), r),
-                format!("{tag} sphere r {r}{on}"),
-                vec![],
-            )
+            primitive(vec![Vector3::zeros()], r, format!("sphere r {r}"))
         }
         UrdfShape::Capsule { radius, length } | UrdfShape::Cylinder { radius, length } => {
             let (r, l) = (positive("radius", *radius)?, positive("length", *length)?);
@@ -177,12 +272,11 @@ pub(crate) fn fit_element(
             } else {
                 "cylinder (its enclosing capsule)"
             };
-            let c = Capsule {
-                a: at(0.0, 0.0, -0.5 * l),
-                b: at(0.0, 0.0, 0.5 * l),
-                radius: r,
-            };
-            (c, format!("{tag} {kind} r {r} length {l}{on}"), vec![])
+            let ends = vec![
+                Vector3::new(0.0, 0.0, -0.5 * l),
+                Vector3::new(0.0, 0.0, 0.5 * l),
+            ];
+            primitive(ends, r, format!("{kind} r {r} length {l}"))
         }
         UrdfShape::Box { size } => {
             for v in size {
@@ -193,17 +287,17 @@ pub(crate) fn fit_element(
             for sx in [-1.0, 1.0] {
                 for sy in [-1.0, 1.0] {
                     for sz in [-1.0, 1.0] {
-                        corners.push(at(sx * h[0], sy * h[1], sz * h[2]));
+                        corners.push(Vector3::new(sx * h[0], sy * h[1], sz * h[2]));
                     }
                 }
             }
-            let c =
-                super::fit::enclosing_capsule(&corners).ok_or_else(|| bad("box size", f64::NAN))?;
-            (
-                c,
-                format!("{tag} box {:?} (fitted capsule){on}", size),
-                corners,
-            )
+            Core {
+                points: corners,
+                radius: 0.0,
+                vertices: true,
+                what: format!("box {size:?} (fitted capsule)"),
+                path: None,
+            }
         }
         UrdfShape::Mesh { filename, scale } => {
             for v in scale {
@@ -212,37 +306,135 @@ pub(crate) fn fit_element(
                 }
             }
             let path = packages.resolve(filename, urdf_dir, &e.link)?;
-            let points = mesh_points(&path, *scale, &place, &e.link)?;
-            let c = super::fit::enclosing_capsule(&points).ok_or_else(|| InitError::Mesh {
-                link: e.link.clone(),
-                path: path.clone(),
-                why: "no capsule fits its vertices".into(),
-            })?;
+            let points = mesh_points(&path, *scale, &Isometry3::identity(), &e.link)?;
             let scaled = if *scale == [1.0; 3] {
                 String::new()
             } else {
                 format!(" scale {scale:?}")
             };
-            (
-                c,
-                format!(
-                    "{tag} mesh {filename}{scaled}, {} vertices (fitted capsule){on}",
+            Core {
+                what: format!(
+                    "mesh {filename}{scaled}, {} vertices (fitted capsule)",
                     points.len()
                 ),
                 points,
-            )
+                radius: 0.0,
+                vertices: true,
+                path: Some(path),
+            }
         }
-    };
-    Ok(Fitted {
-        capsule,
-        source,
-        points,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A one-joint chain (base → l1 about z) whose l1 carries a finger off the chain: a
+    /// revolute joint about z at (0.1, 0, 0), range `finger`, and a box 4 × 1 × 1 cm centred
+    /// 5 cm out along the finger's x; a second, mimic joint bends a tip box at the finger's end
+    /// by `mimic` times the finger's angle; and a floating joint carries a link no sweep
+    /// bounds.
+    fn finger_urdf(finger: &str, mimic: f64) -> String {
+        format!(
+            r#"<robot name="f">
+  <link name="base"/>
+  <link name="l1"><collision><geometry><sphere radius="0.02"/></geometry></collision></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+  <link name="finger"><collision><origin xyz="0.05 0 0"/><geometry><box size="0.04 0.01 0.01"/></geometry></collision></link>
+  <joint name="jf" type="{finger}"><parent link="l1"/><child link="finger"/>
+    <origin xyz="0.1 0 0"/><axis xyz="0 0 1"/><limit lower="0" upper="1.5" velocity="1" effort="1"/></joint>
+  <link name="tip"><collision><origin xyz="0.02 0 0"/><geometry><box size="0.04 0.01 0.01"/></geometry></collision></link>
+  <joint name="jt" type="revolute"><parent link="finger"/><child link="tip"/>
+    <origin xyz="0.07 0 0"/><axis xyz="0 0 1"/><limit lower="0" upper="2" velocity="1" effort="1"/>
+    <mimic joint="jf" multiplier="{mimic}"/></joint>
+  <link name="loose"><visual><geometry><sphere radius="0.01"/></geometry></visual></link>
+  <joint name="jl" type="floating"><parent link="l1"/><child link="loose"/></joint>
+</robot>"#
+        )
+    }
+
+    /// The corners of a 4 × 1 × 1 cm box centred at `centre` and turned by `angle` about z.
+    fn box_corners(centre: Vector3<f64>, angle: f64) -> Vec<Vector3<f64>> {
+        let r = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), angle);
+        let mut out = Vec::new();
+        for (x, y, z) in [(0.02, 0.005, 0.005), (-0.02, -0.005, -0.005)]
+            .iter()
+            .flat_map(|&(x, y, z)| [(x, y, z), (x, -y, z), (x, y, -z), (x, -y, -z)])
+        {
+            out.push(centre + r * Vector3::new(x, y, z));
+        }
+        out
+    }
+
+    /// A finger's body encloses it at every angle of its range, not only at the sampled ones
+    /// (the sagitta between samples is added); a mimic tip follows its finger; a link behind a
+    /// floating joint is left out, with the reason.
+    #[test]
+    fn a_finger_off_the_chain_is_enclosed_over_its_whole_range() {
+        let text = finger_urdf("revolute", 0.5);
+        let model = crate::model::Model::from_urdf_str(&text, "f.urdf", "base", "l1").unwrap();
+        let g = model.urdf_geometry(&text, "f.urdf").unwrap();
+        assert_eq!(g.off_chain.len(), 1, "{:?}", g.off_chain);
+        assert!(
+            g.off_chain[0].2.contains("floating joint jl"),
+            "{:?}",
+            g.off_chain
+        );
+        let packages = Packages::default();
+        let fit = |link: &str| {
+            let e = g.elements.iter().find(|e| e.link == link).unwrap();
+            assert_eq!(e.chain_link, "l1");
+            fit_element(e, &packages, Path::new(".")).unwrap()
+        };
+        let (finger, tip) = (fit("finger"), fit("tip"));
+        assert!(
+            finger
+                .source
+                .contains("off the chain: over jf [0.000, 1.500]"),
+            "{}",
+            finger.source
+        );
+        let inside = |c: &Capsule, p: &Vector3<f64>| {
+            let ab = c.b - c.a;
+            let t = ((p - c.a).dot(&ab) / ab.norm_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+            (p - c.axis_point(t)).norm() <= c.radius + 1e-12
+        };
+        let mut rng = crate::numeric::SplitMix64(7);
+        for _ in 0..2000 {
+            let a = 1.5 * rng.next_f64();
+            let pivot = Vector3::new(0.1, 0.0, 0.0);
+            let turn = |v: Vector3<f64>, t: f64| {
+                nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), t) * v
+            };
+            for p in box_corners(pivot + turn(Vector3::new(0.05, 0.0, 0.0), a), a) {
+                assert!(
+                    inside(&finger.capsule, &p),
+                    "finger at {a}: {p:?} outside {:?}",
+                    finger.capsule
+                );
+            }
+            // The tip's joint at the finger's end, bent by half the finger's angle.
+            let knuckle = pivot + turn(Vector3::new(0.07, 0.0, 0.0), a);
+            let t = a + 0.5 * a;
+            for p in box_corners(knuckle + turn(Vector3::new(0.02, 0.0, 0.0), t), t) {
+                assert!(
+                    inside(&tip.capsule, &p),
+                    "tip at {a}: {p:?} outside {:?}",
+                    tip.capsule
+                );
+            }
+        }
+        // A mimic joint is not sampled on its own: 16 finger angles, 16 tip poses.
+        let e = g.elements.iter().find(|e| e.link == "tip").unwrap();
+        assert_eq!(e.sweep.as_ref().unwrap().poses.len(), 16);
+        // A continuous finger joint goes all the way round, in 63 steps of at most 0.1 rad.
+        let text = finger_urdf("continuous", 0.5);
+        let g = model.urdf_geometry(&text, "f.urdf").unwrap();
+        let e = g.elements.iter().find(|e| e.link == "finger").unwrap();
+        assert_eq!(e.sweep.as_ref().unwrap().poses.len(), 63);
+    }
 
     /// A unit cube as OBJ and as ASCII STL, each read, scaled and placed.
     #[test]

@@ -48,7 +48,7 @@ pub struct InitOptions {
     pub seed: u64,
     /// The control rate the thresholds are chosen for [Hz].
     pub rate_hz: f64,
-    /// Moving links left without bodies on purpose.
+    /// Links left without bodies on purpose: chain links, or links hanging off the chain.
     pub skip_links: Vec<String>,
     /// `--home`: the home, instead of the one chosen from the samples.
     pub home: Option<Vec<f64>>,
@@ -168,7 +168,7 @@ pub fn init(o: &InitOptions) -> Result<Generated, InitError> {
             path: o.urdf.clone(),
             source: e,
         })?;
-    let bodies = bodies(o, &model, &text)?;
+    let (bodies, left_out) = bodies(o, &model, &text)?;
     let velocities: Vec<(f64, bool)> = model
         .joints
         .iter()
@@ -192,6 +192,7 @@ pub fn init(o: &InitOptions) -> Result<Generated, InitError> {
         defaults: &defaults,
         model: &model,
         bodies: &bodies,
+        left_out: &left_out,
         velocities: &velocities,
         accelerations: &accelerations,
         joints: &joints,
@@ -213,9 +214,15 @@ pub fn init(o: &InitOptions) -> Result<Generated, InitError> {
     })
 }
 
-/// The bodies of every chain link, from its URDF geometry; a moving link with none is an error
-/// unless skipped.
-fn bodies(o: &InitOptions, model: &Model, text: &str) -> Result<Vec<GeneratedBody>, InitError> {
+/// The bodies of every chain link, from its URDF geometry and that of the links hanging off it
+/// (fingers, swept over their joints' ranges); a moving link with none is an error unless
+/// skipped. Also the off-chain links no sweep bounds: (link, joint, why).
+#[allow(clippy::type_complexity)]
+fn bodies(
+    o: &InitOptions,
+    model: &Model,
+    text: &str,
+) -> Result<(Vec<GeneratedBody>, Vec<(String, String, String)>), InitError> {
     let geometry = model
         .urdf_geometry(text, &o.urdf.display().to_string())
         .map_err(|e| InitError::Chain {
@@ -225,7 +232,7 @@ fn bodies(o: &InitOptions, model: &Model, text: &str) -> Result<Vec<GeneratedBod
     let urdf_dir = o.urdf.parent().unwrap_or(Path::new("."));
     let mut out = Vec::new();
     for e in &geometry.elements {
-        if o.skip_links.contains(&e.chain_link) {
+        if o.skip_links.contains(&e.chain_link) || o.skip_links.contains(&e.link) {
             continue;
         }
         let f = mesh::fit_element(e, &o.packages, urdf_dir)?;
@@ -256,7 +263,7 @@ fn bodies(o: &InitOptions, model: &Model, text: &str) -> Result<Vec<GeneratedBod
             });
         }
     }
-    Ok(out)
+    Ok((out, geometry.off_chain))
 }
 
 /// Each joint's acceleration limit and its source: `--max-joint-acceleration`, else the

@@ -19,6 +19,8 @@ pub(crate) struct Input<'a> {
     pub(crate) defaults: &'a crate::config::Config,
     pub(crate) model: &'a Model,
     pub(crate) bodies: &'a [GeneratedBody],
+    /// Off-chain links no sweep bounds: (link, joint, why).
+    pub(crate) left_out: &'a [(String, String, String)],
     pub(crate) velocities: &'a [(f64, bool)],
     pub(crate) accelerations: &'a [(f64, String)],
     pub(crate) joints: &'a [JointMargins],
@@ -201,6 +203,11 @@ fn collision(i: &Input<'_>, s: &mut String) {
         s,
         "# the radii are the geometry's own; `padding` is the software's margin on top."
     );
+    let _ = writeln!(s, "# Links hanging off the chain from joints setik does not command (fingers) are fitted over every");
+    let _ = writeln!(
+        s,
+        "# pose those joints' ranges give them together, on the chain link they hang from."
+    );
     let _ = writeln!(s, "collision:\n  padding: {PADDING}\n  links:");
     for l in &i.model.chain_links {
         let bodies: Vec<_> = i.bodies.iter().filter(|b| b.link == l.name).collect();
@@ -224,6 +231,13 @@ fn collision(i: &Input<'_>, s: &mut String) {
             };
             let _ = writeln!(s, "      - {body}   # {}", b.source);
         }
+    }
+    for (link, joint, why) in i.left_out {
+        let _ = writeln!(s, "  # Left out: {link}, off the chain after {joint}: {why}. If it can reach anything, add");
+        let _ = writeln!(
+            s,
+            "  # a body enclosing it over its motion to the chain link it hangs from."
+        );
     }
     let _ = writeln!(s);
 }

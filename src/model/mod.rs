@@ -134,6 +134,39 @@ pub struct UrdfElement {
     pub shape: UrdfShape,
     /// From `<visual>`: the link has no `<collision>`.
     pub visual: bool,
+    /// For a link hanging off the chain from moving joints (a finger): the shape's frames over
+    /// those joints' ranges; `None` for a link on the chain or fixed to it.
+    pub sweep: Option<Sweep>,
+}
+
+/// The poses a shape takes in its chain link's frame as the off-chain joints above it move
+/// over their ranges (fingers, which setik does not command): sampled every [`Sweep::step`]
+/// rad of every revolute joint (a prismatic one at its two ends, whose convex hull holds the
+/// rest), all joints together.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sweep {
+    /// The shape's frame in the chain link's frame, one per sample.
+    pub poses: Vec<Isometry3<f64>>,
+    /// The independent joints moved, with their ranges [rad or m].
+    pub joints: Vec<(String, f64, f64)>,
+    /// The largest step between two samples of a revolute joint [rad].
+    pub step: f64,
+    /// The revolute joints between the chain link and the shape, at most.
+    pub revolute: usize,
+    /// A sphere (centre, radius) around every sampled origin of those revolute joints: the
+    /// lever a point of the shape turns about is at most its distance to the centre plus the
+    /// radius.
+    pub pivots: (Vector3<f64>, f64),
+}
+
+impl Sweep {
+    /// How far the shape, between two samples, can be outside the convex hull of the sampled
+    /// poses, for a point at most `lever` from [`Sweep::pivots`]'s centre: an arc of Δ rad at
+    /// radius R leaves its chord by R(1 − cos Δ/2), once per revolute joint moved
+    /// (docs/collisions.md).
+    pub fn sagitta(&self, lever: f64) -> f64 {
+        self.revolute as f64 * (lever + self.pivots.1) * (1.0 - (0.5 * self.step).cos())
+    }
 }
 
 /// The geometry a URDF gives the chain's links ([`Model::urdf_geometry`]).
@@ -143,8 +176,9 @@ pub struct UrdfGeometry {
     pub elements: Vec<UrdfElement>,
     /// Chain links with no element of their own or of a link fixed to them.
     pub without_geometry: Vec<String>,
-    /// (link, joint): links hanging off the chain from a moving joint (fingers), left out.
-    pub off_chain: Vec<(String, String)>,
+    /// (link, joint, why): links hanging off the chain from a moving joint that no sweep
+    /// bounds (a floating joint, too many joints together), left out.
+    pub off_chain: Vec<(String, String, String)>,
 }
 
 /// A link of the chain and where it sits: on frame `frame` of [`Data::frames`] (0 the base,

@@ -248,6 +248,8 @@ pub(super) fn geometry_from_str(
     for chain_link in &model.chain_links {
         // The links rigidly attached to this one (itself first), each in its frame.
         let mut attached = vec![(chain_link.name.clone(), Isometry3::identity())];
+        // The elements of links hanging off it from moving joints, after its own.
+        let mut hanging = Vec::new();
         let mut k = 0;
         while k < attached.len() {
             let (parent, at) = attached[k].clone();
@@ -258,7 +260,12 @@ pub(super) fn geometry_from_str(
                 if matches!(j.joint_type, urdf_rs::JointType::Fixed) {
                     attached.push((j.child.link.clone(), at * origin(&j.origin)));
                 } else {
-                    out.off_chain.push((j.child.link.clone(), j.name.clone()));
+                    match swept(&robot, j, at, &chain_link.name) {
+                        Ok(elements) => hanging.extend(elements),
+                        Err(why) => out
+                            .off_chain
+                            .push((j.child.link.clone(), j.name.clone(), why)),
+                    }
                 }
             }
             k += 1;
@@ -266,21 +273,8 @@ pub(super) fn geometry_from_str(
         let mut any = false;
         for (name, at) in &attached {
             let Some(l) = link(name) else { continue };
-            let (elements, visual): (Vec<_>, bool) = if l.collision.is_empty() {
-                (
-                    l.visual.iter().map(|v| (&v.origin, &v.geometry)).collect(),
-                    true,
-                )
-            } else {
-                (
-                    l.collision
-                        .iter()
-                        .map(|c| (&c.origin, &c.geometry))
-                        .collect(),
-                    false,
-                )
-            };
-            for (o, g) in elements {
+            let visual = l.collision.is_empty();
+            for (o, g) in elements(l) {
                 any = true;
                 out.elements.push(super::UrdfElement {
                     chain_link: chain_link.name.clone(),
@@ -288,11 +282,221 @@ pub(super) fn geometry_from_str(
                     link_from_shape: at * origin(o),
                     shape: shape_of(g),
                     visual,
+                    sweep: None,
                 });
             }
         }
         if !any {
             out.without_geometry.push(chain_link.name.clone());
+        }
+        out.elements.append(&mut hanging);
+    }
+    Ok(out)
+}
+
+/// A link's elements: its `<collision>` ones, or its `<visual>` ones where it has none.
+fn elements(l: &urdf_rs::Link) -> Vec<(&urdf_rs::Pose, &urdf_rs::Geometry)> {
+    if l.collision.is_empty() {
+        l.visual.iter().map(|v| (&v.origin, &v.geometry)).collect()
+    } else {
+        l.collision
+            .iter()
+            .map(|c| (&c.origin, &c.geometry))
+            .collect()
+    }
+}
+
+/// Radians between two samples of a revolute joint off the chain: a point 10 cm from the axis
+/// leaves the sampled hull by at most 0.125 mm between them ([`super::Sweep::sagitta`]).
+pub(super) const SWEEP_STEP: f64 = 0.1;
+
+/// Samples of an off-chain subtree's joints together, at most.
+const SWEEP_MAX_POSES: usize = 4096;
+
+/// The values an off-chain joint is sampled at, or why it cannot be.
+fn sweep_values(j: &urdf_rs::Joint) -> Result<Vec<f64>, String> {
+    use urdf_rs::JointType as T;
+    let (lo, hi) = (j.limit.lower, j.limit.upper);
+    let limited = lo.is_finite() && hi.is_finite() && lo <= hi;
+    match j.joint_type {
+        T::Fixed => Ok(vec![0.0]),
+        T::Prismatic if limited => Ok(if hi > lo { vec![lo, hi] } else { vec![lo] }),
+        T::Revolute if limited => {
+            let k = ((hi - lo) / SWEEP_STEP).ceil().max(1.0) as usize;
+            Ok((0..=k)
+                .map(|i| lo + (hi - lo) * i as f64 / k as f64)
+                .collect())
+        }
+        T::Continuous => {
+            let k = (std::f64::consts::TAU / SWEEP_STEP).ceil() as usize;
+            Ok((0..k)
+                .map(|i| std::f64::consts::TAU * i as f64 / k as f64)
+                .collect())
+        }
+        _ => Err(format!(
+            "its {} joint {} has no range to sweep",
+            kind_name(&j.joint_type),
+            j.name
+        )),
+    }
+}
+
+/// The motion of an off-chain joint at `v`, after its origin.
+fn motion(j: &urdf_rs::Joint, v: f64) -> Isometry3<f64> {
+    let axis = Vector3::from(j.axis.xyz.0);
+    let Some(axis) = Unit::try_new(axis, 1e-9) else {
+        return Isometry3::identity();
+    };
+    match j.joint_type {
+        urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&axis, v),
+        ),
+        urdf_rs::JointType::Prismatic => Isometry3::from_parts(
+            Translation3::from(axis.into_inner() * v),
+            UnitQuaternion::identity(),
+        ),
+        _ => Isometry3::identity(),
+    }
+}
+
+/// The elements of the links below the off-chain moving joint `root` (a finger and what hangs
+/// from it), whose parent is at `at` in the chain link's frame, with their poses over every
+/// sample of the subtree's joints together ([`super::Sweep`]). A mimic joint follows its
+/// joint; every other moving joint is sampled over its range. Err: why the subtree cannot be
+/// bounded.
+fn swept(
+    robot: &urdf_rs::Robot,
+    root: &urdf_rs::Joint,
+    at: Isometry3<f64>,
+    chain_link: &str,
+) -> Result<Vec<super::UrdfElement>, String> {
+    use urdf_rs::JointType as T;
+    // The subtree's joints, parents before children: (joint, index of the joint above, -1 root).
+    let mut tree: Vec<(&urdf_rs::Joint, Option<usize>)> = vec![(root, None)];
+    let mut k = 0;
+    while k < tree.len() {
+        let below = &tree[k].0.child.link;
+        for j in robot.joints.iter().filter(|j| &j.parent.link == below) {
+            tree.push((j, Some(k)));
+        }
+        k += 1;
+    }
+    let in_tree = |name: &str| tree.iter().any(|(j, _)| j.name == name);
+    fn follows<'j>(
+        j: &'j urdf_rs::Joint,
+        in_tree: &dyn Fn(&str) -> bool,
+    ) -> Option<&'j urdf_rs::Mimic> {
+        j.mimic.as_ref().filter(|m| in_tree(&m.joint))
+    }
+    // The independent moving joints and their samples.
+    let mut free: Vec<(&urdf_rs::Joint, Vec<f64>)> = Vec::new();
+    for (j, _) in &tree {
+        if !matches!(j.joint_type, T::Fixed) && follows(j, &in_tree).is_none() {
+            free.push((j, sweep_values(j)?));
+        }
+    }
+    let count = free
+        .iter()
+        .try_fold(1usize, |n, (_, v)| n.checked_mul(v.len()))
+        .filter(|&n| n <= SWEEP_MAX_POSES)
+        .ok_or_else(|| {
+            format!(
+                "its {} moving joints have more than {SWEEP_MAX_POSES} samples together",
+                free.len()
+            )
+        })?;
+    let link = |name: &str| robot.links.iter().find(|l| l.name == name);
+    // Per joint of the tree, per element of its child: the sampled poses.
+    let mut poses: Vec<Vec<Vec<Isometry3<f64>>>> = tree
+        .iter()
+        .map(|(j, _)| {
+            link(&j.child.link).map_or(Vec::new(), |l| vec![Vec::new(); elements(l).len()])
+        })
+        .collect();
+    let mut pivots = Vec::new();
+    let mut values: Vec<f64> = vec![0.0; tree.len()];
+    let mut frames: Vec<Isometry3<f64>> = vec![Isometry3::identity(); tree.len()];
+    for sample in 0..count {
+        // The sample's value of each free joint (mixed radix), then of each mimic.
+        let mut rest = sample;
+        for (j, v) in &free {
+            let i = tree.iter().position(|(t, _)| t.name == j.name).unwrap_or(0);
+            values[i] = v[rest % v.len()];
+            rest /= v.len();
+        }
+        for (i, (j, parent)) in tree.iter().enumerate() {
+            if let Some(m) = follows(j, &in_tree) {
+                let master = tree
+                    .iter()
+                    .position(|(t, _)| t.name == m.joint)
+                    .unwrap_or(i);
+                values[i] = m.multiplier.unwrap_or(1.0) * values[master] + m.offset.unwrap_or(0.0);
+            }
+            let above = parent.map_or(at, |p| frames[p]);
+            let joint_frame = above * origin(&j.origin);
+            if matches!(j.joint_type, T::Revolute | T::Continuous) {
+                pivots.push(joint_frame.translation.vector);
+            }
+            frames[i] = joint_frame * motion(j, values[i]);
+            if let Some(l) = link(&j.child.link) {
+                for (e, (o, _)) in elements(l).into_iter().enumerate() {
+                    poses[i][e].push(frames[i] * origin(o));
+                }
+            }
+        }
+    }
+    let centre = pivots.iter().sum::<Vector3<f64>>() / pivots.len().max(1) as f64;
+    let spread = pivots
+        .iter()
+        .map(|p| (p - centre).norm())
+        .fold(0.0, f64::max);
+    let mut out = Vec::new();
+    for (i, (j, _)) in tree.iter().enumerate() {
+        let Some(l) = link(&j.child.link) else {
+            continue;
+        };
+        // The joints from the root down to this one, and how many of them turn.
+        let mut path = Vec::new();
+        let mut up = Some(i);
+        while let Some(u) = up {
+            path.push(tree[u].0.name.as_str());
+            up = tree[u].1;
+        }
+        let revolute = path
+            .iter()
+            .filter(|n| {
+                tree.iter().any(|(j, _)| {
+                    j.name == **n && matches!(j.joint_type, T::Revolute | T::Continuous)
+                })
+            })
+            .count();
+        for (e, (_, g)) in elements(l).into_iter().enumerate() {
+            // The samples of joints below or beside this link repeat its poses.
+            let mut sampled: Vec<Isometry3<f64>> = Vec::new();
+            for p in std::mem::take(&mut poses[i][e]) {
+                if !sampled.contains(&p) {
+                    sampled.push(p);
+                }
+            }
+            out.push(super::UrdfElement {
+                chain_link: chain_link.to_string(),
+                link: l.name.clone(),
+                link_from_shape: sampled[0],
+                shape: shape_of(g),
+                visual: l.collision.is_empty(),
+                sweep: Some(super::Sweep {
+                    poses: sampled,
+                    joints: free
+                        .iter()
+                        .filter(|(j, _)| path.contains(&j.name.as_str()))
+                        .map(|(j, v)| (j.name.clone(), v[0], v[v.len() - 1]))
+                        .collect(),
+                    step: SWEEP_STEP,
+                    revolute,
+                    pivots: (centre, spread),
+                }),
+            });
         }
     }
     Ok(out)

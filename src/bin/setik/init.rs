@@ -41,7 +41,8 @@ pub(crate) struct InitArgs {
     /// Their seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// A moving link to leave without bodies (repeatable).
+    /// A link to leave without bodies (repeatable): a chain link, or one hanging off the chain
+    /// (a finger).
     #[arg(long = "skip-link")]
     skip_links: Vec<String>,
     /// Overwrite --out if it exists.
