@@ -643,26 +643,47 @@ fn a_command_whose_reader_has_gone_ends_quietly() {
     }
 }
 
+/// `setik demo --config FILE` on each generated configuration: the square in front of the
+/// arm's home, its four corners reached, the tracking figure printed. The four run at once,
+/// each on a DDS domain of its own (the demo takes it from its process id).
 #[test]
 fn the_demo_runs_the_square_from_a_generated_home() {
-    let (_, _) = generated(&GEN3);
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_setik"))
-        .args(["demo", "--timeout", "60", "--config"])
-        .arg(common::repo().join("target/init/gen3.yaml"))
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{text}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert_eq!(text.matches("reached").count(), 4, "{text}");
-    let rms: f64 = text
-        .split("tracking over the square: RMS ")
-        .nth(1)
-        .and_then(|r| r.split(" mm").next())
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(|| panic!("no tracking figure: {text}"));
-    assert!(rms < 2.0, "RMS {rms} mm over the square");
+    let files: Vec<PathBuf> = ARMS
+        .iter()
+        .map(|arm| {
+            let _ = generated(arm);
+            common::repo().join(format!("target/init/{}.yaml", arm.dir))
+        })
+        .collect();
+    let runs: Vec<_> = files
+        .iter()
+        .map(|f| {
+            std::process::Command::new(env!("CARGO_BIN_EXE_setik"))
+                .args(["demo", "--timeout", "60", "--config"])
+                .arg(f)
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for (run, arm) in runs.into_iter().zip(ARMS) {
+        let out = run.wait_with_output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        let dir = arm.dir;
+        assert!(
+            out.status.success(),
+            "{dir}: {text}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(text.matches("reached").count(), 4, "{dir}: {text}");
+        let rms: f64 = text
+            .split("tracking over the square: RMS ")
+            .nth(1)
+            .and_then(|r| r.split(" mm").next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{dir}: no tracking figure: {text}"));
+        println!("{dir}: the demo's square at RMS {rms} mm");
+        assert!(rms < 2.0, "{dir}: RMS {rms} mm over the square");
+    }
 }

@@ -420,6 +420,63 @@ fn a_posture_moves_the_named_joint_in_the_null_space() {
     }
 }
 
+/// A chain of nine joints, more than a joint task holds (`MAX_ROWS`): the controller has no
+/// jog or posture level for it. Links 0.15 m along x, the axes z, y, x in turn.
+fn nine_joint_config() -> setik::config::Config {
+    let mut urdf = String::from("<robot name=\"nine\"><link name=\"l0\"/>");
+    for k in 1..=9 {
+        let axis = ["0 0 1", "0 1 0", "1 0 0"][k % 3];
+        urdf.push_str(&format!(
+            r#"<link name="l{k}"/><joint name="j{k}" type="revolute"><parent link="l{}"/><child link="l{k}"/><origin xyz="0.15 0 0"/><axis xyz="{axis}"/><limit lower="-2.5" upper="2.5" velocity="1" effort="1"/></joint>"#,
+            k - 1
+        ));
+    }
+    urdf.push_str("</robot>");
+    let yaml = "robot:\n  urdf: nine.urdf\n  base: l0\n  tip: l9\nsolver:\n  rate_hz: 100\nhierarchy:\n  - name: ee_pose\n    task: pose\n    role: equality\n    gain: 2.0\n";
+    setik::config::load_with_urdf_text(yaml, "nine.yaml", &urdf).unwrap()
+}
+
+/// A goal with a posture the chain has no level for is refused (`NoPostureLevel`, which the
+/// action answers INVALID_POSTURE) before anything changes: the running goal goes on, no
+/// `path_dropped` is announced for it, and it ends as it would have.
+#[test]
+fn a_posture_the_chain_has_no_level_for_is_refused_before_the_running_goal_is_touched() {
+    let cfg = nine_joint_config();
+    let q0 = [0.3, 0.5, -0.4, 0.6, 0.2, -0.5, 0.4, 0.3, 0.1];
+    let mut arm = Arm::at(&cfg, &q0);
+    let pts = points(&arm, &[[0.0, 0.02, 0.0]], &[2.0]);
+    arm.c.trajectory(1, &pts, 0.0, options()).unwrap();
+    arm.run(0.5);
+    let mut o = options();
+    o.posture = Some([0.1; 8]);
+    let refused = arm
+        .c
+        .trajectory(2, &points(&arm, &[[0.0, 0.0, 0.02]], &[2.0]), 0.0, o);
+    assert!(
+        matches!(
+            refused,
+            Err(TrajectoryError::NoPostureLevel { joints: 9, max: 8 })
+        ),
+        "{refused:?}"
+    );
+    let events = arm.run(4.0);
+    assert!(
+        !events
+            .iter()
+            .any(|e| matches!(e, Event::PathDropped { .. })),
+        "the refused goal announced a drop: {events:?}"
+    );
+    assert!(
+        matches!(ends(&events), Some(Event::PathDone { .. })),
+        "the running goal did not finish: {events:?}"
+    );
+    let reached = (arm.position() - pts[0].pose.translation.vector).norm();
+    assert!(
+        reached < 1e-3,
+        "the tip ended {reached} m from the running goal's point"
+    );
+}
+
 /// The queue is `node.max_path_poses` long, allocated at start: waypoints past it are refused
 /// (nothing queued), as is a trajectory longer than it, and the controller never grows it.
 #[test]

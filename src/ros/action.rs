@@ -713,12 +713,8 @@ impl ActionServer {
             return;
         }
         if let Event::TrajectoryRefused { id, error } = e {
-            let error_code = match error {
-                TrajectoryError::NoPostureLevel { .. } => code::INVALID_POSTURE,
-                _ => code::INVALID_GOAL,
-            };
             let r = GoalResult {
-                error_code,
+                error_code: refusal_code(error),
                 error_string: error.to_string(),
             };
             self.finish(&mut table, *id, status::ABORTED, r);
@@ -801,4 +797,28 @@ fn outcome(e: &Event, level_names: &[String]) -> Option<(i8, i32, String)> {
         Event::Cancelled { .. } => (status::CANCELED, code::SUCCESSFUL, "canceled".to_string()),
         _ => return None,
     })
+}
+
+/// The result code of a goal the control thread refused: a posture the chain has no level for
+/// is INVALID_POSTURE, anything else INVALID_GOAL.
+fn refusal_code(error: &TrajectoryError) -> i32 {
+    match error {
+        TrajectoryError::NoPostureLevel { .. } => code::INVALID_POSTURE,
+        _ => code::INVALID_GOAL,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_posture_without_a_level_is_invalid_posture_and_other_refusals_invalid_goal() {
+        let none = TrajectoryError::NoPostureLevel { joints: 9, max: 8 };
+        assert_eq!(refusal_code(&none), code::INVALID_POSTURE);
+        assert_eq!(
+            refusal_code(&TrajectoryError::NotStarted),
+            code::INVALID_GOAL
+        );
+    }
 }
