@@ -426,9 +426,19 @@ mod tests {
                 );
             }
         }
-        // A mimic joint is not sampled on its own: 16 finger angles, 16 tip poses.
+        // A mimic joint is not sampled on its own: 16 finger angles, 16 tip poses; two joints
+        // turn it, the larger step the finger's 0.1 rad.
         let e = g.elements.iter().find(|e| e.link == "tip").unwrap();
-        assert_eq!(e.sweep.as_ref().unwrap().poses.len(), 16);
+        let sweep = e.sweep.as_ref().unwrap();
+        assert_eq!((sweep.poses.len(), sweep.revolute), (16, 2));
+        assert!((sweep.step - 0.1).abs() < 1e-12, "{}", sweep.step);
+        // A mimic turning three times its joint turns 0.3 rad between samples, and the
+        // allowance for the arc grows with it.
+        let g3 = model
+            .urdf_geometry(&finger_urdf("revolute", 3.0), "f.urdf")
+            .unwrap();
+        let e3 = g3.elements.iter().find(|e| e.link == "tip").unwrap();
+        assert!((e3.sweep.as_ref().unwrap().step - 0.3).abs() < 1e-12);
         // A continuous finger joint goes all the way round, in 63 steps of at most 0.1 rad.
         let text = finger_urdf("continuous", 0.5);
         let g = model.urdf_geometry(&text, "f.urdf").unwrap();

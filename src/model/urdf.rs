@@ -306,9 +306,10 @@ fn elements(l: &urdf_rs::Link) -> Vec<(&urdf_rs::Pose, &urdf_rs::Geometry)> {
     }
 }
 
-/// Radians between two samples of a revolute joint off the chain: a point 10 cm from the axis
-/// leaves the sampled hull by at most 0.125 mm between them ([`super::Sweep::sagitta`]).
-pub(super) const SWEEP_STEP: f64 = 0.1;
+/// Radians between two samples of a revolute joint off the chain, at most: a point 10 cm from
+/// the axis leaves the sampled hull by at most 0.125 mm between them
+/// ([`super::Sweep::sagitta`]).
+const SWEEP_STEP: f64 = 0.1;
 
 /// Samples of an off-chain subtree's joints together, at most.
 const SWEEP_MAX_POSES: usize = 4096;
@@ -372,10 +373,11 @@ fn swept(
     chain_link: &str,
 ) -> Result<Vec<super::UrdfElement>, String> {
     use urdf_rs::JointType as T;
-    // The subtree's joints, parents before children: (joint, index of the joint above, -1 root).
+    // The subtree's joints, parents before children: (joint, index of the joint above; None
+    // for the root). A URDF is a tree; one that loops back is cut at as many joints as it has.
     let mut tree: Vec<(&urdf_rs::Joint, Option<usize>)> = vec![(root, None)];
     let mut k = 0;
-    while k < tree.len() {
+    while k < tree.len() && tree.len() <= robot.joints.len() {
         let below = &tree[k].0.child.link;
         for j in robot.joints.iter().filter(|j| &j.parent.link == below) {
             tree.push((j, Some(k)));
@@ -396,6 +398,28 @@ fn swept(
             free.push((j, sweep_values(j)?));
         }
     }
+    // The largest turn between two samples of each joint of the tree [rad]: a free revolute
+    // joint's step, a mimic's the largest step of its joint times its multiplier, 0 for a
+    // joint that does not turn (its motion between samples is a straight line, within the
+    // hull). A continuous joint's samples are evenly round the circle.
+    let step_of = |j: &urdf_rs::Joint| -> f64 {
+        if !matches!(j.joint_type, T::Revolute | T::Continuous) {
+            return 0.0;
+        }
+        let (of, times) = match follows(j, &in_tree) {
+            Some(m) => (m.joint.as_str(), m.multiplier.unwrap_or(1.0).abs()),
+            None => (j.name.as_str(), 1.0),
+        };
+        let gap = free
+            .iter()
+            .find(|(f, _)| f.name == of)
+            .map_or(0.0, |(_, v)| {
+                v.windows(2)
+                    .map(|w| (w[1] - w[0]).abs())
+                    .fold(0.0, f64::max)
+            });
+        times * gap
+    };
     let count = free
         .iter()
         .try_fold(1usize, |n, (_, v)| n.checked_mul(v.len()))
@@ -463,14 +487,12 @@ fn swept(
             path.push(tree[u].0.name.as_str());
             up = tree[u].1;
         }
-        let revolute = path
+        let turning: Vec<f64> = path
             .iter()
-            .filter(|n| {
-                tree.iter().any(|(j, _)| {
-                    j.name == **n && matches!(j.joint_type, T::Revolute | T::Continuous)
-                })
-            })
-            .count();
+            .filter_map(|n| tree.iter().find(|(j, _)| j.name == *n))
+            .map(|(j, _)| step_of(j))
+            .filter(|s| *s > 0.0)
+            .collect();
         for (e, (_, g)) in elements(l).into_iter().enumerate() {
             // The samples of joints below or beside this link repeat its poses.
             let mut sampled: Vec<Isometry3<f64>> = Vec::new();
@@ -492,8 +514,8 @@ fn swept(
                         .filter(|(j, _)| path.contains(&j.name.as_str()))
                         .map(|(j, v)| (j.name.clone(), v[0], v[v.len() - 1]))
                         .collect(),
-                    step: SWEEP_STEP,
-                    revolute,
+                    step: turning.iter().copied().fold(0.0, f64::max),
+                    revolute: turning.len(),
                     pivots: (centre, spread),
                 }),
             });
