@@ -336,13 +336,8 @@ fn run() -> anyhow::Result<()> {
                 Some(p) => setik::config::urdf_topic(p)?,
                 None => None,
             };
-            let network = setik::ros::Network::from_env()?;
-            let security = setik::ros::Security::from_env(args.enclave.as_deref())?;
-            if let Some(line) = security.describe() {
-                eprintln!("setik: {line}");
-            }
-            runtime()?.block_on(async move {
-                let context = setik::ros::secured_context(network, &security)?;
+            let enclave = args.enclave.clone();
+            on_dds("setik", enclave.as_deref(), |network, context| async move {
                 let mut cfg = match (urdf_topic, &config) {
                     (Some(topic), Some(path)) => {
                         let Some(cfg) = wait_for_urdf(&context, &args, &topic, path).await? else {
@@ -358,7 +353,7 @@ fn run() -> anyhow::Result<()> {
                     cfg.node.name, network.domain_id, network.range
                 );
                 setik::ros::node::run_process(cfg, context, setik::ros::shutdown_signal()).await?;
-                anyhow::Ok(())
+                Ok(())
             })?;
         }
         Command::Loopback {
@@ -372,7 +367,6 @@ fn run() -> anyhow::Result<()> {
             initial_q,
         } => {
             let cfg = load(config.as_ref())?;
-            let network = setik::ros::Network::from_env()?;
             let mut options = demo::loopback_options(
                 &cfg,
                 rate_hz,
@@ -384,14 +378,10 @@ fn run() -> anyhow::Result<()> {
             options.reliable_commands = reliable_commands;
             options.sample_on_command = sample_on_command;
             // The loopback stands in for a driver: the same environment secures it.
-            let security = setik::ros::Security::from_env(None)?;
-            if let Some(line) = security.describe() {
-                eprintln!("setik loopback: {line}");
-            }
-            runtime()?.block_on(async move {
-                let context = setik::ros::secured_context(network, &security)?;
+            on_dds("setik loopback", None, |_, context| async move {
                 setik::ros::loopback::run(cfg, options, context, setik::ros::shutdown_signal())
-                    .await
+                    .await?;
+                Ok(())
             })?;
         }
         Command::SleepBench {
@@ -490,6 +480,26 @@ fn bench_command(config: Option<PathBuf>, steps: usize, json: bool) -> anyhow::R
         say_part!("{}", report.to_text());
     }
     Ok(())
+}
+
+/// The DDS network and security the environment gives (as rcl reads them: `ROS_DOMAIN_ID`,
+/// the discovery range, `ROS_SECURITY_*`, the enclave), the security said on stderr by `who`,
+/// then `body` with the network and its participant, on the runtime. `setik run` and `setik
+/// loopback` start so.
+fn on_dds<F, Fut>(who: &str, enclave: Option<&str>, body: F) -> anyhow::Result<()>
+where
+    F: FnOnce(setik::ros::Network, ros2_client::Context) -> Fut,
+    Fut: std::future::Future<Output = anyhow::Result<()>>,
+{
+    let network = setik::ros::Network::from_env()?;
+    let security = setik::ros::Security::from_env(enclave)?;
+    if let Some(line) = security.describe() {
+        eprintln!("{who}: {line}");
+    }
+    runtime()?.block_on(async move {
+        let context = setik::ros::secured_context(network, &security)?;
+        body(network, context).await
+    })
 }
 
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
