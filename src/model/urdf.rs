@@ -361,6 +361,33 @@ fn motion(j: &urdf_rs::Joint, v: f64) -> Isometry3<f64> {
     }
 }
 
+/// The joints of the subtree below `root`, parents before children: (joint, index of the joint
+/// above; None for the root). A URDF is a tree; one that loops back is cut at as many joints as
+/// it has.
+fn subtree<'r>(
+    robot: &'r urdf_rs::Robot,
+    root: &'r urdf_rs::Joint,
+) -> Vec<(&'r urdf_rs::Joint, Option<usize>)> {
+    let mut tree = vec![(root, None)];
+    let mut k = 0;
+    while k < tree.len() && tree.len() <= robot.joints.len() {
+        let below = &tree[k].0.child.link;
+        for j in robot.joints.iter().filter(|j| &j.parent.link == below) {
+            tree.push((j, Some(k)));
+        }
+        k += 1;
+    }
+    tree
+}
+
+/// The mimic of `j`, if it follows a joint `in_tree`.
+fn follows<'j>(
+    j: &'j urdf_rs::Joint,
+    in_tree: &dyn Fn(&str) -> bool,
+) -> Option<&'j urdf_rs::Mimic> {
+    j.mimic.as_ref().filter(|m| in_tree(&m.joint))
+}
+
 /// The elements of the links below the off-chain moving joint `root` (a finger and what hangs
 /// from it), whose parent is at `at` in the chain link's frame, with their poses over every
 /// sample of the subtree's joints together ([`super::Sweep`]). A mimic joint follows its
@@ -373,24 +400,8 @@ fn swept(
     chain_link: &str,
 ) -> Result<Vec<super::UrdfElement>, String> {
     use urdf_rs::JointType as T;
-    // The subtree's joints, parents before children: (joint, index of the joint above; None
-    // for the root). A URDF is a tree; one that loops back is cut at as many joints as it has.
-    let mut tree: Vec<(&urdf_rs::Joint, Option<usize>)> = vec![(root, None)];
-    let mut k = 0;
-    while k < tree.len() && tree.len() <= robot.joints.len() {
-        let below = &tree[k].0.child.link;
-        for j in robot.joints.iter().filter(|j| &j.parent.link == below) {
-            tree.push((j, Some(k)));
-        }
-        k += 1;
-    }
+    let tree = subtree(robot, root);
     let in_tree = |name: &str| tree.iter().any(|(j, _)| j.name == name);
-    fn follows<'j>(
-        j: &'j urdf_rs::Joint,
-        in_tree: &dyn Fn(&str) -> bool,
-    ) -> Option<&'j urdf_rs::Mimic> {
-        j.mimic.as_ref().filter(|m| in_tree(&m.joint))
-    }
     // The independent moving joints and their samples.
     let mut free: Vec<(&urdf_rs::Joint, Vec<f64>)> = Vec::new();
     for (j, _) in &tree {
