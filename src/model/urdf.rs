@@ -262,9 +262,11 @@ pub(super) fn geometry_from_str(
                 } else {
                     match swept(&robot, j, at, &chain_link.name) {
                         Ok(elements) => hanging.extend(elements),
-                        Err(why) => out
-                            .off_chain
-                            .push((j.child.link.clone(), j.name.clone(), why)),
+                        Err(why) => out.off_chain.push(super::LeftOut {
+                            link: j.child.link.clone(),
+                            joint: j.name.clone(),
+                            why,
+                        }),
                     }
                 }
             }
@@ -380,14 +382,6 @@ fn subtree<'r>(
     tree
 }
 
-/// The mimic of `j`, if it follows a joint `in_tree`.
-fn follows<'j>(
-    j: &'j urdf_rs::Joint,
-    in_tree: &dyn Fn(&str) -> bool,
-) -> Option<&'j urdf_rs::Mimic> {
-    j.mimic.as_ref().filter(|m| in_tree(&m.joint))
-}
-
 /// The elements of the links below the off-chain moving joint `root` (a finger and what hangs
 /// from it), whose parent is at `at` in the chain link's frame, with their poses over every
 /// sample of the subtree's joints together ([`super::Sweep`]). A mimic joint follows its
@@ -401,36 +395,50 @@ fn swept(
 ) -> Result<Vec<super::UrdfElement>, String> {
     use urdf_rs::JointType as T;
     let tree = subtree(robot, root);
-    let in_tree = |name: &str| tree.iter().any(|(j, _)| j.name == name);
-    // The independent moving joints and their samples.
-    let mut free: Vec<(&urdf_rs::Joint, Vec<f64>)> = Vec::new();
-    for (j, _) in &tree {
-        if !matches!(j.joint_type, T::Fixed) && follows(j, &in_tree).is_none() {
-            free.push((j, sweep_values(j)?));
+    let turns = |i: usize| matches!(tree[i].0.joint_type, T::Revolute | T::Continuous);
+    // Per joint of the tree, found once: its child link and that link's elements, and the joint
+    // of the tree it mimics, with (multiplier, offset).
+    let child: Vec<Option<&urdf_rs::Link>> = tree
+        .iter()
+        .map(|(j, _)| robot.links.iter().find(|l| l.name == j.child.link))
+        .collect();
+    let shapes: Vec<Vec<(&urdf_rs::Pose, &urdf_rs::Geometry)>> = child
+        .iter()
+        .map(|l| l.map_or(Vec::new(), elements))
+        .collect();
+    let mimics: Vec<Option<(usize, f64, f64)>> = tree
+        .iter()
+        .map(|(j, _)| {
+            let m = j.mimic.as_ref()?;
+            let of = tree.iter().position(|(t, _)| t.name == m.joint)?;
+            Some((of, m.multiplier.unwrap_or(1.0), m.offset.unwrap_or(0.0)))
+        })
+        .collect();
+    // The independent moving joints, (index in the tree, samples).
+    let mut free: Vec<(usize, Vec<f64>)> = Vec::new();
+    for (i, (j, _)) in tree.iter().enumerate() {
+        if !matches!(j.joint_type, T::Fixed) && mimics[i].is_none() {
+            free.push((i, sweep_values(j)?));
         }
     }
     // The largest turn between two samples of each joint of the tree [rad]: a free revolute
     // joint's step, a mimic's the largest step of its joint times its multiplier, 0 for a
     // joint that does not turn (its motion between samples is a straight line, within the
     // hull). A continuous joint's samples are evenly round the circle.
-    let step_of = |j: &urdf_rs::Joint| -> f64 {
-        if !matches!(j.joint_type, T::Revolute | T::Continuous) {
-            return 0.0;
-        }
-        let (of, times) = match follows(j, &in_tree) {
-            Some(m) => (m.joint.as_str(), m.multiplier.unwrap_or(1.0).abs()),
-            None => (j.name.as_str(), 1.0),
-        };
-        let gap = free
-            .iter()
-            .find(|(f, _)| f.name == of)
-            .map_or(0.0, |(_, v)| {
+    let step: Vec<f64> = (0..tree.len())
+        .map(|i| {
+            if !turns(i) {
+                return 0.0;
+            }
+            let (of, times) = mimics[i].map_or((i, 1.0), |(of, m, _)| (of, m.abs()));
+            let gap = free.iter().find(|(f, _)| *f == of).map_or(0.0, |(_, v)| {
                 v.windows(2)
                     .map(|w| (w[1] - w[0]).abs())
                     .fold(0.0, f64::max)
             });
-        times * gap
-    };
+            times * gap
+        })
+        .collect();
     let count = free
         .iter()
         .try_fold(1usize, |n, (_, v)| n.checked_mul(v.len()))
@@ -441,43 +449,30 @@ fn swept(
                 free.len()
             )
         })?;
-    let link = |name: &str| robot.links.iter().find(|l| l.name == name);
     // Per joint of the tree, per element of its child: the sampled poses.
-    let mut poses: Vec<Vec<Vec<Isometry3<f64>>>> = tree
-        .iter()
-        .map(|(j, _)| {
-            link(&j.child.link).map_or(Vec::new(), |l| vec![Vec::new(); elements(l).len()])
-        })
-        .collect();
+    let mut poses: Vec<Vec<Vec<Isometry3<f64>>>> =
+        shapes.iter().map(|e| vec![Vec::new(); e.len()]).collect();
     let mut pivots = Vec::new();
     let mut values: Vec<f64> = vec![0.0; tree.len()];
     let mut frames: Vec<Isometry3<f64>> = vec![Isometry3::identity(); tree.len()];
     for sample in 0..count {
         // The sample's value of each free joint (mixed radix), then of each mimic.
         let mut rest = sample;
-        for (j, v) in &free {
-            let i = tree.iter().position(|(t, _)| t.name == j.name).unwrap_or(0);
-            values[i] = v[rest % v.len()];
+        for (i, v) in &free {
+            values[*i] = v[rest % v.len()];
             rest /= v.len();
         }
         for (i, (j, parent)) in tree.iter().enumerate() {
-            if let Some(m) = follows(j, &in_tree) {
-                let master = tree
-                    .iter()
-                    .position(|(t, _)| t.name == m.joint)
-                    .unwrap_or(i);
-                values[i] = m.multiplier.unwrap_or(1.0) * values[master] + m.offset.unwrap_or(0.0);
+            if let Some((of, m, offset)) = mimics[i] {
+                values[i] = m * values[of] + offset;
             }
-            let above = parent.map_or(at, |p| frames[p]);
-            let joint_frame = above * origin(&j.origin);
-            if matches!(j.joint_type, T::Revolute | T::Continuous) {
+            let joint_frame = parent.map_or(at, |p| frames[p]) * origin(&j.origin);
+            if turns(i) {
                 pivots.push(joint_frame.translation.vector);
             }
             frames[i] = joint_frame * motion(j, values[i]);
-            if let Some(l) = link(&j.child.link) {
-                for (e, (o, _)) in elements(l).into_iter().enumerate() {
-                    poses[i][e].push(frames[i] * origin(o));
-                }
+            for (e, (o, _)) in shapes[i].iter().enumerate() {
+                poses[i][e].push(frames[i] * origin(o));
             }
         }
     }
@@ -487,24 +482,17 @@ fn swept(
         .map(|p| (p - centre).norm())
         .fold(0.0, f64::max);
     let mut out = Vec::new();
-    for (i, (j, _)) in tree.iter().enumerate() {
-        let Some(l) = link(&j.child.link) else {
-            continue;
-        };
-        // The joints from the root down to this one, and how many of them turn.
+    for (i, l) in child.iter().enumerate() {
+        let Some(l) = l else { continue };
+        // The joints from the root down to this one, and the turns of those that turn.
         let mut path = Vec::new();
         let mut up = Some(i);
         while let Some(u) = up {
-            path.push(tree[u].0.name.as_str());
+            path.push(u);
             up = tree[u].1;
         }
-        let turning: Vec<f64> = path
-            .iter()
-            .filter_map(|n| tree.iter().find(|(j, _)| j.name == *n))
-            .map(|(j, _)| step_of(j))
-            .filter(|s| *s > 0.0)
-            .collect();
-        for (e, (_, g)) in elements(l).into_iter().enumerate() {
+        let turning: Vec<f64> = path.iter().map(|&u| step[u]).filter(|s| *s > 0.0).collect();
+        for (e, (_, g)) in shapes[i].iter().enumerate() {
             // The samples of joints below or beside this link repeat its poses.
             let mut sampled: Vec<Isometry3<f64>> = Vec::new();
             for p in std::mem::take(&mut poses[i][e]) {
@@ -522,8 +510,8 @@ fn swept(
                     poses: sampled,
                     joints: free
                         .iter()
-                        .filter(|(j, _)| path.contains(&j.name.as_str()))
-                        .map(|(j, v)| (j.name.clone(), v[0], v[v.len() - 1]))
+                        .filter(|(f, _)| path.contains(f))
+                        .map(|(f, v)| (tree[*f].0.name.clone(), v[0], v[v.len() - 1]))
                         .collect(),
                     step: turning.iter().copied().fold(0.0, f64::max),
                     revolute: turning.len(),
