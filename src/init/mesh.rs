@@ -378,7 +378,7 @@ mod tests {
         let g = model.urdf_geometry(&text, "f.urdf").unwrap();
         assert_eq!(g.off_chain.len(), 1, "{:?}", g.off_chain);
         assert!(
-            g.off_chain[0].2.contains("floating joint jl"),
+            g.off_chain[0].why.contains("floating joint jl"),
             "{:?}",
             g.off_chain
         );

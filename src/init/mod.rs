@@ -216,13 +216,12 @@ pub fn init(o: &InitOptions) -> Result<Generated, InitError> {
 
 /// The bodies of every chain link, from its URDF geometry and that of the links hanging off it
 /// (fingers, swept over their joints' ranges); a moving link with none is an error unless
-/// skipped. Also the off-chain links no sweep bounds: (link, joint, why).
-#[allow(clippy::type_complexity)]
+/// skipped. Also the off-chain links no sweep bounds.
 fn bodies(
     o: &InitOptions,
     model: &Model,
     text: &str,
-) -> Result<(Vec<GeneratedBody>, Vec<(String, String, String)>), InitError> {
+) -> Result<(Vec<GeneratedBody>, Vec<crate::model::LeftOut>), InitError> {
     let geometry = model
         .urdf_geometry(text, &o.urdf.display().to_string())
         .map_err(|e| InitError::Chain {

@@ -19,8 +19,8 @@ pub(crate) struct Input<'a> {
     pub(crate) defaults: &'a crate::config::Config,
     pub(crate) model: &'a Model,
     pub(crate) bodies: &'a [GeneratedBody],
-    /// Off-chain links no sweep bounds: (link, joint, why).
-    pub(crate) left_out: &'a [(String, String, String)],
+    /// Off-chain links no sweep bounds.
+    pub(crate) left_out: &'a [crate::model::LeftOut],
     pub(crate) velocities: &'a [(f64, bool)],
     pub(crate) accelerations: &'a [(f64, String)],
     pub(crate) joints: &'a [JointMargins],
@@ -232,7 +232,7 @@ fn collision(i: &Input<'_>, s: &mut String) {
             let _ = writeln!(s, "      - {body}   # {}", b.source);
         }
     }
-    for (link, joint, why) in i.left_out {
+    for crate::model::LeftOut { link, joint, why } in i.left_out {
         let _ = writeln!(s, "  # Left out: {link}, off the chain after {joint}: {why}. If it can reach anything, add");
         let _ = writeln!(
             s,

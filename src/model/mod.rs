@@ -176,9 +176,20 @@ pub struct UrdfGeometry {
     pub elements: Vec<UrdfElement>,
     /// Chain links with no element of their own or of a link fixed to them.
     pub without_geometry: Vec<String>,
-    /// (link, joint, why): links hanging off the chain from a moving joint that no sweep
-    /// bounds (a floating joint, too many joints together), left out.
-    pub off_chain: Vec<(String, String, String)>,
+    /// Links hanging off the chain from a moving joint that no sweep bounds (a floating
+    /// joint, too many joints together), left out.
+    pub off_chain: Vec<LeftOut>,
+}
+
+/// A link hanging off the chain that no [`Sweep`] bounds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeftOut {
+    /// The link.
+    pub link: String,
+    /// The joint it hangs from.
+    pub joint: String,
+    /// Why it is not swept.
+    pub why: String,
 }
 
 /// A link of the chain and where it sits: on frame `frame` of [`Data::frames`] (0 the base,

@@ -505,7 +505,7 @@ impl Default for Pending {
 /// Pairs are taken in batches of [`BATCH`]: a batch's closest pair is found first, and then only
 /// the pairs within CUTOFF·s of the closest so far get an exponential and a wrench. Taken one
 /// by one, every pair met before the closest would get both, and be scaled down to nothing
-/// when the closest came. The default's tasks have 12 pairs each, so one batch holds them all, so
+/// when the closest came. The default's tasks have 12 pairs each: one batch holds them all, so
 /// exactly the pairs within CUTOFF·s of the true minimum count, whatever their order, and the
 /// broad phase, which only leaves out pairs beyond that, changes nothing.
 struct SoftMin<'w> {
